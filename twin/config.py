@@ -1,0 +1,147 @@
+"""Configuration of the plant around the MJCF: I/O board, sensors, brake timing, options.
+
+Physical parameters of the arm live in the MJCF only (see ``twin.params``); this module
+holds what the MJCF cannot express: the DT2811 board's converters (Sec V.A), the encoder
+resolution, the passive-velocity filter, brake latency, friction switches and the Sec IV
+uncertainty.  Every default is documented in docs/assumptions.md with its source.
+
+``ideal=True`` switches every sensor, converter, filter, latency and friction effect off:
+the controller sees the true state and the motor applies the commanded torque exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+SAMPLE_RATE_HZ = 2900.0  # Sec V.A: "sampling rate of 2.9 kHz"
+ENCODER_COUNTS_PER_REV = 1000  # Sec V.A: 1000 pulses/rev -> 0.006283 rad, no x4 decoding
+TACH_RESOLUTION = 0.0005411  # Sec V.A: rad/s per A/D count at the active joint
+CONVERTER_BITS = 12  # Sec V.A: 12-bit D/A and A/D on the DT2811-PGH
+DAC_VOLTS = 5.0  # Sec V.A: D/A range +-5.0 V
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantConfig:
+    """Options of the simulated plant.  All fields are keyword arguments with defaults.
+
+    Attributes:
+        ideal: Turn every quantization, filter, D/A, latency and friction effect off.
+        sample_rate_hz: Control/sampling rate [Hz].
+        substeps: Physics steps per control period (positive integer).
+        payload_mass: Payload mass at the payload body [kg] (0 = nominal arm).
+        payload_distance: Elbow to payload [m] along link 2; None keeps the MJCF's (the tip).
+        friction: Harmonic-drive friction at the active joint on/off.
+        friction_viscous: Viscous coefficient [N m s/rad]; None keeps the MJCF's damping.
+        friction_coulomb: Coulomb level [N m]; None keeps the MJCF's frictionloss.
+        encoder_counts: Encoder counts per revolution on both joints.
+        tach_resolution: Tachometer A/D resolution at the active joint [rad/s per count].
+        tach_noise_std: Gaussian noise on the tachometer voltage, in rad/s, before the A/D.
+        converter_bits: Bits of the D/A and the A/D.
+        dac_volts: D/A full scale [V]; +-dac_volts maps to +-rated joint torque.
+        velocity_filter_hz: Cut-off of the 2nd-order Butterworth on the differentiated
+            passive encoder [Hz].
+        brake_engage_latency: Delay from engage command to lock [s].
+        brake_release_latency: Delay from release command to free [s].
+        uncertainty: Apply the Sec IV uncertainty, eqs. (41)-(42), while the elbow is free.
+        uncertainty_f: Amplitude on f (0.5 in the paper).
+        uncertainty_b: Amplitude on b (0.2 in the paper).
+        uncertainty_hz: Frequency of the sin term [Hz] (sin 6 pi t -> 3 Hz).
+    """
+
+    ideal: bool = False
+    sample_rate_hz: float = SAMPLE_RATE_HZ
+    substeps: int = 4
+    payload_mass: float = 0.0
+    payload_distance: float | None = None
+    friction: bool = True
+    friction_viscous: float | None = None
+    friction_coulomb: float | None = None
+    encoder_counts: int = ENCODER_COUNTS_PER_REV
+    tach_resolution: float = TACH_RESOLUTION
+    tach_noise_std: float = TACH_RESOLUTION
+    converter_bits: int = CONVERTER_BITS
+    dac_volts: float = DAC_VOLTS
+    velocity_filter_hz: float = 25.0
+    brake_engage_latency: float = 0.02
+    brake_release_latency: float = 0.01
+    uncertainty: bool = False
+    uncertainty_f: float = 0.5
+    uncertainty_b: float = 0.2
+    uncertainty_hz: float = 3.0
+
+    def __post_init__(self) -> None:
+        for name in ("substeps", "encoder_counts", "converter_bits"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"PlantConfig.{name} must be a positive integer, got {value!r}")
+        for name in ("ideal", "friction", "uncertainty"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"PlantConfig.{name} must be True or False, got "
+                                 f"{getattr(self, name)!r}")
+        positive = ("sample_rate_hz", "tach_resolution", "dac_volts", "velocity_filter_hz",
+                    "uncertainty_hz")
+        nonneg = ("payload_mass", "tach_noise_std", "brake_engage_latency",
+                  "brake_release_latency", "uncertainty_f", "uncertainty_b")
+        optional_nonneg = ("payload_distance", "friction_viscous", "friction_coulomb")
+        for name in positive + nonneg + optional_nonneg:
+            value = getattr(self, name)
+            if value is None and name in optional_nonneg:
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"PlantConfig.{name} must be a number, got {value!r}")
+            if not math.isfinite(value) or value < 0 or (name in positive and value == 0):
+                bound = "> 0" if name in positive else ">= 0"
+                raise ValueError(f"PlantConfig.{name} must be finite and {bound}, got {value!r}")
+        if self.velocity_filter_hz >= self.sample_rate_hz / 2:
+            raise ValueError(
+                f"PlantConfig.velocity_filter_hz must be below the Nyquist rate "
+                f"{self.sample_rate_hz / 2:g} Hz, got {self.velocity_filter_hz!r}"
+            )
+        if self.uncertainty_b >= 1.0:
+            raise ValueError(f"PlantConfig.uncertainty_b must be < 1, got {self.uncertainty_b!r}")
+
+    # The effective switches: every consumer reads these, never the raw fields.
+    @property
+    def period(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.sample_rate_hz
+
+    @property
+    def timestep(self) -> float:
+        """Physics timestep [s], an exact integer fraction of the period."""
+        return 1.0 / (self.sample_rate_hz * self.substeps)
+
+    @property
+    def use_friction(self) -> bool:
+        """Whether the harmonic-drive friction acts."""
+        return self.friction and not self.ideal
+
+    @property
+    def use_sensors(self) -> bool:
+        """Whether encoders, tachometer A/D and the velocity filter are modelled."""
+        return not self.ideal
+
+    @property
+    def use_dac(self) -> bool:
+        """Whether the command goes through the quantizing D/A."""
+        return not self.ideal
+
+    @property
+    def engage_latency(self) -> float:
+        """Effective brake engage latency [s]."""
+        return 0.0 if self.ideal else self.brake_engage_latency
+
+    @property
+    def release_latency(self) -> float:
+        """Effective brake release latency [s]."""
+        return 0.0 if self.ideal else self.brake_release_latency
+
+    def replace(self, **changes: object) -> PlantConfig:
+        """Returns a copy with the given fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+def ideal_config(**changes: object) -> PlantConfig:
+    """Config with every non-ideal effect off, plus any field changes."""
+    return PlantConfig(ideal=True, **changes)

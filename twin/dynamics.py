@@ -1,0 +1,129 @@
+"""Analytic dynamics of the paper, eqs. (37)-(39), as pure numpy functions.
+
+Notation: z is the active (shoulder) angle, q the passive (elbow) angle, u = tau_1 the
+shoulder torque.  Every function takes arrays of any common broadcast shape (a leading
+batch axis is the usual case) and returns arrays of that shape; nothing assumes a scalar.
+
+    [H11 H12] [z'']   [C1]   [tau_1]
+    [H21 H22] [q''] + [C2] = [  0  ]                                      (37)
+
+    H11 = m1 lc1^2 + I1 + m2 (l1^2 + lc2^2 + 2 l1 lc2 cos q) + I2 + m3 l1^2
+    H22 = m2 lc2^2 + I2,   H12 = H21 = m2 l1 lc2 cos q + m2 lc2^2 + I2
+    h = m2 l1 lc2 sin q,   C1 = -2 h z' q' - h q'^2,   C2 = h z'^2
+
+    z'' = -(H22 / H21) q'' - (h / H21) z'^2                                (38)
+    q'' = f + b u,  b = [H12 - H11 H22 / H21]^-1,
+          f = b (H11 h z'^2 / H21 + 2 h z' q' + h q'^2)                    (39)
+
+b -> 0 where H21 -> 0 (|q| near 120.8 deg for Table 1): there the passive joint cannot be
+steered.  :func:`reduced` is written over the common denominator H21 H12 - H11 H22 (= -det H,
+never zero), so at H21 = 0 it returns b = 0 and the finite f = -h z'^2 / H22 instead of a NaN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from twin.params import ArmParams
+
+Array = NDArray[np.float64]
+
+
+def mass_matrix(p: ArmParams, q: ArrayLike) -> tuple[Array, Array, Array]:
+    """Entries of H(q), eq. (37).
+
+    Args:
+        p: Arm parameters.
+        q: Passive angle [rad], shape (...).
+
+    Returns:
+        (H11, H12, H22) [kg m^2], each of shape (...); H21 = H12.
+    """
+    c = np.cos(q)
+    h22 = np.full_like(c, p.h22)
+    h12 = p.coupling * c + p.h22
+    h11 = p.h11_const + 2.0 * p.coupling * c
+    return h11, h12, h22
+
+
+def bias(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> tuple[Array, Array]:
+    """Coriolis and centripetal terms (C1, C2) of eq. (37) [N m], shape (...)."""
+    h = p.coupling * np.sin(q)
+    zd = np.asarray(zd, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    return -2.0 * h * zd * qd - h * qd**2, h * zd**2
+
+
+def reduced(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> tuple[Array, Array]:
+    """Reduced passive-joint dynamics q'' = f + b u, eq. (39).
+
+    Computed as b = H21 / (H21 H12 - H11 H22) and f = b * g with
+    g = H11 h z'^2 / H21 + 2 h z' q' + h q'^2 written over the common denominator, so the
+    result is finite at H21 = 0 (where b = 0 exactly and f = -h z'^2 / H22 ... in the limit).
+
+    Args:
+        p: Arm parameters.
+        q: Passive angle [rad], shape (...).
+        zd: Active rate [rad/s], shape (...).
+        qd: Passive rate [rad/s], shape (...).
+
+    Returns:
+        (f [rad/s^2], b [rad/(s^2 N m)]), each of shape (...).
+    """
+    h11, h21, h22 = mass_matrix(p, q)
+    h = p.coupling * np.sin(q)
+    zd = np.asarray(zd, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    den = h21 * h21 - h11 * h22  # H21 * (H12 - H11 H22 / H21); never 0 (H positive definite)
+    b = h21 / den
+    f = (h11 * h * zd**2 + h21 * (2.0 * h * zd * qd + h * qd**2)) / den
+    return f, b
+
+
+def torque_per_b(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> Array:
+    """f / b = H11 h z'^2 / H21 + 2 h z' q' + h q'^2 [N m], shape (...).
+
+    Undefined (infinite) where H21 = 0; used by the Sec IV uncertainty torque.
+    """
+    h11, h21, _ = mass_matrix(p, q)
+    h = p.coupling * np.sin(q)
+    zd = np.asarray(zd, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    return h11 * h * zd**2 / h21 + 2.0 * h * zd * qd + h * qd**2
+
+
+def accelerations(
+    p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike, u: ArrayLike
+) -> tuple[Array, Array]:
+    """Solves eq. (37) with the elbow free: (z'', q'') [rad/s^2] for shoulder torque u [N m].
+
+    Uses the 2x2 inverse of H directly (valid at H21 = 0 too).
+    """
+    h11, h12, h22 = mass_matrix(p, q)
+    c1, c2 = bias(p, q, zd, qd)
+    det = h11 * h22 - h12 * h12
+    r1 = np.asarray(u, dtype=float) - c1
+    r2 = -c2
+    return (h22 * r1 - h12 * r2) / det, (h11 * r2 - h12 * r1) / det
+
+
+def active_accel(p: ArmParams, q: ArrayLike, zd: ArrayLike, qdd: ArrayLike) -> Array:
+    """Eq. (38): z'' from q'' [rad/s^2]; singular where H21 = 0."""
+    _, h21, h22 = mass_matrix(p, q)
+    h = p.coupling * np.sin(q)
+    return -(h22 / h21) * np.asarray(qdd) - (h / h21) * np.asarray(zd) ** 2
+
+
+def kinetic_energy(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> Array:
+    """T = 1/2 [z' q'] H [z' q']^T [J], shape (...)."""
+    h11, h12, h22 = mass_matrix(p, q)
+    zd = np.asarray(zd, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    return 0.5 * (h11 * zd**2 + 2.0 * h12 * zd * qd + h22 * qd**2)
+
+
+def shoulder_momentum(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> Array:
+    """Angular momentum about the shoulder axis, H11 z' + H12 q' [kg m^2/s], shape (...)."""
+    h11, h12, _ = mass_matrix(p, q)
+    return h11 * np.asarray(zd) + h12 * np.asarray(qd)

@@ -1,0 +1,115 @@
+"""The run log: preallocated arrays at the control rate, events, and the result object."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+#: Float channels of the log, one value per control sample (name: unit and meaning).
+CHANNELS: dict[str, str] = {
+    "t": "s, sample time k / sample_rate",
+    "z": "rad, true active angle at the sample",
+    "q": "rad, true passive angle",
+    "zd": "rad/s, true active rate",
+    "qd": "rad/s, true passive rate",
+    "z_meas": "rad, active encoder reading",
+    "q_meas": "rad, passive encoder reading",
+    "zd_meas": "rad/s, tachometer reading",
+    "qd_meas": "rad/s, filtered passive-velocity estimate",
+    "u_cmd": "N m, commanded shoulder torque",
+    "u_applied": "N m, motor torque at the joint after D/A and saturation (held over the period)",
+    "tau_dist": "N m, Sec IV uncertainty torque at the period's first substep (0 if off)",
+    "brake_torque": "N m, brake holding torque on the passive joint at the period's last substep",
+}
+#: Boolean channels.
+FLAGS: dict[str, str] = {
+    "brake": "brake engaged (elbow locked) during the period",
+    "dac_saturated": "the command saturated the D/A",
+    "tach_saturated": "the tachometer reading was clipped by the A/D",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Event:
+    """Something that happened at one sample.
+
+    Attributes:
+        t: Sample time [s].
+        kind: One of ``brake_engage``, ``brake_release``, ``limit_hit``, ``dac_saturation``,
+            ``tach_saturation``.
+        detail: Human-readable detail.
+    """
+
+    t: float
+    kind: str
+    detail: str = ""
+
+
+class Log:
+    """Arrays of length N (samples), preallocated; ``length`` says how many are filled."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.length = 0
+        self.arrays: dict[str, NDArray[Any]] = {k: np.zeros(n) for k in CHANNELS}
+        self.arrays.update({k: np.zeros(n, dtype=bool) for k in FLAGS})
+
+    def __getattr__(self, name: str) -> NDArray[Any]:
+        arrays = self.__dict__.get("arrays", {})
+        if name in arrays:
+            return arrays[name][: self.__dict__["length"]]
+        raise AttributeError(name)
+
+    def as_dict(self) -> dict[str, NDArray[Any]]:
+        """The filled part of every channel, keyed by name."""
+        return {k: v[: self.length] for k, v in self.arrays.items()}
+
+
+@dataclasses.dataclass
+class SimResult:
+    """What :func:`twin.simulate` returns.
+
+    Attributes:
+        log: The per-sample log (filled up to ``log.length``).
+        events: Events in time order.
+        dac_saturated: Number of samples the D/A saturated.
+        tach_saturated: Number of samples the tachometer A/D clipped.
+        limit_hits: Number of times the active joint hit a limit.
+        final_state: (z, q, zd, qd) after the last period.
+        config: The plant configuration used.
+        mujoco_warnings: MuJoCo warnings raised during the run, name -> count.
+    """
+
+    log: Log
+    events: list[Event]
+    dac_saturated: int = 0
+    tach_saturated: int = 0
+    limit_hits: int = 0
+    final_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    config: Any = None
+    mujoco_warnings: dict[str, int] = dataclasses.field(default_factory=dict)
+
+    def events_of(self, kind: str) -> list[Event]:
+        """Events of one kind."""
+        return [e for e in self.events if e.kind == kind]
+
+
+class PhysicsError(RuntimeError):
+    """The simulation diverged; carries the time, the state and everything computed.
+
+    Attributes:
+        t: Sample time of the failure [s].
+        state: (z, q, zd, qd) at the failure (may be non-finite).
+        result: The :class:`SimResult` up to the failure (log truncated, events so far).
+    """
+
+    def __init__(self, message: str, t: float, state: tuple[float, ...], result: SimResult) -> None:
+        super().__init__(f"{message} at t = {t:.6f} s, state (z, q, zd, qd) = {state}")
+        self.t = t
+        self.state = state
+        self.result = result

@@ -1,0 +1,151 @@
+"""Builds the MuJoCo model from the MJCF for a :class:`PlantConfig`, and resolves names once.
+
+The MJCF (``models/scene.xml`` including ``models/passive_arm.xml``) is the model; this
+module only applies the config's overrides (timestep, payload, friction) through
+``mujoco.MjSpec`` and looks up every element the twin uses by its name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import mujoco
+
+from models import SCENE_XML
+from twin.config import PlantConfig
+
+JOINTS = ("active", "passive")
+
+
+@dataclasses.dataclass(frozen=True)
+class Handles:
+    """Indices of the named elements, resolved once per model.
+
+    Attributes:
+        z_qpos: qpos address of joint ``active``.
+        q_qpos: qpos address of joint ``passive``.
+        z_dof: dof address of ``active``.
+        q_dof: dof address of ``passive``.
+        motor: Actuator id of ``motor``.
+        brake: Equality id of ``brake``.
+        payload: Body id of ``payload``.
+        gear: Transmission gear of ``motor`` (joint torque per unit ctrl).
+        ctrl_max: Upper end of the motor's ctrlrange [N m at the motor shaft].
+        z_range: (lower, upper) limits of ``active`` [rad].
+    """
+
+    z_qpos: int
+    q_qpos: int
+    z_dof: int
+    q_dof: int
+    motor: int
+    brake: int
+    payload: int
+    gear: float
+    ctrl_max: float
+    z_range: tuple[float, float]
+
+    @property
+    def torque_max(self) -> float:
+        """Rated torque at the active joint, gear * ctrl_max [N m]."""
+        return self.gear * self.ctrl_max
+
+
+def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
+    idx = mujoco.mj_name2id(model, kind, name)
+    if idx < 0:
+        raise ValueError(f"model has no {kind.name.removeprefix('mjOBJ_').lower()} named {name!r}")
+    return idx
+
+
+def resolve(model: mujoco.MjModel) -> Handles:
+    """Resolves the twin's named elements in ``model``.
+
+    Raises:
+        ValueError: An element the twin needs is missing.
+    """
+    z_j = _id(model, mujoco.mjtObj.mjOBJ_JOINT, "active")
+    q_j = _id(model, mujoco.mjtObj.mjOBJ_JOINT, "passive")
+    motor = _id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "motor")
+    return Handles(
+        z_qpos=int(model.jnt_qposadr[z_j]),
+        q_qpos=int(model.jnt_qposadr[q_j]),
+        z_dof=int(model.jnt_dofadr[z_j]),
+        q_dof=int(model.jnt_dofadr[q_j]),
+        motor=motor,
+        brake=_id(model, mujoco.mjtObj.mjOBJ_EQUALITY, "brake"),
+        payload=_id(model, mujoco.mjtObj.mjOBJ_BODY, "payload"),
+        gear=float(model.actuator_gear[motor][0]),
+        ctrl_max=float(model.actuator_ctrlrange[motor][1]),
+        z_range=(float(model.jnt_range[z_j][0]), float(model.jnt_range[z_j][1])),
+    )
+
+
+def load_spec(path: str | Path = SCENE_XML) -> mujoco.MjSpec:
+    """Parses an MJCF file into a spec.
+
+    Raises:
+        ValueError: The file cannot be read or parsed (names the path).
+    """
+    try:
+        return mujoco.MjSpec.from_file(str(path))
+    except Exception as exc:  # mujoco raises a plain ValueError/Exception with a long text
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"model file {str(path)!r} is unreadable: {first}") from exc
+
+
+def build_model(
+    config: PlantConfig | None = None, path: str | Path = SCENE_XML, *, joint_limits: bool = True
+) -> mujoco.MjModel:
+    """Compiles the arm for ``config``.
+
+    Applies: timestep = 1 / (sample_rate * substeps); payload mass and distance; the
+    active joint's friction (MJCF values, overridden, or zero when friction is off).
+
+    Args:
+        config: Plant options (default: realistic ``PlantConfig()``).
+        path: The scene MJCF.
+        joint_limits: Keep the active joint's sweep limit (False: free rotation, for
+            conservation tests that run longer than the sweep allows).
+
+    Returns:
+        The compiled model.
+
+    Raises:
+        ValueError: Unreadable file, missing names, or invalid config values.
+    """
+    config = config or PlantConfig()
+    spec = load_spec(path)
+    spec.option.timestep = config.timestep
+    names = {j.name for j in spec.joints}
+    for name in JOINTS:
+        if name not in names:
+            raise ValueError(f"model file {str(path)!r} has no joint named {name!r}")
+    active = spec.joint("active")
+    if not joint_limits:
+        active.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+    if not config.use_friction:
+        active.damping = [0.0, 0.0, 0.0]  # MuJoCo 4: damping is a polynomial (linear, ...)
+        active.frictionloss = 0.0
+    else:
+        if config.friction_viscous is not None:
+            active.damping = [config.friction_viscous, 0.0, 0.0]
+        if config.friction_coulomb is not None:
+            active.frictionloss = config.friction_coulomb
+    payload = spec.body("payload")
+    if payload is None:
+        raise ValueError(f"model file {str(path)!r} has no body named 'payload'")
+    if config.payload_distance is not None:
+        payload.pos = [config.payload_distance, 0.0, payload.pos[2]]
+    if config.payload_mass > 0.0:
+        payload.explicitinertial = True
+        payload.mass = config.payload_mass
+        payload.ipos = [0.0, 0.0, 0.0]
+        payload.inertia = [0.0, 0.0, 0.0]  # a point mass: Sec V.D gives no distribution
+    try:
+        model = spec.compile()
+    except Exception as exc:
+        raise ValueError(f"model file {str(path)!r} does not compile: {exc}") from exc
+    resolve(model)  # fail early on missing names
+    return model

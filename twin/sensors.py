@@ -1,0 +1,144 @@
+"""The rig's sensors as the 80486 sees them (Sec V.A), vectorized over a batch axis.
+
+* Encoders on both joints: 1000 counts/rev at the joint (0.006283 rad).  The paper's stated
+  resolution equals 2 pi / 1000, so no x4 quadrature decoding is applied.  An incremental
+  encoder reports whole counts: the reading is floor(angle / resolution) * resolution.
+* Active-joint tachometer into the 12-bit A/D: resolution 0.0005411 rad/s per count, so
+  the A/D spans counts -2048 ... 2047, i.e. -1.108 ... +1.108 rad/s at the joint.  Readings
+  outside are clipped and counted.  Gaussian noise (default one count rms, an assumption
+  for an analog tachometer's ripple) is added before the A/D.
+* Passive-joint velocity: backward difference of the passive encoder (one count per sample
+  is 2 pi / 1000 * 2900 = 18.2 rad/s) filtered by a 2nd-order Butterworth low-pass
+  (bilinear transform, pre-warped; default cut-off 25 Hz).  Its low-frequency lag is
+  sqrt(2) / (2 pi fc) + T / 2 (9.17 ms at 25 Hz and 2.9 kHz), see :func:`filter_lag`.
+
+All state is preallocated; :meth:`Sensors.read` writes into caller-owned arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twin.config import PlantConfig
+
+Array = NDArray[np.float64]
+
+
+def quantize_floor(x: Array, resolution: float, out: Array) -> Array:
+    """Incremental-encoder reading: floor(x / resolution) * resolution, written to ``out``."""
+    np.divide(x, resolution, out=out)
+    np.floor(out, out=out)
+    out *= resolution
+    return out
+
+
+def butterworth2(cutoff_hz: float, sample_rate_hz: float) -> tuple[float, float, float, float, float]:
+    """Discrete 2nd-order Butterworth low-pass by the pre-warped bilinear transform.
+
+    Returns:
+        (b0, b1, b2, a1, a2) of y_k = b0 x_k + b1 x_{k-1} + b2 x_{k-2} - a1 y_{k-1} - a2 y_{k-2};
+        unit gain at DC.
+    """
+    k = math.tan(math.pi * cutoff_hz / sample_rate_hz)
+    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
+    b0 = k * k * norm
+    return b0, 2.0 * b0, b0, 2.0 * (k * k - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k * k) * norm
+
+
+def filter_lag(cutoff_hz: float, sample_rate_hz: float) -> float:
+    """Low-frequency delay of the passive-velocity estimate [s].
+
+    A 2nd-order Butterworth's group delay at DC is sqrt(2) / omega_c; the backward
+    difference adds half a sample.
+    """
+    return math.sqrt(2.0) / (2.0 * math.pi * cutoff_hz) + 0.5 / sample_rate_hz
+
+
+class Sensors:
+    """Encoders, tachometer A/D and passive-velocity filter for a batch of ``size`` arms.
+
+    Args:
+        config: Plant options (resolutions, filter cut-off, noise).
+        size: Batch size B.
+        noise: Pre-drawn standard normal samples for the tachometer, shape (N, B), or None
+            for no noise; row k is used at sample k.
+    """
+
+    def __init__(self, config: PlantConfig, size: int, noise: Array | None) -> None:
+        self.enabled = config.use_sensors
+        self.encoder_res = 2.0 * math.pi / config.encoder_counts
+        self.tach_res = config.tach_resolution
+        half = 2 ** (config.converter_bits - 1)
+        self.tach_lo, self.tach_hi = -half * self.tach_res, (half - 1) * self.tach_res
+        self.tach_noise = config.tach_noise_std
+        self.noise = noise
+        self.rate = config.sample_rate_hz
+        self.coef = butterworth2(config.velocity_filter_hz, config.sample_rate_hz)
+        self.prev = np.zeros(size)
+        self.s1 = np.zeros(size)
+        self.s2 = np.zeros(size)
+        self.x = np.zeros(size)
+        self.tmp = np.zeros(size)
+        self.tach_saturated = np.zeros(size, dtype=np.int64)
+        self._sat = np.zeros(size, dtype=bool)
+
+    def reset(self, q: Array, qd: Array) -> None:
+        """Initializes the filter as if it had run at steady state with rate ``qd`` [rad/s]."""
+        b0, _, b2, _, a2 = self.coef
+        quantize_floor(q, self.encoder_res, self.prev)
+        np.multiply(qd, 1.0 - b0, out=self.s1)
+        np.multiply(qd, b2 - a2, out=self.s2)
+        self.tach_saturated[:] = 0
+
+    def read(
+        self, k: int, z: Array, q: Array, zd: Array, qd: Array,
+        z_m: Array, q_m: Array, zd_m: Array, qd_m: Array,
+    ) -> Array:
+        """Samples the sensors at control sample ``k`` (true state in, readings out).
+
+        Args:
+            k: Sample index (selects the noise row).
+            z, q, zd, qd: True angles [rad] and rates [rad/s], shape (B,).
+            z_m, q_m, zd_m, qd_m: Output readings, shape (B,), written in place.
+
+        Returns:
+            Boolean array (B,): the tachometer saturated at this sample.
+        """
+        if not self.enabled:
+            z_m[:], q_m[:], zd_m[:], qd_m[:] = z, q, zd, qd
+            self._sat[:] = False
+            return self._sat
+        quantize_floor(z, self.encoder_res, z_m)
+        quantize_floor(q, self.encoder_res, q_m)
+        # Tachometer: noise, 12-bit A/D (round to nearest count), clip, count saturation.
+        tmp = self.tmp
+        if self.noise is not None and self.tach_noise > 0.0:
+            np.multiply(self.noise[k], self.tach_noise, out=tmp)
+            tmp += zd
+        else:
+            tmp[:] = zd
+        np.divide(tmp, self.tach_res, out=tmp)
+        np.rint(tmp, out=tmp)
+        tmp *= self.tach_res
+        np.clip(tmp, self.tach_lo, self.tach_hi, out=zd_m)
+        np.not_equal(tmp, zd_m, out=self._sat)
+        self.tach_saturated += self._sat
+        # Passive velocity: backward difference of the encoder, then the biquad (DF2T).
+        b0, b1, b2, a1, a2 = self.coef
+        x = self.x
+        np.subtract(q_m, self.prev, out=x)
+        x *= self.rate
+        self.prev[:] = q_m
+        np.multiply(x, b0, out=qd_m)
+        qd_m += self.s1
+        np.multiply(x, b1, out=self.s1)
+        self.s1 += self.s2
+        np.multiply(qd_m, a1, out=tmp)
+        self.s1 -= tmp
+        np.multiply(x, b2, out=self.s2)
+        np.multiply(qd_m, a2, out=tmp)
+        self.s2 -= tmp
+        return self._sat
