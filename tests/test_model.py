@@ -17,14 +17,18 @@ from twin import dynamics as dyn
 from .conftest import FnController
 
 # Table 1 of the paper, typed here once as the *reference* the MJCF is checked against.
-TABLE1 = dict(m1=0.874, m2=0.836, m3=2.857, I1=0.1148, I2=0.0065,
-              l1=0.397, lc1=0.1985, l2=0.305, lc2=0.1525)
+TABLE1 = dict(
+    m1=0.874, m2=0.836, m3=2.857, I1=0.1148, I2=0.0065, l1=0.397, lc1=0.1985, l2=0.305, lc2=0.1525
+)
 
 
 def random_states(n: int, seed: int = 1):
     rng = np.random.default_rng(seed)
-    return (rng.uniform(-np.pi, np.pi, (n, 2)), rng.uniform(-10.0, 10.0, (n, 2)),
-            rng.uniform(-200.0, 200.0, n))
+    return (
+        rng.uniform(-np.pi, np.pi, (n, 2)),
+        rng.uniform(-10.0, 10.0, (n, 2)),
+        rng.uniform(-200.0, 200.0, n),
+    )
 
 
 def test_params_read_from_mjcf_equal_table1(nominal_params):
@@ -105,20 +109,30 @@ def test_dynamics_accept_batches(nominal_params):
 def test_every_element_is_named():
     model = mujoco.MjModel.from_xml_path(str(models.SCENE_XML))
     kinds = {
-        mujoco.mjtObj.mjOBJ_BODY: model.nbody, mujoco.mjtObj.mjOBJ_JOINT: model.njnt,
-        mujoco.mjtObj.mjOBJ_GEOM: model.ngeom, mujoco.mjtObj.mjOBJ_SITE: model.nsite,
-        mujoco.mjtObj.mjOBJ_ACTUATOR: model.nu, mujoco.mjtObj.mjOBJ_EQUALITY: model.neq,
-        mujoco.mjtObj.mjOBJ_CAMERA: model.ncam, mujoco.mjtObj.mjOBJ_LIGHT: model.nlight,
-        mujoco.mjtObj.mjOBJ_MATERIAL: model.nmat, mujoco.mjtObj.mjOBJ_TEXTURE: model.ntex,
+        mujoco.mjtObj.mjOBJ_BODY: model.nbody,
+        mujoco.mjtObj.mjOBJ_JOINT: model.njnt,
+        mujoco.mjtObj.mjOBJ_GEOM: model.ngeom,
+        mujoco.mjtObj.mjOBJ_SITE: model.nsite,
+        mujoco.mjtObj.mjOBJ_ACTUATOR: model.nu,
+        mujoco.mjtObj.mjOBJ_EQUALITY: model.neq,
+        mujoco.mjtObj.mjOBJ_CAMERA: model.ncam,
+        mujoco.mjtObj.mjOBJ_LIGHT: model.nlight,
+        mujoco.mjtObj.mjOBJ_MATERIAL: model.nmat,
+        mujoco.mjtObj.mjOBJ_TEXTURE: model.ntex,
     }
     for kind, count in kinds.items():
         start = 1 if kind == mujoco.mjtObj.mjOBJ_BODY else 0  # body 0 is the world
         for i in range(start, count):
             assert mujoco.mj_id2name(model, kind, i), f"unnamed {kind.name} {i}"
-    for name, kind in [("active", mujoco.mjtObj.mjOBJ_JOINT), ("passive", mujoco.mjtObj.mjOBJ_JOINT),
-                       ("motor", mujoco.mjtObj.mjOBJ_ACTUATOR), ("brake", mujoco.mjtObj.mjOBJ_EQUALITY),
-                       ("payload", mujoco.mjtObj.mjOBJ_BODY), ("top", mujoco.mjtObj.mjOBJ_CAMERA),
-                       ("perspective", mujoco.mjtObj.mjOBJ_CAMERA)]:
+    for name, kind in [
+        ("active", mujoco.mjtObj.mjOBJ_JOINT),
+        ("passive", mujoco.mjtObj.mjOBJ_JOINT),
+        ("motor", mujoco.mjtObj.mjOBJ_ACTUATOR),
+        ("brake", mujoco.mjtObj.mjOBJ_EQUALITY),
+        ("payload", mujoco.mjtObj.mjOBJ_BODY),
+        ("top", mujoco.mjtObj.mjOBJ_CAMERA),
+        ("perspective", mujoco.mjtObj.mjOBJ_CAMERA),
+    ]:
         assert mujoco.mj_name2id(model, kind, name) >= 0, name
 
 
@@ -152,8 +166,11 @@ def test_timestep_divides_period():
 def test_no_mujoco_warning_under_random_commands():
     rng = np.random.default_rng(5)
     levels = rng.uniform(-30.0, 30.0, 200)
-    r = twin.simulate(controller=FnController(lambda t: levels[int(t * 100) % 200]),
-                      duration=2.0, brake_schedule=[(0.7, True), (1.4, False)])
+    r = twin.simulate(
+        controller=FnController(lambda t: levels[int(t * 100) % 200]),
+        duration=2.0,
+        brake_schedule=[(0.7, True), (1.4, False)],
+    )
     assert r.log.length == 5800
     assert r.mujoco_warnings == {}
     assert all(np.isfinite(r.final_state))
@@ -163,19 +180,41 @@ def test_payload_folds_into_link2():
     p = twin.arm_params(twin.build_model(twin.PlantConfig(payload_mass=1.0)))
     assert p.m2 == pytest.approx(1.836)
     assert p.lc2 == pytest.approx((0.836 * 0.1525 + 1.0 * 0.305) / 1.836)
-    assert p.I2 == pytest.approx(0.0065 + 0.836 * (0.1525 - p.lc2) ** 2 + 1.0 * (0.305 - p.lc2) ** 2)
+    assert p.I2 == pytest.approx(
+        0.0065 + 0.836 * (0.1525 - p.lc2) ** 2 + 1.0 * (0.305 - p.lc2) ** 2
+    )
 
 
 def test_mjcf_ships_as_package_data(tmp_path: Path):
     """A non-editable install carries the XML files next to the models package."""
     root = Path(__file__).resolve().parents[1]
     target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps",
-                    "--quiet", "--target", str(target), str(root)], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--no-deps",
+            "--quiet",
+            "--target",
+            str(target),
+            str(root),
+        ],
+        check=True,
+    )
     assert (target / "models" / "scene.xml").is_file()
     assert (target / "models" / "passive_arm.xml").is_file()
-    code = ("import models, mujoco; m = mujoco.MjModel.from_xml_path(str(models.SCENE_XML)); "
-            "print(models.SCENE_XML)")
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, check=True, text=True,
-                         capture_output=True, env={"PYTHONPATH": str(target)}).stdout
+    code = (
+        "import models, mujoco; m = mujoco.MjModel.from_xml_path(str(models.SCENE_XML)); "
+        "print(models.SCENE_XML)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        check=True,
+        text=True,
+        capture_output=True,
+        env={"PYTHONPATH": str(target)},
+    ).stdout
     assert str(target) in out

@@ -24,8 +24,12 @@ class Brake:
     """
 
     def __init__(
-        self, model: mujoco.MjModel, data: mujoco.MjData, handles: Handles,
-        engage_latency: float, release_latency: float,
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        handles: Handles,
+        engage_latency: float,
+        release_latency: float,
     ) -> None:
         self.model, self.data, self.h = model, data, handles
         self.latencies = (release_latency, engage_latency)

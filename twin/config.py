@@ -77,12 +77,24 @@ class PlantConfig:
                 raise ValueError(f"PlantConfig.{name} must be a positive integer, got {value!r}")
         for name in ("ideal", "friction", "uncertainty"):
             if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"PlantConfig.{name} must be True or False, got "
-                                 f"{getattr(self, name)!r}")
-        positive = ("sample_rate_hz", "tach_resolution", "dac_volts", "velocity_filter_hz",
-                    "uncertainty_hz")
-        nonneg = ("payload_mass", "tach_noise_std", "brake_engage_latency",
-                  "brake_release_latency", "uncertainty_f", "uncertainty_b")
+                raise ValueError(
+                    f"PlantConfig.{name} must be True or False, got {getattr(self, name)!r}"
+                )
+        positive = (
+            "sample_rate_hz",
+            "tach_resolution",
+            "dac_volts",
+            "velocity_filter_hz",
+            "uncertainty_hz",
+        )
+        nonneg = (
+            "payload_mass",
+            "tach_noise_std",
+            "brake_engage_latency",
+            "brake_release_latency",
+            "uncertainty_f",
+            "uncertainty_b",
+        )
         optional_nonneg = ("payload_distance", "friction_viscous", "friction_coulomb")
         for name in positive + nonneg + optional_nonneg:
             value = getattr(self, name)

@@ -82,7 +82,7 @@ def reduced(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> tuple[A
 
 
 def torque_per_b(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> Array:
-    """f / b = H11 h z'^2 / H21 + 2 h z' q' + h q'^2 [N m], shape (...).
+    """F / b = H11 h z'^2 / H21 + 2 h z' q' + h q'^2 [N m], shape (...).
 
     Undefined (infinite) where H21 = 0; used by the Sec IV uncertainty torque.
     """

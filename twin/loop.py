@@ -78,7 +78,9 @@ def simulate(
     n = _samples(duration, config.sample_rate_hz)
     state = np.asarray(initial_state, dtype=float)
     if state.shape != (4,) or not np.all(np.isfinite(state)):
-        raise ValueError(f"initial_state must be 4 finite numbers (z, q, zd, qd), got {initial_state!r}")
+        raise ValueError(
+            f"initial_state must be 4 finite numbers (z, q, zd, qd), got {initial_state!r}"
+        )
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     schedule = sorted((float(t), bool(e)) for t, e in brake_schedule)
@@ -96,7 +98,9 @@ def simulate(
     mujoco.mj_forward(model, data)
 
     rng = np.random.default_rng(seed)
-    noise = rng.standard_normal((n, 1)) if config.use_sensors and config.tach_noise_std > 0 else None
+    noise = (
+        rng.standard_normal((n, 1)) if config.use_sensors and config.tach_noise_std > 0 else None
+    )
     sensors = Sensors(config, 1, noise)
     sensors.reset(state[1:2], state[3:4])
     dac = CommandPath(config, h.torque_max, 1)
@@ -127,8 +131,9 @@ def simulate(
     for k in range(n):
         t = k / config.sample_rate_hz
         true[0, 0], true[1, 0], true[2, 0], true[3, 0] = qpos[zi], qpos[qi], qvel[zv], qvel[qv]
-        tach_sat = sensors.read(k, true[0], true[1], true[2], true[3],
-                                meas[0], meas[1], meas[2], meas[3])
+        tach_sat = sensors.read(
+            k, true[0], true[1], true[2], true[3], meas[0], meas[1], meas[2], meas[3]
+        )
         # brake: scheduled commands, then the controller's own request, then due switches
         while next_cmd < len(schedule) and schedule[next_cmd][0] <= t + 1e-12:
             brake.command(t, schedule[next_cmd][1])
@@ -141,13 +146,22 @@ def simulate(
         switched = brake.update(t)
         if switched is not None:
             obs.brake[0] = switched
-            events.append(Event(t, "brake_engage" if switched else "brake_release",
-                                f"passive at {qpos[qi]:.6f} rad"))
+            events.append(
+                Event(
+                    t,
+                    "brake_engage" if switched else "brake_release",
+                    f"passive at {qpos[qi]:.6f} rad",
+                )
+            )
         u = controller(obs)
         if not np.isfinite(u[0]):
             log.length = k
-            raise PhysicsError("controller returned a non-finite torque", t,
-                               tuple(true[:, 0]), _finish(result, sensors, dac, data, h))
+            raise PhysicsError(
+                "controller returned a non-finite torque",
+                t,
+                tuple(true[:, 0]),
+                _finish(result, sensors, dac, data, h),
+            )
         dac_sat = dac.apply(u, applied)
         ctrl[h.motor] = applied[0] / gear
         a["t"][k] = t
@@ -170,8 +184,16 @@ def simulate(
             for j in range(substeps):
                 tj = (k * substeps + j) * dt
                 qfrc[zdof] = uncertainty_torque(
-                    plant, tj, qpos[qi], qvel[zv], qvel[qv], applied[0],
-                    config.uncertainty_f, config.uncertainty_b, config.uncertainty_hz)
+                    plant,
+                    tj,
+                    qpos[qi],
+                    qvel[zv],
+                    qvel[qv],
+                    applied[0],
+                    config.uncertainty_f,
+                    config.uncertainty_b,
+                    config.uncertainty_hz,
+                )
                 if j == 0:
                     a["tau_dist"][k] = qfrc[zdof]
                 mujoco.mj_step(model, data)
@@ -182,26 +204,39 @@ def simulate(
         log.length = k + 1
 
         z_now, zd_now, qd_now = qpos[zi], qvel[zv], qvel[qv]
-        if (not (abs(zd_now) < MAX_RATE and abs(qd_now) < MAX_RATE)
-                or not math.isfinite(qpos[qi]) or data.warning[bad_qacc].number != warn0):
-            raise PhysicsError("simulation diverged", t + config.period,
-                               (z_now, qpos[qi], zd_now, qd_now),
-                               _finish(result, sensors, dac, data, h))
+        if (
+            not (abs(zd_now) < MAX_RATE and abs(qd_now) < MAX_RATE)
+            or not math.isfinite(qpos[qi])
+            or data.warning[bad_qacc].number != warn0
+        ):
+            raise PhysicsError(
+                "simulation diverged",
+                t + config.period,
+                (z_now, qpos[qi], zd_now, qd_now),
+                _finish(result, sensors, dac, data, h),
+            )
         hit = z_now < lo or z_now > hi
         if hit and not at_limit:
             result.limit_hits += 1
-            events.append(Event(t + config.period, "limit_hit",
-                                f"active at {math.degrees(z_now):.2f} deg"))
+            events.append(
+                Event(t + config.period, "limit_hit", f"active at {math.degrees(z_now):.2f} deg")
+            )
         at_limit = hit
     return _finish(result, sensors, dac, data, h)
 
 
-def _finish(result: SimResult, sensors: Sensors, dac: CommandPath, data: mujoco.MjData, h) -> SimResult:
+def _finish(
+    result: SimResult, sensors: Sensors, dac: CommandPath, data: mujoco.MjData, h
+) -> SimResult:
     result.dac_saturated = int(dac.saturated[0])
     result.tach_saturated = int(sensors.tach_saturated[0])
     result.mujoco_warnings = {
         mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(data.warning) if w.number
     }
-    result.final_state = (float(data.qpos[h.z_qpos]), float(data.qpos[h.q_qpos]),
-                          float(data.qvel[h.z_dof]), float(data.qvel[h.q_dof]))
+    result.final_state = (
+        float(data.qpos[h.z_qpos]),
+        float(data.qpos[h.q_qpos]),
+        float(data.qvel[h.z_dof]),
+        float(data.qvel[h.q_dof]),
+    )
     return result

@@ -59,6 +59,19 @@ def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
     return idx
 
 
+def joint_address(model: mujoco.MjModel, name: str) -> tuple[int, int]:
+    """(qpos address, dof address) of a joint given by name.
+
+    Raises:
+        ValueError: No joint has that name (lists the allowed names).
+    """
+    idx = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+    if idx < 0:
+        known = ", ".join(model.joint(i).name for i in range(model.njnt))
+        raise ValueError(f"unknown joint name {name!r}; allowed: {known}")
+    return int(model.jnt_qposadr[idx]), int(model.jnt_dofadr[idx])
+
+
 def resolve(model: mujoco.MjModel) -> Handles:
     """Resolves the twin's named elements in ``model``.
 
@@ -66,13 +79,16 @@ def resolve(model: mujoco.MjModel) -> Handles:
         ValueError: An element the twin needs is missing.
     """
     z_j = _id(model, mujoco.mjtObj.mjOBJ_JOINT, "active")
-    q_j = _id(model, mujoco.mjtObj.mjOBJ_JOINT, "passive")
+    (z_qpos, z_dof), (q_qpos, q_dof) = (
+        joint_address(model, "active"),
+        joint_address(model, "passive"),
+    )
     motor = _id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "motor")
     return Handles(
-        z_qpos=int(model.jnt_qposadr[z_j]),
-        q_qpos=int(model.jnt_qposadr[q_j]),
-        z_dof=int(model.jnt_dofadr[z_j]),
-        q_dof=int(model.jnt_dofadr[q_j]),
+        z_qpos=z_qpos,
+        q_qpos=q_qpos,
+        z_dof=z_dof,
+        q_dof=q_dof,
         motor=motor,
         brake=_id(model, mujoco.mjtObj.mjOBJ_EQUALITY, "brake"),
         payload=_id(model, mujoco.mjtObj.mjOBJ_BODY, "payload"),

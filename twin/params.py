@@ -114,7 +114,12 @@ def arm_params(model: mujoco.MjModel) -> ArmParams:
             raise ValueError(f"model has no body named {name!r}")
         return idx
 
-    link1, brake, link2, payload = body("link1"), body("brake_housing"), body("link2"), body("payload")
+    link1, brake, link2, payload = (
+        body("link1"),
+        body("brake_housing"),
+        body("link2"),
+        body("payload"),
+    )
     l1 = float(np.hypot(*model.body_pos[link2][:2]))
     m2_link = float(model.body_mass[link2])
     c2_link = model.body_ipos[link2][:2]

@@ -35,7 +35,9 @@ def quantize_floor(x: Array, resolution: float, out: Array) -> Array:
     return out
 
 
-def butterworth2(cutoff_hz: float, sample_rate_hz: float) -> tuple[float, float, float, float, float]:
+def butterworth2(
+    cutoff_hz: float, sample_rate_hz: float
+) -> tuple[float, float, float, float, float]:
     """Discrete 2nd-order Butterworth low-pass by the pre-warped bilinear transform.
 
     Returns:
@@ -94,15 +96,29 @@ class Sensors:
         self.tach_saturated[:] = 0
 
     def read(
-        self, k: int, z: Array, q: Array, zd: Array, qd: Array,
-        z_m: Array, q_m: Array, zd_m: Array, qd_m: Array,
+        self,
+        k: int,
+        z: Array,
+        q: Array,
+        zd: Array,
+        qd: Array,
+        z_m: Array,
+        q_m: Array,
+        zd_m: Array,
+        qd_m: Array,
     ) -> Array:
         """Samples the sensors at control sample ``k`` (true state in, readings out).
 
         Args:
             k: Sample index (selects the noise row).
-            z, q, zd, qd: True angles [rad] and rates [rad/s], shape (B,).
-            z_m, q_m, zd_m, qd_m: Output readings, shape (B,), written in place.
+            z: True active angle [rad], shape (B,).
+            q: True passive angle [rad], shape (B,).
+            zd: True active rate [rad/s], shape (B,).
+            qd: True passive rate [rad/s], shape (B,) (unused: the rate is estimated).
+            z_m: Output, active encoder reading [rad], shape (B,).
+            q_m: Output, passive encoder reading [rad], shape (B,).
+            zd_m: Output, tachometer reading [rad/s], shape (B,).
+            qd_m: Output, filtered passive rate [rad/s], shape (B,).
 
         Returns:
             Boolean array (B,): the tachometer saturated at this sample.

@@ -24,8 +24,15 @@ from twin.params import ArmParams
 
 
 def uncertainty_torque(
-    p: ArmParams, t: float, q: float, zd: float, qd: float, u: float,
-    amp_f: float, amp_b: float, freq_hz: float,
+    p: ArmParams,
+    t: float,
+    q: float,
+    zd: float,
+    qd: float,
+    u: float,
+    amp_f: float,
+    amp_b: float,
+    freq_hz: float,
 ) -> float:
     """tau_d [N m] that turns the true plant into eqs. (41)-(42) at time ``t`` [s].
 
@@ -45,8 +52,14 @@ def uncertainty_torque(
 
 
 def uncertain_reduced(
-    p: ArmParams, t: np.ndarray, q: np.ndarray, zd: np.ndarray, qd: np.ndarray,
-    amp_f: float = 0.5, amp_b: float = 0.2, freq_hz: float = 3.0,
+    p: ArmParams,
+    t: np.ndarray,
+    q: np.ndarray,
+    zd: np.ndarray,
+    qd: np.ndarray,
+    amp_f: float = 0.5,
+    amp_b: float = 0.2,
+    freq_hz: float = 3.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(f_u, b_u) of eqs. (41)-(42), batched: the reference the twin is tested against."""
     f, b = reduced(p, q, zd, qd)
