@@ -23,8 +23,7 @@ from twin.actuator import CommandPath
 from twin.brake import Brake
 from twin.config import PlantConfig
 from twin.log import Event, Log, PhysicsError, SimResult
-from twin.model import build_model, resolve
-from twin.params import arm_params
+from twin.model import arm_params, build_model, resolve
 from twin.sensors import Sensors
 from twin.uncertainty import uncertainty_torque
 

@@ -1,20 +1,15 @@
-"""Physical parameters of the arm, read from the compiled MJCF (the one source of truth).
+"""Physical parameters of the arm in the paper's notation (numpy only, no mujoco).
 
 The analytic model (``twin.dynamics``) and every controller take an :class:`ArmParams`.
-Nobody types Table 1 a second time: :func:`arm_params` reads masses, inertias and lengths
-from an ``mujoco.MjModel`` by element name.  A payload body attached to link 2 is folded
-into effective link-2 parameters (mass, centre of mass, inertia about it), so eq. (37)
-keeps its form with a payload on.
+Nobody types Table 1 a second time: ``twin.model.arm_params`` reads masses, inertias and
+lengths from the compiled MJCF (the one source of truth) by element name.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
-import mujoco
 import numpy as np
-
-RAD_PER_S_TO_RPM = 60.0 / (2.0 * np.pi)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,71 +73,3 @@ class ArmParams:
         """
         ratio = -self.h22 / self.coupling if self.coupling > 0 else -np.inf
         return float(np.arccos(ratio)) if -1.0 <= ratio <= 1.0 else float("nan")
-
-
-def _planar_izz(model: mujoco.MjModel, body_id: int) -> float:
-    """Inertia of a body about the vertical axis through its centre of mass [kg m^2]."""
-    quat = model.body_iquat[body_id]
-    rot = np.empty(9)
-    mujoco.mju_quat2Mat(rot, quat)
-    rot = rot.reshape(3, 3)
-    inertia = rot @ np.diag(model.body_inertia[body_id]) @ rot.T
-    return float(inertia[2, 2])
-
-
-def arm_params(model: mujoco.MjModel) -> ArmParams:
-    """Reads :class:`ArmParams` from a compiled arm model by element name.
-
-    Link 2 and the ``payload`` body (welded to link 2) are combined into one effective
-    rigid link: mass m2 + mp, centre of mass on the link axis, inertia by the parallel-axis
-    theorem.  With the default payload of 0 kg this returns Table 1 exactly.
-
-    Args:
-        model: A model compiled from ``models/passive_arm.xml`` (or the scene).
-
-    Returns:
-        The arm's parameters.
-
-    Raises:
-        ValueError: The model lacks one of the named elements, or the payload sits off
-            link 2's axis (the planar model of eq. (37) needs it on the axis).
-    """
-
-    def body(name: str) -> int:
-        idx = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
-        if idx < 0:
-            raise ValueError(f"model has no body named {name!r}")
-        return idx
-
-    link1, brake, link2, payload = (
-        body("link1"),
-        body("brake_housing"),
-        body("link2"),
-        body("payload"),
-    )
-    l1 = float(np.hypot(*model.body_pos[link2][:2]))
-    m2_link = float(model.body_mass[link2])
-    c2_link = model.body_ipos[link2][:2]
-    mp = float(model.body_mass[payload])
-    cp = model.body_pos[payload][:2] + model.body_ipos[payload][:2]
-    if abs(c2_link[1]) > 1e-12 or abs(cp[1]) > 1e-12:
-        raise ValueError("link-2 and payload centres of mass must lie on link 2's x axis")
-    m2 = m2_link + mp
-    lc2 = float((m2_link * c2_link[0] + mp * cp[0]) / m2)
-    i2 = (
-        _planar_izz(model, link2)
-        + m2_link * (c2_link[0] - lc2) ** 2
-        + _planar_izz(model, payload)
-        + mp * (cp[0] - lc2) ** 2
-    )
-    return ArmParams(
-        m1=float(model.body_mass[link1]),
-        m2=m2,
-        m3=float(model.body_mass[brake]),
-        I1=_planar_izz(model, link1),
-        I2=float(i2),
-        l1=l1,
-        lc1=float(model.body_ipos[link1][0]),
-        l2=float(model.body_pos[payload][0]),
-        lc2=lc2,
-    )
