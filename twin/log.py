@@ -59,6 +59,13 @@ class Log:
         self.arrays: dict[str, NDArray[Any]] = {k: np.zeros(n) for k in CHANNELS}
         self.arrays.update({k: np.zeros(n, dtype=bool) for k in FLAGS})
 
+    def add_channel(self, name: str) -> NDArray[Any]:
+        """Adds a float channel (e.g. a controller's telemetry) and returns its full array."""
+        if name in self.arrays:
+            raise ValueError(f"log channel {name!r} exists already")
+        self.arrays[name] = np.zeros(self.n)
+        return self.arrays[name]
+
     def __getattr__(self, name: str) -> NDArray[Any]:
         arrays = self.__dict__.get("arrays", {})
         if name in arrays:

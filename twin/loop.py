@@ -153,6 +153,10 @@ def simulate(
                 )
             )
         u = controller(obs)
+        if k == 0:
+            telemetry = _telemetry_channels(controller, log)
+        for src, dst in telemetry:
+            dst[k] = src[0]
         if not np.isfinite(u[0]):
             log.length = k
             raise PhysicsError(
@@ -222,6 +226,20 @@ def simulate(
             )
         at_limit = hit
     return _finish(result, sensors, dac, data, h)
+
+
+def _telemetry_channels(controller: Controller, log: Log) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Pairs (controller array, log array) for each entry of ``controller.telemetry``.
+
+    A controller may expose ``telemetry: dict[str, (B,) array]`` (reference, sliding
+    variable, gain, phase ...); the loop copies element 0 of each into the log every
+    sample.  Names that clash with the plant's channels get a ``ctrl_`` prefix.
+    """
+    pairs = []
+    for name, src in getattr(controller, "telemetry", {}).items():
+        key = name if name not in log.arrays else f"ctrl_{name}"
+        pairs.append((src, log.add_channel(key)))
+    return pairs
 
 
 def _finish(

@@ -1,0 +1,171 @@
+"""Passive-joint tracking laws of the paper: sliding mode (eq. 48-49) and computed torque.
+
+Both steer the free elbow q through the shoulder torque u using the reduced dynamics
+q'' = f + b u of eq. (39), evaluated with the *nominal* parameters at the *measured* state
+(encoder q, filtered q', tachometer z').  Every array has the batch shape (B,) of the
+observation; gains may be scalars or arrays of that shape.
+
+Singularity.  b -> 0 where H21 = 0 (|q| near 120.8 deg) and u = (...) / b would blow up.
+Safe action: the nominal b is floored in magnitude at ``b_floor`` (default 5 % of |b(0)|,
+reached within about 6 deg of the singular angle) with its sign kept, so the torque stays
+finite (and then saturates in the D/A); the samples where this happened are counted in
+``singular_samples``.  The position scenario refuses targets near the singularity.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from controllers.base import Observation
+from controllers.references import Reference
+from twin.dynamics import reduced
+from twin.params import ArmParams
+
+Array = NDArray[np.float64]
+
+
+class _PassiveLaw:
+    """Shared part: reference, errors, nominal f and b, telemetry buffers."""
+
+    telemetry_names = ("q_ref", "qd_ref", "qdd_ref", "s", "f_hat", "b_hat")
+
+    def __init__(
+        self, params: ArmParams, reference: Reference, lam: ArrayLike, b_floor: float | None
+    ):
+        self.params = params
+        self.reference = reference
+        self.lam = np.asarray(lam, dtype=float)
+        if np.any(self.lam <= 0) or not np.all(np.isfinite(self.lam)):
+            raise ValueError(f"lambda must be finite and > 0, got {lam!r}")
+        b0 = abs(float(reduced(params, 0.0, 0.0, 0.0)[1]))
+        self.b_floor = 0.05 * b0 if b_floor is None else float(b_floor)
+        self.telemetry: dict[str, Array] = {}
+        self.singular_samples = np.zeros(1, dtype=np.int64)
+        self._size = 0
+
+    def _ensure(self, size: int) -> None:
+        if size != self._size:
+            self._size = size
+            self.telemetry = {k: np.zeros(size) for k in self.telemetry_names}
+            self.e = np.zeros(size)
+            self.ed = np.zeros(size)
+            self.out = np.zeros(size)
+            self.singular_samples = np.zeros(size, dtype=np.int64)
+
+    def reset(self) -> None:
+        """Clears the singularity counter."""
+        self.singular_samples[:] = 0
+
+    def _common(self, obs: Observation) -> tuple[Array, Array, Array]:
+        """Errors e, e', the nominal (f, b) with b floored, and q_d'' -> (e, e', qdd_ref)."""
+        self._ensure(obs.t.shape[0])
+        tm = self.telemetry
+        self.reference(obs.t, tm["q_ref"], tm["qd_ref"], tm["qdd_ref"])
+        np.subtract(obs.q, tm["q_ref"], out=self.e)
+        np.subtract(obs.qd, tm["qd_ref"], out=self.ed)
+        f, b = reduced(self.params, obs.q, obs.zd, obs.qd)
+        small = np.abs(b) < self.b_floor
+        if small.any():
+            b = np.where(small, np.copysign(self.b_floor, np.where(b == 0, -1.0, b)), b)
+            self.singular_samples += small
+        tm["f_hat"][:] = f
+        tm["b_hat"][:] = b
+        np.multiply(self.e, self.lam, out=tm["s"])
+        tm["s"] += self.ed
+        return self.e, self.ed, tm["qdd_ref"]
+
+
+class SlidingMode(_PassiveLaw):
+    """Sliding-mode control with a boundary layer, eqs. (46)-(49).
+
+    u = b^-1 [ -f + q_d'' - lambda e' - k sat(s / Phi) ],  s = e' + lambda e,
+    k = (Y1 + Y2 |b^-1 (-f + q_d'' - lambda e')| + eta) / (1 - Y2 |b^-1|),
+    Y1 = upsilon_f |f|, Y2 = upsilon_b |b| (so Y2 |b^-1| = upsilon_b).
+
+    Args:
+        params: Nominal arm parameters (the controller's model).
+        reference: Desired passive trajectory.
+        lam: lambda [1/s] (Sec IV: 10).
+        phi: Boundary-layer thickness Phi [rad/s] (Sec IV: 2.0).
+        eta: Reaching rate eta [rad/s^2] (Sec IV: 40).
+        upsilon_f: Relative bound on f's uncertainty (Sec IV: 0.5).
+        upsilon_b: Relative bound on b's uncertainty (Sec IV: 0.2), < 1.
+        b_floor: Floor on |b| near the singularity (default 5 % of |b(q = 0)|).
+    """
+
+    telemetry_names = (*_PassiveLaw.telemetry_names, "k")
+
+    def __init__(
+        self,
+        params: ArmParams,
+        reference: Reference,
+        *,
+        lam: ArrayLike = 10.0,
+        phi: ArrayLike = 2.0,
+        eta: ArrayLike = 40.0,
+        upsilon_f: ArrayLike = 0.5,
+        upsilon_b: ArrayLike = 0.2,
+        b_floor: float | None = None,
+    ) -> None:
+        super().__init__(params, reference, lam, b_floor)
+        self.phi = np.asarray(phi, dtype=float)
+        self.eta = np.asarray(eta, dtype=float)
+        self.upsilon_f = np.asarray(upsilon_f, dtype=float)
+        self.upsilon_b = np.asarray(upsilon_b, dtype=float)
+        for name in ("phi", "eta"):
+            if np.any(getattr(self, name) <= 0):
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if np.any(self.upsilon_f < 0) or np.any((self.upsilon_b < 0) | (self.upsilon_b >= 1)):
+            raise ValueError("upsilon_f must be >= 0 and upsilon_b in [0, 1)")
+
+    def __call__(self, obs: Observation) -> Array:
+        """Shoulder torque [N m], shape (B,)."""
+        _, ed, qdd_ref = self._common(obs)
+        tm = self.telemetry
+        f, b, s = tm["f_hat"], tm["b_hat"], tm["s"]
+        nominal = qdd_ref - f - self.lam * ed  # -f + q_d'' - lambda e'   [rad/s^2]
+        y1 = self.upsilon_f * np.abs(f)
+        y2 = self.upsilon_b * np.abs(b)
+        k = (y1 + y2 * np.abs(nominal / b) + self.eta) / (1.0 - y2 / np.abs(b))
+        tm["k"][:] = k
+        sat = np.clip(s / self.phi, -1.0, 1.0)
+        np.divide(nominal - k * sat, b, out=self.out)
+        return self.out
+
+
+class ComputedTorque(_PassiveLaw):
+    """Computed-torque baseline: u = b^-1 ( -f + q_d'' - Kd e' - Kp e ).
+
+    The paper gives no gains; the defaults Kp = lambda^2 = 100 and Kd = 2 lambda = 20 place
+    both closed-loop poles at -lambda, the same bandwidth as the sliding surface.
+
+    Args:
+        params: Nominal arm parameters.
+        reference: Desired passive trajectory.
+        kp: Position gain [1/s^2].
+        kd: Rate gain [1/s].
+        b_floor: Floor on |b| near the singularity.
+    """
+
+    def __init__(
+        self,
+        params: ArmParams,
+        reference: Reference,
+        *,
+        kp: ArrayLike = 100.0,
+        kd: ArrayLike = 20.0,
+        b_floor: float | None = None,
+    ) -> None:
+        super().__init__(params, reference, 10.0, b_floor)
+        self.kp = np.asarray(kp, dtype=float)
+        self.kd = np.asarray(kd, dtype=float)
+        if np.any(self.kp < 0) or np.any(self.kd < 0):
+            raise ValueError(f"kp and kd must be >= 0, got {kp!r}, {kd!r}")
+
+    def __call__(self, obs: Observation) -> Array:
+        """Shoulder torque [N m], shape (B,)."""
+        e, ed, qdd_ref = self._common(obs)
+        tm = self.telemetry
+        np.divide(qdd_ref - tm["f_hat"] - self.kd * ed - self.kp * e, tm["b_hat"], out=self.out)
+        return self.out

@@ -1,0 +1,92 @@
+"""Reference trajectories with exact first and second derivatives, batched over time arrays.
+
+Each reference is called as ``ref(t, q, qd, qdd)`` with ``t`` of shape (B,) [s] and writes
+the desired angle [rad], rate [rad/s] and acceleration [rad/s^2] into the three output
+arrays of the same shape.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+
+class Reference(Protocol):
+    """A desired trajectory q_d(t) with its derivatives."""
+
+    def __call__(self, t: Array, q: Array, qd: Array, qdd: Array) -> None:
+        """Writes q_d, q_d', q_d'' at times ``t`` into ``q``, ``qd``, ``qdd`` (shape (B,))."""
+        ...
+
+
+class CosineTracking:
+    """Eq. (45): q_d = -A (1 - cos w t), A = pi/4, w = pi rad/s (Sec IV and V.C).
+
+    Args:
+        amplitude: A [rad].
+        omega: w [rad/s].
+    """
+
+    def __init__(self, amplitude: float = math.pi / 4, omega: float = math.pi) -> None:
+        self.a, self.w = amplitude, omega
+
+    def __call__(self, t: Array, q: Array, qd: Array, qdd: Array) -> None:
+        """Writes the reference at ``t``."""
+        np.multiply(t, self.w, out=q)
+        np.sin(q, out=qd)
+        np.cos(q, out=qdd)
+        np.multiply(qdd, self.a, out=q)
+        q -= self.a  # -A + A cos(w t)
+        qd *= -self.a * self.w
+        qdd *= -self.a * self.w * self.w
+
+
+class Step:
+    """Constant target (the Sec V.B 60 deg step: ``Step(math.pi / 3)``) [rad]."""
+
+    def __init__(self, target: ArrayLike = math.pi / 3) -> None:
+        self.target = np.asarray(target, dtype=float)
+
+    def __call__(self, t: Array, q: Array, qd: Array, qdd: Array) -> None:
+        """Writes the target and zero derivatives."""
+        q[:] = self.target
+        qd[:] = 0.0
+        qdd[:] = 0.0
+
+
+class MinimumJerk:
+    """Minimum-jerk point-to-point motion from ``start`` to ``target`` over ``duration``.
+
+    q_d = start + (target - start) (10 s^3 - 15 s^4 + 6 s^5), s = (t - t0) / duration,
+    clamped to [0, 1]: at rest before t0 and after t0 + duration.  ``start``, ``target``
+    and ``t0`` may be arrays of shape (B,) and be changed between calls (a supervisor
+    re-plans by assigning them).
+
+    Args:
+        start: Initial angle [rad].
+        target: Final angle [rad].
+        duration: Motion time [s], > 0.
+        t0: Start time [s].
+    """
+
+    def __init__(self, start: ArrayLike, target: ArrayLike, duration: float, t0: ArrayLike = 0.0):
+        if not duration > 0:
+            raise ValueError(f"MinimumJerk duration must be > 0 s, got {duration!r}")
+        self.start = np.array(start, dtype=float)
+        self.target = np.array(target, dtype=float)
+        self.t0 = np.array(t0, dtype=float)
+        self.duration = float(duration)
+
+    def __call__(self, t: Array, q: Array, qd: Array, qdd: Array) -> None:
+        """Writes the profile at ``t``."""
+        s = np.clip((t - self.t0) / self.duration, 0.0, 1.0)
+        d = self.target - self.start
+        s2 = s * s
+        q[:] = self.start + d * s2 * s * (10.0 - 15.0 * s + 6.0 * s2)
+        qd[:] = d * s2 * (30.0 - 60.0 * s + 30.0 * s2) / self.duration
+        qdd[:] = d * s * (60.0 - 180.0 * s + 120.0 * s2) / self.duration**2

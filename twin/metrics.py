@@ -1,0 +1,103 @@
+"""Metrics as pure functions of logged arrays (numpy only).
+
+Errors are of the *true* passive angle against the reference (the twin knows the truth;
+the rig's own plots could only show the encoder's view, which differs by < 1 count).
+Angles are reported in degrees, torques in N m, times in seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+
+def rms(x: ArrayLike) -> float:
+    """Root mean square of ``x`` (0 for an empty array)."""
+    x = np.asarray(x, dtype=float)
+    return float(np.sqrt(np.mean(x * x))) if x.size else 0.0
+
+
+def max_abs(x: ArrayLike) -> float:
+    """Max |x| (0 for an empty array)."""
+    x = np.asarray(x, dtype=float)
+    return float(np.abs(x).max()) if x.size else 0.0
+
+
+def reach_time(t: ArrayLike, s: ArrayLike, phi: float) -> tuple[float | None, bool]:
+    """First time |s| <= Phi (entering the boundary layer) and whether it stays inside.
+
+    Args:
+        t: Sample times [s], shape (N,).
+        s: Sliding variable [rad/s], shape (N,).
+        phi: Boundary-layer thickness [rad/s].
+
+    Returns:
+        (time or None if it never enters, True if |s| <= Phi at every later sample).
+    """
+    t, s = np.asarray(t, dtype=float), np.asarray(s, dtype=float)
+    inside = np.abs(s) <= phi
+    if not inside.any():
+        return None, False
+    k = int(np.argmax(inside))
+    return float(t[k]), bool(inside[k:].all())
+
+
+def reach_time_bound(s0: float, phi: float, eta: float) -> float:
+    """Upper bound on the reaching time from the sliding condition (23): (|s0| - Phi) / eta."""
+    return max(abs(s0) - phi, 0.0) / eta
+
+
+def settle_time(t: ArrayLike, err: ArrayLike, tol: float) -> float | None:
+    """First time after which |err| <= tol for good (None if it never settles)."""
+    t, err = np.asarray(t, dtype=float), np.asarray(err, dtype=float)
+    outside = np.abs(err) > tol
+    if not outside.any():
+        return float(t[0]) if t.size else None
+    last = int(np.nonzero(outside)[0][-1])
+    return float(t[last + 1]) if last + 1 < t.size else None
+
+
+def error_change(err_payload: ArrayLike, err_nominal: ArrayLike) -> float:
+    """RMS of the tracking-error change caused by a payload (Fig. 16), same units as input."""
+    a, b = np.asarray(err_payload, dtype=float), np.asarray(err_nominal, dtype=float)
+    n = min(a.size, b.size)
+    return rms(a[:n] - b[:n])
+
+
+def reduction(smc: float, ctc: float) -> float:
+    """How much smaller the SMC figure is than CTC's, in percent (negative: larger)."""
+    return 100.0 * (1.0 - smc / ctc) if ctc else float("nan")
+
+
+def tracking_metrics(log: Any, phi: float | None = None) -> dict[str, Any]:
+    """The METRICS block of a run whose log has ``q_ref`` (and ``s`` for sliding mode).
+
+    Args:
+        log: A :class:`twin.log.Log` with the controller's telemetry.
+        phi: Boundary layer for ``reach_time_s`` (None: not a sliding-mode run).
+
+    Returns:
+        rms/max/final error [deg], rms/max applied torque [N m], active range [deg],
+        reach time [s] or None, whether s stays in the layer, saturation counts.
+    """
+    err = log.q - log.q_ref
+    reach, stays = (None, False)
+    if phi is not None and "s" in log.arrays:
+        reach, stays = reach_time(log.t, log.s, phi)
+    return {
+        "rms_error_deg": math.degrees(rms(err)),
+        "max_error_deg": math.degrees(max_abs(err)),
+        "final_error_deg": math.degrees(float(err[-1])) if err.size else 0.0,
+        "rms_torque_nm": rms(log.u_applied),
+        "max_torque_nm": max_abs(log.u_applied),
+        "active_range_deg": [math.degrees(float(log.z.min())), math.degrees(float(log.z.max()))],
+        "reach_time_s": reach,
+        "stays_in_layer": stays,
+        "dac_saturated_samples": int(log.dac_saturated.sum()),
+        "tach_saturated_samples": int(log.tach_saturated.sum()),
+    }

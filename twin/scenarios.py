@@ -1,0 +1,296 @@
+"""The paper's scenarios as data, a registry, and one function that runs them.
+
+A scenario fixes the plant options (ideal or realistic, Sec IV uncertainty, payload), the
+reference, the duration and which controllers it compares.  Controllers are always built
+with the *nominal* parameters read from the MJCF (payload 0): the payload scenario tests
+robustness to a plant the controller was not designed for.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from controllers.active import JointPD
+from controllers.base import Controller, NoControl
+from controllers.passive import ComputedTorque, SlidingMode
+from controllers.position import TwoStepPosition, check_passive_target
+from controllers.references import CosineTracking, MinimumJerk, Step
+from twin.config import PlantConfig
+from twin.log import SimResult
+from twin.loop import simulate
+from twin.metrics import error_change, settle_time, tracking_metrics
+from twin.model import arm_params, build_model
+from twin.params import ArmParams
+
+PAYLOAD_FACTOR = 1.08  # Sec V.D: "increased by 108 % on the mass of the second link"
+PHI = 2.0  # Sec IV boundary layer, used by the reach-time metric
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """One experiment of the paper.
+
+    Attributes:
+        name: Registry key.
+        summary: One line for ``twin list``.
+        paper: Where in the paper.
+        kind: ``tracking`` (eq. 45), ``step`` (60 deg) or ``position`` (Sec II).
+        duration: Default simulated time [s].
+        controllers: Controllers run by default (compared in ``reproduce``).
+        allowed: Controllers that apply to this scenario.
+        ideal: Ideal sensors, exact torque, no friction.
+        uncertainty: Sec IV uncertainty on f and b.
+        payload: Run with +108 % of link 2's mass at the tip, and the nominal run to compare.
+    """
+
+    name: str
+    summary: str
+    paper: str
+    kind: str
+    duration: float
+    controllers: tuple[str, ...]
+    allowed: tuple[str, ...]
+    ideal: bool = False
+    uncertainty: bool = False
+    payload: bool = False
+
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario(
+            "paper-sim",
+            "ideal sensors, Sec IV uncertainty on f and b, eq. (45) tracking",
+            "Sec IV, Figs. 3-5",
+            "tracking",
+            4.0,
+            ("smc", "ctc"),
+            ("smc", "ctc", "none"),
+            ideal=True,
+            uncertainty=True,
+        ),
+        Scenario(
+            "step",
+            "60 deg step of the elbow from rest, realistic sensors and motor",
+            "Sec V.B, Figs. 9-10",
+            "step",
+            3.0,
+            ("smc",),
+            ("smc", "ctc", "none"),
+        ),
+        Scenario(
+            "tracking",
+            "eq. (45) tracking with realistic sensors and motor",
+            "Sec V.C, Figs. 11-14",
+            "tracking",
+            4.0,
+            ("smc", "ctc"),
+            ("smc", "ctc", "none"),
+        ),
+        Scenario(
+            "payload",
+            "eq. (45) tracking, link 2 mass +108 % at its tip, nominal design",
+            "Sec V.D, Figs. 15-16",
+            "tracking",
+            4.0,
+            ("smc", "ctc"),
+            ("smc", "ctc", "none"),
+            payload=True,
+        ),
+        Scenario(
+            "position",
+            "two-step positioning: steer the elbow, lock it, move the shoulder",
+            "Sec II",
+            "position",
+            6.0,
+            ("smc",),
+            ("smc", "ctc", "pd"),
+        ),
+    )
+}
+
+CONTROLLERS: dict[str, str] = {
+    "smc": "sliding mode with boundary layer, eqs. (48)-(49): lambda 10, Phi 2, eta 40",
+    "ctc": "computed torque on eq. (39): Kp = lambda^2 = 100, Kd = 2 lambda = 20",
+    "pd": "shoulder PD scaled by H11 with the elbow locked (position: no steering step)",
+    "none": "zero torque",
+}
+
+#: Position scenario defaults [rad] and tolerances.
+POSITION_Q_TARGET = math.radians(45.0)
+POSITION_Z_TARGET = math.radians(20.0)
+POSITION_Q_TOL = math.radians(1.0)  # lock tolerance 0.5 deg + the brake's stopping travel
+POSITION_Z_TOL = math.radians(0.5)
+
+
+def get_scenario(name: str) -> Scenario:
+    """The scenario called ``name``; ValueError listing the known ones otherwise."""
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
+    return SCENARIOS[name]
+
+
+@dataclasses.dataclass
+class Run:
+    """One controller's run of a scenario: the result, its metrics, and the nominal run."""
+
+    scenario: str
+    controller: str
+    result: SimResult
+    metrics: dict[str, Any]
+    nominal: SimResult | None = None
+
+
+def nominal_params() -> ArmParams:
+    """The controllers' model: Table 1 as read from the MJCF (no payload)."""
+    return arm_params(build_model(PlantConfig(ideal=True)))
+
+
+def plant_config(
+    scenario: Scenario, *, ideal: bool | None = None, payload_mass: float | None = None
+) -> PlantConfig:
+    """The plant options of a scenario, with command-line overrides."""
+    mass = payload_mass
+    if mass is None:
+        mass = PAYLOAD_FACTOR * nominal_params().m2 if scenario.payload else 0.0
+    return PlantConfig(
+        ideal=scenario.ideal if ideal is None else ideal,
+        uncertainty=scenario.uncertainty,
+        payload_mass=mass,
+    )
+
+
+def make_controller(
+    scenario: Scenario,
+    name: str,
+    params: ArmParams,
+    *,
+    q_target: float | None = None,
+    z_target: float | None = None,
+) -> Controller:
+    """Builds controller ``name`` for ``scenario`` on the nominal ``params``."""
+    if name not in scenario.allowed:
+        raise ValueError(
+            f"controller {name!r} does not apply to scenario {scenario.name!r}; "
+            f"allowed: {', '.join(scenario.allowed)}"
+        )
+    if scenario.kind == "position":
+        qt = POSITION_Q_TARGET if q_target is None else q_target
+        zt = POSITION_Z_TARGET if z_target is None else z_target
+        if name == "pd":
+            return JointPD(params, MinimumJerk(0.0, zt, 1.5))
+        return TwoStepPosition(params, q_target=qt, z_target=zt, steer=name)
+    reference = (
+        CosineTracking()
+        if scenario.kind == "tracking"
+        else Step(math.pi / 3 if q_target is None else q_target)
+    )
+    if name == "smc":
+        return SlidingMode(params, reference)
+    if name == "ctc":
+        return ComputedTorque(params, reference)
+    return _Passive(NoControl(), reference)
+
+
+class _Passive:
+    """Wraps a controller so that its log carries the elbow reference (for metrics)."""
+
+    def __init__(self, inner: Controller, reference: Any) -> None:
+        self.inner, self.reference = inner, reference
+        self.telemetry = {k: np.zeros(1) for k in ("q_ref", "qd_ref", "qdd_ref")}
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def __call__(self, obs: Any) -> Any:
+        tm = self.telemetry
+        self.reference(obs.t, tm["q_ref"], tm["qd_ref"], tm["qdd_ref"])
+        return self.inner(obs)
+
+
+def position_metrics(result: SimResult, q_target: float, z_target: float) -> dict[str, Any]:
+    """Success, final errors and time to finish of a position run."""
+    log = result.log
+    eq = log.q - q_target
+    ez = log.z - z_target
+    if "q_ref" not in log.arrays:  # the elbow was locked throughout: its reference is fixed
+        log.add_channel("q_ref")[:] = q_target
+    metrics = tracking_metrics(log)
+    done = settle_time(log.t, ez, POSITION_Z_TOL) if log.brake[-1] else None
+    success = bool(
+        log.brake[-1]
+        and abs(eq[-1]) <= POSITION_Q_TOL
+        and abs(ez[-1]) <= POSITION_Z_TOL
+        and result.limit_hits == 0
+    )
+    metrics.update(
+        {
+            "success": success,
+            "final_passive_error_deg": math.degrees(float(eq[-1])),
+            "final_active_error_deg": math.degrees(float(ez[-1])),
+            "time_s": done if success else None,
+            "brake_events": len(result.events_of("brake_engage"))
+            + len(result.events_of("brake_release")),
+        }
+    )
+    return metrics
+
+
+def run_scenario(
+    name: str,
+    controller: str | None = None,
+    *,
+    duration: float | None = None,
+    payload_mass: float | None = None,
+    ideal: bool | None = None,
+    seed: int = 0,
+    q_target: float | None = None,
+    z_target: float | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Run]:
+    """Runs a scenario for one controller (or its default set) and computes the metrics.
+
+    Raises:
+        ValueError: Unknown scenario or controller, bad payload/duration, unreachable target.
+        PhysicsError: A run diverged (``err.result`` keeps its log).
+    """
+    scenario = get_scenario(name)
+    names = scenario.controllers if controller is None else (controller,)
+    params = nominal_params()
+    config = plant_config(scenario, ideal=ideal, payload_mass=payload_mass)
+    if scenario.kind == "position":
+        check_passive_target(params, POSITION_Q_TARGET if q_target is None else q_target)
+    model = build_model(config)
+    runs: dict[str, Run] = {}
+    for cname in names:
+        ctrl = make_controller(scenario, cname, params, q_target=q_target, z_target=z_target)
+        if progress:
+            progress(f"{name}: {cname}")
+        kwargs = dict(duration=scenario.duration if duration is None else duration, seed=seed)
+        if scenario.kind == "position" and cname == "pd":
+            kwargs["brake_engaged"] = True
+        result = simulate(controller=ctrl, config=config, model=model, **kwargs)
+        if scenario.kind == "position":
+            qt = POSITION_Q_TARGET if q_target is None else q_target
+            zt = POSITION_Z_TARGET if z_target is None else z_target
+            metrics = position_metrics(result, 0.0 if cname == "pd" else qt, zt)
+        else:
+            metrics = tracking_metrics(result.log, PHI if cname == "smc" else None)
+        nominal = None
+        if scenario.payload and config.payload_mass > 0:
+            if progress:
+                progress(f"{name}: {cname} (nominal arm)")
+            ctrl = make_controller(scenario, cname, params, q_target=q_target)
+            nominal = simulate(controller=ctrl, config=config.replace(payload_mass=0.0), **kwargs)
+            base = nominal.log.q - nominal.log.q_ref
+            err = result.log.q - result.log.q_ref
+            metrics["error_change_deg"] = math.degrees(error_change(err, base))
+            metrics["nominal_rms_error_deg"] = tracking_metrics(nominal.log)["rms_error_deg"]
+            metrics["payload_mass_kg"] = config.payload_mass
+        runs[cname] = Run(name, cname, result, metrics, nominal)
+    return runs
