@@ -34,3 +34,70 @@ def test_bad_usage_exits_2_with_one_line(argv):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "error" in lines[0], proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["run", "stpe"], "invalid choice: 'stpe'"),
+        (["run", "step", "--controller", "lqr"], "invalid choice: 'lqr'"),
+        (["run", "payload", "--payload-mass", "-1"], "--payload-mass"),
+        (["run", "payload", "--payload-mass", "nan"], "--payload-mass"),
+        (["run", "step", "--duration", "0"], "--duration"),
+        (["run", "position", "--target-passive", "118"], "cannot be reached through the coupling"),
+        (["run", "step", "--json", "/nonexistent-folder/x.json"], "does not exist"),
+        (["reproduce", "--out", "/nonexistent-folder/sub"], "does not exist"),
+        (["run", "tracking", "--controller", "pd"], "allowed: smc, ctc, none"),
+    ],
+)
+def test_run_bad_usage(argv, needle):
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", *argv], capture_output=True, text=True)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], proc.stderr
+
+
+def test_run_writes_json_and_npz(tmp_path, capsys):
+    import json
+
+    import numpy as np
+
+    js, npz = tmp_path / "r.json", tmp_path / "r.npz"
+    assert main(["run", "step", "--duration", "0.5", "--json", str(js), "--npz", str(npz)]) == 0
+    body = json.loads(js.read_text())
+    assert body["scenario"] == "step" and "smc" in body["results"]
+    data = np.load(npz)
+    assert len(data["smc/t"]) == 1450 and "smc/s" in data
+
+
+def test_physics_failure_exits_1_and_keeps_data(tmp_path, monkeypatch):
+    import json
+
+    import numpy as np
+
+    import twin.scenarios as sc
+
+    real = sc.simulate
+
+    def failing(*, controller, **kw):
+        inner = controller
+
+        class Breaks:
+            telemetry = getattr(inner, "telemetry", {})
+
+            def reset(self):
+                inner.reset()
+
+            def __call__(self, obs):
+                u = inner(obs)
+                self.telemetry = inner.telemetry
+                return u * np.nan if obs.t[0] >= 0.2 else u
+
+        return real(controller=Breaks(), **kw)
+
+    monkeypatch.setattr(sc, "simulate", failing)
+    js, npz = tmp_path / "f.json", tmp_path / "f.npz"
+    assert main(["run", "step", "--json", str(js), "--npz", str(npz)]) == 1
+    body = json.loads(js.read_text())
+    assert body["failed"]["controller"] == "smc"
+    assert len(np.load(npz)["smc/t"]) == 580  # 0.2 s of samples kept

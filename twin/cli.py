@@ -1,11 +1,17 @@
-"""The ``twin`` command line.  Bad usage exits 2 with one line naming the argument."""
+"""The ``twin`` command line.
+
+Exit status: 0 done; 1 the simulation failed (what was computed is still written);
+2 bad usage, with one line on stderr naming the argument and the allowed values.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from twin.config import PlantConfig, ideal_config
 from twin.log import PhysicsError
@@ -20,37 +26,164 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _positive_float(text: str) -> float:
+def _number(text: str, *, positive: bool, what: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+    if not math.isfinite(value) or value < 0 or (positive and value == 0):
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
     return value
+
+
+def _duration(text: str) -> float:
+    return _number(text, positive=True, what="a finite number of seconds > 0")
+
+
+def _mass(text: str) -> float:
+    return _number(text, positive=False, what="a finite mass in kg >= 0")
+
+
+def _angle(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an angle in degrees, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite angle in degrees, got {text!r}")
+    return math.radians(value)
 
 
 def _seed(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+        value = -1
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
     return value
 
 
+def _out_file(text: str) -> Path:
+    path = Path(text)
+    if not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"folder {str(path.parent)!r} does not exist")
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, expected a file path")
+    return path
+
+
+def _out_dir(text: str) -> Path:
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} exists and is not a folder")
+    if not path.exists() and not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"parent folder {str(path.parent)!r} does not exist")
+    return path
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` parser with its subcommands."""
+    from twin.scenarios import CONTROLLERS, SCENARIOS
+
     parser = _Parser(prog="twin", description="Digital twin of the passive-jointed arm.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub.add_parser("list", help="scenarios and controllers, one line each")
+
+    run = sub.add_parser("run", help="run one scenario and print its metrics")
+    run.add_argument("scenario", choices=list(SCENARIOS), help="scenario name (see twin list)")
+    run.add_argument(
+        "--controller",
+        choices=list(CONTROLLERS),
+        help="controller (default: the scenario's comparison set)",
+    )
+    run.add_argument("--duration", type=_duration, help="simulated seconds")
+    run.add_argument("--payload-mass", type=_mass, help="payload at link 2's tip [kg]")
+    run.add_argument(
+        "--ideal", action="store_true", help="ideal sensors, exact torque, no friction"
+    )
+    run.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+    run.add_argument("--target-passive", type=_angle, help="position: elbow target [deg]")
+    run.add_argument("--target-active", type=_angle, help="position: shoulder target [deg]")
+    run.add_argument("--json", type=_out_file, help="write the metrics as JSON")
+    run.add_argument("--npz", type=_out_file, help="write the full log as .npz")
+
+    rep = sub.add_parser("reproduce", help="run every paper scenario and judge the claims")
+    rep.add_argument("--out", type=_out_dir, help="folder for the logs (.npz) and claims")
+    rep.add_argument("--json", type=_out_file, help="write scenarios and claims as JSON")
+    rep.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+
     demo = sub.add_parser("demo", help="steer the free elbow open loop, lock it; print a summary")
-    demo.add_argument("--duration", type=_positive_float, default=2.0, help="seconds (default 2)")
+    demo.add_argument("--duration", type=_duration, default=2.0, help="seconds (default 2)")
     demo.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
     demo.add_argument(
         "--ideal", action="store_true", help="ideal sensors, exact torque, no friction"
     )
     return parser
+
+
+def _progress(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def _fail_usage(command: str, message: str) -> int:
+    sys.stderr.write(f"twin {command}: error: {message}\n")
+    return 2
+
+
+def _list(_: argparse.Namespace) -> int:
+    from twin.scenarios import CONTROLLERS, SCENARIOS
+
+    print("scenarios:")
+    for s in SCENARIOS.values():
+        print(f"  {s.name:10s} {s.summary} ({s.paper}; default: {', '.join(s.controllers)})")
+    print("controllers:")
+    for name, text in CONTROLLERS.items():
+        print(f"  {name:10s} {text}")
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    from twin import output
+    from twin.scenarios import run_scenario
+
+    start = time.perf_counter()
+    try:
+        runs = run_scenario(
+            args.scenario,
+            args.controller,
+            duration=args.duration,
+            payload_mass=args.payload_mass,
+            ideal=True if args.ideal else None,
+            seed=args.seed,
+            q_target=args.target_passive,
+            z_target=args.target_active,
+            progress=_progress,
+        )
+    except ValueError as err:
+        return _fail_usage("run", str(err))
+    except PhysicsError as err:
+        output.write_run(args.scenario, getattr(err, "runs", {}), args.json, args.npz, failure=err)
+        print(f"twin run: simulation failed: {err}", file=sys.stderr)
+        return 1
+    output.write_run(args.scenario, runs, args.json, args.npz)
+    print(output.format_metrics(args.scenario, runs))
+    print(f"wall time {time.perf_counter() - start:.2f} s (this machine)", file=sys.stderr)
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from twin import output
+    from twin.reproduce import format_claims, reproduce
+
+    try:
+        rep = reproduce(seed=args.seed, progress=_progress)
+    except PhysicsError as err:
+        print(f"twin reproduce: simulation failed: {err}", file=sys.stderr)
+        return 1
+    output.write_reproduce(rep, args.out, args.json)
+    print(format_claims(rep["json"]["claims"]))
+    return 0
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -73,7 +206,7 @@ def _demo(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``twin`` console script."""
     args = build_parser().parse_args(argv)
-    handlers = {"demo": _demo}
+    handlers = {"list": _list, "run": _run, "reproduce": _reproduce, "demo": _demo}
     return handlers[args.command](args)
 
 

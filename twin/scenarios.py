@@ -21,7 +21,7 @@ from controllers.passive import ComputedTorque, SlidingMode
 from controllers.position import TwoStepPosition, check_passive_target
 from controllers.references import CosineTracking, MinimumJerk, Step
 from twin.config import PlantConfig
-from twin.log import SimResult
+from twin.log import PhysicsError, SimResult
 from twin.loop import simulate
 from twin.metrics import error_change, settle_time, tracking_metrics
 from twin.model import arm_params, build_model
@@ -274,7 +274,11 @@ def run_scenario(
         kwargs = dict(duration=scenario.duration if duration is None else duration, seed=seed)
         if scenario.kind == "position" and cname == "pd":
             kwargs["brake_engaged"] = True
-        result = simulate(controller=ctrl, config=config, model=model, **kwargs)
+        try:
+            result = simulate(controller=ctrl, config=config, model=model, **kwargs)
+        except PhysicsError as err:
+            err.runs, err.controller = runs, cname  # what finished, for the caller to write
+            raise
         if scenario.kind == "position":
             qt = POSITION_Q_TARGET if q_target is None else q_target
             zt = POSITION_Z_TARGET if z_target is None else z_target

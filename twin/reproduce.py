@@ -1,0 +1,140 @@
+"""``twin reproduce``: every paper scenario, then the claims table.
+
+Each claim carries the paper's words and figure, the twin's figure, and a verdict by a rule
+fixed before the twin was run (docs/claims.md):
+
+* "X % smaller": holds if the twin's reduction is at least X / 2 % (same direction, at
+  least half the size);
+* "less torque": holds if SMC's RMS torque is below CTC's;
+* "reaches the layer in 0.42 s, then slides to (pi/3, 0)": holds if the reach time is
+  within 0.1 s of 0.42 s, s stays in the layer afterwards, and the final error is below
+  1 deg with the final rate below 0.05 rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+from twin.metrics import reduction
+from twin.scenarios import SCENARIOS, Run, run_scenario
+
+REACH_TOL_S = 0.1  # reading a reach time off Fig. 10 is good to about a tenth of a second
+FINAL_ERROR_DEG = 1.0
+FINAL_RATE = 0.05  # rad/s
+
+
+def _claim(cid: str, claim: str, paper: str, twin: str, holds: bool) -> dict[str, Any]:
+    return {"id": cid, "claim": claim, "paper": paper, "twin": twin, "holds": bool(holds)}
+
+
+def claims(runs: dict[str, dict[str, Run]]) -> list[dict[str, Any]]:
+    """The five claims of the paper judged on the twin's runs."""
+    out = []
+    sim = {c: r.metrics for c, r in runs["paper-sim"].items()}
+    red = reduction(sim["smc"]["rms_error_deg"], sim["ctc"]["rms_error_deg"])
+    out.append(
+        _claim(
+            "a",
+            "Sec IV, Fig. 4: 'the tracking error is much smaller (50% less) under sliding "
+            "control than under computed torque control'",
+            "50 % smaller",
+            f"{red:.0f} % smaller (RMS {sim['smc']['rms_error_deg']:.3f} vs "
+            f"{sim['ctc']['rms_error_deg']:.3f} deg)",
+            red >= 25.0,
+        )
+    )
+    ts, tc = sim["smc"]["rms_torque_nm"], sim["ctc"]["rms_torque_nm"]
+    out.append(
+        _claim(
+            "b",
+            "Sec IV, Fig. 5: 'The sliding control also requires a smaller control torque'",
+            "SMC torque < CTC torque",
+            f"RMS {ts:.3f} vs {tc:.3f} N m ({100 * (ts / tc - 1):+.1f} %); max "
+            f"{sim['smc']['max_torque_nm']:.2f} vs {sim['ctc']['max_torque_nm']:.2f} N m",
+            ts < tc,
+        )
+    )
+    step_run = runs["step"]["smc"]
+    st = step_run.metrics
+    q_end = step_run.result.log.q[-1]
+    qd_end = step_run.result.log.qd[-1]
+    reach = st["reach_time_s"]
+    ok = (
+        reach is not None
+        and abs(reach - 0.42) <= REACH_TOL_S
+        and st["stays_in_layer"]
+        and abs(st["final_error_deg"]) < FINAL_ERROR_DEG
+        and abs(qd_end) < FINAL_RATE
+    )
+    reach_text = "never" if reach is None else f"{reach:.3f} s"
+    out.append(
+        _claim(
+            "c",
+            "Sec V.B, Fig. 10: 'the trajectory is attracted to the boundary layer in 0.42 s "
+            "and then slides toward the desired states [pi/3 0]'",
+            "0.42 s, then (pi/3, 0)",
+            f"reaches at {reach_text}, {'stays' if st['stays_in_layer'] else 'leaves'} in the "
+            f"layer; ends at ({math.degrees(q_end):.2f} deg, {qd_end:.3f} rad/s)",
+            ok,
+        )
+    )
+    tr = {c: r.metrics for c, r in runs["tracking"].items()}
+    red = reduction(tr["smc"]["rms_error_deg"], tr["ctc"]["rms_error_deg"])
+    out.append(
+        _claim(
+            "d",
+            "Sec V.C, Fig. 13: 'the robot under sliding mode control exhibits a smaller "
+            "tracking error (50% less)'",
+            "50 % smaller",
+            f"{red:.0f} % smaller (RMS {tr['smc']['rms_error_deg']:.3f} vs "
+            f"{tr['ctc']['rms_error_deg']:.3f} deg)",
+            red >= 25.0,
+        )
+    )
+    pl = {c: r.metrics for c, r in runs["payload"].items()}
+    red = reduction(pl["smc"]["error_change_deg"], pl["ctc"]["error_change_deg"])
+    out.append(
+        _claim(
+            "e",
+            "Sec V.D, Fig. 16: with the payload +108 %, 'The sliding mode control performance "
+            "shows smaller error change (20% less)'",
+            "20 % smaller",
+            f"{red:.0f} % smaller (RMS change {pl['smc']['error_change_deg']:.3f} vs "
+            f"{pl['ctc']['error_change_deg']:.3f} deg)",
+            red >= 10.0,
+        )
+    )
+    return out
+
+
+def reproduce(*, seed: int = 0, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Runs every scenario with its default controllers; returns runs, JSON body and claims.
+
+    Returns:
+        ``{"runs": {name: {controller: Run}}, "json": {...}}`` where ``json`` follows the
+        output contract ``{"scenarios": {NAME: {"results": {CTRL: METRICS}}}, "claims": [...]}``.
+    """
+    runs: dict[str, dict[str, Run]] = {}
+    for i, name in enumerate(SCENARIOS, 1):
+        if progress:
+            progress(f"[{i}/{len(SCENARIOS)}] {name}")
+        runs[name] = run_scenario(name, seed=seed, progress=progress)
+    table = claims(runs)
+    body = {
+        "scenarios": {
+            n: {"results": {c: r.metrics for c, r in rs.items()}} for n, rs in runs.items()
+        },
+        "claims": table,
+    }
+    return {"runs": runs, "json": body}
+
+
+def format_claims(table: list[dict[str, Any]]) -> str:
+    """The claims as a Markdown table (what ``twin reproduce`` prints)."""
+    lines = ["| id | claim | paper | twin | holds |", "| --- | --- | --- | --- | --- |"]
+    for c in table:
+        verdict = "yes" if c["holds"] else "**no**"
+        lines.append(f"| {c['id']} | {c['claim']} | {c['paper']} | {c['twin']} | {verdict} |")
+    return "\n".join(lines)
