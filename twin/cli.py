@@ -107,9 +107,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--target-active", type=_angle, help="position: shoulder target [deg]")
     run.add_argument("--json", type=_out_file, help="write the metrics as JSON")
     run.add_argument("--npz", type=_out_file, help="write the full log as .npz")
+    run.add_argument("--rrd", type=_out_file, help="write a Rerun recording (.rrd)")
 
     rep = sub.add_parser("reproduce", help="run every paper scenario and judge the claims")
-    rep.add_argument("--out", type=_out_dir, help="folder for the logs (.npz) and claims")
+    rep.add_argument(
+        "--out", type=_out_dir, help="folder for logs (.npz), recordings (.rrd), claims"
+    )
     rep.add_argument("--json", type=_out_file, help="write scenarios and claims as JSON")
     rep.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
 
@@ -163,10 +166,17 @@ def _run(args: argparse.Namespace) -> int:
     except ValueError as err:
         return _fail_usage("run", str(err))
     except PhysicsError as err:
-        output.write_run(args.scenario, getattr(err, "runs", {}), args.json, args.npz, failure=err)
+        output.write_run(
+            args.scenario,
+            getattr(err, "runs", {}),
+            args.json,
+            args.npz,
+            failure=err,
+            rrd_path=args.rrd,
+        )
         print(f"twin run: simulation failed: {err}", file=sys.stderr)
         return 1
-    output.write_run(args.scenario, runs, args.json, args.npz)
+    output.write_run(args.scenario, runs, args.json, args.npz, rrd_path=args.rrd)
     print(output.format_metrics(args.scenario, runs))
     print(f"wall time {time.perf_counter() - start:.2f} s (this machine)", file=sys.stderr)
     return 0

@@ -52,12 +52,35 @@ def run_arrays(runs: dict[str, Run], failure: PhysicsError | None = None) -> dic
     return arrays
 
 
+def write_rrd(
+    path: Path, scenario: str, runs: dict[str, Run], failure: PhysicsError | None = None
+) -> None:
+    """A Rerun recording of the runs (payload scenario: the nominal runs too)."""
+    from twin.scenarios import PHI, nominal_params
+    from twin.viz import write_recording
+
+    entries: dict[str, tuple[Any, Any]] = {}
+    mass = 0.0
+    for name, run in runs.items():
+        entries[name] = (run.result.log, run.result.events)
+        mass = max(mass, run.result.config.payload_mass)
+        if run.nominal is not None:
+            entries[f"{name}_nominal"] = (run.nominal.log, run.nominal.events)
+    if failure is not None and failure.result.log.length:
+        name = getattr(failure, "controller", "failed")
+        entries[name] = (failure.result.log, failure.result.events)
+    write_recording(
+        path, title=scenario, runs=entries, params=nominal_params(), payload_mass=mass, phi=PHI
+    )
+
+
 def write_run(
     scenario: str,
     runs: dict[str, Run],
     json_path: Path | None,
     npz_path: Path | None,
     failure: PhysicsError | None = None,
+    rrd_path: Path | None = None,
 ) -> None:
     """Writes a ``twin run``: ``{"scenario", "results": {CTRL: METRICS}}`` and the logs."""
     if json_path is not None:
@@ -74,6 +97,8 @@ def write_run(
         write_json(json_path, body)
     if npz_path is not None:
         np.savez_compressed(npz_path, **run_arrays(runs, failure))
+    if rrd_path is not None:
+        write_rrd(rrd_path, scenario, runs, failure)
 
 
 def write_reproduce(rep: dict[str, Any], out_dir: Path | None, json_path: Path | None) -> None:
@@ -84,6 +109,7 @@ def write_reproduce(rep: dict[str, Any], out_dir: Path | None, json_path: Path |
         out_dir.mkdir(exist_ok=True)
         for name, runs in rep["runs"].items():
             np.savez_compressed(out_dir / f"{name}.npz", **run_arrays(runs))
+            write_rrd(out_dir / f"{name}.rrd", name, runs)
         write_json(out_dir / "reproduce.json", rep["json"])
 
 
