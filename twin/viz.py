@@ -7,7 +7,7 @@ Entity layout, per controller ``C`` of the recording::
     /C/joints/{q, q_ref, q_meas, z, z_meas, qd, qd_meas, zd, zd_meas}   time series
     /C/error                     elbow tracking error q - q_ref [deg]
     /C/torque/{command, applied} shoulder torque [N m]
-    /C/sliding/{s, +phi, -phi}   sliding variable and the boundary layer [rad/s]
+    /C/sliding/{s, phi_plus, phi_minus}  sliding variable and the layer [rad/s]
     /C/brake/{engaged, torque}   brake state (0/1) and holding torque [N m]
     /C/phase/{trajectory, path, target, layer}   phase portrait (2D)
     /C/arm/...                   the arm in 3D: links, brake mass, payload, end-effector trail
@@ -109,13 +109,13 @@ def log_sliding(
     if "s" not in log.arrays:
         return
     _series(rec, f"{prefix}/sliding/s", log.t, log.s, f"{prefix} s", color)
-    for sign, name in ((1.0, "+phi"), (-1.0, "-phi")):
+    for sign, name in ((1.0, "phi_plus"), (-1.0, "phi_minus")):
         _series(
             rec,
             f"{prefix}/sliding/{name}",
             log.t,
             np.full(log.length, sign * phi),
-            f"{prefix} {name[0]}Phi",
+            f"{prefix} {'+' if sign > 0 else '-'}Phi",
             (0, 0, 0),
             1.0,
         )

@@ -1,0 +1,102 @@
+"""Rerun recordings read back with rerun.chunk.RrdReader: entities, rows, blueprint."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+from rerun.chunk import RrdReader
+
+from twin.output import write_rrd
+from twin.scenarios import run_scenario
+
+
+@pytest.fixture(scope="module")
+def tracking_rrd(tmp_path_factory):
+    runs = run_scenario("tracking", duration=0.5)
+    path = tmp_path_factory.mktemp("rrd") / "tracking.rrd"
+    write_rrd(path, "tracking", runs)
+    return path, runs
+
+
+def rows_by_entity(path):
+    rows: dict[str, int] = {}
+    static: set[str] = set()
+    for chunk in RrdReader(path).store().stream():
+        if chunk.is_static:
+            static.add(chunk.entity_path)
+        else:
+            assert chunk.timeline_names == ["sim_time"], chunk.entity_path  # one timeline
+            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    return rows, static
+
+
+def test_time_series_have_one_row_per_sample(tracking_rrd):
+    path, runs = tracking_rrd
+    rows, _ = rows_by_entity(path)
+    n = runs["smc"].result.log.length
+    assert n == 1450
+    series = [
+        "joints/q",
+        "joints/q_ref",
+        "joints/q_meas",
+        "joints/z",
+        "joints/z_meas",
+        "rates/qd",
+        "rates/qd_meas",
+        "rates/zd",
+        "rates/zd_meas",
+        "error",
+        "torque/command",
+        "torque/applied",
+        "brake/engaged",
+        "brake/torque",
+        "phase/trajectory",
+        "arm/link1",
+        "arm/link1/link2",
+        "arm/trail",
+    ]
+    for c in ("smc", "ctc"):  # a comparison puts both controllers in one recording
+        for s in series:
+            assert rows.get(f"/{c}/{s}") == n, (c, s)
+        for s in ("sliding/s", "sliding/phi_plus", "sliding/phi_minus"):
+            assert rows.get(f"/{c}/{s}") == n  # both laws define s = e' + lambda e
+
+
+def test_static_scene_and_events(tracking_rrd):
+    path, runs = tracking_rrd
+    rows, static = rows_by_entity(path)
+    for e in (
+        "/smc/arm/link1/geom",
+        "/smc/arm/link1/brake",
+        "/smc/arm/link1/link2/payload",
+        "/smc/phase/target",
+        "/smc/phase/layer",
+    ):
+        assert e in static, e
+    n_events = len(runs["smc"].result.events)
+    assert rows.get("/smc/events", 0) == n_events
+
+
+def test_blueprint_is_present(tracking_rrd):
+    path, _ = tracking_rrd
+    reader = RrdReader(path)
+    assert len(reader.blueprints()) == 1
+    entities = {c.entity_path for c in reader.store(store=reader.blueprints()[0]).stream()}
+    assert any("view" in e for e in entities) and any("container" in e for e in entities)
+
+
+def test_cli_writes_rrd_without_display(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    out = tmp_path / "step.rrd"
+    proc = subprocess.run(
+        [sys.executable, "-m", "twin.cli", "run", "step", "--duration", "0.3", "--rrd", str(out)],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rows, _ = rows_by_entity(out)
+    assert rows["/smc/joints/q"] == 870
