@@ -82,6 +82,13 @@ def _out_dir(text: str) -> Path:
     return path
 
 
+def _rrd_file(text: str) -> Path:
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"no such recording file {text!r}")
+    return path
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` parser with its subcommands."""
     from twin.scenarios import CONTROLLERS, SCENARIOS
@@ -115,6 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("--json", type=_out_file, help="write scenarios and claims as JSON")
     rep.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+
+    view = sub.add_parser("view", help="open a recording (native viewer, or how to serve it)")
+    view.add_argument("file", type=_rrd_file, help="a .rrd file")
 
     demo = sub.add_parser("demo", help="steer the free elbow open loop, lock it; print a summary")
     demo.add_argument("--duration", type=_duration, default=2.0, help="seconds (default 2)")
@@ -196,6 +206,24 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _view(args: argparse.Namespace) -> int:
+    import os
+    import shutil
+    import subprocess
+
+    display = sys.platform in ("darwin", "win32") or bool(
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    )
+    viewer = shutil.which("rerun")
+    if display and viewer:
+        return subprocess.call([viewer, str(args.file)])
+    print(
+        f"no display here; serve the web viewer and open the URL it prints:\n"
+        f"  rerun --serve-web {args.file}"
+    )
+    return 0
+
+
 def _demo(args: argparse.Namespace) -> int:
     from twin.demo import coupling_demo, summary
 
@@ -216,7 +244,7 @@ def _demo(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``twin`` console script."""
     args = build_parser().parse_args(argv)
-    handlers = {"list": _list, "run": _run, "reproduce": _reproduce, "demo": _demo}
+    handlers = {"list": _list, "run": _run, "reproduce": _reproduce, "view": _view, "demo": _demo}
     return handlers[args.command](args)
 
 

@@ -13,7 +13,7 @@ Per control sample k (t_k = k / 2900 s, counted in integers so there is no drift
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import mujoco
 import numpy as np
@@ -53,6 +53,7 @@ def simulate(
     brake_schedule: Sequence[tuple[float, bool]] = (),
     seed: int = 0,
     model: mujoco.MjModel | None = None,
+    progress: Callable[[float, float], None] | None = None,
 ) -> SimResult:
     """Runs the closed loop for ``duration`` seconds and returns the log.
 
@@ -65,6 +66,7 @@ def simulate(
         brake_schedule: (time [s], engage) commands, subject to latency.
         seed: Seed of the run's single ``numpy.random.Generator``.
         model: A model compiled for ``config`` (default: built from the MJCF).
+        progress: Called as ``progress(simulated, total)`` [s] once per simulated second.
 
     Returns:
         The :class:`SimResult`.
@@ -126,6 +128,7 @@ def simulate(
     uncertain = config.uncertainty
     bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
     warn0 = int(data.warning[bad_qacc].number)
+    per_second = max(1, round(config.sample_rate_hz))
 
     for k in range(n):
         t = k / config.sample_rate_hz
@@ -225,6 +228,8 @@ def simulate(
                 Event(t + config.period, "limit_hit", f"active at {math.degrees(z_now):.2f} deg")
             )
         at_limit = hit
+        if progress is not None and (k + 1) % per_second == 0:
+            progress((k + 1) / config.sample_rate_hz, n / config.sample_rate_hz)
     return _finish(result, sensors, dac, data, h)
 
 

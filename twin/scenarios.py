@@ -29,6 +29,7 @@ from twin.params import ArmParams
 
 PAYLOAD_FACTOR = 1.08  # Sec V.D: "increased by 108 % on the mass of the second link"
 PHI = 2.0  # Sec IV boundary layer, used by the reach-time metric
+LONG_RUN_S = 5.0  # runs at least this long report progress once per simulated second
 
 
 @dataclasses.dataclass(frozen=True)
@@ -271,7 +272,13 @@ def run_scenario(
         ctrl = make_controller(scenario, cname, params, q_target=q_target, z_target=z_target)
         if progress:
             progress(f"{name}: {cname}")
-        kwargs = dict(duration=scenario.duration if duration is None else duration, seed=seed)
+        kwargs: dict[str, Any] = dict(
+            duration=scenario.duration if duration is None else duration, seed=seed
+        )
+        if progress and kwargs["duration"] >= LONG_RUN_S:
+            kwargs["progress"] = lambda done, total, c=cname: progress(
+                f"{name}: {c} {done:.0f} / {total:g} s simulated"
+            )
         if scenario.kind == "position" and cname == "pd":
             kwargs["brake_engaged"] = True
         try:

@@ -105,7 +105,7 @@ def log_torque(rec: rr.RecordingStream, prefix: str, log: Any, color: Sequence[i
 def log_sliding(
     rec: rr.RecordingStream, prefix: str, log: Any, phi: float, color: Sequence[int]
 ) -> None:
-    """The sliding variable s [rad/s] with the +-Phi band (sliding-mode runs only)."""
+    """The sliding variable s = e' + lambda e [rad/s] with the +-Phi band (when logged)."""
     if "s" not in log.arrays:
         return
     _series(rec, f"{prefix}/sliding/s", log.t, log.s, f"{prefix} s", color)
