@@ -37,3 +37,11 @@ def ideal_model():
 @pytest.fixture(scope="session")
 def nominal_params(ideal_model):
     return twin.arm_params(ideal_model)
+
+
+@pytest.fixture(scope="session")
+def reproduced():
+    """One ``twin reproduce`` shared by the tests that read its runs (about 15 s)."""
+    from twin.reproduce import reproduce
+
+    return reproduce()

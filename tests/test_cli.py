@@ -101,3 +101,30 @@ def test_physics_failure_exits_1_and_keeps_data(tmp_path, monkeypatch):
     body = json.loads(js.read_text())
     assert body["failed"]["controller"] == "smc"
     assert len(np.load(npz)["smc/t"]) == 580  # 0.2 s of samples kept
+
+
+def test_list_one_line_each(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for name in (
+        "paper-sim",
+        "step",
+        "tracking",
+        "payload",
+        "position",
+        "smc",
+        "ctc",
+        "pd",
+        "none",
+    ):
+        assert sum(line.split()[0] == name for line in out.splitlines() if line.strip()) == 1
+
+
+def test_view_without_display_prints_web_viewer_command(tmp_path, monkeypatch, capsys):
+    rrd = tmp_path / "x.rrd"
+    rrd.write_bytes(b"")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    assert main(["view", str(rrd)]) == 0
+    assert f"rerun --serve-web {rrd}" in capsys.readouterr().out

@@ -6,13 +6,7 @@ import math
 
 import pytest
 
-from twin import reproduce as rep_mod
 from twin.scenarios import SCENARIOS, get_scenario, plant_config, run_scenario
-
-
-@pytest.fixture(scope="module")
-def reproduced():
-    return rep_mod.reproduce()
 
 
 def test_unknown_scenario_lists_known():

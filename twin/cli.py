@@ -123,6 +123,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--json", type=_out_file, help="write scenarios and claims as JSON")
     rep.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
 
+    report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
+    report.add_argument("--out", type=_out_dir, required=True, help="folder for the PNGs")
+    report.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+
     view = sub.add_parser("view", help="open a recording (native viewer, or how to serve it)")
     view.add_argument("file", type=_rrd_file, help="a .rrd file")
 
@@ -206,6 +210,27 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    try:
+        from twin.report import write_report
+    except ImportError as err:
+        return _fail_usage("report", str(err))
+    from twin.reproduce import reproduce
+
+    try:
+        rep = reproduce(seed=args.seed, progress=_progress)
+    except PhysicsError as err:
+        print(f"twin report: simulation failed: {err}", file=sys.stderr)
+        return 1
+    try:
+        paths = write_report(rep["runs"], args.out)
+    except ImportError as err:
+        return _fail_usage("report", str(err))
+    for path in paths:
+        print(path)
+    return 0
+
+
 def _view(args: argparse.Namespace) -> int:
     import os
     import shutil
@@ -244,7 +269,14 @@ def _demo(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``twin`` console script."""
     args = build_parser().parse_args(argv)
-    handlers = {"list": _list, "run": _run, "reproduce": _reproduce, "view": _view, "demo": _demo}
+    handlers = {
+        "list": _list,
+        "run": _run,
+        "reproduce": _reproduce,
+        "report": _report,
+        "view": _view,
+        "demo": _demo,
+    }
     return handlers[args.command](args)
 
 

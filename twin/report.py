@@ -1,0 +1,189 @@
+"""``twin report``: PNG figures of the twin's results in the paper's layout (Figs. 3-5, 9-16).
+
+Needs the optional ``[report]`` extra (matplotlib); plotting only receives the runs of
+:func:`twin.reproduce.reproduce`.  Each figure is titled with the paper's figure number and
+shows the twin's curves, not the paper's (which are not available as data).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.scenarios import PHI, Run
+
+DEG = 180.0 / math.pi
+STYLE = {
+    "smc": dict(color="tab:red", label="sliding mode"),
+    "ctc": dict(color="tab:blue", label="computed torque"),
+}
+
+
+def _plt() -> Any:
+    try:
+        import matplotlib
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ImportError("twin report needs matplotlib: pip install -e '.[report]'") from exc
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _error(run: Run) -> tuple[np.ndarray, np.ndarray]:
+    log = run.result.log
+    return log.t, (log.q - log.q_ref) * DEG
+
+
+def _save(fig: Any, out: Path, name: str) -> Path:
+    path = out / f"{name}.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    fig.clf()
+    return path
+
+
+def write_report(runs: dict[str, dict[str, Run]], out: Path) -> list[Path]:
+    """Writes the figures into ``out`` (created if missing) and returns their paths."""
+    plt = _plt()
+    out.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+
+    def figure() -> tuple[Any, Any]:
+        fig, ax = plt.subplots(figsize=(6.4, 3.6))
+        ax.grid(alpha=0.3)
+        return fig, ax
+
+    def error_plot(name: str, title: str, scenario: str, ctrls: tuple[str, ...]) -> None:
+        fig, ax = figure()
+        for c in ctrls:
+            ax.plot(*_error(runs[scenario][c]), lw=1.2, **STYLE[c])
+        ax.set(title=title, xlabel="time [s]", ylabel="tracking error q - q_d [deg]")
+        ax.legend()
+        paths.append(_save(fig, out, name))
+
+    def torque_plot(name: str, title: str, scenario: str, ctrls: tuple[str, ...]) -> None:
+        fig, ax = figure()
+        for c in ctrls:
+            log = runs[scenario][c].result.log
+            ax.plot(log.t, log.u_applied, lw=0.8, **STYLE[c])
+        ax.set(title=title, xlabel="time [s]", ylabel="shoulder torque [N m]")
+        ax.legend()
+        paths.append(_save(fig, out, name))
+
+    error_plot(
+        "fig03_sim_error_smc",
+        "Fig. 3 (twin): tracking error, sliding mode, Sec IV",
+        "paper-sim",
+        ("smc",),
+    )
+    error_plot(
+        "fig04_sim_error_comparison",
+        "Fig. 4 (twin): tracking error comparison, Sec IV",
+        "paper-sim",
+        ("smc", "ctc"),
+    )
+    torque_plot(
+        "fig05_sim_torque_comparison",
+        "Fig. 5 (twin): control torque, Sec IV",
+        "paper-sim",
+        ("smc", "ctc"),
+    )
+
+    step = runs["step"]["smc"].result.log
+    fig, ax = figure()
+    ax.plot(step.t, step.q * DEG, color="tab:red", label="q (true)")
+    ax.plot(step.t, step.q_ref * DEG, color="k", lw=0.8, ls="--", label="q_d = 60 deg")
+    ax.set(
+        title="Fig. 9 (twin): 60 deg step, sliding mode, realistic sensors",
+        xlabel="time [s]",
+        ylabel="passive angle [deg]",
+    )
+    ax.legend()
+    paths.append(_save(fig, out, "fig09_step_response"))
+
+    fig, ax = figure()
+    lam = 10.0
+    q_star = float(step.q_ref[0])
+    ax.plot(step.q, step.qd, color="tab:red", lw=1.0, label="trajectory")
+    xs = np.linspace(step.q.min() - 0.05, q_star + 0.3, 2)
+    for sign in (1, -1):
+        ax.plot(xs, -lam * (xs - q_star) + sign * PHI, "k--", lw=0.8)
+    ax.plot([q_star], [0.0], "go", label="target (pi/3, 0)")
+    reach = runs["step"]["smc"].metrics["reach_time_s"]
+    if reach is not None:
+        k = round(reach * 2900)
+        ax.plot(step.q[k], step.qd[k], "ks", ms=4, label=f"enters layer at {reach:.3f} s")
+    ax.set(
+        title="Fig. 10 (twin): phase portrait of the step, s = +-Phi dashed",
+        xlabel="q [rad]",
+        ylabel="q' [rad/s]",
+        ylim=(min(step.qd.min(), -PHI) - 0.5, max(step.qd.max(), PHI) + 0.5),
+    )
+    ax.legend()
+    paths.append(_save(fig, out, "fig10_phase_portrait"))
+
+    error_plot(
+        "fig11_exp_error_smc",
+        "Fig. 11 (twin): tracking error, sliding mode, Sec V.C",
+        "tracking",
+        ("smc",),
+    )
+    torque_plot(
+        "fig12_exp_torque_smc",
+        "Fig. 12 (twin): control signal, sliding mode, Sec V.C",
+        "tracking",
+        ("smc",),
+    )
+    error_plot(
+        "fig13_exp_error_comparison",
+        "Fig. 13 (twin): tracking error comparison, Sec V.C",
+        "tracking",
+        ("smc", "ctc"),
+    )
+    torque_plot(
+        "fig14_exp_torque_comparison",
+        "Fig. 14 (twin): control signal comparison",
+        "tracking",
+        ("smc", "ctc"),
+    )
+
+    fig, ax = figure()
+    smc = runs["payload"]["smc"]
+    ax.plot(*_error(smc), color="tab:red", label="+108 % payload")
+    t, e = smc.nominal.log.t, (smc.nominal.log.q - smc.nominal.log.q_ref) * DEG
+    ax.plot(t, e, color="tab:red", lw=0.8, ls="--", label="nominal")
+    ax.set(
+        title="Fig. 15 (twin): tracking error with increased payload, sliding mode",
+        xlabel="time [s]",
+        ylabel="tracking error [deg]",
+    )
+    ax.legend()
+    paths.append(_save(fig, out, "fig15_payload_error_smc"))
+
+    fig, ax = figure()
+    for c in ("smc", "ctc"):
+        run = runs["payload"][c]
+        n = min(run.result.log.length, run.nominal.log.length)
+        change = _error(run)[1][:n] - (run.nominal.log.q - run.nominal.log.q_ref)[:n] * DEG
+        ax.plot(
+            run.result.log.t[:n],
+            change,
+            lw=1.0,
+            **{
+                **STYLE[c],
+                "label": f"{STYLE[c]['label']} (RMS {run.metrics['error_change_deg']:.3f} deg)",
+            },
+        )
+    ax.set(
+        title="Fig. 16 (twin): error change with increased payload",
+        xlabel="time [s]",
+        ylabel="error(payload) - error(nominal) [deg]",
+    )
+    ax.legend()
+    paths.append(_save(fig, out, "fig16_payload_error_change"))
+    plt.close("all")
+    return paths
