@@ -17,4 +17,4 @@ def test_readme_has_examples():
 
 @pytest.mark.parametrize("code", BLOCKS)
 def test_readme_example_runs(code, capsys):
-    exec(compile(code, str(README), "exec"), {})  # noqa: S102 - our own README
+    exec(compile(code, str(README), "exec"), {})  # our own README
