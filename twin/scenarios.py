@@ -292,6 +292,7 @@ def run_scenario(
             metrics = position_metrics(result, 0.0 if cname == "pd" else qt, zt)
         else:
             metrics = tracking_metrics(result.log, PHI if cname == "smc" else None)
+        metrics["limit_hits"] = result.limit_hits
         nominal = None
         if scenario.payload and config.payload_mass > 0:
             if progress:
