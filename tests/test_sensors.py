@@ -38,7 +38,7 @@ def feed(sensors: Sensors, z, q, zd, qd):
 
 
 def test_encoder_step_is_2pi_over_1000():
-    s = Sensors(twin.PlantConfig(), 1, None)
+    s = Sensors([twin.PlantConfig(tach_noise_std=0.0)], [np.random.default_rng(0)])
     x = np.linspace(-1.0, 1.0, 20001)
     out, _ = feed(s, x, x, np.zeros_like(x), np.zeros_like(x))
     steps = np.unique(np.round(np.diff(out[0]), 15))
@@ -55,7 +55,7 @@ def test_sample_count_and_period_exact():
 
 def test_tachometer_resolution_range_and_saturation_count():
     cfg = twin.PlantConfig(tach_noise_std=0.0)
-    s = Sensors(cfg, 1, None)
+    s = Sensors([cfg.replace(tach_noise_std=0.0)], [np.random.default_rng(0)])
     zd = np.linspace(-2.0, 2.0, 4001)
     out, sat = feed(s, np.zeros_like(zd), np.zeros_like(zd), zd, np.zeros_like(zd))
     top, bottom = 2047 * 0.0005411, -2048 * 0.0005411  # 12-bit A/D: +1.1076 / -1.1082 rad/s
@@ -67,7 +67,7 @@ def test_tachometer_resolution_range_and_saturation_count():
 
 def test_dac_quantizes_and_counts_saturation():
     full = 229.58517  # 64 x 508 oz-in: +-5 V on the 12-bit D/A
-    path = CommandPath(twin.PlantConfig(), full, 1)
+    path = CommandPath([twin.PlantConfig()], full)
     lsb = full / 2048
     assert path.resolution == pytest.approx(0.112102, rel=1e-5)
     out = np.zeros(1)
@@ -98,7 +98,7 @@ def test_saturations_counted_in_the_loop():
 def test_velocity_filter_lag_and_noise(cutoff):
     """A 1 Hz, 0.5 rad sine on the elbow: the estimate is the true rate delayed by the lag."""
     cfg = twin.PlantConfig(velocity_filter_hz=cutoff)
-    s = Sensors(cfg, 1, None)
+    s = Sensors([cfg.replace(tach_noise_std=0.0)], [np.random.default_rng(0)])
     fs, w, a = 2900.0, 2 * np.pi * 1.0, 0.5
     t = np.arange(int(3 * fs)) / fs
     q = a * np.sin(w * t)

@@ -11,8 +11,10 @@ resolution" does not follow from 12 bits over +-5 V and is not used (docs/assump
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from twin.config import PlantConfig
 
@@ -20,29 +22,33 @@ Array = NDArray[np.float64]
 
 
 class CommandPath:
-    """Quantizes and saturates torque commands for a batch of ``size`` arms.
+    """Quantizes and saturates torque commands for a batch of B arms (per-variant options).
 
     Args:
-        config: Plant options (bits, volts, ideal switch).
-        torque_max: Rated torque at the active joint [N m] (gear * motor rating).
-        size: Batch size B.
+        configs: One plant config per variant (bits, ideal switch).
+        torque_max: Rated torque at the active joint [N m] (gear * motor rating), per
+            variant, shape (B,) or scalar.
     """
 
-    def __init__(self, config: PlantConfig, torque_max: float, size: int) -> None:
-        self.quantize = config.use_dac
-        self.torque_max = torque_max
-        half = 2 ** (config.converter_bits - 1)
+    def __init__(self, configs: Sequence[PlantConfig], torque_max: ArrayLike) -> None:
+        size = len(configs)
+        self.quantize = np.array([c.use_dac for c in configs])
+        self.all_q, self.none_q = bool(self.quantize.all()), not self.quantize.any()
+        self.torque_max = np.broadcast_to(np.asarray(torque_max, dtype=float), (size,)).copy()
+        half = np.array([2.0 ** (c.converter_bits - 1) for c in configs])
         self.code_lo, self.code_hi = -half, half - 1
         # Torque per D/A code at the joint: full scale torque_max over half the codes.
-        self.torque_per_code = torque_max / half
+        self.torque_per_code = self.torque_max / half
         self.saturated = np.zeros(size, dtype=np.int64)
         self._sat = np.zeros(size, dtype=bool)
         self._tmp = np.zeros(size)
+        self._exact = np.zeros(size)
+        self._not_q = ~self.quantize
 
     @property
-    def resolution(self) -> float:
-        """Smallest torque step at the joint [N m] (0 when not quantized)."""
-        return self.torque_per_code if self.quantize else 0.0
+    def resolution(self) -> Array:
+        """Smallest torque step at the joint [N m] per variant (0 when not quantized)."""
+        return np.where(self.quantize, self.torque_per_code, 0.0)
 
     def apply(self, command: Array, out: Array) -> Array:
         """Turns commanded joint torques [N m], shape (B,), into applied torques in ``out``.
@@ -51,14 +57,20 @@ class CommandPath:
             Boolean array (B,): the command saturated at this sample.
         """
         tmp = self._tmp
-        if self.quantize:
+        if not self.none_q:
             np.divide(command, self.torque_per_code, out=tmp)
             np.rint(tmp, out=tmp)
             np.clip(tmp, self.code_lo, self.code_hi, out=out)
             np.not_equal(tmp, out, out=self._sat)
             out *= self.torque_per_code
-        else:
-            np.clip(command, -self.torque_max, self.torque_max, out=out)
-            np.not_equal(command, out, out=self._sat)
+        if not self.all_q:
+            exact = self._exact
+            np.clip(command, -self.torque_max, self.torque_max, out=exact)
+            if self.none_q:
+                out[:] = exact
+                np.not_equal(command, exact, out=self._sat)
+            else:
+                np.copyto(out, exact, where=self._not_q)
+                np.copyto(self._sat, command != exact, where=self._not_q)
         self.saturated += self._sat
         return self._sat

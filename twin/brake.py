@@ -1,76 +1,103 @@
-"""The elbow brake: the ``brake`` joint equality, engaged and released with latency.
+"""The elbow brake of B simulations: the ``brake`` joint equality, with latency.
 
 Engaging writes the passive angle at the moment of engagement into the equality's data
-(``eq_data[brake, 0]``, relative to qpos0) and activates it; release deactivates it.  A
-command takes effect at the first control sample at or after command time + latency.
+(``eq_data[brake, 0]`` of that variant's model, relative to qpos0) and activates it
+(``eq_active``, part of the simulation state); release deactivates it.  A command takes
+effect at the first control sample at or after command time + latency.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from twin.model import Handles
 
+Bools = NDArray[np.bool_]
+
 
 class Brake:
-    """Brake state machine for one MjData.
+    """Brake state machines of a batch.
 
     Args:
-        model: The compiled model.
-        data: Its data.
+        models: One model per variant (their ``eq_data`` receive the lock angles).
+        qpos: The batch's live (B, nq) positions.
+        eq_active: The batch's live (B, neq) equality switches.
         handles: Resolved names.
-        engage_latency: Delay from engage command to lock [s].
-        release_latency: Delay from release command to free [s].
+        engage_latency: Delay from engage command to lock [s], per variant.
+        release_latency: Delay from release command to free [s], per variant.
+        models_changed: Called after lock angles were written (the batch re-reads models).
     """
 
     def __init__(
         self,
-        model: mujoco.MjModel,
-        data: mujoco.MjData,
+        models: Sequence[mujoco.MjModel],
+        qpos: np.ndarray,
+        eq_active: np.ndarray,
         handles: Handles,
-        engage_latency: float,
-        release_latency: float,
+        engage_latency: ArrayLike,
+        release_latency: ArrayLike,
+        models_changed: Callable[[], None] = lambda: None,
     ) -> None:
-        self.model, self.data, self.h = model, data, handles
-        self.latencies = (release_latency, engage_latency)
-        self.commanded = False
-        self.pending_at = float("inf")
-        self.engaged = False
+        size = len(models)
+        self.models, self.qpos, self.eq_active, self.h = models, qpos, eq_active, handles
+        self.latency = np.stack(
+            [np.broadcast_to(release_latency, (size,)), np.broadcast_to(engage_latency, (size,))],
+            axis=1,
+        ).astype(float)
+        self.models_changed = models_changed
+        self.commanded = np.zeros(size, dtype=bool)
+        self.engaged = np.zeros(size, dtype=bool)
+        self.pending_at = np.full(size, np.inf)
+        self._rows = np.arange(size)
 
-    def set(self, engaged: bool) -> None:
-        """Sets the brake immediately (no latency), e.g. for the initial state."""
-        self.commanded = engaged
-        self.pending_at = float("inf")
-        self._switch(engaged)
+    def set(self, engaged: ArrayLike) -> None:
+        """Sets the brakes immediately (no latency), e.g. for the initial state."""
+        want = np.broadcast_to(np.asarray(engaged, dtype=bool), self.engaged.shape)
+        self.commanded[:] = want
+        self.pending_at[:] = np.inf
+        self._switch(np.ones_like(want), want)
 
-    def command(self, t: float, engage: bool) -> None:
-        """Requests engage (True) or release (False) at time ``t`` [s]."""
-        if engage == self.commanded:
-            return
-        self.commanded = engage
-        self.pending_at = t + self.latencies[int(engage)]
+    def command(self, t: float, engage: ArrayLike) -> None:
+        """Requests engage (True) or release (False) at time ``t`` [s], per variant (B,)."""
+        engage = np.broadcast_to(np.asarray(engage, dtype=bool), self.commanded.shape)
+        changed = engage != self.commanded
+        if changed.any():
+            self.commanded[changed] = engage[changed]
+            lat = self.latency[self._rows[changed], engage[changed].astype(int)]
+            self.pending_at[changed] = t + lat
 
-    def update(self, t: float) -> bool | None:
-        """Applies a due command at sample time ``t``; returns the new state if it switched."""
-        if t + 1e-12 < self.pending_at:
+    def update(self, t: float) -> Bools | None:
+        """Applies due commands at sample time ``t``; returns the mask that switched, if any."""
+        due = self.pending_at <= t + 1e-12
+        if not due.any():
             return None
-        self.pending_at = float("inf")
-        if self.commanded == self.engaged:
+        self.pending_at[due] = np.inf
+        switch = due & (self.commanded != self.engaged)
+        if not switch.any():
             return None
-        self._switch(self.commanded)
-        return self.engaged
+        self._switch(switch, self.commanded)
+        return switch
 
-    def _switch(self, engaged: bool) -> None:
-        m, d, h = self.model, self.data, self.h
-        if engaged:
-            m.eq_data[h.brake, 0] = d.qpos[h.q_qpos] - m.qpos0[h.q_qpos]
-        d.eq_active[h.brake] = engaged
-        self.engaged = engaged
+    def _switch(self, which: Bools, state: Bools) -> None:
+        h = self.h
+        engage = which & state
+        for i in np.flatnonzero(engage):  # only at engagement events, not per sample
+            m = self.models[i]
+            m.eq_data[h.brake, 0] = self.qpos[i, h.q_qpos] - m.qpos0[h.q_qpos]
+        if engage.any():
+            self.models_changed()
+        self.eq_active[which, h.brake] = state[which]
+        self.engaged[which] = state[which]
 
-    def torque(self) -> float:
-        """Holding torque the brake exerts on the passive joint [N m] (0 when free).
+    def torque(self, qfrc_constraint: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Holding torques on the passive joints [N m], shape (B,) (0 where free).
 
         Read from ``qfrc_constraint`` at the passive dof: the brake is the only constraint
         acting on that dof (the elbow has no limit and no friction).
         """
-        return float(self.data.qfrc_constraint[self.h.q_dof]) if self.engaged else 0.0
+        np.multiply(qfrc_constraint[:, self.h.q_dof], self.engaged, out=out)
+        return out

@@ -56,7 +56,7 @@ class ArmTask(base.Task):
 
     Args:
         config: Plant options.
-        time_limit: Episode length [s] (sizes the pre-drawn tachometer noise).
+        time_limit: Episode length [s].
         seed: Seed of the task's ``numpy.random.Generator``.
     """
 
@@ -64,7 +64,6 @@ class ArmTask(base.Task):
         super().__init__(random=None)
         self.config = config
         self.rng = np.random.default_rng(seed)
-        self.n = math.ceil(time_limit * config.sample_rate_hz) + 2
         self._buf = np.zeros((4, 1))
         self._true = np.zeros((4, 1))
         self._applied = np.zeros(1)
@@ -72,10 +71,12 @@ class ArmTask(base.Task):
 
     def _handles(self, physics: Physics) -> None:
         self.h = resolve(physics.model.ptr)
-        self.dac = CommandPath(self.config, self.h.torque_max, 1)
+        data = physics.data.ptr
+        self.dac = CommandPath([self.config], self.h.torque_max)
         self.brake = Brake(
-            physics.model.ptr,
-            physics.data.ptr,
+            [physics.model.ptr],
+            data.qpos[None, :],
+            data.eq_active[None, :],
             self.h,
             self.config.engage_latency,
             self.config.release_latency,
@@ -88,10 +89,9 @@ class ArmTask(base.Task):
             physics.named.data.qpos["active"] = 0.0
             physics.named.data.qpos["passive"] = 0.0
             physics.named.data.qvel[:] = 0.0
-        noise = self.rng.standard_normal((self.n, 1)) if self.config.use_sensors else None
-        self.sensors = Sensors(self.config, 1, noise)
+        self.sensors = Sensors([self.config], [self.rng])
         self.sensors.reset(np.zeros(1), np.zeros(1))
-        self.brake.set(False)
+        self.brake.set([False])
         self._k = 0
 
     extra_observation: tuple[str, int] = ("reference", 3)
@@ -122,14 +122,12 @@ class ArmTask(base.Task):
     def _sample(self, physics: Physics) -> collections.OrderedDict:
         d, h, b, tr = physics.data, self.h, self._buf, self._true
         tr[:, 0] = d.qpos[h.z_qpos], d.qpos[h.q_qpos], d.qvel[h.z_dof], d.qvel[h.q_dof]
-        self.sensors.read(
-            min(self._k, self.n - 1), tr[0], tr[1], tr[2], tr[3], b[0], b[1], b[2], b[3]
-        )
+        self.sensors.read(self._k, tr[0], tr[1], tr[2], tr[3], b[0], b[1], b[2], b[3])
         obs = collections.OrderedDict()
         obs["encoders"] = np.array([b[0, 0], b[1, 0]])
         obs["tachometer"] = b[2].copy()
         obs["passive_rate"] = b[3].copy()
-        obs["brake"] = np.array([float(self.brake.engaged)])
+        obs["brake"] = self.brake.engaged.astype(float)
         obs["time"] = np.array([self._k / self.config.sample_rate_hz])
         return obs
 
@@ -191,7 +189,7 @@ class Position(ArmTask):
     def before_step(self, action: np.ndarray, physics: Physics) -> None:
         """D/A the torque; a brake command >= 0.5 engages (after latency)."""
         self._torque(action, physics)
-        self.brake.command(self._k / self.config.sample_rate_hz, bool(action[1] >= 0.5))
+        self.brake.command(self._k / self.config.sample_rate_hz, [bool(action[1] >= 0.5)])
         self.brake.update(self._k / self.config.sample_rate_hz)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Collection
 from typing import Any
 
 import numpy as np
@@ -51,20 +52,42 @@ class Event:
 
 
 class Log:
-    """Arrays of length N (samples), preallocated; ``length`` says how many are filled."""
+    """Preallocated arrays of N samples for B variants.
 
-    def __init__(self, n: int) -> None:
-        self.n = n
+    ``t`` is (N,), every other channel (N, B).  A single run's log is :meth:`variant` 0,
+    whose channels are (N,) views.
+
+    ``length`` says how many samples are filled (per variant for a batch: ``lengths``).
+
+    Args:
+        n: Samples.
+        size: Variants B.
+        channels: Which of :data:`CHANNELS` and :data:`FLAGS` to keep (None: all).
+    """
+
+    def __init__(self, n: int, size: int = 1, channels: Collection[str] | None = None) -> None:
+        self.n, self.size = n, size
         self.length = 0
-        self.arrays: dict[str, NDArray[Any]] = {k: np.zeros(n) for k in CHANNELS}
-        self.arrays.update({k: np.zeros(n, dtype=bool) for k in FLAGS})
+        self.lengths = np.zeros(size, dtype=np.int64)
+        keep = set(CHANNELS) | set(FLAGS) if channels is None else set(channels) | {"t"}
+        self.arrays: dict[str, NDArray[Any]] = {"t": np.zeros(n)}
+        self.arrays.update({k: np.zeros((n, size)) for k in CHANNELS if k in keep and k != "t"})
+        self.arrays.update({k: np.zeros((n, size), dtype=bool) for k in FLAGS if k in keep})
 
     def add_channel(self, name: str) -> NDArray[Any]:
         """Adds a float channel (e.g. a controller's telemetry) and returns its full array."""
         if name in self.arrays:
             raise ValueError(f"log channel {name!r} exists already")
-        self.arrays[name] = np.zeros(self.n)
+        self.arrays[name] = np.zeros((self.n, self.size)) if self.size else np.zeros(self.n)
         return self.arrays[name]
+
+    def variant(self, i: int) -> Log:
+        """The log of variant ``i`` alone: (N,) views of its columns, its own length."""
+        view = Log.__new__(Log)
+        view.n, view.size, view.length = self.n, 0, int(self.lengths[i])
+        view.lengths = self.lengths[i : i + 1]
+        view.arrays = {k: (v if v.ndim == 1 else v[:, i]) for k, v in self.arrays.items()}
+        return view
 
     def __getattr__(self, name: str) -> NDArray[Any]:
         arrays = self.__dict__.get("arrays", {})

@@ -16,6 +16,8 @@ import numpy as np
 class ArmParams:
     """Planar two-link parameters in the notation of Table 1 (SI units).
 
+    Fields are floats for one arm, or arrays of shape (B,) for a batch (``stack_params``).
+
     Attributes:
         m1: Link-1 mass [kg].
         m2: Link-2 mass [kg] (effective: includes any payload).
@@ -40,8 +42,8 @@ class ArmParams:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if not np.isfinite(value) or value < 0.0:
+            value = np.asarray(getattr(self, field.name))
+            if not np.all(np.isfinite(value)) or np.any(value < 0.0):
                 raise ValueError(f"ArmParams.{field.name} must be finite and >= 0, got {value!r}")
 
     @property
@@ -73,3 +75,12 @@ class ArmParams:
         """
         ratio = -self.h22 / self.coupling if self.coupling > 0 else -np.inf
         return float(np.arccos(ratio)) if -1.0 <= ratio <= 1.0 else float("nan")
+
+
+def stack_params(params: list[ArmParams]) -> ArmParams:
+    """One ArmParams whose fields are arrays of shape (B,): a batch of arms.
+
+    Every function of ``twin.dynamics`` broadcasts over it, variant by variant.
+    """
+    names = [f.name for f in dataclasses.fields(ArmParams)]
+    return ArmParams(**{n: np.array([getattr(p, n) for p in params]) for n in names})

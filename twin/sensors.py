@@ -18,6 +18,7 @@ All state is preallocated; :meth:`Sensors.read` writes into caller-owned arrays.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,25 +61,34 @@ def filter_lag(cutoff_hz: float, sample_rate_hz: float) -> float:
 
 
 class Sensors:
-    """Encoders, tachometer A/D and passive-velocity filter for a batch of ``size`` arms.
+    """Encoders, tachometer A/D and passive-velocity filter for a batch of B arms.
+
+    Every parameter is per variant (arrays of shape (B,)), so one batch can mix sensor
+    options.  Tachometer noise is drawn from each variant's own generator in blocks of one
+    simulated second (the same numbers as one draw of the whole run).
 
     Args:
-        config: Plant options (resolutions, filter cut-off, noise).
-        size: Batch size B.
-        noise: Pre-drawn standard normal samples for the tachometer, shape (N, B), or None
-            for no noise; row k is used at sample k.
+        configs: One plant config per variant (B of them).
+        rngs: One generator per variant (its run's single ``numpy.random.Generator``).
     """
 
-    def __init__(self, config: PlantConfig, size: int, noise: Array | None) -> None:
-        self.enabled = config.use_sensors
-        self.encoder_res = 2.0 * math.pi / config.encoder_counts
-        self.tach_res = config.tach_resolution
-        half = 2 ** (config.converter_bits - 1)
+    BLOCK = 2900  # noise samples drawn per variant at a time
+
+    def __init__(self, configs: Sequence[PlantConfig], rngs: Sequence[np.random.Generator]) -> None:
+        size = len(configs)
+        self.enabled = np.array([c.use_sensors for c in configs])
+        self.all_on, self.all_off = bool(self.enabled.all()), not self.enabled.any()
+        self.encoder_res = np.array([2.0 * math.pi / c.encoder_counts for c in configs])
+        self.tach_res = np.array([c.tach_resolution for c in configs])
+        half = np.array([2.0 ** (c.converter_bits - 1) for c in configs])
         self.tach_lo, self.tach_hi = -half * self.tach_res, (half - 1) * self.tach_res
-        self.tach_noise = config.tach_noise_std
-        self.noise = noise
-        self.rate = config.sample_rate_hz
-        self.coef = butterworth2(config.velocity_filter_hz, config.sample_rate_hz)
+        self.tach_noise = np.array([c.tach_noise_std if c.use_sensors else 0.0 for c in configs])
+        self.noisy = np.flatnonzero(self.tach_noise > 0)
+        self.rngs = list(rngs)
+        self.noise = np.zeros((self.BLOCK, size))
+        self.rate = configs[0].sample_rate_hz
+        coef = np.array([butterworth2(c.velocity_filter_hz, c.sample_rate_hz) for c in configs])
+        self.b0, self.b1, self.b2, self.a1, self.a2 = (coef[:, j].copy() for j in range(5))
         self.prev = np.zeros(size)
         self.s1 = np.zeros(size)
         self.s2 = np.zeros(size)
@@ -86,13 +96,13 @@ class Sensors:
         self.tmp = np.zeros(size)
         self.tach_saturated = np.zeros(size, dtype=np.int64)
         self._sat = np.zeros(size, dtype=bool)
+        self._off = ~self.enabled
 
     def reset(self, q: Array, qd: Array) -> None:
         """Initializes the filter as if it had run at steady state with rate ``qd`` [rad/s]."""
-        b0, _, b2, _, a2 = self.coef
         quantize_floor(q, self.encoder_res, self.prev)
-        np.multiply(qd, 1.0 - b0, out=self.s1)
-        np.multiply(qd, b2 - a2, out=self.s2)
+        np.multiply(qd, 1.0 - self.b0, out=self.s1)
+        np.multiply(qd, self.b2 - self.a2, out=self.s2)
         self.tach_saturated[:] = 0
 
     def read(
@@ -114,7 +124,7 @@ class Sensors:
             z: True active angle [rad], shape (B,).
             q: True passive angle [rad], shape (B,).
             zd: True active rate [rad/s], shape (B,).
-            qd: True passive rate [rad/s], shape (B,) (unused: the rate is estimated).
+            qd: True passive rate [rad/s], shape (B,) (used only where sensors are off).
             z_m: Output, active encoder reading [rad], shape (B,).
             q_m: Output, passive encoder reading [rad], shape (B,).
             zd_m: Output, tachometer reading [rad/s], shape (B,).
@@ -123,16 +133,19 @@ class Sensors:
         Returns:
             Boolean array (B,): the tachometer saturated at this sample.
         """
-        if not self.enabled:
+        if self.all_off:
             z_m[:], q_m[:], zd_m[:], qd_m[:] = z, q, zd, qd
-            self._sat[:] = False
             return self._sat
         quantize_floor(z, self.encoder_res, z_m)
         quantize_floor(q, self.encoder_res, q_m)
         # Tachometer: noise, 12-bit A/D (round to nearest count), clip, count saturation.
         tmp = self.tmp
-        if self.noise is not None and self.tach_noise > 0.0:
-            np.multiply(self.noise[k], self.tach_noise, out=tmp)
+        if self.noisy.size:
+            row = k % self.BLOCK
+            if row == 0:
+                for i in self.noisy:  # once per simulated second, not per sample
+                    self.noise[:, i] = self.rngs[i].standard_normal(self.BLOCK)
+            np.multiply(self.noise[row], self.tach_noise, out=tmp)
             tmp += zd
         else:
             tmp[:] = zd
@@ -141,20 +154,26 @@ class Sensors:
         tmp *= self.tach_res
         np.clip(tmp, self.tach_lo, self.tach_hi, out=zd_m)
         np.not_equal(tmp, zd_m, out=self._sat)
-        self.tach_saturated += self._sat
         # Passive velocity: backward difference of the encoder, then the biquad (DF2T).
-        b0, b1, b2, a1, a2 = self.coef
         x = self.x
         np.subtract(q_m, self.prev, out=x)
         x *= self.rate
         self.prev[:] = q_m
-        np.multiply(x, b0, out=qd_m)
+        np.multiply(x, self.b0, out=qd_m)
         qd_m += self.s1
-        np.multiply(x, b1, out=self.s1)
+        np.multiply(x, self.b1, out=self.s1)
         self.s1 += self.s2
-        np.multiply(qd_m, a1, out=tmp)
+        np.multiply(qd_m, self.a1, out=tmp)
         self.s1 -= tmp
-        np.multiply(x, b2, out=self.s2)
-        np.multiply(qd_m, a2, out=tmp)
+        np.multiply(x, self.b2, out=self.s2)
+        np.multiply(qd_m, self.a2, out=tmp)
         self.s2 -= tmp
+        if not self.all_on:  # ideal variants: the true state, no saturation
+            off = self._off
+            np.copyto(z_m, z, where=off)
+            np.copyto(q_m, q, where=off)
+            np.copyto(zd_m, zd, where=off)
+            np.copyto(qd_m, qd, where=off)
+            self._sat &= self.enabled
+        self.tach_saturated += self._sat
         return self._sat

@@ -8,16 +8,15 @@ active joint the extra torque
 
 on top of the motor's u gives exactly q'' = f + b (u + tau_d) = the paper's q'', while z
 still obeys eq. (38) (the elbow torque is zero).  f and b are those of the true plant
-(payload included).  tau_d is recomputed at every physics substep from the state and time
-at the substep's start and held over it.  It acts only while the brake is released
-(f and b describe the free elbow).
+(payload included).  tau_d is computed from the state at each 2.9 kHz sample and held over
+the period, like the motor torque.  It acts only while the brake is released (f and b
+describe the free elbow).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
+from numpy.typing import ArrayLike
 
 from twin.dynamics import reduced, torque_per_b
 from twin.params import ArmParams
@@ -25,16 +24,20 @@ from twin.params import ArmParams
 
 def uncertainty_torque(
     p: ArmParams,
-    t: float,
-    q: float,
-    zd: float,
-    qd: float,
-    u: float,
-    amp_f: float,
-    amp_b: float,
-    freq_hz: float,
-) -> float:
+    t: ArrayLike,
+    q: ArrayLike,
+    zd: ArrayLike,
+    qd: ArrayLike,
+    u: ArrayLike,
+    amp_f: ArrayLike,
+    amp_b: ArrayLike,
+    freq_hz: ArrayLike,
+) -> np.ndarray:
     """tau_d [N m] that turns the true plant into eqs. (41)-(42) at time ``t`` [s].
+
+    Batched: every argument broadcasts (shape (B,) for a batch; ``p`` may be stacked).
+    Where H21 = 0 the term f / b is infinite and tau_d is returned as 0 (the elbow
+    cannot be steered there; the plant then runs without the uncertainty).
 
     Args:
         p: True arm parameters.
@@ -47,8 +50,10 @@ def uncertainty_torque(
         amp_b: Amplitude on b.
         freq_hz: Frequency of the sine [Hz].
     """
-    s = math.sin(2.0 * math.pi * freq_hz * t)
-    return amp_b * s * u + amp_f * s * float(torque_per_b(p, q, zd, qd))
+    s = np.sin(2.0 * np.pi * np.asarray(freq_hz) * np.asarray(t))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = s * (np.asarray(amp_b) * u + np.asarray(amp_f) * torque_per_b(p, q, zd, qd))
+    return np.where(np.isfinite(tau), tau, 0.0)
 
 
 def uncertain_reduced(

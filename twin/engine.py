@@ -1,0 +1,338 @@
+"""The batched 2.9 kHz sample-and-hold loop: B variants in lock step on ``mujoco.batch``.
+
+Every control sample k (t_k = k / rate, counted in integers, no drift), for all variants
+at once (numpy over the batch axis; no Python loop over variants inside a period):
+
+1. read the true states, sample the sensors (encoders, tachometer, velocity filter);
+2. brake commands (schedule or controller) start their latency; due switches apply;
+3. the controller maps the observations to torques; the D/A quantizes/saturates them;
+4. the Sec IV uncertainty torque (if on) is computed from the state at t_k and held;
+5. ``Batch.step`` advances every live variant ``substeps`` RK4 steps on both cores;
+6. brake torques, limit hits and divergence are checked; a failed variant is frozen and
+   recorded with its reason, the others go on.
+
+``mujoco.batch`` is bit-identical to a loop over one MjData per simulation at any thread
+count, and everything else is element-wise, so a variant gives the same log in a batch as
+alone (``twin.simulate`` is this loop with B = 1).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from collections.abc import Callable, Collection, Sequence
+from typing import Any
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from controllers.base import Controller, Observation
+from twin.actuator import CommandPath
+from twin.brake import Brake
+from twin.config import PlantConfig
+from twin.log import Event, Log
+from twin.model import arm_params, build_model, resolve
+from twin.params import stack_params
+from twin.sensors import Sensors
+from twin.uncertainty import uncertainty_torque
+
+MAX_RATE = 1.0e3  # rad/s; a joint faster than this is taken as diverged
+EPISODE_GAP = 29  # samples (10 ms) without saturation that end a saturation episode
+BAD_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+@dataclasses.dataclass
+class Failure:
+    """Why and when a variant stopped: sample time [s], reason, state (z, q, zd, qd)."""
+
+    t: float
+    reason: str
+    state: tuple[float, float, float, float]
+
+
+@dataclasses.dataclass
+class BatchResult:
+    """Everything :func:`run_batch` computed, per variant.
+
+    Attributes:
+        log: (N, B) channels; ``log.lengths[i]`` samples are valid for variant i.
+        events: Events per variant.
+        dac_saturated, tach_saturated, limit_hits: Counts per variant, shape (B,).
+        final_state: (B, 4) states (z, q, zd, qd) after the last step each variant took.
+        failures: None or a :class:`Failure` per variant.
+        mujoco_warnings: MuJoCo warning counts per variant (name -> count).
+        configs: The plant configs.
+    """
+
+    log: Log
+    events: list[list[Event]]
+    dac_saturated: np.ndarray
+    tach_saturated: np.ndarray
+    limit_hits: np.ndarray
+    final_state: np.ndarray
+    failures: list[Failure | None]
+    mujoco_warnings: list[dict[str, int]]
+    configs: list[PlantConfig]
+
+
+def models_for(configs: Sequence[PlantConfig]) -> list[mujoco.MjModel]:
+    """One model per variant (copies: each keeps its own brake lock angle)."""
+    built: dict[PlantConfig, mujoco.MjModel] = {}
+    out = []
+    for c in configs:
+        if c not in built:
+            built[c] = build_model(c)
+        out.append(copy.copy(built[c]))
+    return out
+
+
+def run_batch(
+    *,
+    controller: Controller,
+    configs: Sequence[PlantConfig],
+    duration: float,
+    initial_states: np.ndarray,
+    brake_engaged: np.ndarray,
+    brake_schedule: Sequence[tuple[float, bool]] = (),
+    seeds: Sequence[int],
+    models: Sequence[mujoco.MjModel] | None = None,
+    nthread: int | None = None,
+    channels: Collection[str] | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> BatchResult:
+    """Runs B variants of the closed loop in lock step (arguments validated by the caller).
+
+    Args:
+        controller: Batched torque law (``controllers.base``), optionally ``brake_command``.
+        configs: B plant configs with one sample rate and substep count.
+        duration: Simulated time [s].
+        initial_states: (B, 4) initial (z, q, zd, qd).
+        brake_engaged: (B,) brake state at t = 0.
+        brake_schedule: (time, engage) commands shared by all variants.
+        seeds: B seeds, one ``numpy.random.Generator`` per variant.
+        models: B models compiled for the configs (default: built from the MJCF).
+        nthread: Threads of the batch (default: 1 for one variant, else 2).
+        channels: Log channels to keep (None: all).
+        progress: Called as ``progress(simulated, total)`` once per simulated second.
+    """
+    cfg0 = configs[0]
+    size, rate, substeps = len(configs), cfg0.sample_rate_hz, cfg0.substeps
+    n = round(duration * rate)
+    models = [copy.copy(m) for m in models] if models is not None else models_for(configs)
+    h = resolve(models[0])
+    batch = mjbatch.Batch(models[0], nsim=size, nthread=nthread or (1 if size == 1 else 2))
+    batch.set_models(models)
+    qpos, qvel, ctrl = batch.bind("qpos"), batch.bind("qvel"), batch.bind("ctrl")
+    qfrc, eq_active = batch.bind("qfrc_applied"), batch.bind("eq_active")
+    qfrc_con = batch.bind("qfrc_constraint")
+    qpos[:, h.z_qpos], qpos[:, h.q_qpos] = initial_states[:, 0], initial_states[:, 1]
+    qvel[:, h.z_dof], qvel[:, h.q_dof] = initial_states[:, 2], initial_states[:, 3]
+
+    sensors = Sensors(configs, [np.random.default_rng(s) for s in seeds])
+    sensors.reset(initial_states[:, 1], initial_states[:, 3])
+    gear = np.array([resolve(m).gear for m in models])
+    dac = CommandPath(configs, np.array([resolve(m).torque_max for m in models]))
+    brake = Brake(
+        models,
+        qpos,
+        eq_active,
+        h,
+        [c.engage_latency for c in configs],
+        [c.release_latency for c in configs],
+        lambda: batch.set_models(models),
+    )
+    brake.set(brake_engaged)
+    controller.reset()
+    brake_policy = getattr(controller, "brake_command", None)
+    uncertain = np.array([c.uncertainty for c in configs])
+    any_uncertain = bool(uncertain.any())
+    if any_uncertain:
+        plant = stack_params([arm_params(m) for m in models])
+        amp_f = np.array([c.uncertainty_f for c in configs]) * uncertain
+        amp_b = np.array([c.uncertainty_b for c in configs]) * uncertain
+        freq = np.array([c.uncertainty_hz for c in configs])
+
+    log = Log(n, size, channels)
+    a = log.arrays
+    rows = {
+        k: a.get(k)
+        for k in (
+            "z",
+            "q",
+            "zd",
+            "qd",
+            "z_meas",
+            "q_meas",
+            "zd_meas",
+            "qd_meas",
+            "u_cmd",
+            "u_applied",
+            "tau_dist",
+            "brake_torque",
+            "brake",
+            "dac_saturated",
+            "tach_saturated",
+        )
+    }
+    obs = Observation.zeros(size)
+    true, meas = np.zeros((4, size)), np.zeros((4, size))
+    applied, safe_u, hold = np.zeros(size), np.zeros(size), np.zeros(size)
+    tau = np.zeros(size)
+    events: list[list[Event]] = [[] for _ in range(size)]
+    failures: list[Failure | None] = [None] * size
+    alive = np.ones(size, dtype=bool)
+    ids: np.ndarray | None = None  # None: step all
+    lo, hi = h.z_range
+    at_limit = np.zeros(size, dtype=bool)
+    limit_hits = np.zeros(size, dtype=np.int64)
+    last_dac = np.full(size, -EPISODE_GAP - 1)
+    last_tach = np.full(size, -EPISODE_GAP - 1)
+    warn0 = batch.warning[:, :, 1].copy()
+    schedule = sorted((float(t), bool(e)) for t, e in brake_schedule)
+    next_cmd, telemetry = 0, []
+    zi, qi, zv, qv = h.z_qpos, h.q_qpos, h.z_dof, h.q_dof
+
+    def fail(mask: np.ndarray, t: float, reason: str, done: int) -> None:
+        nonlocal ids
+        for i in np.flatnonzero(mask & alive):
+            failures[i] = Failure(
+                t,
+                reason,
+                (float(qpos[i, zi]), float(qpos[i, qi]), float(qvel[i, zv]), float(qvel[i, qv])),
+            )
+            log.lengths[i] = done
+        alive[mask] = False
+        ids = np.flatnonzero(alive)
+
+    for k in range(n):
+        t = k / rate
+        true[0], true[1], true[2], true[3] = qpos[:, zi], qpos[:, qi], qvel[:, zv], qvel[:, qv]
+        tach_sat = sensors.read(
+            k, true[0], true[1], true[2], true[3], meas[0], meas[1], meas[2], meas[3]
+        )
+        while next_cmd < len(schedule) and schedule[next_cmd][0] <= t + 1e-12:
+            brake.command(t, schedule[next_cmd][1])
+            next_cmd += 1
+        obs.t[:] = t
+        obs.z[:], obs.q[:], obs.zd[:], obs.qd[:] = meas[0], meas[1], meas[2], meas[3]
+        obs.brake[:] = brake.engaged
+        if brake_policy is not None:
+            brake.command(t, brake_policy(obs))
+        switched = brake.update(t)
+        if switched is not None:
+            obs.brake[:] = brake.engaged
+            for i in np.flatnonzero(switched & alive):
+                kind = "brake_engage" if brake.engaged[i] else "brake_release"
+                events[i].append(Event(t, kind, f"passive at {qpos[i, qi]:.6f} rad"))
+        u = controller(obs)
+        if k == 0:
+            telemetry = [
+                (src, log.add_channel(name if name not in a else f"ctrl_{name}"))
+                for name, src in getattr(controller, "telemetry", {}).items()
+            ]
+        finite = np.isfinite(u)
+        if not finite.all():
+            fail(~finite, t, "controller returned a non-finite torque", k)
+        np.copyto(safe_u, u)
+        safe_u[~alive] = 0.0
+        dac_sat = dac.apply(safe_u, applied)
+        np.divide(applied, gear, out=hold)
+        ctrl[:, h.motor] = hold
+        if any_uncertain:
+            tau[:] = uncertainty_torque(
+                plant, t, true[1], true[2], true[3], applied, amp_f, amp_b, freq
+            )
+            tau[brake.engaged] = 0.0
+            qfrc[:, zv] = tau
+        a["t"][k] = t
+        for key, value in (
+            ("z", true[0]),
+            ("q", true[1]),
+            ("zd", true[2]),
+            ("qd", true[3]),
+            ("z_meas", meas[0]),
+            ("q_meas", meas[1]),
+            ("zd_meas", meas[2]),
+            ("qd_meas", meas[3]),
+            ("u_cmd", u),
+            ("u_applied", applied),
+            ("tau_dist", tau),
+            ("brake", brake.engaged),
+            ("dac_saturated", dac_sat),
+            ("tach_saturated", tach_sat),
+        ):
+            row = rows[key]
+            if row is not None:
+                row[k] = value
+        for src, dst in telemetry:
+            dst[k] = src
+        for sat, last, kind, what in (
+            (dac_sat, last_dac, "dac_saturation", u),
+            (tach_sat, last_tach, "tach_saturation", true[2]),
+        ):
+            if sat.any():
+                for i in np.flatnonzero(sat & (k - last > EPISODE_GAP) & alive):
+                    label = "command" if kind == "dac_saturation" else "active rate"
+                    events[i].append(Event(t, kind, f"{label} {what[i]:.3f}"))
+                last[sat] = k
+        try:
+            batch.step(ids=ids, nstep=substeps)
+        except mjbatch.SimulationError as err:
+            bad = np.zeros(size, dtype=bool)
+            bad[err.ids] = True
+            fail(bad, t + 1 / rate, f"MuJoCo error: {batch.error(int(err.ids[0]))}", k + 1)
+        if rows["brake_torque"] is not None:
+            brake.torque(qfrc_con, rows["brake_torque"][k])
+        log.lengths[alive] = k + 1
+        zd_now, qd_now, q_now = qvel[:, zv], qvel[:, qv], qpos[:, qi]
+        diverged = ~(
+            (np.abs(zd_now) < MAX_RATE) & (np.abs(qd_now) < MAX_RATE) & np.isfinite(q_now)
+        ) | (batch.warning[:, BAD_QACC, 1] != warn0[:, BAD_QACC])
+        if (diverged & alive).any():
+            fail(diverged, t + 1 / rate, "simulation diverged", k + 1)
+        z_now = qpos[:, zi]
+        hit = (z_now < lo) | (z_now > hi)
+        new = hit & ~at_limit & alive
+        if new.any():
+            limit_hits += new
+            for i in np.flatnonzero(new):
+                events[i].append(
+                    Event(t + 1 / rate, "limit_hit", f"active at {math.degrees(z_now[i]):.2f} deg")
+                )
+        at_limit[:] = hit
+        if progress is not None and (k + 1) % round(rate) == 0:
+            progress((k + 1) / rate, n / rate)
+
+    log.length = int(log.lengths.max(initial=0))
+    warnings = batch.warning[:, :, 1] - warn0
+    return BatchResult(
+        log=log,
+        events=events,
+        dac_saturated=dac.saturated.copy(),
+        tach_saturated=sensors.tach_saturated.copy(),
+        limit_hits=limit_hits,
+        final_state=np.column_stack([qpos[:, zi], qpos[:, qi], qvel[:, zv], qvel[:, qv]]),
+        failures=failures,
+        mujoco_warnings=[
+            {mujoco.mjtWarning(j).name: int(c) for j, c in enumerate(w) if c} for w in warnings
+        ],
+        configs=list(configs),
+    )
+
+
+def variant_result(result: BatchResult, i: int) -> Any:
+    """The :class:`twin.log.SimResult` of variant ``i`` (its log as (N,) views)."""
+    from twin.log import SimResult
+
+    return SimResult(
+        log=result.log.variant(i),
+        events=result.events[i],
+        dac_saturated=int(result.dac_saturated[i]),
+        tach_saturated=int(result.tach_saturated[i]),
+        limit_hits=int(result.limit_hits[i]),
+        final_state=tuple(float(x) for x in result.final_state[i]),
+        config=result.configs[i],
+        mujoco_warnings=result.mujoco_warnings[i],
+    )
