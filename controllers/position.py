@@ -15,6 +15,7 @@ The supervisor is a controller (numpy only): it returns torque and implements
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,6 +55,7 @@ class TwoStepPosition:
         move_time: Duration of the shoulder's profile [s].
         q_tol: Elbow error that allows locking [rad].
         qd_tol: Elbow rate that allows locking [rad/s].
+        gains: Keyword gains of the steering law (scalars or (B,) arrays).
     """
 
     telemetry_names = ("phase", "q_ref", "qd_ref", "s", "z_ref")
@@ -69,6 +71,7 @@ class TwoStepPosition:
         move_time: float = 1.5,
         q_tol: float = math.radians(0.5),
         qd_tol: float = 0.1,
+        gains: dict[str, Any] | None = None,
     ) -> None:
         check_passive_target(params, q_target)
         if steer not in ("smc", "ctc"):
@@ -78,7 +81,7 @@ class TwoStepPosition:
         self.q_profile = MinimumJerk(0.0, q_target, steer_time)
         self.z_profile = MinimumJerk(0.0, z_target, move_time, t0=np.inf)
         law = SlidingMode if steer == "smc" else ComputedTorque
-        self.steer = law(params, self.q_profile)
+        self.steer = law(params, self.q_profile, **(gains or {}))
         self.pd = JointPD(params, self.z_profile)
         self.steer_time = steer_time
         self.phase = np.zeros(0)

@@ -82,6 +82,23 @@ def _out_dir(text: str) -> Path:
     return path
 
 
+def _toml_file(text: str) -> Path:
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"no such sweep file {text!r}")
+    return path
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return value
+
+
 def _rrd_file(text: str) -> Path:
     path = Path(text)
     if not path.is_file():
@@ -122,6 +139,43 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("--json", type=_out_file, help="write scenarios and claims as JSON")
     rep.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+
+    sweep = sub.add_parser("sweep", help="grid / Monte Carlo robustness sweep (batched)")
+    sweep.add_argument(
+        "scenario", nargs="?", choices=list(SCENARIOS), help="scenario (or give --file)"
+    )
+    sweep.add_argument("--file", type=_toml_file, help="sweep description (TOML)")
+    sweep.add_argument(
+        "--controller",
+        action="append",
+        choices=list(CONTROLLERS),
+        help="controller (repeat for several; default: the scenario's set)",
+    )
+    sweep.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="NAME=V1,V2,...",
+        help="grid values of a parameter (repeat: cartesian product)",
+    )
+    sweep.add_argument("--samples", type=_count, default=0, help="Monte Carlo variants")
+    sweep.add_argument(
+        "--range",
+        action="append",
+        default=[],
+        metavar="NAME=LOW:HIGH",
+        help="uniform Monte Carlo range of a parameter (repeat)",
+    )
+    sweep.add_argument("--seed", type=_seed, default=0, help="Monte Carlo / base seed")
+    sweep.add_argument("--duration", type=_duration, help="simulated seconds per run")
+    sweep.add_argument("--chunk", type=_count, default=64, help="variants per batch (64)")
+    sweep.add_argument("--ideal", action="store_true", help="ideal sensors for every variant")
+    sweep.add_argument(
+        "--out",
+        type=_out_dir,
+        required=True,
+        help="folder for variants.csv/.jsonl, summary.json, summary.rrd",
+    )
 
     report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
     report.add_argument("--out", type=_out_dir, required=True, help="folder for the PNGs")
@@ -210,6 +264,74 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep_spec(args: argparse.Namespace) -> object:
+    from twin.sweep import SweepSpec, load_spec
+
+    if args.file is not None:
+        if args.scenario or args.grid or args.range or args.samples:
+            raise ValueError("give either --file or the scenario with --grid/--range/--samples")
+        return load_spec(args.file)
+    if args.scenario is None:
+        raise ValueError("give a scenario (or --file)")
+    grid: dict[str, tuple[float, ...]] = {}
+    for item in args.grid:
+        name, _, values = item.partition("=")
+        try:
+            grid[name.strip()] = tuple(float(v) for v in values.split(",") if v.strip())
+        except ValueError:
+            raise ValueError(f"--grid {item!r}: expected NAME=V1,V2,... with numbers") from None
+    ranges: dict[str, tuple[float, float]] = {}
+    for item in args.range:
+        name, _, bounds = item.partition("=")
+        low, sep, high = bounds.partition(":")
+        try:
+            ranges[name.strip()] = (float(low), float(high)) if sep else ()  # type: ignore
+        except ValueError:
+            raise ValueError(f"--range {item!r}: expected NAME=LOW:HIGH with numbers") from None
+    return SweepSpec(
+        scenario=args.scenario,
+        controllers=tuple(args.controller or ()),
+        grid=grid,
+        samples=args.samples,
+        ranges=ranges,
+        seed=args.seed,
+        duration=args.duration,
+        ideal=True if args.ideal else None,
+        chunk=args.chunk,
+    )
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import json as _json
+
+    from twin.sweep import run_sweep
+
+    try:
+        spec = _sweep_spec(args)
+    except ValueError as err:
+        return _fail_usage("sweep", str(err))
+    start = time.perf_counter()
+    summary = run_sweep(spec, args.out, progress=_progress)
+    for name, block in summary["controllers"].items():
+        m = block["metrics"].get("rms_error_deg")
+        text = (
+            ""
+            if m is None
+            else (
+                f" rms error deg: mean {m['mean']:.4f} median "
+                f"{m['median']:.4f} p95 {m['p95']:.4f} max {m['max']:.4f}"
+            )
+        )
+        print(f"{name}: {block['variants']} variants, {block['failed']} failed;{text}")
+    print(
+        f"wrote {args.out}/variants.csv, variants.jsonl, summary.json, summary.rrd "
+        f"({time.perf_counter() - start:.1f} s)"
+    )
+    if summary["failures"]:
+        print(_json.dumps(summary["failures"][:5]))
+    return 0
+
+
 def _report(args: argparse.Namespace) -> int:
     try:
         from twin.report import write_report
@@ -274,6 +396,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "run": _run,
         "reproduce": _reproduce,
         "report": _report,
+        "sweep": _sweep,
         "view": _view,
         "demo": _demo,
     }

@@ -173,29 +173,51 @@ def make_controller(
     *,
     q_target: float | None = None,
     z_target: float | None = None,
+    **gains: Any,
 ) -> Controller:
-    """Builds controller ``name`` for ``scenario`` on the nominal ``params``."""
+    """Builds controller ``name`` for ``scenario`` on the nominal ``params``.
+
+    ``gains`` (scalars or (B,) arrays) override the law's defaults: lam, phi, eta,
+    upsilon_f, upsilon_b for smc; kp, kd for ctc and pd (in ``position`` they go to the
+    steering law).
+    """
     if name not in scenario.allowed:
         raise ValueError(
             f"controller {name!r} does not apply to scenario {scenario.name!r}; "
             f"allowed: {', '.join(scenario.allowed)}"
         )
+    allowed = GAINS.get(name, ())
+    unknown = sorted(set(gains) - set(allowed))
+    if unknown:
+        raise ValueError(
+            f"gain {unknown[0]!r} does not apply to controller {name!r}; "
+            f"allowed: {', '.join(allowed) or 'none'}"
+        )
     if scenario.kind == "position":
         qt = POSITION_Q_TARGET if q_target is None else q_target
         zt = POSITION_Z_TARGET if z_target is None else z_target
         if name == "pd":
-            return JointPD(params, MinimumJerk(0.0, zt, 1.5))
-        return TwoStepPosition(params, q_target=qt, z_target=zt, steer=name)
+            return JointPD(params, MinimumJerk(0.0, zt, 1.5), **gains)
+        return TwoStepPosition(params, q_target=qt, z_target=zt, steer=name, gains=gains)
     reference = (
         CosineTracking()
         if scenario.kind == "tracking"
         else Step(math.pi / 3 if q_target is None else q_target)
     )
     if name == "smc":
-        return SlidingMode(params, reference)
+        return SlidingMode(params, reference, **gains)
     if name == "ctc":
-        return ComputedTorque(params, reference)
+        return ComputedTorque(params, reference, **gains)
     return _Passive(NoControl(), reference)
+
+
+#: Gains each controller accepts (``make_controller(..., **gains)``, sweeps).
+GAINS: dict[str, tuple[str, ...]] = {
+    "smc": ("lam", "phi", "eta", "upsilon_f", "upsilon_b"),
+    "ctc": ("kp", "kd"),
+    "pd": ("kp", "kd"),
+    "none": (),
+}
 
 
 class _Passive:
@@ -203,12 +225,16 @@ class _Passive:
 
     def __init__(self, inner: Controller, reference: Any) -> None:
         self.inner, self.reference = inner, reference
-        self.telemetry = {k: np.zeros(1) for k in ("q_ref", "qd_ref", "qdd_ref")}
+        self.telemetry: dict[str, np.ndarray] = {}
 
     def reset(self) -> None:
+        """Resets the wrapped controller."""
         self.inner.reset()
 
     def __call__(self, obs: Any) -> Any:
+        """The wrapped controller's torque; the reference goes to the telemetry."""
+        if not self.telemetry or self.telemetry["q_ref"].shape != obs.t.shape:
+            self.telemetry = {k: np.zeros(obs.t.shape) for k in ("q_ref", "qd_ref", "qdd_ref")}
         tm = self.telemetry
         self.reference(obs.t, tm["q_ref"], tm["qd_ref"], tm["qdd_ref"])
         return self.inner(obs)
@@ -239,6 +265,32 @@ def position_metrics(result: SimResult, q_target: float, z_target: float) -> dic
             + len(result.events_of("brake_release")),
         }
     )
+    return metrics
+
+
+def scenario_metrics(
+    scenario: Scenario,
+    controller: str,
+    result: SimResult,
+    nominal: SimResult | None = None,
+    *,
+    q_target: float | None = None,
+    z_target: float | None = None,
+) -> dict[str, Any]:
+    """The METRICS block of one run (and, for the payload scenario, its nominal twin)."""
+    if scenario.kind == "position":
+        qt = POSITION_Q_TARGET if q_target is None else q_target
+        zt = POSITION_Z_TARGET if z_target is None else z_target
+        metrics = position_metrics(result, 0.0 if controller == "pd" else qt, zt)
+    else:
+        metrics = tracking_metrics(result.log, PHI if controller == "smc" else None)
+    metrics["limit_hits"] = result.limit_hits
+    if nominal is not None:
+        base = nominal.log.q - nominal.log.q_ref
+        err = result.log.q - result.log.q_ref
+        metrics["error_change_deg"] = math.degrees(error_change(err, base))
+        metrics["nominal_rms_error_deg"] = tracking_metrics(nominal.log)["rms_error_deg"]
+        metrics["payload_mass_kg"] = result.config.payload_mass
     return metrics
 
 
@@ -286,23 +338,14 @@ def run_scenario(
         except PhysicsError as err:
             err.runs, err.controller = runs, cname  # what finished, for the caller to write
             raise
-        if scenario.kind == "position":
-            qt = POSITION_Q_TARGET if q_target is None else q_target
-            zt = POSITION_Z_TARGET if z_target is None else z_target
-            metrics = position_metrics(result, 0.0 if cname == "pd" else qt, zt)
-        else:
-            metrics = tracking_metrics(result.log, PHI if cname == "smc" else None)
-        metrics["limit_hits"] = result.limit_hits
         nominal = None
         if scenario.payload and config.payload_mass > 0:
             if progress:
                 progress(f"{name}: {cname} (nominal arm)")
             ctrl = make_controller(scenario, cname, params, q_target=q_target)
             nominal = simulate(controller=ctrl, config=config.replace(payload_mass=0.0), **kwargs)
-            base = nominal.log.q - nominal.log.q_ref
-            err = result.log.q - result.log.q_ref
-            metrics["error_change_deg"] = math.degrees(error_change(err, base))
-            metrics["nominal_rms_error_deg"] = tracking_metrics(nominal.log)["rms_error_deg"]
-            metrics["payload_mass_kg"] = config.payload_mass
+        metrics = scenario_metrics(
+            scenario, cname, result, nominal, q_target=q_target, z_target=z_target
+        )
         runs[cname] = Run(name, cname, result, metrics, nominal)
     return runs

@@ -385,3 +385,66 @@ def write_recording(
         log_events(rec, name, events)
     rec.flush()
     rec.disconnect()
+
+
+def write_sweep_recording(
+    path: str | Path, rows: Sequence[Mapping[str, Any]], parameters: Sequence[str]
+) -> None:
+    """A recording of a sweep's summary: each metric against the first swept parameter.
+
+    Timeline ``variant`` (a sequence) orders the variants by that parameter; per
+    controller ``C`` the entities ``/sweep/C/<metric>`` hold one scalar per variant, and
+    ``/sweep/parameter/<name>`` the parameter values, so a time-series view reads as
+    "metric vs parameter" (for example error vs payload for SMC and CTC).
+    """
+    rec = rr.RecordingStream(application_id="passive_arm_twin", recording_id="sweep")
+    metrics = [
+        m
+        for m in (
+            "rms_error_deg",
+            "max_error_deg",
+            "rms_torque_nm",
+            "error_change_deg",
+            "reach_time_s",
+        )
+        if any(r.get(m) is not None for r in rows)
+    ]
+    x = parameters[0] if parameters else "variant"
+    views = [
+        rrb.TimeSeriesView(name=f"{m} vs {x}", origin="/sweep", contents=[f"/sweep/*/{m}"])
+        for m in metrics
+    ]
+    views.append(rrb.TimeSeriesView(name=f"{x} (per variant)", origin="/sweep/parameter"))
+    rec.save(str(path), default_blueprint=rrb.Blueprint(rrb.Grid(*views), collapse_panels=True))
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    ok = [r for r in rows if not r["failed"]]
+    for c in controllers:
+        mine = sorted(
+            (r for r in ok if r["controller"] == c),
+            key=lambda r: (r.get(x, r["variant"]), r["variant"]),
+        )
+        if not mine:
+            continue
+        order = np.arange(len(mine))
+        color = COLORS.get(c, (128, 0, 128))
+        for m in metrics:
+            vals = np.array([np.nan if r.get(m) is None else r[m] for r in mine], dtype=float)
+            path_m = f"/sweep/{c}/{m}"
+            rec.log(
+                path_m,
+                rr.SeriesPoints(names=f"{c} {m}", colors=[color], marker_sizes=3.0),
+                static=True,
+            )
+            rec.send_columns(
+                path_m,
+                indexes=[rr.TimeColumn("variant", sequence=order)],
+                columns=rr.Scalars.columns(scalars=vals),
+            )
+        if c == controllers[0] and x != "variant":
+            rec.send_columns(
+                f"/sweep/parameter/{x}",
+                indexes=[rr.TimeColumn("variant", sequence=order)],
+                columns=rr.Scalars.columns(scalars=np.array([r[x] for r in mine], dtype=float)),
+            )
+    rec.flush()
+    rec.disconnect()
