@@ -392,10 +392,11 @@ def write_sweep_recording(
 ) -> None:
     """A recording of a sweep's summary: each metric against the first swept parameter.
 
-    Timeline ``variant`` (a sequence) orders the variants by that parameter; per
-    controller ``C`` the entities ``/sweep/C/<metric>`` hold one scalar per variant, and
-    ``/sweep/parameter/<name>`` the parameter values, so a time-series view reads as
-    "metric vs parameter" (for example error vs payload for SMC and CTC).
+    Two sequence timelines index the variants: ``<parameter> x1000`` (the parameter's
+    value in thousandths, so a time-series view plots metric vs parameter directly; for
+    example error vs payload mass in grams) and ``variant`` (sorted by the parameter).
+    Per controller ``C`` the entities ``/sweep/C/<metric>`` hold one point per variant;
+    ``/sweep/parameter/<name>`` holds the parameter values.
     """
     rec = rr.RecordingStream(application_id="passive_arm_twin", recording_id="sweep")
     metrics = [
@@ -410,13 +411,15 @@ def write_sweep_recording(
         if any(r.get(m) is not None for r in rows)
     ]
     x = parameters[0] if parameters else "variant"
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
     views = [
-        rrb.TimeSeriesView(name=f"{m} vs {x}", origin="/sweep", contents=[f"/sweep/*/{m}"])
+        rrb.TimeSeriesView(
+            name=f"{m} vs {x}", origin="/sweep", contents=[f"/sweep/{c}/{m}" for c in controllers]
+        )
         for m in metrics
     ]
     views.append(rrb.TimeSeriesView(name=f"{x} (per variant)", origin="/sweep/parameter"))
     rec.save(str(path), default_blueprint=rrb.Blueprint(rrb.Grid(*views), collapse_panels=True))
-    controllers = list(dict.fromkeys(r["controller"] for r in rows))
     ok = [r for r in rows if not r["failed"]]
     for c in controllers:
         mine = sorted(
@@ -425,26 +428,25 @@ def write_sweep_recording(
         )
         if not mine:
             continue
-        order = np.arange(len(mine))
+        xs = np.array([r.get(x, r["variant"]) for r in mine], dtype=float)
+        index = [
+            rr.TimeColumn(f"{x} x1000", sequence=np.round(xs * 1000).astype(np.int64)),
+            rr.TimeColumn("variant", sequence=np.arange(len(mine))),
+        ]
         color = COLORS.get(c, (128, 0, 128))
         for m in metrics:
             vals = np.array([np.nan if r.get(m) is None else r[m] for r in mine], dtype=float)
-            path_m = f"/sweep/{c}/{m}"
             rec.log(
-                path_m,
+                f"/sweep/{c}/{m}",
                 rr.SeriesPoints(names=f"{c} {m}", colors=[color], marker_sizes=3.0),
                 static=True,
             )
             rec.send_columns(
-                path_m,
-                indexes=[rr.TimeColumn("variant", sequence=order)],
-                columns=rr.Scalars.columns(scalars=vals),
+                f"/sweep/{c}/{m}", indexes=index, columns=rr.Scalars.columns(scalars=vals)
             )
-        if c == controllers[0] and x != "variant":
+        if c == controllers[0]:
             rec.send_columns(
-                f"/sweep/parameter/{x}",
-                indexes=[rr.TimeColumn("variant", sequence=order)],
-                columns=rr.Scalars.columns(scalars=np.array([r[x] for r in mine], dtype=float)),
+                f"/sweep/parameter/{x}", indexes=index, columns=rr.Scalars.columns(scalars=xs)
             )
     rec.flush()
     rec.disconnect()

@@ -1,0 +1,224 @@
+"""Batched runs and sweeps: identical to single runs, failures isolated, files as it goes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tracemalloc
+
+import numpy as np
+import pytest
+
+import twin
+from controllers.passive import SlidingMode
+from controllers.references import CosineTracking
+from twin.engine import run_batch, variant_result
+from twin.scenarios import nominal_params, run_scenario
+from twin.sweep import SweepSpec, load_spec, run_chunk, run_sweep, variants
+
+
+def test_mixed_batch_equals_single_runs_bit_for_bit():
+    """Different plants, sensors and seeds in one batch: each variant's log equals its own run."""
+    configs = [
+        twin.PlantConfig(),
+        twin.ideal_config(uncertainty=True),
+        twin.PlantConfig(payload_mass=0.9, velocity_filter_hz=40.0),
+        twin.PlantConfig(friction=False, tach_noise_std=0.003),
+    ]
+    states = np.array([[0, 0, 0, 0], [0.1, -0.2, 0, 0.5], [0, 0.3, 0.2, 0], [-0.5, 0, 0, 0]])
+    seeds = [0, 1, 2, 3]
+    p = nominal_params()
+    batch = run_batch(
+        controller=SlidingMode(p, CosineTracking(), lam=np.array([10, 8, 12, 10.0])),
+        configs=configs,
+        duration=0.5,
+        initial_states=states,
+        brake_engaged=np.zeros(4, bool),
+        seeds=seeds,
+    )
+    for i, cfg in enumerate(configs):
+        alone = twin.simulate(
+            controller=SlidingMode(p, CosineTracking(), lam=[10, 8, 12, 10.0][i]),
+            duration=0.5,
+            config=cfg,
+            initial_state=states[i],
+            seed=seeds[i],
+        )
+        mine = variant_result(batch, i)
+        for key, value in alone.log.as_dict().items():
+            np.testing.assert_array_equal(mine.log.as_dict()[key], value, err_msg=f"{i} {key}")
+        assert mine.events == alone.events
+
+
+def test_failed_variant_does_not_stop_the_batch():
+    class NanForOne:
+        def __init__(self):
+            self.inner = SlidingMode(nominal_params(), CosineTracking())
+
+        def reset(self):
+            self.inner.reset()
+
+        def __call__(self, obs):
+            u = self.inner(obs).copy()
+            if obs.t[0] >= 0.1:
+                u[1] = np.nan
+            return u
+
+    configs = [twin.PlantConfig()] * 3
+    batch = run_batch(
+        controller=NanForOne(),
+        configs=configs,
+        duration=0.3,
+        initial_states=np.zeros((3, 4)),
+        brake_engaged=np.zeros(3, bool),
+        seeds=[0, 1, 2],
+    )
+    assert batch.failures[0] is None and batch.failures[2] is None
+    assert batch.failures[1].reason == "controller returned a non-finite torque"
+    assert batch.failures[1].t == pytest.approx(0.1, abs=1 / 2900)
+    np.testing.assert_array_equal(batch.log.lengths, [870, 290, 870])
+
+
+def test_sweep_variant_equals_twin_run(tmp_path):
+    spec = SweepSpec(scenario="payload", grid={"payload_mass": (0.0, 0.9)}, duration=0.5, chunk=1)
+    rows = run_chunk(spec, 0, 2)
+    for row in rows:
+        single = run_scenario(
+            "payload",
+            row["controller"],
+            duration=0.5,
+            payload_mass=row["payload_mass"],
+            seed=row["variant"],
+        )
+        metrics = single[row["controller"]].metrics
+        for key, value in metrics.items():
+            assert row[key] == value, key  # bit-identical: same engine, B = 1 vs B = 2
+
+
+def test_grid_and_monte_carlo_variants():
+    spec = SweepSpec(
+        scenario="tracking", grid={"lam": (5.0, 10.0), "phi": (1.0, 2.0)}, controllers=("smc",)
+    )
+    assert variants(spec) == [
+        {"lam": 5.0, "phi": 1.0},
+        {"lam": 5.0, "phi": 2.0},
+        {"lam": 10.0, "phi": 1.0},
+        {"lam": 10.0, "phi": 2.0},
+    ]
+    mc = SweepSpec(scenario="tracking", samples=5, ranges={"payload_mass": (0.0, 1.0)}, seed=4)
+    first, again = variants(mc), variants(mc)
+    assert first == again and len(first) == 5
+    assert all(0.0 <= v["payload_mass"] <= 1.0 for v in first)
+
+
+def test_gain_sweep_changes_the_result():
+    spec = SweepSpec(
+        scenario="paper-sim", grid={"lam": (5.0, 20.0)}, controllers=("smc",), duration=0.5
+    )
+    rows = run_chunk(spec, 0, 2)
+    assert rows[0]["rms_error_deg"] != rows[1]["rms_error_deg"]
+
+
+def test_sweep_writes_as_it_goes_and_keeps_finished_chunks(tmp_path, monkeypatch):
+    import twin.sweep as sw
+
+    spec = SweepSpec(
+        scenario="tracking",
+        grid={"payload_mass": (0.0, 0.3, 0.6)},
+        duration=0.2,
+        chunk=1,
+        controllers=("smc",),
+    )
+    real = sw.run_chunk
+    calls = []
+
+    def interrupted(spec, start, stop):
+        calls.append(start)
+        if start == 2:
+            raise KeyboardInterrupt
+        return real(spec, start, stop)
+
+    monkeypatch.setattr(sw, "run_chunk", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, tmp_path / "out")
+    lines = (tmp_path / "out" / "variants.jsonl").read_text().splitlines()
+    assert [json.loads(line)["variant"] for line in lines] == [0, 1]
+    assert len((tmp_path / "out" / "variants.csv").read_text().splitlines()) == 3  # header + 2
+
+
+def test_sweep_summary_files(tmp_path):
+    spec = SweepSpec(scenario="tracking", grid={"payload_mass": (0.0, 0.5)}, duration=0.2)
+    summary = run_sweep(spec, tmp_path)
+    for name in ("variants.csv", "variants.jsonl", "summary.json", "summary.rrd"):
+        assert (tmp_path / name).is_file()
+    block = summary["controllers"]["smc"]["metrics"]["rms_error_deg"]
+    assert block["n"] == 2 and block["median"] <= block["p95"] <= block["max"]
+    assert json.loads((tmp_path / "summary.json").read_text())["variants"] == 2
+
+
+def test_memory_is_flat_in_the_number_of_chunks(tmp_path):
+    def peak(n):
+        spec = SweepSpec(
+            scenario="tracking",
+            grid={"payload_mass": tuple(np.linspace(0, 1, n))},
+            duration=0.3,
+            chunk=2,
+            controllers=("smc",),
+        )
+        tracemalloc.start()
+        run_sweep(spec, tmp_path / f"m{n}")
+        _, top = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        return top
+
+    small, large = peak(2), peak(8)
+    # 4x the variants in 4x the chunks: the peak is one chunk's logs (plus the final
+    # summary's few floats per row); 1.5x leaves room for allocator noise.
+    assert large < 1.5 * small
+
+
+def test_toml_file(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(
+        'scenario = "payload"\ncontrollers = ["smc"]\nduration = 0.5\n'
+        "[grid]\npayload_mass = [0.0, 0.9]\n[monte_carlo]\nsamples = 2\n"
+        "[monte_carlo.ranges]\nuncertainty_f = [0.0, 0.5]\n"
+    )
+    spec = load_spec(path)
+    assert spec.scenario == "payload" and spec.controllers == ("smc",)
+    assert len(variants(spec)) == 4
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("scenario = 'payload'\n[grid]\nmass = [1.0]\n", "unknown sweep parameter 'mass'"),
+        ("scenario = 'payload'\n[grid]\n", "empty sweep"),
+        ("scenario = 'payload'\n[grid]\npayload_mass = [-1.0]\n", "must be >= 0"),
+        ("scenario = 'payload'\n[grid]\npayload_mass = []\n", "has no values"),
+        ("scenario = 'payload\n", "does not parse"),
+        ("scenario = 'payload'\nfoo = 1\n[grid]\npayload_mass = [1.0]\n", "unknown key 'foo'"),
+        ("scenario = 'payload'\n[monte_carlo]\nsamples = -2\n", "non-negative"),
+    ],
+)
+def test_bad_sweep_files_exit_2(tmp_path, text, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "twin.cli",
+            "sweep",
+            "--file",
+            str(path),
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], proc.stderr
