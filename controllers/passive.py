@@ -65,8 +65,8 @@ class _PassiveLaw:
         np.subtract(obs.q, tm["q_ref"], out=self.e)
         np.subtract(obs.qd, tm["qd_ref"], out=self.ed)
         f, b = reduced(self.params, obs.q, obs.zd, obs.qd)
-        small = np.abs(b) < self.b_floor
-        if small.any():
+        if np.abs(b).min() < self.b_floor:
+            small = np.abs(b) < self.b_floor
             b = np.where(small, np.copysign(self.b_floor, np.where(b == 0, -1.0, b)), b)
             self.singular_samples += small
         tm["f_hat"][:] = f
@@ -118,6 +118,11 @@ class SlidingMode(_PassiveLaw):
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if np.any(self.upsilon_f < 0) or np.any((self.upsilon_b < 0) | (self.upsilon_b >= 1)):
             raise ValueError("upsilon_f must be >= 0 and upsilon_b in [0, 1)")
+        # k = kf |f| + kn |x| + k0 with the denominator 1 - upsilon_b folded in once
+        self._kf = self.upsilon_f / (1.0 - self.upsilon_b)
+        self._kn = self.upsilon_b / (1.0 - self.upsilon_b)
+        self._k0 = self.eta / (1.0 - self.upsilon_b)
+        self._inv_phi = 1.0 / self.phi
 
     def __call__(self, obs: Observation) -> Array:
         """Shoulder torque [N m], shape (B,)."""
@@ -125,12 +130,15 @@ class SlidingMode(_PassiveLaw):
         tm = self.telemetry
         f, b, s = tm["f_hat"], tm["b_hat"], tm["s"]
         nominal = qdd_ref - f - self.lam * ed  # -f + q_d'' - lambda e'   [rad/s^2]
-        y1 = self.upsilon_f * np.abs(f)
-        y2 = self.upsilon_b * np.abs(b)
-        k = (y1 + y2 * np.abs(nominal / b) + self.eta) / (1.0 - y2 / np.abs(b))
-        tm["k"][:] = k
-        sat = np.clip(s / self.phi, -1.0, 1.0)
-        np.divide(nominal - k * sat, b, out=self.out)
+        # Eq. (49) with Y1 = upsilon_f |f| and Y2 = upsilon_b |b|: Y2 |b^-1 x| = upsilon_b |x|
+        # and Y2 |b^-1| = upsilon_b, so k = (upsilon_f |f| + upsilon_b |x| + eta) / (1 - ub).
+        k = tm["k"]
+        np.multiply(np.abs(f), self._kf, out=k)
+        k += self._kn * np.abs(nominal)
+        k += self._k0
+        sat = np.minimum(np.maximum(s * self._inv_phi, -1.0), 1.0)
+        nominal -= k * sat
+        np.divide(nominal, b, out=self.out)
         return self.out
 
 

@@ -60,12 +60,12 @@ class CommandPath:
         if not self.none_q:
             np.divide(command, self.torque_per_code, out=tmp)
             np.rint(tmp, out=tmp)
-            np.clip(tmp, self.code_lo, self.code_hi, out=out)
+            np.minimum(np.maximum(tmp, self.code_lo, out=out), self.code_hi, out=out)
             np.not_equal(tmp, out, out=self._sat)
             out *= self.torque_per_code
         if not self.all_q:
             exact = self._exact
-            np.clip(command, -self.torque_max, self.torque_max, out=exact)
+            np.minimum(np.maximum(command, -self.torque_max, out=exact), self.torque_max, out=exact)
             if self.none_q:
                 out[:] = exact
                 np.not_equal(command, exact, out=self._sat)

@@ -52,6 +52,7 @@ class Brake:
         self.commanded = np.zeros(size, dtype=bool)
         self.engaged = np.zeros(size, dtype=bool)
         self.pending_at = np.full(size, np.inf)
+        self.next_due = np.inf  # earliest pending time: the common no-op case is one compare
         self._rows = np.arange(size)
 
     def set(self, engaged: ArrayLike) -> None:
@@ -59,6 +60,7 @@ class Brake:
         want = np.broadcast_to(np.asarray(engaged, dtype=bool), self.engaged.shape)
         self.commanded[:] = want
         self.pending_at[:] = np.inf
+        self.next_due = np.inf
         self._switch(np.ones_like(want), want)
 
     def command(self, t: float, engage: ArrayLike) -> None:
@@ -69,13 +71,17 @@ class Brake:
             self.commanded[changed] = engage[changed]
             lat = self.latency[self._rows[changed], engage[changed].astype(int)]
             self.pending_at[changed] = t + lat
+            self.next_due = float(self.pending_at.min())
 
     def update(self, t: float) -> Bools | None:
         """Applies due commands at sample time ``t``; returns the mask that switched, if any."""
+        if t + 1e-12 < self.next_due:
+            return None
         due = self.pending_at <= t + 1e-12
         if not due.any():
             return None
         self.pending_at[due] = np.inf
+        self.next_due = float(self.pending_at.min())
         switch = due & (self.commanded != self.engaged)
         if not switch.any():
             return None

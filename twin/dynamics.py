@@ -60,7 +60,7 @@ def reduced(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> tuple[A
 
     Computed as b = H21 / (H21 H12 - H11 H22) and f = b * g with
     g = H11 h z'^2 / H21 + 2 h z' q' + h q'^2 written over the common denominator, so the
-    result is finite at H21 = 0 (where b = 0 exactly and f = -h z'^2 / H22 ... in the limit).
+    result is finite at H21 = 0 (where b = 0 and f = -h z'^2 / H22).
 
     Args:
         p: Arm parameters.
@@ -71,26 +71,28 @@ def reduced(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> tuple[A
     Returns:
         (f [rad/s^2], b [rad/(s^2 N m)]), each of shape (...).
     """
-    h11, h21, h22 = mass_matrix(p, q)
-    h = p.coupling * np.sin(q)
-    zd = np.asarray(zd, dtype=float)
-    qd = np.asarray(qd, dtype=float)
-    den = h21 * h21 - h11 * h22  # H21 * (H12 - H11 H22 / H21); never 0 (H positive definite)
+    a, h22 = p.coupling, p.h22
+    c = np.cos(q)
+    h21 = a * c + h22
+    h11 = p.h11_const + 2.0 * a * c
+    h = a * np.sin(q)
+    den = h21 * h21 - h11 * h22  # H21 * (H12 - H11 H22 / H21) = -det H, never 0
     b = h21 / den
-    f = (h11 * h * zd**2 + h21 * (2.0 * h * zd * qd + h * qd**2)) / den
+    f = h * (h11 * zd * zd + h21 * (2.0 * zd + qd) * qd) / den
     return f, b
 
 
 def torque_per_b(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> Array:
-    """F / b = H11 h z'^2 / H21 + 2 h z' q' + h q'^2 [N m], shape (...).
+    """The ratio f / b = H11 h z'^2 / H21 + 2 h z' q' + h q'^2 [N m], shape (...).
 
     Undefined (infinite) where H21 = 0; used by the Sec IV uncertainty torque.
     """
-    h11, h21, _ = mass_matrix(p, q)
-    h = p.coupling * np.sin(q)
-    zd = np.asarray(zd, dtype=float)
-    qd = np.asarray(qd, dtype=float)
-    return h11 * h * zd**2 / h21 + 2.0 * h * zd * qd + h * qd**2
+    a = p.coupling
+    c = np.cos(q)
+    h21 = a * c + p.h22
+    h11 = p.h11_const + 2.0 * a * c
+    h = a * np.sin(q)
+    return h * (h11 * zd * zd / h21 + (2.0 * zd + qd) * qd)
 
 
 def accelerations(

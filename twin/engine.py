@@ -156,51 +156,62 @@ def run_batch(
 
     log = Log(n, size, channels)
     a = log.arrays
-    rows = {
-        k: a.get(k)
-        for k in (
-            "z",
-            "q",
-            "zd",
-            "qd",
-            "z_meas",
-            "q_meas",
-            "zd_meas",
-            "qd_meas",
-            "u_cmd",
-            "u_applied",
-            "tau_dist",
-            "brake_torque",
-            "brake",
-            "dac_saturated",
-            "tach_saturated",
-        )
-    }
-    obs = Observation.zeros(size)
-    true, meas = np.zeros((4, size)), np.zeros((4, size))
-    applied, safe_u, hold = np.zeros(size), np.zeros(size), np.zeros(size)
-    tau = np.zeros(size)
+    meas = np.zeros((4, size))
+    # the controller reads the sensor buffers and the brake state in place (no copies)
+    obs = Observation(np.zeros(size), meas[0], meas[1], meas[2], meas[3], brake.engaged)
+    zcol, qcol, zdcol, qdcol = (
+        qpos[:, h.z_qpos],
+        qpos[:, h.q_qpos],
+        qvel[:, h.z_dof],
+        qvel[:, h.q_dof],
+    )
+    ctrl_col, qfrc_col, hold_col = ctrl[:, h.motor], qfrc[:, h.z_dof], qfrc_con[:, h.q_dof]
+    applied, u_cmd, tau = np.zeros(size), np.zeros(size), np.zeros(size)
+    finite, okbuf, hit = (np.zeros(size, dtype=bool) for _ in range(3))
+    vbuf, lbuf = np.zeros_like(qvel), np.zeros(size)
+    okv = np.zeros(qvel.shape, dtype=bool)
     events: list[list[Event]] = [[] for _ in range(size)]
     failures: list[Failure | None] = [None] * size
     alive = np.ones(size, dtype=bool)
     ids: np.ndarray | None = None  # None: step all
-    lo, hi = h.z_range
+    mid, half = 0.5 * (h.z_range[0] + h.z_range[1]), 0.5 * (h.z_range[1] - h.z_range[0])
     at_limit = np.zeros(size, dtype=bool)
     limit_hits = np.zeros(size, dtype=np.int64)
     last_dac = np.full(size, -EPISODE_GAP - 1)
     last_tach = np.full(size, -EPISODE_GAP - 1)
-    warn0 = batch.warning[:, :, 1].copy()
+    warn_view = batch.warning[:, BAD_QACC, 1]
+    warn0 = warn_view.copy()
+    warn_sum = warn0.sum()
+    warn_start = batch.warning[:, :, 1].copy()
+    any_at_limit = False
     schedule = sorted((float(t), bool(e)) for t, e in brake_schedule)
     next_cmd, telemetry = 0, []
-    zi, qi, zv, qv = h.z_qpos, h.q_qpos, h.z_dof, h.q_dof
+    dac_sat, tach_sat = dac._sat, sensors._sat
+    sources = {
+        "z": zcol,
+        "q": qcol,
+        "zd": zdcol,
+        "qd": qdcol,
+        "z_meas": meas[0],
+        "q_meas": meas[1],
+        "zd_meas": meas[2],
+        "qd_meas": meas[3],
+        "u_cmd": u_cmd,
+        "u_applied": applied,
+        "tau_dist": tau,
+        "brake": brake.engaged,
+        "dac_saturated": dac_sat,
+        "tach_saturated": tach_sat,
+    }
+    rows = [(a[key], src) for key, src in sources.items() if key in a]
+    brake_rows = a.get("brake_torque")
+    per_second = round(rate)
 
     def fail(mask: np.ndarray, t: float, reason: str, done: int) -> None:
         nonlocal ids
         for i in np.flatnonzero(mask & alive):
             failures[i] = Failure(
-                t,
-                reason,
-                (float(qpos[i, zi]), float(qpos[i, qi]), float(qvel[i, zv]), float(qvel[i, qv])),
+                t, reason, (float(zcol[i]), float(qcol[i]), float(zdcol[i]), float(qdcol[i]))
             )
             log.lengths[i] = done
         alive[mask] = False
@@ -208,112 +219,90 @@ def run_batch(
 
     for k in range(n):
         t = k / rate
-        true[0], true[1], true[2], true[3] = qpos[:, zi], qpos[:, qi], qvel[:, zv], qvel[:, qv]
-        tach_sat = sensors.read(
-            k, true[0], true[1], true[2], true[3], meas[0], meas[1], meas[2], meas[3]
-        )
+        sensors.read(k, zcol, qcol, zdcol, qdcol, meas[0], meas[1], meas[2], meas[3])
         while next_cmd < len(schedule) and schedule[next_cmd][0] <= t + 1e-12:
             brake.command(t, schedule[next_cmd][1])
             next_cmd += 1
         obs.t[:] = t
-        obs.z[:], obs.q[:], obs.zd[:], obs.qd[:] = meas[0], meas[1], meas[2], meas[3]
-        obs.brake[:] = brake.engaged
         if brake_policy is not None:
             brake.command(t, brake_policy(obs))
         switched = brake.update(t)
         if switched is not None:
-            obs.brake[:] = brake.engaged
             for i in np.flatnonzero(switched & alive):
                 kind = "brake_engage" if brake.engaged[i] else "brake_release"
-                events[i].append(Event(t, kind, f"passive at {qpos[i, qi]:.6f} rad"))
+                events[i].append(Event(t, kind, f"passive at {qcol[i]:.6f} rad"))
         u = controller(obs)
         if k == 0:
             telemetry = [
-                (src, log.add_channel(name if name not in a else f"ctrl_{name}"))
+                (log.add_channel(name if name not in a else f"ctrl_{name}"), src)
                 for name, src in getattr(controller, "telemetry", {}).items()
             ]
-        finite = np.isfinite(u)
-        if not finite.all():
+        if not math.isfinite(u.sum()):  # a NaN or inf anywhere makes the sum non-finite
+            np.isfinite(u, out=finite)
             fail(~finite, t, "controller returned a non-finite torque", k)
-        np.copyto(safe_u, u)
-        safe_u[~alive] = 0.0
-        dac_sat = dac.apply(safe_u, applied)
-        np.divide(applied, gear, out=hold)
-        ctrl[:, h.motor] = hold
+        np.copyto(u_cmd, u)
+        if ids is not None:
+            u_cmd[~alive] = 0.0
+        dac.apply(u_cmd, applied)
+        np.divide(applied, gear, out=ctrl_col)
         if any_uncertain:
-            tau[:] = uncertainty_torque(
-                plant, t, true[1], true[2], true[3], applied, amp_f, amp_b, freq
-            )
+            tau[:] = uncertainty_torque(plant, t, qcol, zdcol, qdcol, applied, amp_f, amp_b, freq)
             tau[brake.engaged] = 0.0
-            qfrc[:, zv] = tau
+            qfrc_col[:] = tau
         a["t"][k] = t
-        for key, value in (
-            ("z", true[0]),
-            ("q", true[1]),
-            ("zd", true[2]),
-            ("qd", true[3]),
-            ("z_meas", meas[0]),
-            ("q_meas", meas[1]),
-            ("zd_meas", meas[2]),
-            ("qd_meas", meas[3]),
-            ("u_cmd", u),
-            ("u_applied", applied),
-            ("tau_dist", tau),
-            ("brake", brake.engaged),
-            ("dac_saturated", dac_sat),
-            ("tach_saturated", tach_sat),
-        ):
-            row = rows[key]
-            if row is not None:
-                row[k] = value
-        for src, dst in telemetry:
-            dst[k] = src
-        for sat, last, kind, what in (
-            (dac_sat, last_dac, "dac_saturation", u),
-            (tach_sat, last_tach, "tach_saturation", true[2]),
-        ):
-            if sat.any():
-                for i in np.flatnonzero(sat & (k - last > EPISODE_GAP) & alive):
-                    label = "command" if kind == "dac_saturation" else "active rate"
-                    events[i].append(Event(t, kind, f"{label} {what[i]:.3f}"))
-                last[sat] = k
+        for row, src in rows:
+            row[k] = src
+        for row, src in telemetry:
+            row[k] = src
+        if dac_sat.any():
+            for i in np.flatnonzero(dac_sat & (k - last_dac > EPISODE_GAP) & alive):
+                events[i].append(Event(t, "dac_saturation", f"command {u_cmd[i]:.3f}"))
+            last_dac[dac_sat] = k
+        if tach_sat.any():
+            for i in np.flatnonzero(tach_sat & (k - last_tach > EPISODE_GAP) & alive):
+                events[i].append(Event(t, "tach_saturation", f"active rate {zdcol[i]:.3f}"))
+            last_tach[tach_sat] = k
         try:
             batch.step(ids=ids, nstep=substeps)
         except mjbatch.SimulationError as err:
             bad = np.zeros(size, dtype=bool)
             bad[err.ids] = True
             fail(bad, t + 1 / rate, f"MuJoCo error: {batch.error(int(err.ids[0]))}", k + 1)
-        if rows["brake_torque"] is not None:
-            brake.torque(qfrc_con, rows["brake_torque"][k])
-        log.lengths[alive] = k + 1
-        zd_now, qd_now, q_now = qvel[:, zv], qvel[:, qv], qpos[:, qi]
-        diverged = ~(
-            (np.abs(zd_now) < MAX_RATE) & (np.abs(qd_now) < MAX_RATE) & np.isfinite(q_now)
-        ) | (batch.warning[:, BAD_QACC, 1] != warn0[:, BAD_QACC])
-        if (diverged & alive).any():
-            fail(diverged, t + 1 / rate, "simulation diverged", k + 1)
-        z_now = qpos[:, zi]
-        hit = (z_now < lo) | (z_now > hi)
-        new = hit & ~at_limit & alive
-        if new.any():
+        if brake_rows is not None:
+            np.multiply(hold_col, brake.engaged, out=brake_rows[k])
+        # divergence: a rate beyond MAX_RATE or NaN (the max is then NaN), or a bad qacc
+        fastest = np.abs(qvel, out=vbuf).max()
+        if not fastest < MAX_RATE or warn_view.sum() != warn_sum:
+            np.less(vbuf, MAX_RATE, out=okv)
+            np.logical_and.reduce(okv, axis=1, out=okbuf)
+            okbuf &= warn_view == warn0
+            if not okbuf[alive].all():
+                fail(~okbuf, t + 1 / rate, "simulation diverged", k + 1)
+            warn0[:] = warn_view
+            warn_sum = warn_view.sum()
+        if np.abs(np.subtract(zcol, mid, out=lbuf), out=lbuf).max() > half or any_at_limit:
+            np.greater(lbuf, half, out=hit)
+            new = hit & ~at_limit & alive
             limit_hits += new
             for i in np.flatnonzero(new):
                 events[i].append(
-                    Event(t + 1 / rate, "limit_hit", f"active at {math.degrees(z_now[i]):.2f} deg")
+                    Event(t + 1 / rate, "limit_hit", f"active at {math.degrees(zcol[i]):.2f} deg")
                 )
-        at_limit[:] = hit
-        if progress is not None and (k + 1) % round(rate) == 0:
+            at_limit[:] = hit
+            any_at_limit = bool(hit.any())
+        if progress is not None and (k + 1) % per_second == 0:
             progress((k + 1) / rate, n / rate)
 
+    log.lengths[alive] = n
     log.length = int(log.lengths.max(initial=0))
-    warnings = batch.warning[:, :, 1] - warn0
+    warnings = batch.warning[:, :, 1] - warn_start
     return BatchResult(
         log=log,
         events=events,
         dac_saturated=dac.saturated.copy(),
         tach_saturated=sensors.tach_saturated.copy(),
         limit_hits=limit_hits,
-        final_state=np.column_stack([qpos[:, zi], qpos[:, qi], qvel[:, zv], qvel[:, qv]]),
+        final_state=np.column_stack([zcol, qcol, zdcol, qdcol]),
         failures=failures,
         mujoco_warnings=[
             {mujoco.mjtWarning(j).name: int(c) for j, c in enumerate(w) if c} for w in warnings

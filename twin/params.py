@@ -8,6 +8,7 @@ lengths from the compiled MJCF (the one source of truth) by element name.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -46,17 +47,17 @@ class ArmParams:
             if not np.all(np.isfinite(value)) or np.any(value < 0.0):
                 raise ValueError(f"ArmParams.{field.name} must be finite and >= 0, got {value!r}")
 
-    @property
+    @functools.cached_property
     def coupling(self) -> float:
         """m2 l1 lc2, the amplitude of the cos q / sin q coupling terms [kg m^2]."""
         return self.m2 * self.l1 * self.lc2
 
-    @property
+    @functools.cached_property
     def h22(self) -> float:
         """H22 = m2 lc2^2 + I2, constant [kg m^2]."""
         return self.m2 * self.lc2**2 + self.I2
 
-    @property
+    @functools.cached_property
     def h11_const(self) -> float:
         """The q-independent part of H11 [kg m^2]."""
         return (

@@ -152,7 +152,7 @@ class Sensors:
         np.divide(tmp, self.tach_res, out=tmp)
         np.rint(tmp, out=tmp)
         tmp *= self.tach_res
-        np.clip(tmp, self.tach_lo, self.tach_hi, out=zd_m)
+        np.minimum(np.maximum(tmp, self.tach_lo, out=zd_m), self.tach_hi, out=zd_m)
         np.not_equal(tmp, zd_m, out=self._sat)
         # Passive velocity: backward difference of the encoder, then the biquad (DF2T).
         x = self.x

@@ -15,6 +15,8 @@ describe the free elbow).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -50,10 +52,11 @@ def uncertainty_torque(
         amp_b: Amplitude on b.
         freq_hz: Frequency of the sine [Hz].
     """
-    s = np.sin(2.0 * np.pi * np.asarray(freq_hz) * np.asarray(t))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tau = s * (np.asarray(amp_b) * u + np.asarray(amp_f) * torque_per_b(p, q, zd, qd))
-    return np.where(np.isfinite(tau), tau, 0.0)
+    s = np.sin((2.0 * np.pi) * freq_hz * t)
+    tau = s * (amp_b * u + amp_f * torque_per_b(p, q, zd, qd))
+    if not math.isfinite(float(tau.sum())):  # only at H21 = 0 exactly
+        tau = np.where(np.isfinite(tau), tau, 0.0)
+    return tau
 
 
 def uncertain_reduced(

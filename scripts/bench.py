@@ -1,0 +1,230 @@
+"""Benchmark of the twin: ratios measured in one run on one machine (not a timed test).
+
+Each figure is the median of ``--repeats`` runs.  Ratios:
+
+* ``single_vs_raw``: one closed-loop ``paper-sim`` SMC run with realistic sensors (and the
+  Sec IV uncertainty) divided by a bare Python loop of ``mj_step`` over the same physics
+  steps with no controller.  The raw loop replays the run's own torques (``ctrl`` and
+  ``qfrc_applied`` set once per period), so it integrates the same trajectory with the
+  same constraint work; ``single_vs_raw_idle`` is the same against a loop at zero torque.
+* ``sweep_vs_rollout``: physics steps per second of a 256-variant closed-loop sweep
+  (``run_batch``, tracking, SMC, payload masses 0..1.8 kg, realistic sensors) divided by an
+  open-loop ``mujoco.rollout`` of the same models, steps and threads.
+* ``vs_numpy_rk4``: the hand-written numpy RK4 peer (``scripts/numpy_rk4.py``) divided by
+  the twin's ideal ``paper-sim`` SMC run (same controller, rate and physics step).
+* ``logging_fraction``: writing the Rerun recording of the ``tracking`` scenario divided by
+  running it.
+
+Usage: python scripts/bench.py [--repeats 5] [--json bench.json] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from numpy_rk4 import simulate_rk4
+
+import twin
+from controllers.passive import SlidingMode
+from controllers.references import CosineTracking
+from twin.engine import models_for, run_batch
+from twin.output import write_rrd
+from twin.scenarios import nominal_params, run_scenario
+
+
+def median_time(fn: Callable[[], Any], repeats: int) -> float:
+    """Median wall time of ``fn()`` over ``repeats`` calls (after one warm-up call)."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> dict[str, Any]:
+    """Measures every figure; returns them with the settings used."""
+    p = nominal_params()
+    cfg = twin.PlantConfig(uncertainty=True)
+    model = twin.build_model(cfg)
+    h = twin.resolve(model)
+    n = round(duration * cfg.sample_rate_hz)
+
+    def single() -> twin.SimResult:
+        return twin.simulate(
+            controller=SlidingMode(p, CosineTracking()), duration=duration, config=cfg, model=model
+        )
+
+    run = single()
+    u = run.log.u_applied / h.gear
+    tau = run.log.tau_dist
+
+    def raw_replay() -> None:
+        data = mujoco.MjData(model)
+        for k in range(n):
+            data.ctrl[h.motor] = u[k]
+            data.qfrc_applied[h.z_dof] = tau[k]
+            for _ in range(cfg.substeps):
+                mujoco.mj_step(model, data)
+
+    def raw_idle() -> None:
+        data = mujoco.MjData(model)
+        for _ in range(n * cfg.substeps):
+            mujoco.mj_step(model, data)
+
+    t_single = median_time(single, repeats)
+    t_raw = median_time(raw_replay, repeats)
+    t_idle = median_time(raw_idle, repeats)
+
+    configs = [twin.PlantConfig(payload_mass=m) for m in np.linspace(0.0, 1.8, nsweep)]
+    models = models_for(configs)
+    ns = round(sweep_duration * cfg.sample_rate_hz)
+    steps = nsweep * ns * cfg.substeps
+
+    def sweep() -> None:
+        run_batch(
+            controller=SlidingMode(p, CosineTracking()),
+            configs=configs,
+            duration=sweep_duration,
+            initial_states=np.zeros((nsweep, 4)),
+            brake_engaged=np.zeros(nsweep, bool),
+            seeds=list(range(nsweep)),
+            models=models,
+            nthread=2,
+            channels=("q", "z", "u_applied", "brake", "dac_saturated", "tach_saturated"),
+        )
+
+    datas = [mujoco.MjData(models[0]) for _ in range(2)]
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.zeros((nsweep, mujoco.mj_stateSize(models[0], spec)))
+    for i, m in enumerate(models):
+        mujoco.mj_getState(m, mujoco.MjData(m), state0[i], spec)
+    control = np.zeros((nsweep, ns * cfg.substeps, models[0].nu))
+    state_out = np.zeros((nsweep, ns * cfg.substeps, state0.shape[1]))
+    with rollout.Rollout(nthread=2) as pool:
+
+        def open_loop() -> None:
+            pool.rollout(models, datas, state0, control, state=state_out)
+
+        t_roll = median_time(open_loop, repeats)
+    t_sweep = median_time(sweep, max(1, repeats // 2))
+
+    ideal = twin.ideal_config(uncertainty=True)
+    ideal_model = twin.build_model(ideal)
+
+    def twin_ideal() -> None:
+        twin.simulate(
+            controller=SlidingMode(p, CosineTracking()),
+            duration=duration,
+            config=ideal,
+            model=ideal_model,
+        )
+
+    def peer() -> None:
+        simulate_rk4(SlidingMode(p, CosineTracking()), p, duration=duration)
+
+    t_twin_ideal = median_time(twin_ideal, repeats)
+    t_peer = median_time(peer, max(1, repeats // 2))
+
+    runs: dict[str, Any] = {}
+
+    def scenario() -> None:
+        runs.update(run_scenario("tracking", duration=duration))
+
+    t_scenario = median_time(scenario, repeats)
+    out = Path("/tmp") / "bench_tracking.rrd"
+    t_rrd = median_time(lambda: write_rrd(out, "tracking", runs), repeats)
+
+    return {
+        "machine": f"{platform.machine()}, {platform.python_version()}, mujoco "
+        f"{mujoco.__version__}, numpy {np.__version__}",
+        "settings": {
+            "repeats": repeats,
+            "duration_s": duration,
+            "sweep_duration_s": sweep_duration,
+            "sweep_variants": nsweep,
+            "substeps": cfg.substeps,
+        },
+        "seconds": {
+            "single": t_single,
+            "raw_replay": t_raw,
+            "raw_idle": t_idle,
+            "sweep": t_sweep,
+            "rollout": t_roll,
+            "twin_ideal": t_twin_ideal,
+            "numpy_rk4": t_peer,
+            "tracking_run": t_scenario,
+            "tracking_rrd": t_rrd,
+        },
+        "ratios": {
+            "single_vs_raw": t_single / t_raw,
+            "single_vs_raw_idle": t_single / t_idle,
+            "sweep_vs_rollout": (steps / t_sweep) / (steps / t_roll),
+            "vs_numpy_rk4": t_peer / t_twin_ideal,
+            "logging_fraction": t_rrd / t_scenario,
+        },
+        "goals": {
+            "single_vs_raw": "<= 3",
+            "sweep_vs_rollout": ">= 0.7",
+            "vs_numpy_rk4": ">= 5",
+            "logging_fraction": "<= 0.1",
+        },
+        "absolute": {
+            "single_real_time_factor": duration / t_single,
+            "sweep_real_time_factor": nsweep * sweep_duration / t_sweep,
+            "sweep_physics_steps_per_s": steps / t_sweep,
+            "rollout_physics_steps_per_s": steps / t_roll,
+            "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        },
+    }
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The measured ratios and absolute figures as a Markdown table."""
+    goals = result["goals"]
+    lines = [
+        f"machine: {result['machine']} (this machine's figures)",
+        "| figure | measured | goal |",
+        "| --- | --- | --- |",
+    ]
+    for key, value in result["ratios"].items():
+        lines.append(f"| {key} | {value:.2f} | {goals.get(key, '-')} |")
+    for key, value in result["absolute"].items():
+        lines.append(f"| {key} | {value:,.1f} | - |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    """Parses the arguments, runs the benchmark, prints and writes it."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5, help="repeats per figure (median)")
+    parser.add_argument("--json", type=Path, help="write the results as JSON")
+    parser.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
+    args = parser.parse_args()
+    if args.quick:
+        result = bench(repeats=1, duration=0.1, sweep_duration=0.05, nsweep=8)
+    else:
+        result = bench(repeats=args.repeats, duration=4.0, sweep_duration=1.0, nsweep=256)
+    print(format_table(result))
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""A hand-written peer of the twin: fixed-step RK4 of eqs. (37)-(39) in plain numpy.
+
+This is the program a control engineer would otherwise write: the same controller and
+2.9 kHz zero-order hold, ideal sensors, the Sec IV uncertainty torque held per period,
+and RK4 with the twin's physics step (period / 4).  ``scripts/bench.py`` times it against
+the twin; ``tests/test_peer.py`` uses it to cross-check the twin's trajectory.
+
+Usage: python scripts/numpy_rk4.py [DURATION]
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from controllers.base import Controller, Observation
+from twin.dynamics import accelerations
+from twin.params import ArmParams
+from twin.uncertainty import uncertainty_torque
+
+
+def simulate_rk4(
+    controller: Controller,
+    params: ArmParams,
+    *,
+    duration: float,
+    rate: float = 2900.0,
+    substeps: int = 4,
+    uncertainty: bool = True,
+    torque_max: float = np.inf,
+) -> dict[str, np.ndarray]:
+    """Integrates the closed loop; returns t, z, q, zd, qd, u at the samples (N,)."""
+    n = round(duration * rate)
+    h = 1.0 / (rate * substeps)
+    x = np.zeros(4)  # z, q, zd, qd
+    out = {k: np.zeros(n) for k in ("t", "z", "q", "zd", "qd", "u")}
+    obs = Observation.zeros(1)
+    controller.reset()
+
+    def deriv(s: np.ndarray, torque: float) -> np.ndarray:
+        zdd, qdd = accelerations(params, s[1], s[2], s[3], torque)
+        return np.array([s[2], s[3], zdd, qdd])
+
+    for k in range(n):
+        t = k / rate
+        obs.t[0], obs.z[0], obs.q[0], obs.zd[0], obs.qd[0] = t, x[0], x[1], x[2], x[3]
+        u = float(np.clip(controller(obs)[0], -torque_max, torque_max))
+        tau = u
+        if uncertainty:
+            tau += float(uncertainty_torque(params, t, x[1], x[2], x[3], u, 0.5, 0.2, 3.0))
+        for key, value in zip(("t", "z", "q", "zd", "qd", "u"), (t, *x, u), strict=True):
+            out[key][k] = value
+        for _ in range(substeps):
+            k1 = deriv(x, tau)
+            k2 = deriv(x + 0.5 * h * k1, tau)
+            k3 = deriv(x + 0.5 * h * k2, tau)
+            k4 = deriv(x + h * k3, tau)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return out
+
+
+def main() -> None:
+    """Runs the peer on the paper-sim SMC case and prints the RMS tracking error."""
+    from controllers.passive import SlidingMode
+    from controllers.references import CosineTracking
+    from twin.scenarios import nominal_params
+
+    duration = float(sys.argv[1]) if len(sys.argv) > 1 else 4.0
+    p = nominal_params()
+    ref = CosineTracking()
+    log = simulate_rk4(SlidingMode(p, ref), p, duration=duration)
+    qr, qd, qdd = (np.zeros_like(log["t"]) for _ in range(3))
+    ref(log["t"], qr, qd, qdd)
+    print(f"rms error {np.degrees(np.sqrt(np.mean((log['q'] - qr) ** 2))):.4f} deg")
+
+
+if __name__ == "__main__":
+    main()

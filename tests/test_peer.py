@@ -1,0 +1,60 @@
+"""Cross-check: the hand-written numpy RK4 peer and the twin integrate the same trajectory."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import twin
+from controllers.passive import SlidingMode
+from controllers.references import CosineTracking
+from twin.scenarios import nominal_params
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+def load(name):
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_numpy_rk4_peer_matches_the_twin():
+    peer = load("numpy_rk4")
+    p = nominal_params()
+    ref = peer.simulate_rk4(SlidingMode(p, CosineTracking()), p, duration=1.0)
+    run = twin.simulate(
+        controller=SlidingMode(p, CosineTracking()),
+        duration=1.0,
+        config=twin.ideal_config(uncertainty=True),
+    )
+    # Same ODE (eq. 37 + the held Sec IV torque), same RK4 step, same controller: only the
+    # order of floating-point operations differs.  Seen: 3e-16 rad; bound 1e-9 rad leaves
+    # room for a closed loop amplifying round-off over 2900 samples.
+    for key in ("z", "q", "zd", "qd"):
+        np.testing.assert_allclose(ref[key], getattr(run.log, key), rtol=0, atol=1e-9)
+
+
+def test_bench_quick_mode_reports_every_ratio(tmp_path):
+    out = tmp_path / "bench.json"
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / "bench.py"), "--quick", "--json", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    import json
+
+    result = json.loads(out.read_text())
+    assert set(result["ratios"]) >= {
+        "single_vs_raw",
+        "sweep_vs_rollout",
+        "vs_numpy_rk4",
+        "logging_fraction",
+    }
+    assert all(v > 0 for v in result["ratios"].values())  # measured, not asserted on speed
