@@ -150,7 +150,7 @@ def test_sweep_writes_as_it_goes_and_keeps_finished_chunks(tmp_path, monkeypatch
 def test_sweep_summary_files(tmp_path):
     spec = SweepSpec(scenario="tracking", grid={"payload_mass": (0.0, 0.5)}, duration=0.2)
     summary = run_sweep(spec, tmp_path)
-    for name in ("variants.csv", "variants.jsonl", "summary.json", "summary.rrd"):
+    for name in ("variants.csv", "variants.jsonl", "summary.json", "summary.csv", "summary.rrd"):
         assert (tmp_path / name).is_file()
     block = summary["controllers"]["smc"]["metrics"]["rms_error_deg"]
     assert block["n"] == 2 and block["median"] <= block["p95"] <= block["max"]
@@ -222,3 +222,39 @@ def test_bad_sweep_files_exit_2(tmp_path, text, needle):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], proc.stderr
+
+
+def test_failed_variant_is_recorded_and_the_sweep_goes_on(monkeypatch):
+    import twin.sweep as sw
+
+    real = sw.make_controller
+
+    def breaks_second(*args, **kwargs):
+        inner = real(*args, **kwargs)
+
+        class Wrapped:
+            def __init__(self):
+                self.telemetry = {}
+
+            def reset(self):
+                inner.reset()
+
+            def __call__(self, obs):
+                u = inner(obs).copy()
+                self.telemetry = inner.telemetry
+                u[1] = np.nan
+                return u
+
+        return Wrapped()
+
+    monkeypatch.setattr(sw, "make_controller", breaks_second)
+    spec = SweepSpec(
+        scenario="tracking",
+        grid={"payload_mass": (0.0, 0.3, 0.6)},
+        duration=0.2,
+        controllers=("smc",),
+    )
+    rows = run_chunk(spec, 0, 3)
+    assert [r["failed"] for r in rows] == [False, True, False]
+    assert rows[1]["reason"] == "controller returned a non-finite torque"
+    assert "rms_error_deg" in rows[0] and "rms_error_deg" not in rows[1]

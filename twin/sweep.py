@@ -314,7 +314,7 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
 def run_sweep(
     spec: SweepSpec, out: Path, progress: Callable[[str], None] | None = None
 ) -> dict[str, Any]:
-    """Runs the whole sweep chunk by chunk and returns its summary.
+    """Runs the whole sweep chunk by chunk and returns its summary (also summary.csv).
 
     Rows are appended to ``variants.jsonl`` and ``variants.csv`` after every chunk (memory
     holds one chunk; an interrupted sweep keeps the chunks it finished); at the end the
@@ -352,6 +352,14 @@ def run_sweep(
     rows = read_rows(jsonl)
     summary = {"scenario": spec.scenario, "variants": total, **summarize(rows)}
     write_json(out / "summary.json", summary)
+    with (out / "summary.csv").open("w", newline="") as fh:
+        table = csv.writer(fh)
+        table.writerow(["controller", "metric", "mean", "median", "p95", "max", "n"])
+        for name, block in summary["controllers"].items():
+            for metric, st in block["metrics"].items():
+                table.writerow(
+                    [name, metric, st["mean"], st["median"], st["p95"], st["max"], st["n"]]
+                )
     write_sweep_recording(
         out / "summary.rrd", rows, list(dict.fromkeys([*spec.grid, *spec.ranges]))
     )
