@@ -10,7 +10,7 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from twin.config import PlantConfig, ideal_config
@@ -82,28 +82,20 @@ def _out_dir(text: str) -> Path:
     return path
 
 
-def _toml_file(text: str) -> Path:
-    path = Path(text)
-    if not path.is_file():
-        raise argparse.ArgumentTypeError(f"no such sweep file {text!r}")
-    return path
+def _existing(kind: str) -> Callable[[str], Path]:
+    """An argument type: the path of an existing file, else 'no such KIND file'."""
+
+    def check(text: str) -> Path:
+        path = Path(text)
+        if not path.is_file():
+            raise argparse.ArgumentTypeError(f"no such {kind} file {text!r}")
+        return path
+
+    return check
 
 
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return value
-
-
-def _rrd_file(text: str) -> Path:
-    path = Path(text)
-    if not path.is_file():
-        raise argparse.ArgumentTypeError(f"no such recording file {text!r}")
-    return path
+_toml_file, _rrd_file = _existing("sweep"), _existing("recording")
+_count = _seed  # a non-negative integer
 
 
 def build_parser() -> argparse.ArgumentParser:
