@@ -72,9 +72,9 @@ def reduced(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> tuple[A
         (f [rad/s^2], b [rad/(s^2 N m)]), each of shape (...).
     """
     a, h22 = p.coupling, p.h22
-    c = np.cos(q)
-    h21 = a * c + h22
-    h11 = p.h11_const + 2.0 * a * c
+    ac = a * np.cos(q)
+    h21 = ac + h22
+    h11 = p.h11_const + 2.0 * ac
     h = a * np.sin(q)
     den = h21 * h21 - h11 * h22  # H21 * (H12 - H11 H22 / H21) = -det H, never 0
     b = h21 / den
@@ -88,9 +88,9 @@ def torque_per_b(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> Ar
     Undefined (infinite) where H21 = 0; used by the Sec IV uncertainty torque.
     """
     a = p.coupling
-    c = np.cos(q)
-    h21 = a * c + p.h22
-    h11 = p.h11_const + 2.0 * a * c
+    ac = a * np.cos(q)
+    h21 = ac + p.h22
+    h11 = p.h11_const + 2.0 * ac
     h = a * np.sin(q)
     return h * (h11 * zd * zd / h21 + (2.0 * zd + qd) * qd)
 

@@ -89,6 +89,7 @@ class Sensors:
         self.rate = configs[0].sample_rate_hz
         coef = np.array([butterworth2(c.velocity_filter_hz, c.sample_rate_hz) for c in configs])
         self.b0, self.b1, self.b2, self.a1, self.a2 = (coef[:, j].copy() for j in range(5))
+        self.b0_rate = self.b0 * self.rate
         self.prev = np.zeros(size)
         self.s1 = np.zeros(size)
         self.s2 = np.zeros(size)
@@ -145,8 +146,8 @@ class Sensors:
             if row == 0:
                 for i in self.noisy:  # once per simulated second, not per sample
                     self.noise[:, i] = self.rngs[i].standard_normal(self.BLOCK)
-            np.multiply(self.noise[row], self.tach_noise, out=tmp)
-            tmp += zd
+                    self.noise[:, i] *= self.tach_noise[i]
+            np.add(self.noise[row], zd, out=tmp)
         else:
             tmp[:] = zd
         np.divide(tmp, self.tach_res, out=tmp)
@@ -155,19 +156,18 @@ class Sensors:
         np.minimum(np.maximum(tmp, self.tach_lo, out=zd_m), self.tach_hi, out=zd_m)
         np.not_equal(tmp, zd_m, out=self._sat)
         # Passive velocity: backward difference of the encoder, then the biquad (DF2T).
+        # A Butterworth low-pass has b1 = 2 b0 and b2 = b0; the rate is folded into b0.
         x = self.x
         np.subtract(q_m, self.prev, out=x)
-        x *= self.rate
         self.prev[:] = q_m
-        np.multiply(x, self.b0, out=qd_m)
-        qd_m += self.s1
-        np.multiply(x, self.b1, out=self.s1)
+        x *= self.b0_rate  # b0 * rate * (q_k - q_k-1)
+        np.add(x, self.s1, out=qd_m)
+        np.multiply(x, 2.0, out=self.s1)
         self.s1 += self.s2
         np.multiply(qd_m, self.a1, out=tmp)
         self.s1 -= tmp
-        np.multiply(x, self.b2, out=self.s2)
         np.multiply(qd_m, self.a2, out=tmp)
-        self.s2 -= tmp
+        np.subtract(x, tmp, out=self.s2)
         if not self.all_on:  # ideal variants: the true state, no saturation
             off = self._off
             np.copyto(z_m, z, where=off)
