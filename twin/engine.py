@@ -32,7 +32,7 @@ from controllers.base import Controller, Observation
 from twin.actuator import CommandPath
 from twin.brake import Brake
 from twin.config import PlantConfig
-from twin.log import Event, Log
+from twin.log import CHANNELS, Event, Log
 from twin.model import arm_params, build_model, resolve
 from twin.params import stack_params
 from twin.sensors import Sensors
@@ -156,17 +156,22 @@ def run_batch(
 
     log = Log(n, size, channels)
     a = log.arrays
-    meas = np.zeros((4, size))
+    # One frame per sample: every float channel, written in place by its producer (sensors,
+    # D/A, uncertainty, brake) and copied into the log with one call.
+    frame = np.zeros((len(CHANNELS) - 1, size))
+    row_of = {name: j for j, name in enumerate(k for k in CHANNELS if k != "t")}
+    meas = frame[row_of["z_meas"] : row_of["qd_meas"] + 1]
+    true = frame[row_of["z"] : row_of["qd"] + 1]
+    u_cmd, applied = frame[row_of["u_cmd"]], frame[row_of["u_applied"]]
+    tau, hold = frame[row_of["tau_dist"]], frame[row_of["brake_torque"]]
+    keep_rows = np.array([row_of[k] for k in log.floats], dtype=np.intp)
+    all_rows = len(keep_rows) == len(frame)
     # the controller reads the sensor buffers and the brake state in place (no copies)
     obs = Observation(np.zeros(size), meas[0], meas[1], meas[2], meas[3], brake.engaged)
-    zcol, qcol, zdcol, qdcol = (
-        qpos[:, h.z_qpos],
-        qpos[:, h.q_qpos],
-        qvel[:, h.z_dof],
-        qvel[:, h.q_dof],
-    )
+    zcol, qcol = qpos[:, h.z_qpos], qpos[:, h.q_qpos]
+    zdcol, qdcol = qvel[:, h.z_dof], qvel[:, h.q_dof]
     ctrl_col, qfrc_col, hold_col = ctrl[:, h.motor], qfrc[:, h.z_dof], qfrc_con[:, h.q_dof]
-    applied, u_cmd, tau = np.zeros(size), np.zeros(size), np.zeros(size)
+    ordered = (h.z_qpos, h.q_qpos, h.z_dof, h.q_dof) == (0, 1, 0, 1)  # copy (B, 2) at once
     finite, okbuf, hit = (np.zeros(size, dtype=bool) for _ in range(3))
     vbuf, lbuf = np.zeros_like(qvel), np.zeros(size)
     okv = np.zeros(qvel.shape, dtype=bool)
@@ -187,24 +192,8 @@ def run_batch(
     schedule = sorted((float(t), bool(e)) for t, e in brake_schedule)
     next_cmd, telemetry = 0, []
     dac_sat, tach_sat = dac._sat, sensors._sat
-    sources = {
-        "z": zcol,
-        "q": qcol,
-        "zd": zdcol,
-        "qd": qdcol,
-        "z_meas": meas[0],
-        "q_meas": meas[1],
-        "zd_meas": meas[2],
-        "qd_meas": meas[3],
-        "u_cmd": u_cmd,
-        "u_applied": applied,
-        "tau_dist": tau,
-        "brake": brake.engaged,
-        "dac_saturated": dac_sat,
-        "tach_saturated": tach_sat,
-    }
-    rows = [(a[key], src) for key, src in sources.items() if key in a]
-    brake_rows = a.get("brake_torque")
+    flag_src = {"brake": brake.engaged, "dac_saturated": dac_sat, "tach_saturated": tach_sat}
+    flags = [(j, flag_src[k]) for j, k in enumerate(log.flags)]
     per_second = round(rate)
 
     def fail(mask: np.ndarray, t: float, reason: str, done: int) -> None:
@@ -219,7 +208,12 @@ def run_batch(
 
     for k in range(n):
         t = k / rate
-        sensors.read(k, zcol, qcol, zdcol, qdcol, meas[0], meas[1], meas[2], meas[3])
+        if ordered:
+            np.copyto(true[0:2], qpos.T)
+            np.copyto(true[2:4], qvel.T)
+        else:
+            true[0], true[1], true[2], true[3] = zcol, qcol, zdcol, qdcol
+        sensors.read(k, true[0], true[1], true[2], true[3], meas[0], meas[1], meas[2], meas[3])
         while next_cmd < len(schedule) and schedule[next_cmd][0] <= t + 1e-12:
             brake.command(t, schedule[next_cmd][1])
             next_cmd += 1
@@ -250,8 +244,6 @@ def run_batch(
             tau[brake.engaged] = 0.0
             qfrc_col[:] = tau
         a["t"][k] = t
-        for row, src in rows:
-            row[k] = src
         for row, src in telemetry:
             row[k] = src
         if dac_sat.any():
@@ -268,8 +260,13 @@ def run_batch(
             bad = np.zeros(size, dtype=bool)
             bad[err.ids] = True
             fail(bad, t + 1 / rate, f"MuJoCo error: {batch.error(int(err.ids[0]))}", k + 1)
-        if brake_rows is not None:
-            np.multiply(hold_col, brake.engaged, out=brake_rows[k])
+        np.multiply(hold_col, brake.engaged, out=hold)
+        if all_rows:
+            log.block[k] = frame
+        else:
+            np.take(frame, keep_rows, axis=0, out=log.block[k])
+        for j, src in flags:
+            log.flag_block[k, j] = src
         # divergence: a rate beyond MAX_RATE or NaN (the max is then NaN), or a bad qacc
         fastest = np.abs(qvel, out=vbuf).max()
         if not fastest < MAX_RATE or warn_view.sum() != warn_sum:

@@ -70,9 +70,14 @@ class Log:
         self.length = 0
         self.lengths = np.zeros(size, dtype=np.int64)
         keep = set(CHANNELS) | set(FLAGS) if channels is None else set(channels) | {"t"}
+        self.floats = [k for k in CHANNELS if k in keep and k != "t"]
+        self.flags = [k for k in FLAGS if k in keep]
+        # One block per dtype, (N, channels, B): a sample is written with one copy.
+        self.block = np.zeros((n, len(self.floats), size))
+        self.flag_block = np.zeros((n, len(self.flags), size), dtype=bool)
         self.arrays: dict[str, NDArray[Any]] = {"t": np.zeros(n)}
-        self.arrays.update({k: np.zeros((n, size)) for k in CHANNELS if k in keep and k != "t"})
-        self.arrays.update({k: np.zeros((n, size), dtype=bool) for k in FLAGS if k in keep})
+        self.arrays.update({k: self.block[:, j, :] for j, k in enumerate(self.floats)})
+        self.arrays.update({k: self.flag_block[:, j, :] for j, k in enumerate(self.flags)})
 
     def add_channel(self, name: str) -> NDArray[Any]:
         """Adds a float channel (e.g. a controller's telemetry) and returns its full array."""
