@@ -69,8 +69,7 @@ class _PassiveLaw:
             small = np.abs(b) < self.b_floor
             b = np.where(small, np.copysign(self.b_floor, np.where(b == 0, -1.0, b)), b)
             self.singular_samples += small
-        tm["f_hat"][:] = f
-        tm["b_hat"][:] = b
+        tm["f_hat"], tm["b_hat"] = f, b  # fresh arrays from reduced(): rebound, not copied
         np.multiply(self.e, self.lam, out=tm["s"])
         tm["s"] += self.ed
         return self.e, self.ed, tm["qdd_ref"]

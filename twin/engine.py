@@ -194,6 +194,12 @@ def run_batch(
     dac_sat, tach_sat = dac._sat, sensors._sat
     flag_src = {"brake": brake.engaged, "dac_saturated": dac_sat, "tach_saturated": tach_sat}
     flags = [(j, flag_src[k]) for j, k in enumerate(log.flags)]
+    bool_frame = None
+    if log.flags == list(flag_src):  # the three flags share one frame too: one copy per sample
+        bool_frame = np.stack([flag_src[k] for k in log.flags])
+        brake.engaged, dac._sat, sensors._sat = bool_frame[0], bool_frame[1], bool_frame[2]
+        dac_sat, tach_sat = dac._sat, sensors._sat
+        obs.brake = brake.engaged
     per_second = round(rate)
 
     def fail(mask: np.ndarray, t: float, reason: str, done: int) -> None:
@@ -227,9 +233,9 @@ def run_batch(
                 events[i].append(Event(t, kind, f"passive at {qcol[i]:.6f} rad"))
         u = controller(obs)
         if k == 0:
+            tele = getattr(controller, "telemetry", {})
             telemetry = [
-                (log.add_channel(name if name not in a else f"ctrl_{name}"), src)
-                for name, src in getattr(controller, "telemetry", {}).items()
+                (log.add_channel(name if name not in a else f"ctrl_{name}"), name) for name in tele
             ]
         if not math.isfinite(u.sum()):  # a NaN or inf anywhere makes the sum non-finite
             np.isfinite(u, out=finite)
@@ -243,9 +249,10 @@ def run_batch(
             tau[:] = uncertainty_torque(plant, t, qcol, zdcol, qdcol, applied, amp_f, amp_b, freq)
             tau[brake.engaged] = 0.0
             qfrc_col[:] = tau
-        a["t"][k] = t
-        for row, src in telemetry:
-            row[k] = src
+        if telemetry:  # looked up every sample: a controller may rebind its arrays
+            tele = controller.telemetry
+            for row, name in telemetry:
+                row[k] = tele[name]
         if dac_sat.any():
             for i in np.flatnonzero(dac_sat & (k - last_dac > EPISODE_GAP) & alive):
                 events[i].append(Event(t, "dac_saturation", f"command {u_cmd[i]:.3f}"))
@@ -265,8 +272,11 @@ def run_batch(
             log.block[k] = frame
         else:
             np.take(frame, keep_rows, axis=0, out=log.block[k])
-        for j, src in flags:
-            log.flag_block[k, j] = src
+        if bool_frame is not None:
+            log.flag_block[k] = bool_frame
+        else:
+            for j, src in flags:
+                log.flag_block[k, j] = src
         # divergence: a rate beyond MAX_RATE or NaN (the max is then NaN), or a bad qacc
         fastest = np.abs(qvel, out=vbuf).max()
         if not fastest < MAX_RATE or warn_view.sum() != warn_sum:
@@ -291,6 +301,7 @@ def run_batch(
             progress((k + 1) / rate, n / rate)
 
     log.lengths[alive] = n
+    a["t"][:] = np.arange(n) / rate
     log.length = int(log.lengths.max(initial=0))
     warnings = batch.warning[:, :, 1] - warn_start
     return BatchResult(
