@@ -24,7 +24,7 @@ CHANNELS: dict[str, str] = {
     "qd_meas": "rad/s, filtered passive-velocity estimate",
     "u_cmd": "N m, commanded shoulder torque",
     "u_applied": "N m, motor torque at the joint after D/A and saturation (held over the period)",
-    "tau_dist": "N m, Sec IV uncertainty torque at the period's first substep (0 if off)",
+    "tau_dist": "N m, Sec IV uncertainty torque computed at the sample, held (0 if off)",
     "brake_torque": "N m, brake holding torque on the passive joint at the period's last substep",
 }
 #: Boolean channels.
