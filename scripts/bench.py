@@ -44,7 +44,8 @@ from controllers.passive import SlidingMode
 from controllers.references import CosineTracking
 from twin.engine import models_for, run_batch
 from twin.output import write_rrd
-from twin.scenarios import nominal_params, run_scenario
+from twin.runs import run_scenario
+from twin.scenarios import nominal_params
 
 
 def median_time(fn: Callable[[], Any], repeats: int) -> float:

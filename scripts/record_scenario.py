@@ -9,7 +9,8 @@ import argparse
 from pathlib import Path
 
 from twin.output import write_rrd
-from twin.scenarios import SCENARIOS, run_scenario
+from twin.runs import run_scenario
+from twin.scenarios import SCENARIOS
 
 
 def main() -> None:

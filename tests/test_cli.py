@@ -75,7 +75,7 @@ def test_physics_failure_exits_1_and_keeps_data(tmp_path, monkeypatch):
 
     import numpy as np
 
-    import twin.scenarios as sc
+    import twin.runs as sc
 
     real = sc.simulate
 

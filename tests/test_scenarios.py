@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from twin.scenarios import SCENARIOS, get_scenario, plant_config, run_scenario
+from twin.runs import run_scenario
+from twin.scenarios import SCENARIOS, get_scenario, plant_config
 
 
 def test_unknown_scenario_lists_known():

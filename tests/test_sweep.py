@@ -14,8 +14,10 @@ import twin
 from controllers.passive import SlidingMode
 from controllers.references import CosineTracking
 from twin.engine import run_batch, variant_result
-from twin.scenarios import nominal_params, run_scenario
-from twin.sweep import SweepSpec, load_spec, run_chunk, run_sweep, variants
+from twin.runs import run_scenario
+from twin.scenarios import nominal_params
+from twin.sweep import run_chunk, run_sweep
+from twin.sweep_spec import SweepSpec, load_spec, variants
 
 
 def test_mixed_batch_equals_single_runs_bit_for_bit():

@@ -10,7 +10,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from twin.output import write_rrd
-from twin.scenarios import run_scenario
+from twin.runs import run_scenario
 
 
 @pytest.fixture(scope="module")

@@ -7,103 +7,22 @@ Exit status: 0 done; 1 the simulation failed (what was computed is still written
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
-from collections.abc import Callable, Sequence
-from pathlib import Path
+from collections.abc import Sequence
 
+from twin import cli_args as args_t
+from twin.cli_args import Parser
 from twin.config import PlantConfig, ideal_config
 from twin.log import PhysicsError
-
-
-class _Parser(argparse.ArgumentParser):
-    """ArgumentParser whose errors are one line on stderr and exit status 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        """Prints ``prog: error: message`` and exits 2."""
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(2)
-
-
-def _number(text: str, *, positive: bool, what: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
-    if not math.isfinite(value) or value < 0 or (positive and value == 0):
-        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
-    return value
-
-
-def _duration(text: str) -> float:
-    return _number(text, positive=True, what="a finite number of seconds > 0")
-
-
-def _mass(text: str) -> float:
-    return _number(text, positive=False, what="a finite mass in kg >= 0")
-
-
-def _angle(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an angle in degrees, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite angle in degrees, got {text!r}")
-    return math.radians(value)
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return value
-
-
-def _out_file(text: str) -> Path:
-    path = Path(text)
-    if not path.parent.is_dir():
-        raise argparse.ArgumentTypeError(f"folder {str(path.parent)!r} does not exist")
-    if path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} is a folder, expected a file path")
-    return path
-
-
-def _out_dir(text: str) -> Path:
-    path = Path(text)
-    if path.exists() and not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} exists and is not a folder")
-    if not path.exists() and not path.parent.is_dir():
-        raise argparse.ArgumentTypeError(f"parent folder {str(path.parent)!r} does not exist")
-    return path
-
-
-def _existing(kind: str) -> Callable[[str], Path]:
-    """An argument type: the path of an existing file, else 'no such KIND file'."""
-
-    def check(text: str) -> Path:
-        path = Path(text)
-        if not path.is_file():
-            raise argparse.ArgumentTypeError(f"no such {kind} file {text!r}")
-        return path
-
-    return check
-
-
-_toml_file, _rrd_file = _existing("sweep"), _existing("recording")
-_count = _seed  # a non-negative integer
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` parser with its subcommands."""
     from twin.scenarios import CONTROLLERS, SCENARIOS
 
-    parser = _Parser(prog="twin", description="Digital twin of the passive-jointed arm.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = Parser(prog="twin", description="Digital twin of the passive-jointed arm.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     sub.add_parser("list", help="scenarios and controllers, one line each")
 
     run = sub.add_parser("run", help="run one scenario and print its metrics")
@@ -113,30 +32,30 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list(CONTROLLERS),
         help="controller (default: the scenario's comparison set)",
     )
-    run.add_argument("--duration", type=_duration, help="simulated seconds")
-    run.add_argument("--payload-mass", type=_mass, help="payload at link 2's tip [kg]")
+    run.add_argument("--duration", type=args_t.duration, help="simulated seconds")
+    run.add_argument("--payload-mass", type=args_t.mass, help="payload at link 2's tip [kg]")
     run.add_argument(
         "--ideal", action="store_true", help="ideal sensors, exact torque, no friction"
     )
-    run.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
-    run.add_argument("--target-passive", type=_angle, help="position: elbow target [deg]")
-    run.add_argument("--target-active", type=_angle, help="position: shoulder target [deg]")
-    run.add_argument("--json", type=_out_file, help="write the metrics as JSON")
-    run.add_argument("--npz", type=_out_file, help="write the full log as .npz")
-    run.add_argument("--rrd", type=_out_file, help="write a Rerun recording (.rrd)")
+    run.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
+    run.add_argument("--target-passive", type=args_t.angle, help="position: elbow target [deg]")
+    run.add_argument("--target-active", type=args_t.angle, help="position: shoulder target [deg]")
+    run.add_argument("--json", type=args_t.out_file, help="write the metrics as JSON")
+    run.add_argument("--npz", type=args_t.out_file, help="write the full log as .npz")
+    run.add_argument("--rrd", type=args_t.out_file, help="write a Rerun recording (.rrd)")
 
     rep = sub.add_parser("reproduce", help="run every paper scenario and judge the claims")
     rep.add_argument(
-        "--out", type=_out_dir, help="folder for logs (.npz), recordings (.rrd), claims"
+        "--out", type=args_t.out_dir, help="folder for logs (.npz), recordings (.rrd), claims"
     )
-    rep.add_argument("--json", type=_out_file, help="write scenarios and claims as JSON")
-    rep.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+    rep.add_argument("--json", type=args_t.out_file, help="write scenarios and claims as JSON")
+    rep.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
 
     sweep = sub.add_parser("sweep", help="grid / Monte Carlo robustness sweep (batched)")
     sweep.add_argument(
         "scenario", nargs="?", choices=list(SCENARIOS), help="scenario (or give --file)"
     )
-    sweep.add_argument("--file", type=_toml_file, help="sweep description (TOML)")
+    sweep.add_argument("--file", type=args_t.toml_file, help="sweep description (TOML)")
     sweep.add_argument(
         "--controller",
         action="append",
@@ -150,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME=V1,V2,...",
         help="grid values of a parameter (repeat: cartesian product)",
     )
-    sweep.add_argument("--samples", type=_count, default=0, help="Monte Carlo variants")
+    sweep.add_argument("--samples", type=args_t.count, default=0, help="Monte Carlo variants")
     sweep.add_argument(
         "--range",
         action="append",
@@ -158,27 +77,27 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME=LOW:HIGH",
         help="uniform Monte Carlo range of a parameter (repeat)",
     )
-    sweep.add_argument("--seed", type=_seed, default=0, help="Monte Carlo / base seed")
-    sweep.add_argument("--duration", type=_duration, help="simulated seconds per run")
-    sweep.add_argument("--chunk", type=_count, default=64, help="variants per batch (64)")
+    sweep.add_argument("--seed", type=args_t.seed, default=0, help="Monte Carlo / base seed")
+    sweep.add_argument("--duration", type=args_t.duration, help="simulated seconds per run")
+    sweep.add_argument("--chunk", type=args_t.count, default=64, help="variants per batch (64)")
     sweep.add_argument("--ideal", action="store_true", help="ideal sensors for every variant")
     sweep.add_argument(
         "--out",
-        type=_out_dir,
+        type=args_t.out_dir,
         required=True,
         help="folder for variants.csv/.jsonl, summary.json, summary.rrd",
     )
 
     report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
-    report.add_argument("--out", type=_out_dir, required=True, help="folder for the PNGs")
-    report.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+    report.add_argument("--out", type=args_t.out_dir, required=True, help="folder for the PNGs")
+    report.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
 
     view = sub.add_parser("view", help="open a recording (native viewer, or how to serve it)")
-    view.add_argument("file", type=_rrd_file, help="a .rrd file")
+    view.add_argument("file", type=args_t.rrd_file, help="a .rrd file")
 
     demo = sub.add_parser("demo", help="steer the free elbow open loop, lock it; print a summary")
-    demo.add_argument("--duration", type=_duration, default=2.0, help="seconds (default 2)")
-    demo.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+    demo.add_argument("--duration", type=args_t.duration, default=2.0, help="seconds (default 2)")
+    demo.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
     demo.add_argument(
         "--ideal", action="store_true", help="ideal sensors, exact torque, no friction"
     )
@@ -208,7 +127,7 @@ def _list(_: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from twin import output
-    from twin.scenarios import run_scenario
+    from twin.runs import run_scenario
 
     start = time.perf_counter()
     try:
@@ -257,7 +176,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _sweep_spec(args: argparse.Namespace) -> object:
-    from twin.sweep import SweepSpec, load_spec
+    from twin.sweep_spec import SweepSpec, load_spec
 
     if args.file is not None:
         if args.scenario or args.grid or args.range or args.samples:

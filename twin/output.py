@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from twin.log import PhysicsError, SimResult
-from twin.scenarios import Run
+from twin.runs import Run
 
 
 def _clean(value: Any) -> Any:
@@ -56,8 +56,8 @@ def write_rrd(
     path: Path, scenario: str, runs: dict[str, Run], failure: PhysicsError | None = None
 ) -> None:
     """A Rerun recording of the runs (payload scenario: the nominal runs too)."""
+    from twin.recording import write_recording
     from twin.scenarios import PHI, nominal_params
-    from twin.viz import write_recording
 
     entries: dict[str, tuple[Any, Any]] = {}
     mass = 0.0

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from twin.scenarios import PHI, Run
+from twin.runs import Run
+from twin.scenarios import PHI
 
 DEG = 180.0 / math.pi
 STYLE = {

@@ -13,20 +13,18 @@ Entity layout, per controller ``C`` of the recording::
     /C/arm/...                   the arm in 3D: links, brake mass, payload, end-effector trail
     /C/events                    brake engage/release, limit hits, saturation (text log)
 
-A blueprint built once lays these out; a comparison (several controllers) overlays their
+The layout (``twin.recording``) is built once per file; a comparison overlays their
 errors, torques and sliding variables and shows the arms side by side.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
 from twin.log import Event
 from twin.params import ArmParams
@@ -282,171 +280,3 @@ def log_events(rec: rr.RecordingStream, prefix: str, events: Sequence[Event]) ->
     rec.send_columns(
         f"{prefix}/events", indexes=_time(t), columns=rr.TextLog.columns(text=text, level=level)
     )
-
-
-def blueprint(controllers: Sequence[str], title: str) -> rrb.Blueprint:
-    """The default layout: arms and phase portraits left, overlaid time series right."""
-    cs = list(controllers)
-    past = rrb.VisibleTimeRange(
-        TIMELINE,
-        start=rrb.TimeRangeBoundary.infinite(),
-        end=rrb.TimeRangeBoundary.cursor_relative(),
-    )
-    trail = rrb.VisibleTimeRange(
-        TIMELINE,
-        start=rrb.TimeRangeBoundary.cursor_relative(seconds=-1.0),
-        end=rrb.TimeRangeBoundary.cursor_relative(),
-    )
-    eye = rrb.EyeControls3D(
-        position=(0.2, -0.7, 0.6), look_target=(0.2, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0)
-    )
-    arms = [
-        rrb.Spatial3DView(
-            name=f"arm ({c})", origin=f"/{c}/arm", time_ranges=[trail], eye_controls=eye
-        )
-        for c in cs
-    ]
-    phases = [
-        rrb.Spatial2DView(name=f"phase portrait ({c})", origin=f"/{c}/phase", time_ranges=[past])
-        for c in cs
-    ]
-
-    def overlay(name: str, sub: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(
-            name=name,
-            origin="/",
-            contents=[f"/{c}/{sub}/**" for c in cs] + [f"/{c}/{sub}" for c in cs],
-        )
-
-    right = rrb.Vertical(
-        rrb.TimeSeriesView(
-            name="elbow q, q_d [deg]",
-            origin="/",
-            contents=[f"/{c}/joints/{k}" for c in cs for k in ("q", "q_ref", "q_meas")],
-        ),
-        overlay("tracking error [deg]", "error"),
-        overlay("shoulder torque [N m]", "torque"),
-        overlay("sliding variable s [rad/s]", "sliding"),
-        rrb.TimeSeriesView(
-            name="shoulder z [deg]",
-            origin="/",
-            contents=[f"/{c}/joints/{k}" for c in cs for k in ("z", "z_meas")],
-        ),
-        rrb.TimeSeriesView(
-            name="rates [deg/s]", origin="/", contents=[f"/{c}/rates/**" for c in cs]
-        ),
-        overlay("brake (on, torque N m)", "brake"),
-    )
-    left = rrb.Vertical(
-        rrb.Horizontal(*arms),
-        rrb.Horizontal(*phases),
-        rrb.TextLogView(name="events", origin="/"),
-        row_shares=[3, 3, 1],
-    )
-    return rrb.Blueprint(
-        rrb.Horizontal(left, right, column_shares=[2, 3]),
-        rrb.TimePanel(state="expanded"),
-        collapse_panels=False,
-    )
-
-
-def write_recording(
-    path: str | Path,
-    *,
-    title: str,
-    runs: Mapping[str, tuple[Any, Sequence[Event]]],
-    params: ArmParams,
-    payload_mass: float = 0.0,
-    lam: float = 10.0,
-    phi: float = 2.0,
-) -> None:
-    """Writes one .rrd with every run in ``runs`` (controller -> (log, events)).
-
-    Args:
-        path: Output file.
-        title: Recording name (the scenario).
-        runs: Logs and events per controller; several controllers make a comparison.
-        params: Arm geometry for the 3D view (the plant's: payload folded in is fine).
-        payload_mass: Payload mass shown at the tip [kg].
-        lam: lambda of the sliding surface (phase-portrait lines).
-        phi: Boundary layer Phi [rad/s].
-    """
-    rec = rr.RecordingStream(application_id="passive_arm_twin", recording_id=title)
-    rec.save(str(path), default_blueprint=blueprint(list(runs), title))
-    for name, (log, events) in runs.items():
-        color = COLORS.get(name, (128, 0, 128))
-        log_joint_motion(rec, name, log, color)
-        log_error(rec, name, log, color)
-        log_torque(rec, name, log, color)
-        log_sliding(rec, name, log, phi, color)
-        log_brake(rec, name, log, color)
-        log_phase_portrait(rec, name, log, lam, phi, color)
-        log_arm(rec, name, log, params, payload_mass, color)
-        log_events(rec, name, events)
-    rec.flush()
-    rec.disconnect()
-
-
-def write_sweep_recording(
-    path: str | Path, rows: Sequence[Mapping[str, Any]], parameters: Sequence[str]
-) -> None:
-    """A recording of a sweep's summary: each metric against the first swept parameter.
-
-    Two sequence timelines index the variants: ``<parameter> x1000`` (the parameter's
-    value in thousandths, so a time-series view plots metric vs parameter directly; for
-    example error vs payload mass in grams) and ``variant`` (sorted by the parameter).
-    Per controller ``C`` the entities ``/sweep/C/<metric>`` hold one point per variant;
-    ``/sweep/parameter/<name>`` holds the parameter values.
-    """
-    rec = rr.RecordingStream(application_id="passive_arm_twin", recording_id="sweep")
-    metrics = [
-        m
-        for m in (
-            "rms_error_deg",
-            "max_error_deg",
-            "rms_torque_nm",
-            "error_change_deg",
-            "reach_time_s",
-        )
-        if any(r.get(m) is not None for r in rows)
-    ]
-    x = parameters[0] if parameters else "variant"
-    controllers = list(dict.fromkeys(r["controller"] for r in rows))
-    views = [
-        rrb.TimeSeriesView(
-            name=f"{m} vs {x}", origin="/sweep", contents=[f"/sweep/{c}/{m}" for c in controllers]
-        )
-        for m in metrics
-    ]
-    views.append(rrb.TimeSeriesView(name=f"{x} (per variant)", origin="/sweep/parameter"))
-    rec.save(str(path), default_blueprint=rrb.Blueprint(rrb.Grid(*views), collapse_panels=True))
-    ok = [r for r in rows if not r["failed"]]
-    for c in controllers:
-        mine = sorted(
-            (r for r in ok if r["controller"] == c),
-            key=lambda r: (r.get(x, r["variant"]), r["variant"]),
-        )
-        if not mine:
-            continue
-        xs = np.array([r.get(x, r["variant"]) for r in mine], dtype=float)
-        index = [
-            rr.TimeColumn(f"{x} x1000", sequence=np.round(xs * 1000).astype(np.int64)),
-            rr.TimeColumn("variant", sequence=np.arange(len(mine))),
-        ]
-        color = COLORS.get(c, (128, 0, 128))
-        for m in metrics:
-            vals = np.array([np.nan if r.get(m) is None else r[m] for r in mine], dtype=float)
-            rec.log(
-                f"/sweep/{c}/{m}",
-                rr.SeriesPoints(names=f"{c} {m}", colors=[color], marker_sizes=3.0),
-                static=True,
-            )
-            rec.send_columns(
-                f"/sweep/{c}/{m}", indexes=index, columns=rr.Scalars.columns(scalars=vals)
-            )
-        if c == controllers[0]:
-            rec.send_columns(
-                f"/sweep/parameter/{x}", indexes=index, columns=rr.Scalars.columns(scalars=xs)
-            )
-    rec.flush()
-    rec.disconnect()

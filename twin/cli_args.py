@@ -1,0 +1,100 @@
+"""Argument types of the ``twin`` command: each rejects bad input with one clear line.
+
+``Parser`` prints ``prog: error: message`` and exits 2 instead of argparse's usage block.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+
+class Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        """Prints ``prog: error: message`` and exits 2."""
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def number(text: str, *, positive: bool, what: str) -> float:
+    """A finite number >= 0 (> 0 if ``positive``); ``what`` words the error."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+    if not math.isfinite(value) or value < 0 or (positive and value == 0):
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+    return value
+
+
+def duration(text: str) -> float:
+    """Seconds, finite and > 0."""
+    return number(text, positive=True, what="a finite number of seconds > 0")
+
+
+def mass(text: str) -> float:
+    """Kilograms, finite and >= 0."""
+    return number(text, positive=False, what="a finite mass in kg >= 0")
+
+
+def angle(text: str) -> float:
+    """Degrees in, radians out; finite."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an angle in degrees, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite angle in degrees, got {text!r}")
+    return math.radians(value)
+
+
+def seed(text: str) -> int:
+    """A non-negative integer."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return value
+
+
+def out_file(text: str) -> Path:
+    """A file to write, in a folder that exists."""
+    path = Path(text)
+    if not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"folder {str(path.parent)!r} does not exist")
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, expected a file path")
+    return path
+
+
+def out_dir(text: str) -> Path:
+    """A folder to write into (created if its parent exists)."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} exists and is not a folder")
+    if not path.exists() and not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"parent folder {str(path.parent)!r} does not exist")
+    return path
+
+
+def existing(kind: str) -> Callable[[str], Path]:
+    """An argument type: the path of an existing file, else 'no such KIND file'."""
+
+    def check(text: str) -> Path:
+        path = Path(text)
+        if not path.is_file():
+            raise argparse.ArgumentTypeError(f"no such {kind} file {text!r}")
+        return path
+
+    return check
+
+
+toml_file, rrd_file = existing("sweep"), existing("recording")
+count = seed  # a non-negative integer
