@@ -15,6 +15,18 @@ from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 
+#: The numeric headline metrics of a run (printed by ``twin run``, summarized by sweeps).
+HEADLINE = (
+    "rms_error_deg",
+    "max_error_deg",
+    "final_error_deg",
+    "rms_torque_nm",
+    "max_torque_nm",
+    "reach_time_s",
+    "error_change_deg",
+    "time_s",
+)
+
 
 def rms(x: ArrayLike) -> float:
     """Root mean square of ``x`` (0 for an empty array)."""

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from twin.log import PhysicsError, SimResult
+from twin.metrics import HEADLINE
 from twin.runs import Run
 
 
@@ -115,19 +116,7 @@ def write_reproduce(rep: dict[str, Any], out_dir: Path | None, json_path: Path |
 
 def format_metrics(scenario: str, runs: dict[str, Run]) -> str:
     """A small table of the headline metrics, one row per controller."""
-    keys = [
-        "rms_error_deg",
-        "max_error_deg",
-        "final_error_deg",
-        "rms_torque_nm",
-        "max_torque_nm",
-        "reach_time_s",
-        "error_change_deg",
-        "success",
-        "final_passive_error_deg",
-        "final_active_error_deg",
-        "time_s",
-    ]
+    keys = [*HEADLINE, "success", "final_passive_error_deg", "final_active_error_deg"]
     present = [k for k in keys if any(k in r.metrics for r in runs.values())]
     lines = [f"scenario {scenario}", "controller  " + "  ".join(f"{k:>14s}" for k in present)]
     for name, run in runs.items():

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from twin.metrics import HEADLINE
 from twin.scenarios import GAINS, SCENARIOS, get_scenario
 
 #: Sweepable parameters: name -> (group, lower bound, upper bound or None, meaning).
@@ -40,16 +41,7 @@ PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
     "seed": ("seed", 0.0, None, "seed of the variant's generator"),
 }
 #: Metrics summarized (mean, median, p95, max) when present.
-SUMMARY_METRICS = (
-    "rms_error_deg",
-    "max_error_deg",
-    "final_error_deg",
-    "rms_torque_nm",
-    "max_torque_nm",
-    "reach_time_s",
-    "error_change_deg",
-    "time_s",
-)
+SUMMARY_METRICS = HEADLINE
 
 
 @dataclasses.dataclass(frozen=True)
