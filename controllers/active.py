@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from controllers.base import Observation
+from controllers.passive import KD, KP
 from controllers.references import Reference
 from twin.dynamics import mass_matrix
 from twin.params import ArmParams
@@ -35,8 +36,8 @@ class JointPD:
         params: ArmParams,
         reference: Reference,
         *,
-        kp: ArrayLike = 100.0,
-        kd: ArrayLike = 20.0,
+        kp: ArrayLike = KP,
+        kd: ArrayLike = KD,
     ) -> None:
         self.params, self.reference = params, reference
         self.kp = np.asarray(kp, dtype=float)

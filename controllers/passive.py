@@ -24,6 +24,12 @@ from twin.params import ArmParams
 
 Array = NDArray[np.float64]
 
+# Sec IV: "lambda was chosen to be 10", "Phi was selected as 2.0", "eta is chosen to be 40",
+# uncertainty bounds Y1 = 0.5 |f|, Y2 = 0.2 |b|.  CTC: the paper gives no gains; Kp =
+# lambda^2 and Kd = 2 lambda put both poles at -lambda (the sliding surface's bandwidth).
+LAMBDA, PHI, ETA, UPSILON_F, UPSILON_B = 10.0, 2.0, 40.0, 0.5, 0.2
+KP, KD = LAMBDA**2, 2.0 * LAMBDA
+
 
 class _PassiveLaw:
     """Shared part: reference, errors, nominal f and b, telemetry buffers."""
@@ -100,11 +106,11 @@ class SlidingMode(_PassiveLaw):
         params: ArmParams,
         reference: Reference,
         *,
-        lam: ArrayLike = 10.0,
-        phi: ArrayLike = 2.0,
-        eta: ArrayLike = 40.0,
-        upsilon_f: ArrayLike = 0.5,
-        upsilon_b: ArrayLike = 0.2,
+        lam: ArrayLike = LAMBDA,
+        phi: ArrayLike = PHI,
+        eta: ArrayLike = ETA,
+        upsilon_f: ArrayLike = UPSILON_F,
+        upsilon_b: ArrayLike = UPSILON_B,
         b_floor: float | None = None,
     ) -> None:
         super().__init__(params, reference, lam, b_floor)
@@ -160,11 +166,11 @@ class ComputedTorque(_PassiveLaw):
         params: ArmParams,
         reference: Reference,
         *,
-        kp: ArrayLike = 100.0,
-        kd: ArrayLike = 20.0,
+        kp: ArrayLike = KP,
+        kd: ArrayLike = KD,
         b_floor: float | None = None,
     ) -> None:
-        super().__init__(params, reference, 10.0, b_floor)
+        super().__init__(params, reference, LAMBDA, b_floor)
         self.kp = np.asarray(kp, dtype=float)
         self.kd = np.asarray(kd, dtype=float)
         if np.any(self.kp < 0) or np.any(self.kd < 0):

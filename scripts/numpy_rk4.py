@@ -15,6 +15,7 @@ import sys
 import numpy as np
 
 from controllers.base import Controller, Observation
+from twin.config import PlantConfig
 from twin.dynamics import accelerations
 from twin.params import ArmParams
 from twin.uncertainty import uncertainty_torque
@@ -33,6 +34,7 @@ def simulate_rk4(
     """Integrates the closed loop; returns t, z, q, zd, qd, u at the samples (N,)."""
     n = round(duration * rate)
     h = 1.0 / (rate * substeps)
+    cfg = PlantConfig(uncertainty=True)  # the Sec IV amplitudes, from their one source
     x = np.zeros(4)  # z, q, zd, qd
     out = {k: np.zeros(n) for k in ("t", "z", "q", "zd", "qd", "u")}
     obs = Observation.zeros(1)
@@ -48,7 +50,19 @@ def simulate_rk4(
         u = float(np.clip(controller(obs)[0], -torque_max, torque_max))
         tau = u
         if uncertainty:
-            tau += float(uncertainty_torque(params, t, x[1], x[2], x[3], u, 0.5, 0.2, 3.0))
+            tau += float(
+                uncertainty_torque(
+                    params,
+                    t,
+                    x[1],
+                    x[2],
+                    x[3],
+                    u,
+                    cfg.uncertainty_f,
+                    cfg.uncertainty_b,
+                    cfg.uncertainty_hz,
+                )
+            )
         for key, value in zip(("t", "z", "q", "zd", "qd", "u"), (t, *x, u), strict=True):
             out[key][k] = value
         for _ in range(substeps):

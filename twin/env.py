@@ -40,6 +40,7 @@ from twin.actuator import CommandPath
 from twin.brake import Brake
 from twin.config import PlantConfig
 from twin.model import build_model, resolve
+from twin.scenarios import POSITION_Q_TARGET, POSITION_Z_TARGET, SCENARIOS
 from twin.sensors import Sensors
 
 TASKS = ("tracking", "position")
@@ -175,8 +176,8 @@ class Position(ArmTask):
         config: PlantConfig,
         time_limit: float,
         seed: int | None,
-        q_target: float = math.radians(45.0),
-        z_target: float = math.radians(20.0),
+        q_target: float = POSITION_Q_TARGET,
+        z_target: float = POSITION_Z_TARGET,
     ):
         super().__init__(config, time_limit, seed)
         self.targets = np.array([q_target, z_target])
@@ -220,7 +221,7 @@ def load(
     Args:
         task: Task name.
         config: Plant options (default realistic).
-        time_limit: Episode length [s] (default: 4 s tracking, 6 s position).
+        time_limit: Episode length [s] (default: the scenario's duration, 4 s / 6 s).
         seed: Seed of the task's generator (tachometer noise).
 
     Raises:
@@ -229,7 +230,7 @@ def load(
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
     config = config or PlantConfig()
-    limit = time_limit if time_limit is not None else (4.0 if task == "tracking" else 6.0)
+    limit = time_limit if time_limit is not None else SCENARIOS[task].duration
     if not (isinstance(limit, int | float) and math.isfinite(limit) and limit > 0):
         raise ValueError(f"time_limit must be a finite number of seconds > 0, got {limit!r}")
     physics = Physics.from_model(dm_mujoco.wrapper.MjModel(build_model(config)))

@@ -58,7 +58,7 @@ def write_rrd(
 ) -> None:
     """A Rerun recording of the runs (payload scenario: the nominal runs too)."""
     from twin.recording import write_recording
-    from twin.scenarios import PHI, nominal_params
+    from twin.scenarios import nominal_params
 
     entries: dict[str, tuple[Any, Any]] = {}
     mass = 0.0
@@ -70,9 +70,7 @@ def write_rrd(
     if failure is not None and failure.result.log.length:
         name = getattr(failure, "controller", "failed")
         entries[name] = (failure.result.log, failure.result.events)
-    write_recording(
-        path, title=scenario, runs=entries, params=nominal_params(), payload_mass=mass, phi=PHI
-    )
+    write_recording(path, title=scenario, runs=entries, params=nominal_params(), payload_mass=mass)
 
 
 def write_run(

@@ -14,6 +14,7 @@ from typing import Any
 import rerun as rr
 import rerun.blueprint as rrb
 
+from controllers.passive import LAMBDA, PHI
 from twin.log import Event
 from twin.params import ArmParams
 from twin.viz import (
@@ -103,8 +104,8 @@ def write_recording(
     runs: Mapping[str, tuple[Any, Sequence[Event]]],
     params: ArmParams,
     payload_mass: float = 0.0,
-    lam: float = 10.0,
-    phi: float = 2.0,
+    lam: float = LAMBDA,
+    phi: float = PHI,
 ) -> None:
     """Writes one .rrd with every run in ``runs`` (controller -> (log, events)).
 

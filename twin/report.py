@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from controllers.passive import LAMBDA, PHI
 from twin.runs import Run
-from twin.scenarios import PHI
 
 DEG = 180.0 / math.pi
 STYLE = {
@@ -107,7 +107,7 @@ def write_report(runs: dict[str, dict[str, Run]], out: Path) -> list[Path]:
     paths.append(_save(fig, out, "fig09_step_response"))
 
     fig, ax = figure()
-    lam = 10.0
+    lam = LAMBDA
     q_star = float(step.q_ref[0])
     ax.plot(step.q, step.qd, color="tab:red", lw=1.0, label="trajectory")
     xs = np.linspace(step.q.min() - 0.05, q_star + 0.3, 2)

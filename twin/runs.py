@@ -13,6 +13,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+from controllers.passive import PHI
 from controllers.position import check_passive_target
 from twin.log import PhysicsError, SimResult
 from twin.loop import simulate
@@ -20,7 +21,6 @@ from twin.metrics import error_change, settle_time, tracking_metrics
 from twin.model import build_model
 from twin.scenarios import (
     LONG_RUN_S,
-    PHI,
     POSITION_Q_TARGET,
     POSITION_Q_TOL,
     POSITION_Z_TARGET,

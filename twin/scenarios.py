@@ -16,7 +16,7 @@ import numpy as np
 
 from controllers.active import JointPD
 from controllers.base import Controller, NoControl
-from controllers.passive import ComputedTorque, SlidingMode
+from controllers.passive import ETA, KD, KP, LAMBDA, PHI, ComputedTorque, SlidingMode
 from controllers.position import TwoStepPosition
 from controllers.references import CosineTracking, MinimumJerk, Step
 from twin.config import PlantConfig
@@ -24,7 +24,6 @@ from twin.model import arm_params, build_model
 from twin.params import ArmParams
 
 PAYLOAD_FACTOR = 1.08  # Sec V.D: "increased by 108 % on the mass of the second link"
-PHI = 2.0  # Sec IV boundary layer, used by the reach-time metric
 LONG_RUN_S = 5.0  # runs at least this long report progress once per simulated second
 
 
@@ -112,8 +111,9 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 CONTROLLERS: dict[str, str] = {
-    "smc": "sliding mode with boundary layer, eqs. (48)-(49): lambda 10, Phi 2, eta 40",
-    "ctc": "computed torque on eq. (39): Kp = lambda^2 = 100, Kd = 2 lambda = 20",
+    "smc": f"sliding mode with boundary layer, eqs. (48)-(49): lambda {LAMBDA:g}, Phi {PHI:g}, "
+    f"eta {ETA:g}",
+    "ctc": f"computed torque on eq. (39): Kp = lambda^2 = {KP:g}, Kd = 2 lambda = {KD:g}",
     "pd": "shoulder PD scaled by H11 with the elbow locked (position: no steering step)",
     "none": "zero torque",
 }
