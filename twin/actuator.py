@@ -28,9 +28,15 @@ class CommandPath:
         configs: One plant config per variant (bits, ideal switch).
         torque_max: Rated torque at the active joint [N m] (gear * motor rating), per
             variant, shape (B,) or scalar.
+        saturated: Optional (B,) bool buffer for the per-sample saturation flags.
     """
 
-    def __init__(self, configs: Sequence[PlantConfig], torque_max: ArrayLike) -> None:
+    def __init__(
+        self,
+        configs: Sequence[PlantConfig],
+        torque_max: ArrayLike,
+        saturated: NDArray[np.bool_] | None = None,
+    ) -> None:
         size = len(configs)
         self.quantize = np.array([c.use_dac for c in configs])
         self.all_q, self.none_q = bool(self.quantize.all()), not self.quantize.any()
@@ -40,7 +46,7 @@ class CommandPath:
         # Torque per D/A code at the joint: full scale torque_max over half the codes.
         self.torque_per_code = self.torque_max / half
         self.saturated = np.zeros(size, dtype=np.int64)
-        self._sat = np.zeros(size, dtype=bool)
+        self._sat = np.zeros(size, dtype=bool) if saturated is None else saturated
         self._tmp = np.zeros(size)
         self._exact = np.zeros(size)
         self._not_q = ~self.quantize

@@ -30,6 +30,7 @@ class Brake:
         engage_latency: Delay from engage command to lock [s], per variant.
         release_latency: Delay from release command to free [s], per variant.
         models_changed: Called after lock angles were written (the batch re-reads models).
+        engaged: Optional (B,) bool buffer holding the brake states.
     """
 
     def __init__(
@@ -41,6 +42,7 @@ class Brake:
         engage_latency: ArrayLike,
         release_latency: ArrayLike,
         models_changed: Callable[[], None] = lambda: None,
+        engaged: Bools | None = None,
     ) -> None:
         size = len(models)
         self.models, self.qpos, self.eq_active, self.h = models, qpos, eq_active, handles
@@ -50,7 +52,7 @@ class Brake:
         ).astype(float)
         self.models_changed = models_changed
         self.commanded = np.zeros(size, dtype=bool)
-        self.engaged = np.zeros(size, dtype=bool)
+        self.engaged = np.zeros(size, dtype=bool) if engaged is None else engaged
         self.pending_at = np.full(size, np.inf)
         self.next_due = np.inf  # earliest pending time: the common no-op case is one compare
         self._rows = np.arange(size)

@@ -130,10 +130,14 @@ def run_batch(
     qpos[:, h.z_qpos], qpos[:, h.q_qpos] = initial_states[:, 0], initial_states[:, 1]
     qvel[:, h.z_dof], qvel[:, h.q_dof] = initial_states[:, 2], initial_states[:, 3]
 
-    sensors = Sensors(configs, [np.random.default_rng(s) for s in seeds])
+    # brake state and saturation flags live in one (3, B) frame: logged with one copy
+    flag_frame = np.zeros((3, size), dtype=bool)
+    sensors = Sensors(configs, [np.random.default_rng(s) for s in seeds], saturated=flag_frame[2])
     sensors.reset(initial_states[:, 1], initial_states[:, 3])
     gear = np.array([resolve(m).gear for m in models])
-    dac = CommandPath(configs, np.array([resolve(m).torque_max for m in models]))
+    dac = CommandPath(
+        configs, np.array([resolve(m).torque_max for m in models]), saturated=flag_frame[1]
+    )
     brake = Brake(
         models,
         qpos,
@@ -142,6 +146,7 @@ def run_batch(
         [c.engage_latency for c in configs],
         [c.release_latency for c in configs],
         lambda: batch.set_models(models),
+        engaged=flag_frame[0],
     )
     brake.set(brake_engaged)
     controller.reset()
@@ -191,15 +196,10 @@ def run_batch(
     any_at_limit = False
     schedule = sorted((float(t), bool(e)) for t, e in brake_schedule)
     next_cmd, telemetry = 0, []
-    dac_sat, tach_sat = dac._sat, sensors._sat
-    flag_src = {"brake": brake.engaged, "dac_saturated": dac_sat, "tach_saturated": tach_sat}
-    flags = [(j, flag_src[k]) for j, k in enumerate(log.flags)]
-    bool_frame = None
-    if log.flags == list(flag_src):  # the three flags share one frame too: one copy per sample
-        bool_frame = np.stack([flag_src[k] for k in log.flags])
-        brake.engaged, dac._sat, sensors._sat = bool_frame[0], bool_frame[1], bool_frame[2]
-        dac_sat, tach_sat = dac._sat, sensors._sat
-        obs.brake = brake.engaged
+    dac_sat, tach_sat = flag_frame[1], flag_frame[2]
+    flag_rows = np.array(
+        [("brake", "dac_saturated", "tach_saturated").index(k) for k in log.flags], dtype=np.intp
+    )
     per_second = round(rate)
 
     def fail(mask: np.ndarray, t: float, reason: str, done: int) -> None:
@@ -272,11 +272,7 @@ def run_batch(
             log.block[k] = frame
         else:
             np.take(frame, keep_rows, axis=0, out=log.block[k])
-        if bool_frame is not None:
-            log.flag_block[k] = bool_frame
-        else:
-            for j, src in flags:
-                log.flag_block[k, j] = src
+        np.take(flag_frame, flag_rows, axis=0, out=log.flag_block[k])
         # divergence: a rate beyond MAX_RATE or NaN (the max is then NaN), or a bad qacc
         fastest = np.abs(qvel, out=vbuf).max()
         if not fastest < MAX_RATE or warn_view.sum() != warn_sum:

@@ -70,11 +70,17 @@ class Sensors:
     Args:
         configs: One plant config per variant (B of them).
         rngs: One generator per variant (its run's single ``numpy.random.Generator``).
+        saturated: Optional (B,) bool buffer for the per-sample saturation flags.
     """
 
     BLOCK = 2900  # noise samples drawn per variant at a time
 
-    def __init__(self, configs: Sequence[PlantConfig], rngs: Sequence[np.random.Generator]) -> None:
+    def __init__(
+        self,
+        configs: Sequence[PlantConfig],
+        rngs: Sequence[np.random.Generator],
+        saturated: NDArray[np.bool_] | None = None,
+    ) -> None:
         size = len(configs)
         self.enabled = np.array([c.use_sensors for c in configs])
         self.all_on, self.all_off = bool(self.enabled.all()), not self.enabled.any()
@@ -96,7 +102,7 @@ class Sensors:
         self.x = np.zeros(size)
         self.tmp = np.zeros(size)
         self.tach_saturated = np.zeros(size, dtype=np.int64)
-        self._sat = np.zeros(size, dtype=bool)
+        self._sat = np.zeros(size, dtype=bool) if saturated is None else saturated
         self._off = ~self.enabled
 
     def reset(self, q: Array, qd: Array) -> None:
