@@ -19,21 +19,12 @@ RES = 2 * np.pi / 1000
 def feed(sensors: Sensors, z, q, zd, qd):
     n = len(z)
     out = np.zeros((4, n))
-    buf = np.zeros((4, 1))
+    true, meas = np.zeros((4, 1)), np.zeros((4, 1))
     sat = np.zeros(n, dtype=bool)
     for k in range(n):
-        sat[k] = sensors.read(
-            k,
-            z[k : k + 1],
-            q[k : k + 1],
-            zd[k : k + 1],
-            qd[k : k + 1],
-            buf[0],
-            buf[1],
-            buf[2],
-            buf[3],
-        )[0]
-        out[:, k] = buf[:, 0]
+        true[:, 0] = z[k], q[k], zd[k], qd[k]
+        sat[k] = sensors.read(k, true, meas)[0]
+        out[:, k] = meas[:, 0]
     return out, sat
 
 

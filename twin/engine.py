@@ -219,7 +219,7 @@ def run_batch(
             np.copyto(true[2:4], qvel.T)
         else:
             true[0], true[1], true[2], true[3] = zcol, qcol, zdcol, qdcol
-        sensors.read(k, true[0], true[1], true[2], true[3], meas[0], meas[1], meas[2], meas[3])
+        sensors.read(k, true, meas)
         while next_cmd < len(schedule) and schedule[next_cmd][0] <= t + 1e-12:
             brake.command(t, schedule[next_cmd][1])
             next_cmd += 1

@@ -123,7 +123,7 @@ class ArmTask(base.Task):
     def _sample(self, physics: Physics) -> collections.OrderedDict:
         d, h, b, tr = physics.data, self.h, self._buf, self._true
         tr[:, 0] = d.qpos[h.z_qpos], d.qpos[h.q_qpos], d.qvel[h.z_dof], d.qvel[h.q_dof]
-        self.sensors.read(self._k, tr[0], tr[1], tr[2], tr[3], b[0], b[1], b[2], b[3])
+        self.sensors.read(self._k, tr, b)
         obs = collections.OrderedDict()
         obs["encoders"] = np.array([b[0, 0], b[1, 0]])
         obs["tachometer"] = b[2].copy()

@@ -112,39 +112,24 @@ class Sensors:
         np.multiply(qd, self.b2 - self.a2, out=self.s2)
         self.tach_saturated[:] = 0
 
-    def read(
-        self,
-        k: int,
-        z: Array,
-        q: Array,
-        zd: Array,
-        qd: Array,
-        z_m: Array,
-        q_m: Array,
-        zd_m: Array,
-        qd_m: Array,
-    ) -> Array:
-        """Samples the sensors at control sample ``k`` (true state in, readings out).
+    def read(self, k: int, true: Array, meas: Array) -> NDArray[np.bool_]:
+        """Samples the sensors at control sample ``k``.
 
         Args:
             k: Sample index (selects the noise row).
-            z: True active angle [rad], shape (B,).
-            q: True passive angle [rad], shape (B,).
-            zd: True active rate [rad/s], shape (B,).
-            qd: True passive rate [rad/s], shape (B,) (used only where sensors are off).
-            z_m: Output, active encoder reading [rad], shape (B,).
-            q_m: Output, passive encoder reading [rad], shape (B,).
-            zd_m: Output, tachometer reading [rad/s], shape (B,).
-            qd_m: Output, filtered passive rate [rad/s], shape (B,).
+            true: True state rows (z [rad], q [rad], z' [rad/s], q' [rad/s]), shape (4, B);
+                q' is used only where the sensors are off (it is estimated otherwise).
+            meas: Output rows (active encoder, passive encoder [rad], tachometer, filtered
+                passive rate [rad/s]), shape (4, B), written in place.
 
         Returns:
             Boolean array (B,): the tachometer saturated at this sample.
         """
         if self.all_off:
-            z_m[:], q_m[:], zd_m[:], qd_m[:] = z, q, zd, qd
+            meas[:] = true
             return self._sat
-        quantize_floor(z, self.encoder_res, z_m)
-        quantize_floor(q, self.encoder_res, q_m)
+        zd, zd_m, qd_m, q_m = true[2], meas[2], meas[3], meas[1]
+        quantize_floor(true[0:2], self.encoder_res, meas[0:2])  # both encoders at once
         # Tachometer: noise, 12-bit A/D (round to nearest count), clip, count saturation.
         tmp = self.tmp
         if self.noisy.size:
@@ -175,11 +160,7 @@ class Sensors:
         np.multiply(qd_m, self.a2, out=tmp)
         np.subtract(x, tmp, out=self.s2)
         if not self.all_on:  # ideal variants: the true state, no saturation
-            off = self._off
-            np.copyto(z_m, z, where=off)
-            np.copyto(q_m, q, where=off)
-            np.copyto(zd_m, zd, where=off)
-            np.copyto(qd_m, qd, where=off)
+            np.copyto(meas, true, where=self._off)
             self._sat &= self.enabled
         self.tach_saturated += self._sat
         return self._sat
