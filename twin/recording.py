@@ -45,7 +45,7 @@ def blueprint(controllers: Sequence[str], title: str) -> rrb.Blueprint:
         end=rrb.TimeRangeBoundary.cursor_relative(),
     )
     eye = rrb.EyeControls3D(
-        position=(0.2, -0.7, 0.6), look_target=(0.2, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0)
+        position=(0.0, -0.8, 1.5), look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0)
     )
     arms = [
         rrb.Spatial3DView(
