@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from controllers.base import Observation
+from controllers.base import Observation, gain
 from controllers.passive import KD, KP
 from controllers.references import Reference
 from twin.dynamics import mass_matrix
@@ -40,10 +40,7 @@ class JointPD:
         kd: ArrayLike = KD,
     ) -> None:
         self.params, self.reference = params, reference
-        self.kp = np.asarray(kp, dtype=float)
-        self.kd = np.asarray(kd, dtype=float)
-        if np.any(self.kp < 0) or np.any(self.kd < 0):
-            raise ValueError(f"kp and kd must be >= 0, got {kp!r}, {kd!r}")
+        self.kp, self.kd = gain("kp", kp), gain("kd", kd)
         self.telemetry: dict[str, Array] = {}
         self.out = np.zeros(0)
 

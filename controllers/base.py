@@ -12,7 +12,7 @@ import dataclasses
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 
@@ -41,6 +41,25 @@ class Observation:
     def zeros(cls, size: int) -> Observation:
         """An observation of B = ``size`` arms, all zero, brake released."""
         return cls(*(np.zeros(size) for _ in range(5)), brake=np.zeros(size, dtype=bool))
+
+
+def gain(
+    name: str, value: ArrayLike, *, positive: bool = False, below: float | None = None
+) -> Array:
+    """A controller gain as a float array (scalar or (B,)), validated.
+
+    Raises:
+        ValueError: Not finite, negative (or zero if ``positive``), or not below ``below``.
+    """
+    arr = np.asarray(value, dtype=float)
+    bad = ~np.isfinite(arr) | (arr <= 0 if positive else arr < 0)
+    if below is not None:
+        bad |= arr >= below
+    if np.any(bad):
+        rule = "> 0" if positive else ">= 0"
+        rule += f" and < {below:g}" if below is not None else ""
+        raise ValueError(f"{name} must be finite and {rule}, got {value!r}")
+    return arr
 
 
 @runtime_checkable

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from controllers.base import Observation
+from controllers.base import Observation, gain
 from controllers.references import Reference
 from twin.dynamics import reduced
 from twin.params import ArmParams
@@ -41,9 +41,7 @@ class _PassiveLaw:
     ):
         self.params = params
         self.reference = reference
-        self.lam = np.asarray(lam, dtype=float)
-        if np.any(self.lam <= 0) or not np.all(np.isfinite(self.lam)):
-            raise ValueError(f"lambda must be finite and > 0, got {lam!r}")
+        self.lam = gain("lambda", lam, positive=True)
         b0 = abs(float(reduced(params, 0.0, 0.0, 0.0)[1]))
         self.b_floor = 0.05 * b0 if b_floor is None else float(b_floor)
         self.telemetry: dict[str, Array] = {}
@@ -114,15 +112,10 @@ class SlidingMode(_PassiveLaw):
         b_floor: float | None = None,
     ) -> None:
         super().__init__(params, reference, lam, b_floor)
-        self.phi = np.asarray(phi, dtype=float)
-        self.eta = np.asarray(eta, dtype=float)
-        self.upsilon_f = np.asarray(upsilon_f, dtype=float)
-        self.upsilon_b = np.asarray(upsilon_b, dtype=float)
-        for name in ("phi", "eta"):
-            if np.any(getattr(self, name) <= 0):
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        if np.any(self.upsilon_f < 0) or np.any((self.upsilon_b < 0) | (self.upsilon_b >= 1)):
-            raise ValueError("upsilon_f must be >= 0 and upsilon_b in [0, 1)")
+        self.phi = gain("phi", phi, positive=True)
+        self.eta = gain("eta", eta, positive=True)
+        self.upsilon_f = gain("upsilon_f", upsilon_f)
+        self.upsilon_b = gain("upsilon_b", upsilon_b, below=1.0)
         # k = kf |f| + kn |x| + k0 with the denominator 1 - upsilon_b folded in once
         self._kf = self.upsilon_f / (1.0 - self.upsilon_b)
         self._kn = self.upsilon_b / (1.0 - self.upsilon_b)
@@ -171,10 +164,7 @@ class ComputedTorque(_PassiveLaw):
         b_floor: float | None = None,
     ) -> None:
         super().__init__(params, reference, LAMBDA, b_floor)
-        self.kp = np.asarray(kp, dtype=float)
-        self.kd = np.asarray(kd, dtype=float)
-        if np.any(self.kp < 0) or np.any(self.kd < 0):
-            raise ValueError(f"kp and kd must be >= 0, got {kp!r}, {kd!r}")
+        self.kp, self.kd = gain("kp", kp), gain("kd", kd)
 
     def __call__(self, obs: Observation) -> Array:
         """Shoulder torque [N m], shape (B,)."""

@@ -34,6 +34,7 @@ class CosineTracking:
 
     def __init__(self, amplitude: float = math.pi / 4, omega: float = math.pi) -> None:
         self.a, self.w = amplitude, omega
+        self._rate_gain, self._acc_gain = -amplitude * omega, -amplitude * omega * omega
 
     def __call__(self, t: Array, q: Array, qd: Array, qdd: Array) -> None:
         """Writes the reference at ``t``."""
@@ -42,8 +43,8 @@ class CosineTracking:
         np.cos(q, out=qdd)
         np.multiply(qdd, self.a, out=q)
         q -= self.a  # -A + A cos(w t)
-        qd *= -self.a * self.w
-        qdd *= -self.a * self.w * self.w
+        qd *= self._rate_gain
+        qdd *= self._acc_gain
 
 
 class Step:

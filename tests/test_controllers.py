@@ -35,18 +35,27 @@ def test_controllers_and_analytic_model_import_without_mujoco():
     assert out.stdout.strip() == "False"
 
 
-@pytest.mark.parametrize("ref", [CosineTracking(), MinimumJerk(0.3, -0.9, 1.7, t0=0.2), Step(1.0)])
-def test_reference_derivatives_are_exact(ref):
+@pytest.mark.parametrize(
+    ("ref", "kinks"),
+    [(CosineTracking(), ()), (MinimumJerk(0.3, -0.9, 1.7, t0=0.2), (0.2, 1.9)), (Step(1.0), ())],
+)
+def test_reference_derivatives_are_exact(ref, kinks):
     t = np.linspace(0.0, 2.5, 2001)
     q, qd, qdd = np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)
     ref(t, q, qd, qdd)
     dt = t[1] - t[0]
-    # central differences: O(dt^2) = 1.6e-6 relative to the derivative scale; bound 1e-4
+    # Central differences are O(dt^2): ~2e-6 of the derivative's scale here (seen 1.8e-6,
+    # 2.3e-6); bound 1e-5.  A minimum-jerk profile has a jerk step where it starts and
+    # stops, so stencils straddling those instants are O(dt) and are left out.
+    smooth = np.ones(t.size, dtype=bool)
+    for tk in kinks:
+        smooth &= np.abs(t - tk) > 1.5 * dt
+    inner = smooth[1:-1]
     np.testing.assert_allclose(
-        np.gradient(q, dt)[1:-1], qd[1:-1], atol=1e-4 * (1 + np.abs(qd).max())
+        np.gradient(q, dt)[1:-1][inner], qd[1:-1][inner], atol=1e-5 * (1 + np.abs(qd).max())
     )
     np.testing.assert_allclose(
-        np.gradient(qd, dt)[1:-1], qdd[1:-1], atol=2e-3 * (1 + np.abs(qdd).max())
+        np.gradient(qd, dt)[1:-1][inner], qdd[1:-1][inner], atol=1e-5 * (1 + np.abs(qdd).max())
     )
 
 

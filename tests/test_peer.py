@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import twin
 from controllers.passive import SlidingMode
@@ -57,4 +58,11 @@ def test_bench_quick_mode_reports_every_ratio(tmp_path):
         "vs_numpy_rk4",
         "logging_fraction",
     }
-    assert all(v > 0 for v in result["ratios"].values())  # measured, not asserted on speed
+    assert all(v > 0 for v in result["ratios"].values())
+    # No speed is asserted (timed tests are noise here); the ratios must be the ones the
+    # printed seconds give, so the table cannot drift from what was measured.
+    sec, ratios = result["seconds"], result["ratios"]
+    assert ratios["single_vs_raw"] == pytest.approx(sec["single"] / sec["raw_replay"])
+    assert ratios["sweep_vs_rollout"] == pytest.approx(sec["rollout"] / sec["sweep"])
+    assert ratios["vs_numpy_rk4"] == pytest.approx(sec["numpy_rk4"] / sec["twin_ideal"])
+    assert ratios["logging_fraction"] == pytest.approx(sec["tracking_rrd"] / sec["tracking_run"])

@@ -83,7 +83,9 @@ class Log:
         """Adds a float channel (e.g. a controller's telemetry) and returns its full array."""
         if name in self.arrays:
             raise ValueError(f"log channel {name!r} exists already")
-        self.arrays[name] = np.zeros((self.n, self.size)) if self.size else np.zeros(self.n)
+        if not self.size:
+            raise ValueError("a variant's log is a read-only view: add channels to the batch log")
+        self.arrays[name] = np.zeros((self.n, self.size))
         return self.arrays[name]
 
     def variant(self, i: int) -> Log:

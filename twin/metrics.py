@@ -86,18 +86,21 @@ def reduction(smc: float, ctc: float) -> float:
     return 100.0 * (1.0 - smc / ctc) if ctc else float("nan")
 
 
-def tracking_metrics(log: Any, phi: float | None = None) -> dict[str, Any]:
-    """The METRICS block of a run whose log has ``q_ref`` (and ``s`` for sliding mode).
+def tracking_metrics(
+    log: Any, phi: float | None = None, q_ref: ArrayLike | None = None
+) -> dict[str, Any]:
+    """The METRICS block of a run (reads the log, never changes it).
 
     Args:
         log: A :class:`twin.log.Log` with the controller's telemetry.
         phi: Boundary layer for ``reach_time_s`` (None: not a sliding-mode run).
+        q_ref: The elbow reference [rad] (scalar or (N,)); default: the logged ``q_ref``.
 
     Returns:
         rms/max/final error [deg], rms/max applied torque [N m], active range [deg],
         reach time [s] or None, whether s stays in the layer, saturation counts.
     """
-    err = log.q - log.q_ref
+    err = log.q - (log.q_ref if q_ref is None else np.asarray(q_ref, dtype=float))
     reach, stays = (None, False)
     if phi is not None and "s" in log.arrays:
         reach, stays = reach_time(log.t, log.s, phi)

@@ -39,7 +39,10 @@ def _error(run: Run) -> tuple[np.ndarray, np.ndarray]:
     return log.t, (log.q - log.q_ref) * DEG
 
 
-def _save(fig: Any, out: Path, name: str) -> Path:
+def _save(fig: Any, ax: Any, out: Path, name: str, **labels: Any) -> Path:
+    """Sets the axes' title/labels/limits, adds the legend, writes ``name``.png."""
+    ax.set(**labels)
+    ax.legend()
     path = out / f"{name}.png"
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -62,18 +65,28 @@ def write_report(runs: dict[str, dict[str, Run]], out: Path) -> list[Path]:
         fig, ax = figure()
         for c in ctrls:
             ax.plot(*_error(runs[scenario][c]), lw=1.2, **STYLE[c])
-        ax.set(title=title, xlabel="time [s]", ylabel="tracking error q - q_d [deg]")
-        ax.legend()
-        paths.append(_save(fig, out, name))
+        paths.append(
+            _save(
+                fig,
+                ax,
+                out,
+                name,
+                title=title,
+                xlabel="time [s]",
+                ylabel="tracking error q - q_d [deg]",
+            )
+        )
 
     def torque_plot(name: str, title: str, scenario: str, ctrls: tuple[str, ...]) -> None:
         fig, ax = figure()
         for c in ctrls:
             log = runs[scenario][c].result.log
             ax.plot(log.t, log.u_applied, lw=0.8, **STYLE[c])
-        ax.set(title=title, xlabel="time [s]", ylabel="shoulder torque [N m]")
-        ax.legend()
-        paths.append(_save(fig, out, name))
+        paths.append(
+            _save(
+                fig, ax, out, name, title=title, xlabel="time [s]", ylabel="shoulder torque [N m]"
+            )
+        )
 
     error_plot(
         "fig03_sim_error_smc",
@@ -98,13 +111,17 @@ def write_report(runs: dict[str, dict[str, Run]], out: Path) -> list[Path]:
     fig, ax = figure()
     ax.plot(step.t, step.q * DEG, color="tab:red", label="q (true)")
     ax.plot(step.t, step.q_ref * DEG, color="k", lw=0.8, ls="--", label="q_d = 60 deg")
-    ax.set(
-        title="Fig. 9 (twin): 60 deg step, sliding mode, realistic sensors",
-        xlabel="time [s]",
-        ylabel="passive angle [deg]",
+    paths.append(
+        _save(
+            fig,
+            ax,
+            out,
+            "fig09_step_response",
+            title="Fig. 9 (twin): 60 deg step, sliding mode, realistic sensors",
+            xlabel="time [s]",
+            ylabel="passive angle [deg]",
+        )
     )
-    ax.legend()
-    paths.append(_save(fig, out, "fig09_step_response"))
 
     fig, ax = figure()
     lam = LAMBDA
@@ -118,14 +135,18 @@ def write_report(runs: dict[str, dict[str, Run]], out: Path) -> list[Path]:
     if reach is not None:
         k = round(reach * 2900)
         ax.plot(step.q[k], step.qd[k], "ks", ms=4, label=f"enters layer at {reach:.3f} s")
-    ax.set(
-        title="Fig. 10 (twin): phase portrait of the step, s = +-Phi dashed",
-        xlabel="q [rad]",
-        ylabel="q' [rad/s]",
-        ylim=(min(step.qd.min(), -PHI) - 0.5, max(step.qd.max(), PHI) + 0.5),
+    paths.append(
+        _save(
+            fig,
+            ax,
+            out,
+            "fig10_phase_portrait",
+            title="Fig. 10 (twin): phase portrait of the step, s = +-Phi dashed",
+            xlabel="q [rad]",
+            ylabel="q' [rad/s]",
+            ylim=(min(step.qd.min(), -PHI) - 0.5, max(step.qd.max(), PHI) + 0.5),
+        )
     )
-    ax.legend()
-    paths.append(_save(fig, out, "fig10_phase_portrait"))
 
     error_plot(
         "fig11_exp_error_smc",
@@ -157,13 +178,17 @@ def write_report(runs: dict[str, dict[str, Run]], out: Path) -> list[Path]:
     ax.plot(*_error(smc), color="tab:red", label="+108 % payload")
     t, e = smc.nominal.log.t, (smc.nominal.log.q - smc.nominal.log.q_ref) * DEG
     ax.plot(t, e, color="tab:red", lw=0.8, ls="--", label="nominal")
-    ax.set(
-        title="Fig. 15 (twin): tracking error with increased payload, sliding mode",
-        xlabel="time [s]",
-        ylabel="tracking error [deg]",
+    paths.append(
+        _save(
+            fig,
+            ax,
+            out,
+            "fig15_payload_error_smc",
+            title="Fig. 15 (twin): tracking error with increased payload, sliding mode",
+            xlabel="time [s]",
+            ylabel="tracking error [deg]",
+        )
     )
-    ax.legend()
-    paths.append(_save(fig, out, "fig15_payload_error_smc"))
 
     fig, ax = figure()
     for c in ("smc", "ctc"):
@@ -179,12 +204,16 @@ def write_report(runs: dict[str, dict[str, Run]], out: Path) -> list[Path]:
                 "label": f"{STYLE[c]['label']} (RMS {run.metrics['error_change_deg']:.3f} deg)",
             },
         )
-    ax.set(
-        title="Fig. 16 (twin): error change with increased payload",
-        xlabel="time [s]",
-        ylabel="error(payload) - error(nominal) [deg]",
+    paths.append(
+        _save(
+            fig,
+            ax,
+            out,
+            "fig16_payload_error_change",
+            title="Fig. 16 (twin): error change with increased payload",
+            xlabel="time [s]",
+            ylabel="error(payload) - error(nominal) [deg]",
+        )
     )
-    ax.legend()
-    paths.append(_save(fig, out, "fig16_payload_error_change"))
     plt.close("all")
     return paths

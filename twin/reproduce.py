@@ -30,20 +30,34 @@ def _claim(cid: str, claim: str, paper: str, twin: str, holds: bool) -> dict[str
     return {"id": cid, "claim": claim, "paper": paper, "twin": twin, "holds": bool(holds)}
 
 
+def _smaller(
+    cid: str, claim: str, metrics: dict[str, dict[str, Any]], metric: str, claimed: float, what: str
+) -> dict[str, Any]:
+    """An "SMC's <metric> is <claimed> % smaller than CTC's" claim, by the X/2 rule."""
+    smc, ctc = metrics["smc"][metric], metrics["ctc"][metric]
+    red = reduction(smc, ctc)
+    return _claim(
+        cid,
+        claim,
+        f"{claimed:g} % smaller",
+        f"{red:.0f} % smaller ({what} {smc:.3f} vs {ctc:.3f} deg)",
+        red >= claimed / 2.0,
+    )
+
+
 def claims(runs: dict[str, dict[str, Run]]) -> list[dict[str, Any]]:
     """The five claims of the paper judged on the twin's runs."""
     out = []
     sim = {c: r.metrics for c, r in runs["paper-sim"].items()}
-    red = reduction(sim["smc"]["rms_error_deg"], sim["ctc"]["rms_error_deg"])
     out.append(
-        _claim(
+        _smaller(
             "a",
             "Sec IV, Fig. 4: 'the tracking error is much smaller (50% less) under sliding "
             "control than under computed torque control'",
-            "50 % smaller",
-            f"{red:.0f} % smaller (RMS {sim['smc']['rms_error_deg']:.3f} vs "
-            f"{sim['ctc']['rms_error_deg']:.3f} deg)",
-            red >= 25.0,
+            sim,
+            "rms_error_deg",
+            50.0,
+            "RMS",
         )
     )
     ts, tc = sim["smc"]["rms_torque_nm"], sim["ctc"]["rms_torque_nm"]
@@ -82,29 +96,27 @@ def claims(runs: dict[str, dict[str, Run]]) -> list[dict[str, Any]]:
         )
     )
     tr = {c: r.metrics for c, r in runs["tracking"].items()}
-    red = reduction(tr["smc"]["rms_error_deg"], tr["ctc"]["rms_error_deg"])
     out.append(
-        _claim(
+        _smaller(
             "d",
             "Sec V.C, Fig. 13: 'the robot under sliding mode control exhibits a smaller "
             "tracking error (50% less)'",
-            "50 % smaller",
-            f"{red:.0f} % smaller (RMS {tr['smc']['rms_error_deg']:.3f} vs "
-            f"{tr['ctc']['rms_error_deg']:.3f} deg)",
-            red >= 25.0,
+            tr,
+            "rms_error_deg",
+            50.0,
+            "RMS",
         )
     )
     pl = {c: r.metrics for c, r in runs["payload"].items()}
-    red = reduction(pl["smc"]["error_change_deg"], pl["ctc"]["error_change_deg"])
     out.append(
-        _claim(
+        _smaller(
             "e",
             "Sec V.D, Fig. 16: with the payload +108 %, 'The sliding mode control performance "
             "shows smaller error change (20% less)'",
-            "20 % smaller",
-            f"{red:.0f} % smaller (RMS change {pl['smc']['error_change_deg']:.3f} vs "
-            f"{pl['ctc']['error_change_deg']:.3f} deg)",
-            red >= 10.0,
+            pl,
+            "error_change_deg",
+            20.0,
+            "RMS change",
         )
     )
     return out

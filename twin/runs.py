@@ -49,9 +49,8 @@ def position_metrics(result: SimResult, q_target: float, z_target: float) -> dic
     log = result.log
     eq = log.q - q_target
     ez = log.z - z_target
-    if "q_ref" not in log.arrays:  # the elbow was locked throughout: its reference is fixed
-        log.add_channel("q_ref")[:] = q_target
-    metrics = tracking_metrics(log)
+    # the elbow was locked throughout (pd) when there is no logged reference: it is fixed
+    metrics = tracking_metrics(log, q_ref=None if "q_ref" in log.arrays else q_target)
     done = settle_time(log.t, ez, POSITION_Z_TOL) if log.brake[-1] else None
     success = bool(
         log.brake[-1]

@@ -9,6 +9,7 @@ robustness to a plant the controller was not designed for.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
@@ -132,8 +133,9 @@ def get_scenario(name: str) -> Scenario:
     return SCENARIOS[name]
 
 
+@functools.cache
 def nominal_params() -> ArmParams:
-    """The controllers' model: Table 1 as read from the MJCF (no payload)."""
+    """The controllers' model: Table 1 as read from the MJCF (no payload); compiled once."""
     return arm_params(build_model(PlantConfig(ideal=True)))
 
 

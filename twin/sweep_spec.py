@@ -12,26 +12,30 @@ from typing import Any
 
 import numpy as np
 
+from twin.config import PlantConfig
 from twin.metrics import HEADLINE
-from twin.scenarios import GAINS, SCENARIOS, get_scenario
+from twin.scenarios import GAINS, SCENARIOS, get_scenario, make_controller, nominal_params
 
 #: Sweepable parameters: name -> (group, lower bound, upper bound or None, meaning).
+#: The bounds are the parameter's domain (a quick first check with a plain message); the
+#: exact rules (Nyquist, b-bound < 1, strictly positive gains) belong to ``PlantConfig`` and
+#: the controllers, which judge every value too (``_check_owner``).
 PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
     "payload_mass": ("plant", 0.0, None, "payload at the payload body [kg]"),
     "payload_distance": ("plant", 0.0, None, "elbow to payload along link 2 [m]"),
     "uncertainty_f": ("plant", 0.0, None, "Sec IV amplitude on f (needs the uncertainty on)"),
-    "uncertainty_b": ("plant", 0.0, 0.999, "Sec IV amplitude on b"),
+    "uncertainty_b": ("plant", 0.0, None, "Sec IV amplitude on b"),
     "friction_viscous": ("plant", 0.0, None, "shoulder viscous friction [N m s/rad]"),
     "friction_coulomb": ("plant", 0.0, None, "shoulder Coulomb friction [N m]"),
     "tach_noise_std": ("plant", 0.0, None, "tachometer noise [rad/s rms]"),
-    "tach_resolution": ("plant", 1e-9, None, "tachometer A/D resolution [rad/s]"),
-    "velocity_filter_hz": ("plant", 0.1, 1449.0, "passive-velocity filter cut-off [Hz]"),
+    "tach_resolution": ("plant", 0.0, None, "tachometer A/D resolution [rad/s]"),
+    "velocity_filter_hz": ("plant", 0.0, None, "passive-velocity filter cut-off [Hz]"),
     "brake_engage_latency": ("plant", 0.0, None, "brake engage latency [s]"),
-    "lam": ("gain", 1e-9, None, "SMC lambda [1/s]"),
-    "phi": ("gain", 1e-9, None, "SMC boundary layer Phi [rad/s]"),
-    "eta": ("gain", 1e-9, None, "SMC reaching rate eta [rad/s^2]"),
+    "lam": ("gain", 0.0, None, "SMC lambda [1/s]"),
+    "phi": ("gain", 0.0, None, "SMC boundary layer Phi [rad/s]"),
+    "eta": ("gain", 0.0, None, "SMC reaching rate eta [rad/s^2]"),
     "upsilon_f": ("gain", 0.0, None, "SMC bound on f's uncertainty"),
-    "upsilon_b": ("gain", 0.0, 0.999, "SMC bound on b's uncertainty"),
+    "upsilon_b": ("gain", 0.0, None, "SMC bound on b's uncertainty"),
     "kp": ("gain", 0.0, None, "CTC / PD position gain [1/s^2]"),
     "kd": ("gain", 0.0, None, "CTC / PD rate gain [1/s]"),
     "z0": ("state", -math.pi, math.pi, "initial shoulder angle [rad]"),
@@ -110,6 +114,23 @@ class SweepSpec:
                 f"gain {g!r} applies to none of the controllers "
                 f"{', '.join(self.names)}; their gains: {', '.join(sorted(usable))}"
             )
+        for name, values in (*self.grid.items(), *self.ranges.items()):
+            for v in values:
+                self._check_owner(name, v)
+
+    def _check_owner(self, name: str, value: float) -> None:
+        """Lets the owner of a parameter judge a value: PlantConfig or the controllers."""
+        group = PARAMETERS[name][0]
+        try:
+            if group == "plant":
+                PlantConfig(**{name: value})
+            elif group == "gain":
+                scenario = get_scenario(self.scenario)
+                for c in self.names:
+                    if name in GAINS[c]:
+                        make_controller(scenario, c, nominal_params(), **{name: value})
+        except ValueError as err:
+            raise ValueError(f"sweep parameter {name}: {err}") from None
 
     @property
     def names(self) -> tuple[str, ...]:
