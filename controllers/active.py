@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from twin.controllers.base import Observation, gain
+from twin.controllers.passive import KD, KP
+from twin.controllers.references import Reference
 
-from controllers.base import Observation, gain
-from controllers.passive import KD, KP
-from controllers.references import Reference
-from twin.dynamics import mass_matrix
-from twin.params import ArmParams
+from twin.plant.dynamics import mass_matrix
+from twin.plant.params import ArmParams
 
 Array = NDArray[np.float64]
 

@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from twin.controllers.base import Observation, gain
+from twin.controllers.references import Reference
 
-from controllers.base import Observation, gain
-from controllers.references import Reference
-from twin.dynamics import reduced
-from twin.params import ArmParams
+from twin.plant.dynamics import reduced
+from twin.plant.params import ArmParams
 
 Array = NDArray[np.float64]
 

@@ -19,12 +19,12 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from twin.controllers.active import JointPD
+from twin.controllers.base import Observation
+from twin.controllers.passive import ComputedTorque, SlidingMode
+from twin.controllers.references import MinimumJerk
 
-from controllers.active import JointPD
-from controllers.base import Observation
-from controllers.passive import ComputedTorque, SlidingMode
-from controllers.references import MinimumJerk
-from twin.params import ArmParams
+from twin.plant.params import ArmParams
 
 Array = NDArray[np.float64]
 

@@ -38,14 +38,14 @@ from mujoco import rollout
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from numpy_rk4 import simulate_rk4
+from twin.controllers.passive import SlidingMode
+from twin.controllers.references import CosineTracking
 
 import twin
-from controllers.passive import SlidingMode
-from controllers.references import CosineTracking
-from twin.engine import models_for, run_batch
-from twin.output import write_rrd
-from twin.runs import run_scenario
-from twin.scenarios import nominal_params
+from twin.cli.output import write_rrd
+from twin.scenarios.registry import nominal_params
+from twin.scenarios.runs import run_scenario
+from twin.sim.engine import models_for, run_batch
 
 
 def median_time(fn: Callable[[], Any], repeats: int) -> float:

@@ -13,12 +13,12 @@ from __future__ import annotations
 import sys
 
 import numpy as np
+from twin.controllers.base import Controller, Observation
 
-from controllers.base import Controller, Observation
-from twin.config import PlantConfig
-from twin.dynamics import accelerations
-from twin.params import ArmParams
-from twin.uncertainty import uncertainty_torque
+from twin.plant.config import PlantConfig
+from twin.plant.dynamics import accelerations
+from twin.plant.params import ArmParams
+from twin.rig.uncertainty import uncertainty_torque
 
 
 def simulate_rk4(
@@ -76,9 +76,10 @@ def simulate_rk4(
 
 def main() -> None:
     """Runs the peer on the paper-sim SMC case and prints the RMS tracking error."""
-    from controllers.passive import SlidingMode
-    from controllers.references import CosineTracking
-    from twin.scenarios import nominal_params
+    from twin.controllers.passive import SlidingMode
+    from twin.controllers.references import CosineTracking
+
+    from twin.scenarios.registry import nominal_params
 
     duration = float(sys.argv[1]) if len(sys.argv) > 1 else 4.0
     p = nominal_params()

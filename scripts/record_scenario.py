@@ -8,9 +8,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from twin.output import write_rrd
-from twin.runs import run_scenario
-from twin.scenarios import SCENARIOS
+from twin.cli.output import write_rrd
+from twin.scenarios.registry import SCENARIOS
+from twin.scenarios.runs import run_scenario
 
 
 def main() -> None:

@@ -8,8 +8,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from twin.output import write_reproduce
-from twin.reproduce import format_claims, reproduce
+from twin.cli.output import write_reproduce
+from twin.scenarios.reproduce import format_claims, reproduce
 
 
 def main() -> None:

@@ -1,12 +1,12 @@
-"""Shared fixtures and small test controllers."""
+"""Shared fixtures and small test twin.controllers."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from twin.controllers.base import Observation
 
 import twin
-from controllers.base import Observation
 
 
 class FnController:
@@ -42,6 +42,6 @@ def nominal_params(ideal_model):
 @pytest.fixture(scope="session")
 def reproduced():
     """One ``twin reproduce`` shared by the tests that read its runs (about 15 s)."""
-    from twin.reproduce import reproduce
+    from twin.scenarios.reproduce import reproduce
 
     return reproduce()

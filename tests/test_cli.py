@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from twin.cli import main
+from twin.cli.main import main
 
 
 def test_demo_runs_and_prints_summary(capsys):
@@ -29,7 +29,7 @@ def test_demo_runs_and_prints_summary(capsys):
     ],
 )
 def test_bad_usage_exits_2_with_one_line(argv):
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", *argv], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "twin", *argv], capture_output=True, text=True)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "error" in lines[0], proc.stderr
@@ -51,7 +51,7 @@ def test_bad_usage_exits_2_with_one_line(argv):
     ],
 )
 def test_run_bad_usage(argv, needle):
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", *argv], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "twin", *argv], capture_output=True, text=True)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], proc.stderr
@@ -75,7 +75,7 @@ def test_physics_failure_exits_1_and_keeps_data(tmp_path, monkeypatch):
 
     import numpy as np
 
-    import twin.runs as sc
+    import twin.scenarios.runs as sc
 
     real = sc.simulate
 

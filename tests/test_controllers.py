@@ -8,14 +8,14 @@ import sys
 
 import numpy as np
 import pytest
+from twin.controllers.active import JointPD
+from twin.controllers.base import Observation
+from twin.controllers.passive import ComputedTorque, SlidingMode
+from twin.controllers.references import CosineTracking, MinimumJerk, Step
 
 import twin
-from controllers.active import JointPD
-from controllers.base import Observation
-from controllers.passive import ComputedTorque, SlidingMode
-from controllers.references import CosineTracking, MinimumJerk, Step
-from twin import dynamics as dyn
-from twin.metrics import reach_time, reach_time_bound
+from twin.plant import dynamics as dyn
+from twin.scenarios.metrics import reach_time, reach_time_bound
 
 
 def obs_of(t, z, q, zd, qd, brake=False):
@@ -27,8 +27,8 @@ def obs_of(t, z, q, zd, qd, brake=False):
 
 def test_controllers_and_analytic_model_import_without_mujoco():
     code = (
-        "import sys, controllers.passive, controllers.active, controllers.position, "
-        "controllers.references, twin.dynamics, twin.metrics; "
+        "import sys, twin.controllers.passive, twin.controllers.active, twin.controllers.position, "
+        "twin.controllers.references, twin.plant.dynamics, twin.scenarios.metrics; "
         "print('mujoco' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

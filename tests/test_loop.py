@@ -9,7 +9,7 @@ import pytest
 
 import models
 import twin
-from twin.model import joint_address
+from twin.plant.mjcf import joint_address
 
 from .conftest import FnController
 

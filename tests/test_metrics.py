@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from twin import metrics
+from twin.scenarios import metrics
 
 
 def test_rms_and_max_of_a_sine():

@@ -12,7 +12,7 @@ import pytest
 
 import models
 import twin
-from twin import dynamics as dyn
+from twin.plant import dynamics as dyn
 
 from .conftest import FnController
 
@@ -203,11 +203,21 @@ def test_mjcf_ships_as_package_data(tmp_path: Path):
         ],
         check=True,
     )
-    assert (target / "models" / "scene.xml").is_file()
-    assert (target / "models" / "passive_arm.xml").is_file()
+    assert (target / "twin" / "models" / "scene.xml").is_file()
+    assert (target / "twin" / "models" / "passive_arm.xml").is_file()
+    assert (target / "twin" / "controllers" / "passive.py").is_file()
+    # one import name only: no generic top-level packages that collide with other projects
+    assert sorted(
+        p.name
+        for p in target.iterdir()
+        if p.name not in ("bin",) and not p.name.endswith(".dist-info")
+    ) == ["twin"]
     code = (
-        "import models, mujoco; m = mujoco.MjModel.from_xml_path(str(models.SCENE_XML)); "
-        "print(models.SCENE_XML)"
+        "import mujoco\n"
+        "from twin.models import SCENE_XML\n"
+        "import importlib.util as u\n"
+        "assert u.find_spec('controllers') is None and u.find_spec('models') is None\n"
+        "m = mujoco.MjModel.from_xml_path(str(SCENE_XML)); print(SCENE_XML)"
     )
     out = subprocess.run(
         [sys.executable, "-c", code],

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from twin.controllers.passive import SlidingMode
+from twin.controllers.references import CosineTracking
 
 import twin
-from controllers.passive import SlidingMode
-from controllers.references import CosineTracking
-from twin.scenarios import nominal_params
+from twin.scenarios.registry import nominal_params
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from twin.controllers.base import NoControl
 
 import twin
-from controllers.base import NoControl
-from twin import dynamics as dyn
-from twin.uncertainty import uncertain_reduced, uncertainty_torque
+from twin.plant import dynamics as dyn
+from twin.rig.uncertainty import uncertain_reduced, uncertainty_torque
 
 from .conftest import FnController, square
 

@@ -6,7 +6,7 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from twin.report import write_report
+from twin.viz.report import write_report
 
 EXPECTED = [
     "fig03_sim_error_smc",

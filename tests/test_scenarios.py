@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from twin.runs import run_scenario
-from twin.scenarios import SCENARIOS, get_scenario, plant_config
+from twin.scenarios.registry import SCENARIOS, get_scenario, plant_config
+from twin.scenarios.runs import run_scenario
 
 
 def test_unknown_scenario_lists_known():

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import twin
-from twin.actuator import CommandPath
-from twin.sensors import Sensors, filter_lag
+from twin.rig.actuator import CommandPath
+from twin.rig.sensors import Sensors, filter_lag
 
 from .conftest import FnController
 

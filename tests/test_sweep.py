@@ -9,15 +9,15 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from twin.controllers.passive import SlidingMode
+from twin.controllers.references import CosineTracking
 
 import twin
-from controllers.passive import SlidingMode
-from controllers.references import CosineTracking
-from twin.engine import run_batch, variant_result
-from twin.runs import run_scenario
-from twin.scenarios import nominal_params
-from twin.sweep import run_chunk, run_sweep
-from twin.sweep_spec import SweepSpec, load_spec, variants
+from twin.scenarios.registry import nominal_params
+from twin.scenarios.runs import run_scenario
+from twin.sim.engine import run_batch, variant_result
+from twin.sweeps.run import run_chunk, run_sweep
+from twin.sweeps.spec import SweepSpec, load_spec, variants
 
 
 def test_mixed_batch_equals_single_runs_bit_for_bit():
@@ -123,7 +123,7 @@ def test_gain_sweep_changes_the_result():
 
 
 def test_sweep_writes_as_it_goes_and_keeps_finished_chunks(tmp_path, monkeypatch):
-    import twin.sweep as sw
+    import twin.sweeps.run as sw
 
     spec = SweepSpec(
         scenario="tracking",
@@ -211,7 +211,7 @@ def test_bad_sweep_files_exit_2(tmp_path, text, needle):
         [
             sys.executable,
             "-m",
-            "twin.cli",
+            "twin.cli.main",
             "sweep",
             "--file",
             str(path),
@@ -227,7 +227,7 @@ def test_bad_sweep_files_exit_2(tmp_path, text, needle):
 
 
 def test_failed_variant_is_recorded_and_the_sweep_goes_on(monkeypatch):
-    import twin.sweep as sw
+    import twin.sweeps.run as sw
 
     real = sw.make_controller
 

@@ -9,8 +9,8 @@ import sys
 import pytest
 from rerun.chunk import RrdReader
 
-from twin.output import write_rrd
-from twin.runs import run_scenario
+from twin.cli.output import write_rrd
+from twin.scenarios.runs import run_scenario
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +92,17 @@ def test_cli_writes_rrd_without_display(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     out = tmp_path / "step.rrd"
     proc = subprocess.run(
-        [sys.executable, "-m", "twin.cli", "run", "step", "--duration", "0.3", "--rrd", str(out)],
+        [
+            sys.executable,
+            "-m",
+            "twin.cli.main",
+            "run",
+            "step",
+            "--duration",
+            "0.3",
+            "--rrd",
+            str(out),
+        ],
         env=env,
         capture_output=True,
         text=True,

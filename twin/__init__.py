@@ -1,8 +1,11 @@
 """Digital twin of the passive-jointed two-link arm (MuJoCo).
 
-Submodules that need no MuJoCo (``twin.params``, ``twin.dynamics``, ``twin.config``,
-``twin.metrics``, ...) import without it: the names below load lazily, so a controller
-can use the analytic model without pulling in the simulator.
+Subpackages by concern: ``plant`` (the arm: parameters, analytic dynamics, options, MJCF),
+``rig`` (sensors, D/A, brake, disturbance), ``sim`` (the loop, monitor, log, ``simulate``,
+dm_control environment), ``scenarios`` (the paper's experiments, parameters, metrics,
+claims), ``sweeps``, ``viz`` (Rerun and matplotlib), ``cli``; ``controllers`` (numpy only)
+and ``models`` (the MJCF files).  The names below load lazily, so a controller can import
+the analytic model (``twin.plant.nominal``, ``twin.plant.dynamics``) without MuJoCo.
 """
 
 from __future__ import annotations
@@ -11,17 +14,17 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "ArmParams": "twin.params",
-    "PlantConfig": "twin.config",
-    "ideal_config": "twin.config",
-    "Event": "twin.log",
-    "Log": "twin.log",
-    "PhysicsError": "twin.log",
-    "SimResult": "twin.log",
-    "simulate": "twin.loop",
-    "arm_params": "twin.model",
-    "build_model": "twin.model",
-    "resolve": "twin.model",
+    "ArmParams": "twin.plant.params",
+    "PlantConfig": "twin.plant.config",
+    "ideal_config": "twin.plant.config",
+    "Event": "twin.sim.log",
+    "Log": "twin.sim.log",
+    "PhysicsError": "twin.sim.log",
+    "SimResult": "twin.sim.log",
+    "simulate": "twin.sim.simulate",
+    "arm_params": "twin.plant.mjcf",
+    "build_model": "twin.plant.mjcf",
+    "resolve": "twin.plant.mjcf",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -11,10 +11,10 @@ import math
 
 import numpy as np
 
-from controllers.base import Observation
-from twin.config import PlantConfig
-from twin.log import SimResult
-from twin.loop import simulate
+from twin.controllers.base import Observation
+from twin.plant.config import PlantConfig
+from twin.sim.log import SimResult
+from twin.sim.simulate import simulate
 
 
 class CosinePulse:

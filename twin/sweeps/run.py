@@ -1,6 +1,6 @@
 """Robustness sweeps: grid or Monte Carlo over plant, sensor, gain and initial-state values.
 
-Variants run as batches on ``twin.engine`` (both cores, no Python loop over variants
+Variants run as batches on ``twin.sim.engine`` (both cores, no Python loop over variants
 inside a control period).
 
 The unit of work is :func:`run_chunk`, a pure function of (spec, variant range) that
@@ -20,10 +20,16 @@ from typing import Any
 
 import numpy as np
 
-from twin.engine import run_batch, variant_result
-from twin.runs import scenario_metrics
-from twin.scenarios import GAINS, get_scenario, make_controller, nominal_params, plant_config
-from twin.sweep_spec import PARAMETERS, SUMMARY_METRICS, SweepSpec, variants
+from twin.scenarios.registry import (
+    GAINS,
+    get_scenario,
+    make_controller,
+    nominal_params,
+    plant_config,
+)
+from twin.scenarios.runs import scenario_metrics
+from twin.sim.engine import run_batch, variant_result
+from twin.sweeps.spec import PARAMETERS, SUMMARY_METRICS, SweepSpec, variants
 
 
 def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
@@ -129,8 +135,8 @@ def run_sweep(
     holds one chunk; an interrupted sweep keeps the chunks it finished); at the end the
     rows are read back for ``summary.json`` and the recording ``summary.rrd``.
     """
-    from twin.output import write_json
-    from twin.viz_sweep import write_sweep_recording
+    from twin.cli.output import write_json
+    from twin.viz.sweep import write_sweep_recording
 
     out.mkdir(parents=True, exist_ok=True)
     total = len(variants(spec))

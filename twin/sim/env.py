@@ -35,13 +35,13 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
-from controllers.references import CosineTracking
-from twin.actuator import CommandPath
-from twin.brake import Brake
-from twin.config import PlantConfig
-from twin.model import build_model, resolve
-from twin.scenarios import POSITION_Q_TARGET, POSITION_Z_TARGET, SCENARIOS
-from twin.sensors import Sensors
+from twin.controllers.references import CosineTracking
+from twin.plant.config import PlantConfig
+from twin.plant.mjcf import build_model, resolve
+from twin.rig.actuator import CommandPath
+from twin.rig.brake import Brake
+from twin.rig.sensors import Sensors
+from twin.scenarios.registry import POSITION_Q_TARGET, POSITION_Z_TARGET, SCENARIOS
 
 TASKS = ("tracking", "position")
 _TOL = math.radians(0.5)

@@ -2,7 +2,7 @@
 
 For each controller of a scenario (or the one asked for) the controller is built on the
 nominal model, the plant on the scenario's config, and the run's metrics computed by the
-pure functions of ``twin.metrics``; the payload scenario also runs the nominal arm for
+pure functions of ``twin.scenarios.metrics``; the payload scenario also runs the nominal arm for
 the error change.
 """
 
@@ -13,13 +13,11 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from controllers.passive import PHI
-from controllers.position import check_passive_target
-from twin.log import PhysicsError, SimResult
-from twin.loop import simulate
-from twin.metrics import error_change, settle_time, tracking_metrics
-from twin.model import build_model
-from twin.scenarios import (
+from twin.controllers.passive import PHI
+from twin.controllers.position import check_passive_target
+from twin.plant.mjcf import build_model
+from twin.scenarios.metrics import error_change, settle_time, tracking_metrics
+from twin.scenarios.registry import (
     LONG_RUN_S,
     POSITION_Q_TARGET,
     POSITION_Q_TOL,
@@ -31,6 +29,8 @@ from twin.scenarios import (
     nominal_params,
     plant_config,
 )
+from twin.sim.log import PhysicsError, SimResult
+from twin.sim.simulate import simulate
 
 
 @dataclasses.dataclass

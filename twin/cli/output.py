@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from twin.log import PhysicsError, SimResult
-from twin.metrics import HEADLINE
-from twin.runs import Run
+from twin.scenarios.metrics import HEADLINE
+from twin.scenarios.runs import Run
+from twin.sim.log import PhysicsError, SimResult
 
 
 def _clean(value: Any) -> Any:
@@ -57,8 +57,8 @@ def write_rrd(
     path: Path, scenario: str, runs: dict[str, Run], failure: PhysicsError | None = None
 ) -> None:
     """A Rerun recording of the runs (payload scenario: the nominal runs too)."""
-    from twin.recording import write_recording
-    from twin.scenarios import nominal_params
+    from twin.scenarios.registry import nominal_params
+    from twin.viz.recording import write_recording
 
     entries: dict[str, tuple[Any, Any]] = {}
     mass = 0.0

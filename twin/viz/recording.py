@@ -2,7 +2,7 @@
 
 The blueprint is built once per file: the animated arms and the phase portraits on the
 left, overlaid time series on the right, events below.  ``write_recording`` calls the
-``log_*`` functions of ``twin.viz`` (one per stream) for every controller of the run.
+``log_*`` functions of ``twin.viz.streams`` (one per stream) for every controller of the run.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from typing import Any
 import rerun as rr
 import rerun.blueprint as rrb
 
-from controllers.passive import LAMBDA, PHI
-from twin.log import Event
-from twin.params import ArmParams
-from twin.viz import (
+from twin.controllers.passive import LAMBDA, PHI
+from twin.plant.params import ArmParams
+from twin.sim.log import Event
+from twin.viz.streams import (
     COLORS,
     TIMELINE,
     log_arm,

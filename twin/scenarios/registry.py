@@ -15,14 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from controllers.active import JointPD
-from controllers.base import Controller, NoControl
-from controllers.passive import ETA, KD, KP, LAMBDA, PHI, ComputedTorque, SlidingMode
-from controllers.position import TwoStepPosition
-from controllers.references import CosineTracking, MinimumJerk, Step
-from twin.config import PlantConfig
-from twin.model import arm_params, build_model
-from twin.params import ArmParams
+from twin.controllers.active import JointPD
+from twin.controllers.base import Controller, NoControl
+from twin.controllers.passive import ETA, KD, KP, LAMBDA, PHI, ComputedTorque, SlidingMode
+from twin.controllers.position import TwoStepPosition
+from twin.controllers.references import CosineTracking, MinimumJerk, Step
+from twin.plant.config import PlantConfig
+from twin.plant.mjcf import arm_params, build_model
+from twin.plant.params import ArmParams
 
 PAYLOAD_FACTOR = 1.08  # Sec V.D: "increased by 108 % on the mass of the second link"
 LONG_RUN_S = 5.0  # runs at least this long report progress once per simulated second

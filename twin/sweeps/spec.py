@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from twin.config import PlantConfig
-from twin.metrics import HEADLINE
-from twin.scenarios import GAINS, SCENARIOS, get_scenario, make_controller, nominal_params
+from twin.plant.config import PlantConfig
+from twin.scenarios.metrics import HEADLINE
+from twin.scenarios.registry import GAINS, SCENARIOS, get_scenario, make_controller, nominal_params
 
 #: Sweepable parameters: name -> (group, lower bound, upper bound or None, meaning).
 #: The bounds are the parameter's domain (a quick first check with a plain message); the
@@ -119,7 +119,7 @@ class SweepSpec:
                 self._check_owner(name, v)
 
     def _check_owner(self, name: str, value: float) -> None:
-        """Lets the owner of a parameter judge a value: PlantConfig or the controllers."""
+        """Lets the owner of a parameter judge a value: PlantConfig or the twin.controllers."""
         group = PARAMETERS[name][0]
         try:
             if group == "plant":

@@ -20,8 +20,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from twin.dynamics import reduced, torque_per_b
-from twin.params import ArmParams
+from twin.plant.dynamics import reduced, torque_per_b
+from twin.plant.params import ArmParams
 
 
 def uncertainty_torque(

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from twin.params import ArmParams
+from twin.plant.params import ArmParams
 
 Array = NDArray[np.float64]
 

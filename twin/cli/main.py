@@ -11,15 +11,15 @@ import sys
 import time
 from collections.abc import Sequence
 
-from twin import cli_args as args_t
-from twin.cli_args import Parser
-from twin.config import PlantConfig, ideal_config
-from twin.log import PhysicsError
+from twin.cli import args as args_t
+from twin.cli.args import Parser
+from twin.plant.config import PlantConfig, ideal_config
+from twin.sim.log import PhysicsError
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` parser with its subcommands."""
-    from twin.scenarios import CONTROLLERS, SCENARIOS
+    from twin.scenarios.registry import CONTROLLERS, SCENARIOS
 
     parser = Parser(prog="twin", description="Digital twin of the passive-jointed arm.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
@@ -114,7 +114,7 @@ def _fail_usage(command: str, message: str) -> int:
 
 
 def _list(_: argparse.Namespace) -> int:
-    from twin.scenarios import CONTROLLERS, SCENARIOS
+    from twin.scenarios.registry import CONTROLLERS, SCENARIOS
 
     print("scenarios:")
     for s in SCENARIOS.values():
@@ -126,8 +126,8 @@ def _list(_: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from twin import output
-    from twin.runs import run_scenario
+    from twin.cli import output
+    from twin.scenarios.runs import run_scenario
 
     start = time.perf_counter()
     try:
@@ -162,8 +162,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from twin import output
-    from twin.reproduce import format_claims, reproduce
+    from twin.cli import output
+    from twin.scenarios.reproduce import format_claims, reproduce
 
     try:
         rep = reproduce(seed=args.seed, progress=_progress)
@@ -176,7 +176,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _sweep_spec(args: argparse.Namespace) -> object:
-    from twin.sweep_spec import SweepSpec, load_spec
+    from twin.sweeps.spec import SweepSpec, load_spec
 
     if args.file is not None:
         if args.scenario or args.grid or args.range or args.samples:
@@ -215,7 +215,7 @@ def _sweep_spec(args: argparse.Namespace) -> object:
 def _sweep(args: argparse.Namespace) -> int:
     import json as _json
 
-    from twin.sweep import run_sweep
+    from twin.sweeps.run import run_sweep
 
     try:
         spec = _sweep_spec(args)
@@ -245,10 +245,10 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace) -> int:
     try:
-        from twin.report import write_report
+        from twin.viz.report import write_report
     except ImportError as err:
         return _fail_usage("report", str(err))
-    from twin.reproduce import reproduce
+    from twin.scenarios.reproduce import reproduce
 
     try:
         rep = reproduce(seed=args.seed, progress=_progress)

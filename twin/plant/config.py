@@ -1,6 +1,6 @@
 """Configuration of the plant around the MJCF: I/O board, sensors, brake timing, options.
 
-Physical parameters of the arm live in the MJCF only (see ``twin.params``); this module
+Physical parameters of the arm live in the MJCF only (see ``twin.plant.params``); this module
 holds what the MJCF cannot express: the DT2811 board's converters (Sec V.A), the encoder
 resolution, the passive-velocity filter, brake latency, friction switches and the Sec IV
 uncertainty.  Every default is documented in docs/assumptions.md with its source.

@@ -1,7 +1,7 @@
 """Physical parameters of the arm in the paper's notation (numpy only, no mujoco).
 
-The analytic model (``twin.dynamics``) and every controller take an :class:`ArmParams`.
-Nobody types Table 1 a second time: ``twin.model.arm_params`` reads masses, inertias and
+The analytic model (``twin.plant.dynamics``) and every controller take an :class:`ArmParams`.
+Nobody types Table 1 a second time: ``twin.plant.mjcf.arm_params`` reads masses, inertias and
 lengths from the compiled MJCF (the one source of truth) by element name.
 """
 
@@ -81,7 +81,7 @@ class ArmParams:
 def stack_params(params: list[ArmParams]) -> ArmParams:
     """One ArmParams whose fields are arrays of shape (B,): a batch of arms.
 
-    Every function of ``twin.dynamics`` broadcasts over it, variant by variant.
+    Every function of ``twin.plant.dynamics`` broadcasts over it, variant by variant.
     """
     names = [f.name for f in dataclasses.fields(ArmParams)]
     return ArmParams(**{n: np.array([getattr(p, n) for p in params]) for n in names})

@@ -28,15 +28,15 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from controllers.base import Controller, Observation
-from twin.actuator import CommandPath
-from twin.brake import Brake
-from twin.config import PlantConfig
-from twin.log import CHANNELS, Event, Log
-from twin.model import arm_params, build_model, resolve
-from twin.params import stack_params
-from twin.sensors import Sensors
-from twin.uncertainty import uncertainty_torque
+from twin.controllers.base import Controller, Observation
+from twin.plant.config import PlantConfig
+from twin.plant.mjcf import arm_params, build_model, resolve
+from twin.plant.params import stack_params
+from twin.rig.actuator import CommandPath
+from twin.rig.brake import Brake
+from twin.rig.sensors import Sensors
+from twin.rig.uncertainty import uncertainty_torque
+from twin.sim.log import CHANNELS, Event, Log
 
 MAX_RATE = 1.0e3  # rad/s; a joint faster than this is taken as diverged
 EPISODE_GAP = 29  # samples (10 ms) without saturation that end a saturation episode
@@ -105,7 +105,7 @@ def run_batch(
     """Runs B variants of the closed loop in lock step (arguments validated by the caller).
 
     Args:
-        controller: Batched torque law (``controllers.base``), optionally ``brake_command``.
+        controller: Batched torque law (``twin.controllers.base``), optionally ``brake_command``.
         configs: B plant configs with one sample rate and substep count.
         duration: Simulated time [s].
         initial_states: (B, 4) initial (z, q, zd, qd).
@@ -316,8 +316,8 @@ def run_batch(
 
 
 def variant_result(result: BatchResult, i: int) -> Any:
-    """The :class:`twin.log.SimResult` of variant ``i`` (its log as (N,) views)."""
-    from twin.log import SimResult
+    """The :class:`twin.sim.log.SimResult` of variant ``i`` (its log as (N,) views)."""
+    from twin.sim.log import SimResult
 
     return SimResult(
         log=result.log.variant(i),

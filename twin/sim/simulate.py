@@ -1,6 +1,6 @@
 """One run of the 2.9 kHz sample-and-hold loop: :func:`simulate`.
 
-It is the batched loop of ``twin.engine`` with one variant, so a single run and the same
+It is the batched loop of ``twin.sim.engine`` with one variant, so a single run and the same
 variant inside a sweep give bit-identical logs.  Per control sample the controller gets
 the sampled sensors, its torque goes through the D/A and is held for ``substeps`` RK4
 steps; the Sec IV uncertainty torque, when on, is computed from the state at the sample
@@ -15,10 +15,10 @@ from collections.abc import Callable, Sequence
 import mujoco
 import numpy as np
 
-from controllers.base import Controller
-from twin.config import PlantConfig
-from twin.engine import run_batch, variant_result
-from twin.log import PhysicsError, SimResult
+from twin.controllers.base import Controller
+from twin.plant.config import PlantConfig
+from twin.sim.engine import run_batch, variant_result
+from twin.sim.log import PhysicsError, SimResult
 
 MAX_SAMPLES = 100_000_000
 
@@ -49,7 +49,7 @@ def simulate(
     """Runs the closed loop for ``duration`` seconds and returns the log.
 
     Args:
-        controller: Torque law called at every sample (see ``controllers.base``).
+        controller: Torque law called at every sample (see ``twin.controllers.base``).
         duration: Simulated time [s]; round(duration * rate) samples are taken.
         config: Plant options (default: realistic ``PlantConfig()``).
         initial_state: (z, q, zd, qd) at t = 0 [rad, rad, rad/s, rad/s].

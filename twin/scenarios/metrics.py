@@ -92,7 +92,7 @@ def tracking_metrics(
     """The METRICS block of a run (reads the log, never changes it).
 
     Args:
-        log: A :class:`twin.log.Log` with the controller's telemetry.
+        log: A :class:`twin.sim.log.Log` with the controller's telemetry.
         phi: Boundary layer for ``reach_time_s`` (None: not a sliding-mode run).
         q_ref: The elbow reference [rad] (scalar or (N,)); default: the logged ``q_ref``.
 

@@ -13,7 +13,7 @@ Entity layout, per controller ``C`` of the recording::
     /C/arm/...                   the arm in 3D: links, brake mass, payload, end-effector trail
     /C/events                    brake engage/release, limit hits, saturation (text log)
 
-The layout (``twin.recording``) is built once per file; a comparison overlays their
+The layout (``twin.viz.recording``) is built once per file; a comparison overlays their
 errors, torques and sliding variables and shows the arms side by side.
 """
 
@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from twin.log import Event
-from twin.params import ArmParams
+from twin.plant.params import ArmParams
+from twin.sim.log import Event
 
 TIMELINE = "sim_time"
 COLORS = {"smc": (230, 90, 40), "ctc": (40, 120, 230), "pd": (60, 170, 90), "none": (128, 128, 128)}

@@ -17,9 +17,9 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from twin.metrics import reduction
-from twin.runs import Run, run_scenario
-from twin.scenarios import SCENARIOS
+from twin.scenarios.metrics import reduction
+from twin.scenarios.registry import SCENARIOS
+from twin.scenarios.runs import Run, run_scenario
 
 REACH_TOL_S = 0.1  # reading a reach time off Fig. 10 is good to about a tenth of a second
 FINAL_ERROR_DEG = 1.0

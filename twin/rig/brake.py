@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from twin.model import Handles
+from twin.plant.mjcf import Handles
 
 Bools = NDArray[np.bool_]
 

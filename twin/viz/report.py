@@ -1,8 +1,8 @@
 """``twin report``: PNG figures of the twin's results in the paper's layout (Figs. 3-5, 9-16).
 
 Needs the optional ``[report]`` extra (matplotlib); plotting only receives the runs of
-:func:`twin.reproduce.reproduce`.  Each figure is titled with the paper's figure number and
-shows the twin's curves, not the paper's (which are not available as data).
+:func:`twin.scenarios.reproduce.reproduce`.  Each figure is titled with the paper's figure
+number and shows the twin's curves, not the paper's (which are not available as data).
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from controllers.passive import LAMBDA, PHI
-from twin.runs import Run
+from twin.controllers.passive import LAMBDA, PHI
+from twin.scenarios.runs import Run
 
 DEG = 180.0 / math.pi
 STYLE = {

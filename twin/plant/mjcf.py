@@ -13,9 +13,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from models import SCENE_XML
-from twin.config import PlantConfig
-from twin.params import ArmParams
+from twin.models import SCENE_XML
+from twin.plant.config import PlantConfig
+from twin.plant.params import ArmParams
 
 JOINTS = ("active", "passive")
 

@@ -10,7 +10,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from twin.viz import COLORS
+from twin.viz.streams import COLORS
 
 
 def write_sweep_recording(

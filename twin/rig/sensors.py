@@ -23,7 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.config import PlantConfig
+from twin.plant.config import PlantConfig
 
 Array = NDArray[np.float64]
 
