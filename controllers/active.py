@@ -1,4 +1,4 @@
-"""Active-joint control while the brake locks the elbow: the arm is one rigid body.
+"""Shoulder control while the brake locks the elbow: the arm is one rigid body.
 
 With q locked, eq. (37) reduces to H11(q) z'' = u (C1 = 0 since q' = 0), so a PD law on
 the shoulder with the inertia H11(q_measured) as feedforward scale gives the error
@@ -9,43 +9,72 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from twin.controllers.base import Observation, gain
-from twin.controllers.passive import KD, KP
-from twin.controllers.references import Reference
 
+from twin.controllers.base import ControllerBase, Observation, gain
+from twin.controllers.passive import KD, KP
+from twin.controllers.references import MinimumJerk
 from twin.plant.dynamics import mass_matrix
+from twin.plant.nominal import NOMINAL
 from twin.plant.params import ArmParams
 
 Array = NDArray[np.float64]
 
+#: Shoulder move time [s] of the position scenario's second step.
+MOVE_TIME = 1.5
 
-class JointPD:
+
+class JointPD(ControllerBase):
     """u = H11(q) ( z_d'' - Kd (z' - z_d') - Kp (z - z_d) ) for the shoulder.
 
+    z_d is a minimum-jerk move of ``move_time`` from the shoulder's angle at the first
+    sample to ``obs.z_target``; the elbow is locked from the start.  A supervisor can re-plan
+    the move with :meth:`plan` (the two-step position law does, once the elbow locks).
+
     Args:
-        params: Nominal arm parameters.
-        reference: Desired shoulder trajectory z_d(t).
-        kp: Position gain [1/s^2] (default 100: poles at -10 rad/s, as the passive laws).
+        params: The controller's model (default: the nominal Table 1).
+        kp: Position gain [1/s^2] (default 100: poles at -10 rad/s, as the elbow laws).
         kd: Rate gain [1/s] (default 20).
+        move_time: Duration of the shoulder's minimum-jerk move [s].
     """
 
     telemetry_names = ("z_ref", "zd_ref", "zdd_ref")
+    elbow_locked_at_start = True
+    batched_params = True
 
     def __init__(
         self,
-        params: ArmParams,
-        reference: Reference,
+        params: ArmParams | None = None,
         *,
         kp: ArrayLike = KP,
         kd: ArrayLike = KD,
+        move_time: float = MOVE_TIME,
     ) -> None:
-        self.params, self.reference = params, reference
+        super().__init__()
+        self.params = NOMINAL if params is None else params
         self.kp, self.kd = gain("kp", kp), gain("kd", kd)
-        self.telemetry: dict[str, Array] = {}
+        self.profile = MinimumJerk(0.0, 0.0, move_time)
         self.out = np.zeros(0)
+        self._planned = False
 
     def reset(self) -> None:
-        """Nothing to clear."""
+        """The move is planned again from the next observation."""
+        self._planned = False
+
+    def plan(self, obs: Observation, which: NDArray[np.bool_] | None = None) -> None:
+        """(Re)starts the move at ``obs.t`` from ``obs.z`` to ``obs.z_target`` (where ``which``)."""
+        p = self.profile
+        if which is None:
+            p.start, p.t0, p.target = obs.z.copy(), obs.t.copy(), obs.z_target.copy()
+            return
+        p.start = np.where(which, obs.z, p.start)
+        p.t0 = np.where(which, obs.t, p.t0)
+        p.target = np.where(which, obs.z_target, p.target)
+
+    def hold(self, obs: Observation) -> None:
+        """No move yet: the profile starts at t = infinity (z_d stays at ``obs.z``)."""
+        self.plan(obs)
+        self.profile.t0 = np.full(obs.t.shape, np.inf)
+        self._planned = True
 
     def __call__(self, obs: Observation) -> Array:
         """Shoulder torque [N m], shape (B,)."""
@@ -53,8 +82,11 @@ class JointPD:
         if self.out.shape[0] != size:
             self.telemetry = {k: np.zeros(size) for k in self.telemetry_names}
             self.out = np.zeros(size)
+        if not self._planned:
+            self.plan(obs)
+            self._planned = True
         tm = self.telemetry
-        self.reference(obs.t, tm["z_ref"], tm["zd_ref"], tm["zdd_ref"])
+        self.profile(obs.t, tm["z_ref"], tm["zd_ref"], tm["zdd_ref"])
         h11 = mass_matrix(self.params, obs.q)[0]
         acc = tm["zdd_ref"] - self.kd * (obs.zd - tm["zd_ref"]) - self.kp * (obs.z - tm["z_ref"])
         np.multiply(h11, acc, out=self.out)

@@ -1,33 +1,68 @@
-"""What a controller sees and returns.  Controllers never import mujoco.
+"""The controller contract: what a controller receives each sample and what it returns.
 
-A controller is called once per 2.9 kHz sample with an :class:`Observation` (the sampled
-sensor readings, as the rig's computer has them) and returns the commanded shoulder torque
-[N m], shape (B,).  The twin holds it over the period (zero-order hold).  A controller that
-also wants to drive the brake implements ``brake_command(obs) -> (B,) bool`` (True = engage).
+Written out, with a complete example, in ``docs/controllers.md``.  In short:
+
+* Each 2.9 kHz sample the twin calls ``controller(obs)`` with an :class:`Observation`:
+  the sampled sensors as the rig's computer has them, the time, and the scenario's
+  reference and targets.  Every array has the batch shape (B,) (B = 1 for one run).
+* It returns the commanded shoulder torque [N m] as a float array of shape (B,); the twin
+  holds it over the period (zero-order hold) through the D/A.
+* ``reset()`` is called once before a run.
+* Optional hooks, declared as class attributes and checked once when a run starts:
+  ``telemetry_names`` (extra log channels, read from ``self.telemetry[name]`` after every
+  call), ``brake_command(obs) -> (B,) bool`` (True = engage), ``elbow_locked_at_start``
+  (the run starts with the brake engaged) and ``batched_params`` (constructor keywords may
+  be (B,) arrays, so a sweep over them runs as one batch).
+
+Controllers never import mujoco: the nominal model is ``twin.plant.nominal.NOMINAL`` with
+the analytic dynamics of ``twin.plant.dynamics`` (numpy only).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Protocol, runtime_checkable
+from collections.abc import Mapping
+from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 
+#: Observation fields, unit and meaning (also the public list in docs/controllers.md).
+OBSERVATION_FIELDS: dict[str, str] = {
+    "t": "s, sample time k / 2900",
+    "z": "rad, shoulder encoder angle (whole counts of 2 pi / 1000)",
+    "q": "rad, elbow encoder angle",
+    "zd": "rad/s, shoulder tachometer rate (12-bit A/D, clipped at +-1.108 rad/s)",
+    "qd": "rad/s, elbow rate: filtered derivative of the elbow encoder",
+    "brake": "bool, the brake is engaged (elbow locked)",
+    "q_ref": "rad, the scenario's elbow reference q_d (NaN: the scenario has none)",
+    "qd_ref": "rad/s, its rate q_d'",
+    "qdd_ref": "rad/s^2, its acceleration q_d''",
+    "q_target": "rad, final elbow target (position and step; NaN otherwise)",
+    "z_target": "rad, final shoulder target (position; NaN otherwise)",
+    "phase": "two-step phase (Sec II): 1 elbow free, 2 elbow locked; 0 outside position",
+}
+
 
 @dataclasses.dataclass
 class Observation:
-    """One sample of the rig's sensors for a batch of B arms.  Arrays are reused in place.
+    """One sample for a batch of B arms (arrays reused in place: read them, copy to keep).
 
     Attributes:
         t: Sample time [s], shape (B,).
-        z: Active (shoulder) encoder angle [rad], shape (B,).
-        q: Passive (elbow) encoder angle [rad], shape (B,).
-        zd: Active tachometer rate [rad/s], shape (B,).
-        qd: Passive filtered-derivative rate [rad/s], shape (B,).
+        z: Shoulder encoder angle [rad], shape (B,).
+        q: Elbow encoder angle [rad], shape (B,).
+        zd: Shoulder tachometer rate [rad/s], shape (B,).
+        qd: Elbow filtered-derivative rate [rad/s], shape (B,).
         brake: Brake engaged (the elbow is locked), shape (B,), bool.
+        q_ref: Elbow reference q_d [rad], shape (B,) (NaN: none).
+        qd_ref: Reference rate q_d' [rad/s], shape (B,).
+        qdd_ref: Reference acceleration q_d'' [rad/s^2], shape (B,).
+        q_target: Final elbow target [rad], shape (B,) (NaN: none).
+        z_target: Final shoulder target [rad], shape (B,) (NaN: none).
+        phase: Two-step phase, shape (B,): 1 elbow free, 2 locked; 0 outside positioning.
     """
 
     t: Array
@@ -36,11 +71,56 @@ class Observation:
     zd: Array
     qd: Array
     brake: NDArray[np.bool_]
+    q_ref: Array
+    qd_ref: Array
+    qdd_ref: Array
+    q_target: Array
+    z_target: Array
+    phase: Array
 
     @classmethod
     def zeros(cls, size: int) -> Observation:
-        """An observation of B = ``size`` arms, all zero, brake released."""
-        return cls(*(np.zeros(size) for _ in range(5)), brake=np.zeros(size, dtype=bool))
+        """An observation of B = ``size`` arms at rest at zero, brake released, no reference."""
+        z = [np.zeros(size) for _ in range(5)]
+        nan = [np.full(size, np.nan) for _ in range(5)]
+        return cls(*z, np.zeros(size, dtype=bool), *nan, np.zeros(size))
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """Torque law: ``controller(obs) -> (B,) shoulder torque [N m]``.
+
+    Optional attributes (see the module docstring): ``telemetry_names``, ``telemetry``,
+    ``brake_command``, ``elbow_locked_at_start``, ``batched_params``.
+    """
+
+    def reset(self) -> None:
+        """Clears internal state before a run."""
+
+    def __call__(self, obs: Observation) -> Array:
+        """Returns the commanded shoulder torque [N m], shape (B,)."""
+        ...
+
+
+class ControllerBase:
+    """Optional base class with the contract's defaults (no telemetry, brake untouched).
+
+    Subclasses implement ``__call__``; override ``reset`` when they keep state.
+    """
+
+    telemetry_names: ClassVar[tuple[str, ...]] = ()
+    elbow_locked_at_start: ClassVar[bool] = False
+    batched_params: ClassVar[bool] = False
+
+    def __init__(self) -> None:
+        self.telemetry: Mapping[str, Array] = {}
+
+    def reset(self) -> None:
+        """Nothing to clear."""
+
+    def __call__(self, obs: Observation) -> Array:
+        """Returns the commanded shoulder torque [N m], shape (B,)."""
+        raise NotImplementedError
 
 
 def gain(
@@ -62,26 +142,14 @@ def gain(
     return arr
 
 
-@runtime_checkable
-class Controller(Protocol):
-    """Torque law: ``controller(obs) -> (B,) shoulder torque [N m]``."""
-
-    def reset(self) -> None:
-        """Clears internal state before a run."""
-
-    def __call__(self, obs: Observation) -> Array:
-        """Returns the commanded shoulder torque [N m], shape (B,)."""
-        ...
-
-
-class NoControl:
+class NoControl(ControllerBase):
     """Zero torque: the arm coasts (or stays put)."""
 
-    def __init__(self) -> None:
-        self._out = np.zeros(1)
+    batched_params = True
 
-    def reset(self) -> None:
-        """Nothing to clear."""
+    def __init__(self) -> None:
+        super().__init__()
+        self._out = np.zeros(1)
 
     def __call__(self, obs: Observation) -> Array:
         """Returns zeros of shape (B,)."""

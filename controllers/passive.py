@@ -2,8 +2,9 @@
 
 Both steer the free elbow q through the shoulder torque u using the reduced dynamics
 q'' = f + b u of eq. (39), evaluated with the *nominal* parameters at the *measured* state
-(encoder q, filtered q', tachometer z').  Every array has the batch shape (B,) of the
-observation; gains may be scalars or arrays of that shape.
+(encoder q, filtered q', tachometer z'), towards the scenario's reference (``obs.q_ref``,
+``obs.qd_ref``, ``obs.qdd_ref``).  Every array has the batch shape (B,) of the
+observation; gains may be scalars or arrays of that shape (``batched_params``).
 
 Singularity.  b -> 0 where H21 = 0 (|q| near 120.8 deg) and u = (...) / b would blow up.
 Safe action: the nominal b is floored in magnitude at ``b_floor`` (default 5 % of |b(0)|,
@@ -16,10 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from twin.controllers.base import Observation, gain
-from twin.controllers.references import Reference
 
+from twin.controllers.base import ControllerBase, Observation, gain
 from twin.plant.dynamics import reduced
+from twin.plant.nominal import NOMINAL
 from twin.plant.params import ArmParams
 
 Array = NDArray[np.float64]
@@ -31,20 +32,18 @@ LAMBDA, PHI, ETA, UPSILON_F, UPSILON_B = 10.0, 2.0, 40.0, 0.5, 0.2
 KP, KD = LAMBDA**2, 2.0 * LAMBDA
 
 
-class _PassiveLaw:
-    """Shared part: reference, errors, nominal f and b, telemetry buffers."""
+class _PassiveLaw(ControllerBase):
+    """Shared part: errors against the reference, nominal f and b, telemetry buffers."""
 
-    telemetry_names = ("q_ref", "qd_ref", "qdd_ref", "s", "f_hat", "b_hat")
+    telemetry_names: tuple[str, ...] = ("s", "f_hat", "b_hat")
+    batched_params = True
 
-    def __init__(
-        self, params: ArmParams, reference: Reference, lam: ArrayLike, b_floor: float | None
-    ):
-        self.params = params
-        self.reference = reference
+    def __init__(self, params: ArmParams | None, lam: ArrayLike, b_floor: float | None):
+        super().__init__()
+        self.params = NOMINAL if params is None else params
         self.lam = gain("lambda", lam, positive=True)
-        b0 = abs(float(reduced(params, 0.0, 0.0, 0.0)[1]))
+        b0 = abs(float(reduced(self.params, 0.0, 0.0, 0.0)[1]))
         self.b_floor = 0.05 * b0 if b_floor is None else float(b_floor)
-        self.telemetry: dict[str, Array] = {}
         self.singular_samples = np.zeros(1, dtype=np.int64)
         self._size = 0
 
@@ -65,9 +64,8 @@ class _PassiveLaw:
         """Errors e, e', the nominal (f, b) with b floored, and q_d'' -> (e, e', qdd_ref)."""
         self._ensure(obs.t.shape[0])
         tm = self.telemetry
-        self.reference(obs.t, tm["q_ref"], tm["qd_ref"], tm["qdd_ref"])
-        np.subtract(obs.q, tm["q_ref"], out=self.e)
-        np.subtract(obs.qd, tm["qd_ref"], out=self.ed)
+        np.subtract(obs.q, obs.q_ref, out=self.e)
+        np.subtract(obs.qd, obs.qd_ref, out=self.ed)
         f, b = reduced(self.params, obs.q, obs.zd, obs.qd)
         if np.abs(b).min() < self.b_floor:
             small = np.abs(b) < self.b_floor
@@ -76,7 +74,7 @@ class _PassiveLaw:
         tm["f_hat"], tm["b_hat"] = f, b  # fresh arrays from reduced(): rebound, not copied
         np.multiply(self.e, self.lam, out=tm["s"])
         tm["s"] += self.ed
-        return self.e, self.ed, tm["qdd_ref"]
+        return self.e, self.ed, obs.qdd_ref
 
 
 class SlidingMode(_PassiveLaw):
@@ -87,8 +85,7 @@ class SlidingMode(_PassiveLaw):
     Y1 = upsilon_f |f|, Y2 = upsilon_b |b| (so Y2 |b^-1| = upsilon_b).
 
     Args:
-        params: Nominal arm parameters (the controller's model).
-        reference: Desired passive trajectory.
+        params: The controller's model (default: the nominal Table 1, ``NOMINAL``).
         lam: lambda [1/s] (Sec IV: 10).
         phi: Boundary-layer thickness Phi [rad/s] (Sec IV: 2.0).
         eta: Reaching rate eta [rad/s^2] (Sec IV: 40).
@@ -97,12 +94,11 @@ class SlidingMode(_PassiveLaw):
         b_floor: Floor on |b| near the singularity (default 5 % of |b(q = 0)|).
     """
 
-    telemetry_names = (*_PassiveLaw.telemetry_names, "k")
+    telemetry_names = (*_PassiveLaw.telemetry_names, "k", "phi")
 
     def __init__(
         self,
-        params: ArmParams,
-        reference: Reference,
+        params: ArmParams | None = None,
         *,
         lam: ArrayLike = LAMBDA,
         phi: ArrayLike = PHI,
@@ -111,7 +107,7 @@ class SlidingMode(_PassiveLaw):
         upsilon_b: ArrayLike = UPSILON_B,
         b_floor: float | None = None,
     ) -> None:
-        super().__init__(params, reference, lam, b_floor)
+        super().__init__(params, lam, b_floor)
         self.phi = gain("phi", phi, positive=True)
         self.eta = gain("eta", eta, positive=True)
         self.upsilon_f = gain("upsilon_f", upsilon_f)
@@ -127,6 +123,7 @@ class SlidingMode(_PassiveLaw):
         _, ed, qdd_ref = self._common(obs)
         tm = self.telemetry
         f, b, s = tm["f_hat"], tm["b_hat"], tm["s"]
+        tm["phi"][:] = self.phi
         nominal = qdd_ref - f - self.lam * ed  # -f + q_d'' - lambda e'   [rad/s^2]
         # Eq. (49) with Y1 = upsilon_f |f| and Y2 = upsilon_b |b|: Y2 |b^-1 x| = upsilon_b |x|
         # and Y2 |b^-1| = upsilon_b, so k = (upsilon_f |f| + upsilon_b |x| + eta) / (1 - ub).
@@ -147,8 +144,7 @@ class ComputedTorque(_PassiveLaw):
     both closed-loop poles at -lambda, the same bandwidth as the sliding surface.
 
     Args:
-        params: Nominal arm parameters.
-        reference: Desired passive trajectory.
+        params: The controller's model (default: the nominal Table 1).
         kp: Position gain [1/s^2].
         kd: Rate gain [1/s].
         b_floor: Floor on |b| near the singularity.
@@ -156,14 +152,13 @@ class ComputedTorque(_PassiveLaw):
 
     def __init__(
         self,
-        params: ArmParams,
-        reference: Reference,
+        params: ArmParams | None = None,
         *,
         kp: ArrayLike = KP,
         kd: ArrayLike = KD,
         b_floor: float | None = None,
     ) -> None:
-        super().__init__(params, reference, LAMBDA, b_floor)
+        super().__init__(params, LAMBDA, b_floor)
         self.kp, self.kd = gain("kp", kp), gain("kd", kd)
 
     def __call__(self, obs: Observation) -> Array:

@@ -42,7 +42,7 @@
     <body name="base" pos="0 0 0.5" childclass="arm">
       <geom name="base_hub" class="hub"/>
       <body name="link1">
-        <joint name="active" range="-2.6179938779914944 1.0471975511965976"
+        <joint name="shoulder" range="-2.6179938779914944 1.0471975511965976"
                damping="0.1" frictionloss="0.5"/>
         <inertial pos="0.1985 0 0" mass="0.874" diaginertia="1e-6 0.1148 0.1148"/>
         <geom name="link1_geom" class="link" fromto="0 0 0 0.397 0 0"/>
@@ -51,7 +51,7 @@
           <geom name="brake_geom" class="hub" rgba="0.75 0.2 0.2 1"/>
         </body>
         <body name="link2" pos="0.397 0 0">
-          <joint name="passive"/>
+          <joint name="elbow"/>
           <inertial pos="0.1525 0 0" mass="0.836" diaginertia="1e-6 0.0065 0.0065"/>
           <geom name="link2_geom" class="link" fromto="0 0 0.04 0.305 0 0.04"/>
           <body name="payload" pos="0.305 0 0.04">
@@ -65,11 +65,11 @@
 
   <actuator>
     <!-- ctrl is the motor-shaft torque in N m; gear 64 gives the joint torque. -->
-    <motor name="motor" joint="active" gear="64" ctrlrange="-3.5872683 3.5872683"/>
+    <motor name="motor" joint="shoulder" gear="64" ctrlrange="-3.5872683 3.5872683"/>
   </actuator>
 
   <equality>
-    <joint name="brake" joint1="passive" polycoef="0 0 0 0 0" active="false"
+    <joint name="brake" joint1="elbow" polycoef="0 0 0 0 0" active="false"
            solref="0.002 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
   </equality>
 </mujoco>

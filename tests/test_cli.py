@@ -44,7 +44,7 @@ def test_bad_usage_exits_2_with_one_line(argv):
         (["run", "payload", "--payload-mass", "-1"], "--payload-mass"),
         (["run", "payload", "--payload-mass", "nan"], "--payload-mass"),
         (["run", "step", "--duration", "0"], "--duration"),
-        (["run", "position", "--target-passive", "118"], "cannot be reached through the coupling"),
+        (["run", "position", "--target-elbow", "118"], "cannot be reached through the coupling"),
         (["run", "step", "--json", "/nonexistent-folder/x.json"], "does not exist"),
         (["reproduce", "--out", "/nonexistent-folder/sub"], "does not exist"),
         (["run", "tracking", "--controller", "pd"], "allowed: smc, ctc, none"),

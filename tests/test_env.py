@@ -51,7 +51,7 @@ def test_action_spec_is_the_motor_rating_and_named_access():
     assert spec.maximum[0] == pytest.approx(64 * 508 * 7.0615518e-3, rel=1e-7)
     assert (spec.minimum[1], spec.maximum[1]) == (0.0, 1.0)
     env.reset()
-    assert env.physics.named.data.qpos["passive"][0] == 0.0
+    assert env.physics.named.data.qpos["elbow"][0] == 0.0
 
 
 def test_env_matches_simulate_for_the_same_torques():
@@ -63,7 +63,7 @@ def test_env_matches_simulate_for_the_same_torques():
     k = 0
     while not ts.last():
         ts = env.step(np.array([2.0 * math.sin(5 * k / 2900)]))
-        qs.append(env.physics.named.data.qpos["passive"][0])
+        qs.append(env.physics.named.data.qpos["elbow"][0])
         k += 1
 
     class Sine:

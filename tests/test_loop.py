@@ -108,8 +108,8 @@ def test_unreadable_or_wrong_model_file(tmp_path):
     with pytest.raises(ValueError, match="unreadable"):
         twin.build_model(path=tmp_path / "missing.xml")
     bad = tmp_path / "bad.xml"
-    bad.write_text(models.ROBOT_XML.read_text().replace('name="passive"', 'name="elbow"'))
-    with pytest.raises(ValueError, match="no joint named 'passive'"):
+    bad.write_text(models.ROBOT_XML.read_text().replace('name="elbow"', 'name="forearm"'))
+    with pytest.raises(ValueError, match="no joint named 'elbow'"):
         twin.build_model(path=bad)
 
 

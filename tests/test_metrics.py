@@ -71,7 +71,7 @@ def test_tracking_metrics_block():
     assert m["max_error_deg"] == pytest.approx(2.0)
     assert m["final_error_deg"] == pytest.approx(0.5)
     assert m["rms_torque_nm"] == pytest.approx(1.0)
-    assert m["active_range_deg"] == [pytest.approx(-10.0), pytest.approx(20.0)]
+    assert m["shoulder_range_deg"] == [pytest.approx(-10.0), pytest.approx(20.0)]
     assert m["reach_time_s"] == pytest.approx(0.5) and m["stays_in_layer"]
     assert m["tach_saturated_samples"] == 2
     assert metrics.tracking_metrics(log)["reach_time_s"] is None

@@ -125,8 +125,8 @@ def test_every_element_is_named():
         for i in range(start, count):
             assert mujoco.mj_id2name(model, kind, i), f"unnamed {kind.name} {i}"
     for name, kind in [
-        ("active", mujoco.mjtObj.mjOBJ_JOINT),
-        ("passive", mujoco.mjtObj.mjOBJ_JOINT),
+        ("shoulder", mujoco.mjtObj.mjOBJ_JOINT),
+        ("elbow", mujoco.mjtObj.mjOBJ_JOINT),
         ("motor", mujoco.mjtObj.mjOBJ_ACTUATOR),
         ("brake", mujoco.mjtObj.mjOBJ_EQUALITY),
         ("payload", mujoco.mjtObj.mjOBJ_BODY),

@@ -46,14 +46,14 @@ def test_reproduce_json_contract(reproduced):
         "rms_torque_nm",
         "max_torque_nm",
         "final_error_deg",
-        "active_range_deg",
+        "shoulder_range_deg",
         "reach_time_s",
     }
     for name, block in body["scenarios"].items():
         for metrics in block["results"].values():
             assert keys <= set(metrics), name
     pos = body["scenarios"]["position"]["results"]["smc"]
-    assert {"success", "final_passive_error_deg", "final_active_error_deg", "time_s"} <= set(pos)
+    assert {"success", "final_elbow_error_deg", "final_shoulder_error_deg", "time_s"} <= set(pos)
     assert [c["id"] for c in body["claims"]] == ["a", "b", "c", "d", "e"]
     for c in body["claims"]:
         assert set(c) == {"id", "claim", "paper", "twin", "holds"}
@@ -63,7 +63,7 @@ def test_position_two_step_succeeds(reproduced):
     run = reproduced["runs"]["position"]["smc"]
     m = run.metrics
     assert m["success"]
-    assert abs(m["final_passive_error_deg"]) <= 1.0 and abs(m["final_active_error_deg"]) <= 0.5
+    assert abs(m["final_elbow_error_deg"]) <= 1.0 and abs(m["final_shoulder_error_deg"]) <= 0.5
     kinds = [e.kind for e in run.result.events]
     assert kinds.count("brake_engage") == 1 and "brake_release" not in kinds
     # the elbow does not move once locked (deviation below one encoder count)

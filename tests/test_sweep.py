@@ -17,7 +17,7 @@ from twin.scenarios.registry import nominal_params
 from twin.scenarios.runs import run_scenario
 from twin.sim.engine import run_batch, variant_result
 from twin.sweeps.run import run_chunk, run_sweep
-from twin.sweeps.spec import SweepSpec, load_spec, variants
+from twin.sweeps.spec import SweepSpec, read_sweep_file, variants
 
 
 def test_mixed_batch_equals_single_runs_bit_for_bit():
@@ -187,7 +187,7 @@ def test_toml_file(tmp_path):
         "[grid]\npayload_mass = [0.0, 0.9]\n[monte_carlo]\nsamples = 2\n"
         "[monte_carlo.ranges]\nuncertainty_f = [0.0, 0.5]\n"
     )
-    spec = load_spec(path)
+    spec = read_sweep_file(path)
     assert spec.scenario == "payload" and spec.controllers == ("smc",)
     assert len(variants(spec)) == 4
 

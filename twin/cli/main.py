@@ -13,13 +13,11 @@ from collections.abc import Sequence
 
 from twin.cli import args as args_t
 from twin.cli.args import Parser
-from twin.plant.config import PlantConfig, ideal_config
-from twin.sim.log import PhysicsError
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` parser with its subcommands."""
-    from twin.scenarios.registry import CONTROLLERS, SCENARIOS
+    from twin.scenarios.registry import SCENARIOS
 
     parser = Parser(prog="twin", description="Digital twin of the passive-jointed arm.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
@@ -27,19 +25,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run one scenario and print its metrics")
     run.add_argument("scenario", choices=list(SCENARIOS), help="scenario name (see twin list)")
+    _controller_option(run)
     run.add_argument(
-        "--controller",
-        choices=list(CONTROLLERS),
-        help="controller (default: the scenario's comparison set)",
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a parameter, as in sweeps (payload_mass, friction_coulomb, q0, seed, "
+        "ctrl.NAME, ...; repeat)",
     )
     run.add_argument("--duration", type=args_t.duration, help="simulated seconds")
-    run.add_argument("--payload-mass", type=args_t.mass, help="payload at link 2's tip [kg]")
+    run.add_argument("--payload-mass", type=args_t.mass, help="same as --set payload_mass=KG")
     run.add_argument(
         "--ideal", action="store_true", help="ideal sensors, exact torque, no friction"
     )
     run.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
-    run.add_argument("--target-passive", type=args_t.angle, help="position: elbow target [deg]")
-    run.add_argument("--target-active", type=args_t.angle, help="position: shoulder target [deg]")
+    run.add_argument("--target-elbow", type=args_t.angle, help="step/position: elbow target [deg]")
+    run.add_argument("--target-shoulder", type=args_t.angle, help="position: shoulder target [deg]")
     run.add_argument("--json", type=args_t.out_file, help="write the metrics as JSON")
     run.add_argument("--npz", type=args_t.out_file, help="write the full log as .npz")
     run.add_argument("--rrd", type=args_t.out_file, help="write a Rerun recording (.rrd)")
@@ -56,12 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
         "scenario", nargs="?", choices=list(SCENARIOS), help="scenario (or give --file)"
     )
     sweep.add_argument("--file", type=args_t.toml_file, help="sweep description (TOML)")
-    sweep.add_argument(
-        "--controller",
-        action="append",
-        choices=list(CONTROLLERS),
-        help="controller (repeat for several; default: the scenario's set)",
-    )
+    _controller_option(sweep)
     sweep.add_argument(
         "--grid",
         action="append",
@@ -95,13 +92,17 @@ def build_parser() -> argparse.ArgumentParser:
     view = sub.add_parser("view", help="open a recording (native viewer, or how to serve it)")
     view.add_argument("file", type=args_t.rrd_file, help="a .rrd file")
 
-    demo = sub.add_parser("demo", help="steer the free elbow open loop, lock it; print a summary")
-    demo.add_argument("--duration", type=args_t.duration, default=2.0, help="seconds (default 2)")
-    demo.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
-    demo.add_argument(
-        "--ideal", action="store_true", help="ideal sensors, exact torque, no friction"
-    )
     return parser
+
+
+def _controller_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--controller",
+        action="append",
+        metavar="SPEC",
+        help="a built-in name (smc, ctc, pd, none, pulse), package.module:Class or "
+        "path/to/file.py:Class (repeat for several; default: the scenario's set)",
+    )
 
 
 def _progress(message: str) -> None:
@@ -114,49 +115,67 @@ def _fail_usage(command: str, message: str) -> int:
 
 
 def _list(_: argparse.Namespace) -> int:
-    from twin.scenarios.registry import CONTROLLERS, SCENARIOS
+    from twin.scenarios.controllers import BUILTINS
+    from twin.scenarios.registry import SCENARIOS
 
     print("scenarios:")
     for s in SCENARIOS.values():
         print(f"  {s.name:10s} {s.summary} ({s.paper}; default: {', '.join(s.controllers)})")
-    print("controllers:")
-    for name, text in CONTROLLERS.items():
-        print(f"  {name:10s} {text}")
+    print("controllers (or your own: --controller module:Class / file.py:Class):")
+    for name, b in BUILTINS.items():
+        print(f"  {name:10s} {b.summary} [{', '.join(b.factories)}]")
     return 0
+
+
+def _values(args: argparse.Namespace) -> dict[str, object]:
+    """``--set NAME=VALUE`` (and ``--payload-mass``) as parameter values."""
+    from twin.scenarios.parameters import check, parse_value
+
+    values: dict[str, object] = {}
+    for item in args.set:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f"--set {item!r}: expected NAME=VALUE")
+        if name in values:
+            raise ValueError(f"--set {name} is given twice")
+        try:
+            values[name] = parse_value(text)
+        except ValueError as err:
+            raise ValueError(f"--set {name}: {err}") from None
+        check(name, values[name])
+    if args.payload_mass is not None:
+        if "payload_mass" in values:
+            raise ValueError("give the payload mass once (--payload-mass or --set payload_mass)")
+        values["payload_mass"] = args.payload_mass
+    return values
 
 
 def _run(args: argparse.Namespace) -> int:
     from twin.cli import output
     from twin.scenarios.runs import run_scenario
+    from twin.sim.contract import ControllerError
 
     start = time.perf_counter()
     try:
-        runs = run_scenario(
+        done = run_scenario(
             args.scenario,
             args.controller,
             duration=args.duration,
-            payload_mass=args.payload_mass,
             ideal=True if args.ideal else None,
             seed=args.seed,
-            q_target=args.target_passive,
-            z_target=args.target_active,
+            values=_values(args),
+            q_target=args.target_elbow,
+            z_target=args.target_shoulder,
             progress=_progress,
         )
-    except ValueError as err:
+    except (ValueError, ControllerError) as err:
         return _fail_usage("run", str(err))
-    except PhysicsError as err:
-        output.write_run(
-            args.scenario,
-            getattr(err, "runs", {}),
-            args.json,
-            args.npz,
-            failure=err,
-            rrd_path=args.rrd,
-        )
-        print(f"twin run: simulation failed: {err}", file=sys.stderr)
+    output.write_run(done, args.json, args.npz, rrd_path=args.rrd)
+    if done.failure is not None:
+        print(f"twin run: simulation failed: {done.failure.error}", file=sys.stderr)
         return 1
-    output.write_run(args.scenario, runs, args.json, args.npz, rrd_path=args.rrd)
-    print(output.format_metrics(args.scenario, runs))
+    print(output.format_metrics(done))
     print(f"wall time {time.perf_counter() - start:.2f} s (this machine)", file=sys.stderr)
     return 0
 
@@ -165,30 +184,30 @@ def _reproduce(args: argparse.Namespace) -> int:
     from twin.cli import output
     from twin.scenarios.reproduce import format_claims, reproduce
 
-    try:
-        rep = reproduce(seed=args.seed, progress=_progress)
-    except PhysicsError as err:
-        print(f"twin reproduce: simulation failed: {err}", file=sys.stderr)
+    rep = reproduce(seed=args.seed, progress=_progress)
+    if rep.failure is not None:
+        print(f"twin reproduce: simulation failed: {rep.failure.error}", file=sys.stderr)
         return 1
     output.write_reproduce(rep, args.out, args.json)
-    print(format_claims(rep["json"]["claims"]))
+    print(format_claims(rep.body["claims"]))
     return 0
 
 
 def _sweep_spec(args: argparse.Namespace) -> object:
-    from twin.sweeps.spec import SweepSpec, load_spec
+    from twin.scenarios.parameters import parse_value
+    from twin.sweeps.spec import SweepSpec, read_sweep_file
 
     if args.file is not None:
         if args.scenario or args.grid or args.range or args.samples:
             raise ValueError("give either --file or the scenario with --grid/--range/--samples")
-        return load_spec(args.file)
+        return read_sweep_file(args.file)
     if args.scenario is None:
         raise ValueError("give a scenario (or --file)")
     grid: dict[str, tuple[float, ...]] = {}
     for item in args.grid:
         name, _, values = item.partition("=")
         try:
-            grid[name.strip()] = tuple(float(v) for v in values.split(",") if v.strip())
+            grid[name.strip()] = tuple(parse_value(v) for v in values.split(",") if v.strip())
         except ValueError:
             raise ValueError(f"--grid {item!r}: expected NAME=V1,V2,... with numbers") from None
     ranges: dict[str, tuple[float, float]] = {}
@@ -215,6 +234,7 @@ def _sweep_spec(args: argparse.Namespace) -> object:
 def _sweep(args: argparse.Namespace) -> int:
     import json as _json
 
+    from twin.sim.contract import ControllerError
     from twin.sweeps.run import run_sweep
 
     try:
@@ -222,7 +242,10 @@ def _sweep(args: argparse.Namespace) -> int:
     except ValueError as err:
         return _fail_usage("sweep", str(err))
     start = time.perf_counter()
-    summary = run_sweep(spec, args.out, progress=_progress)
+    try:
+        summary = run_sweep(spec, args.out, progress=_progress)
+    except ControllerError as err:
+        return _fail_usage("sweep", str(err))
     for name, block in summary["controllers"].items():
         m = block["metrics"].get("rms_error_deg")
         text = (
@@ -250,16 +273,11 @@ def _report(args: argparse.Namespace) -> int:
         return _fail_usage("report", str(err))
     from twin.scenarios.reproduce import reproduce
 
-    try:
-        rep = reproduce(seed=args.seed, progress=_progress)
-    except PhysicsError as err:
-        print(f"twin report: simulation failed: {err}", file=sys.stderr)
+    rep = reproduce(seed=args.seed, progress=_progress)
+    if rep.failure is not None:
+        print(f"twin report: simulation failed: {rep.failure.error}", file=sys.stderr)
         return 1
-    try:
-        paths = write_report(rep["runs"], args.out)
-    except ImportError as err:
-        return _fail_usage("report", str(err))
-    for path in paths:
+    for path in write_report(rep.runs, args.out):
         print(path)
     return 0
 
@@ -282,23 +300,6 @@ def _view(args: argparse.Namespace) -> int:
     return 0
 
 
-def _demo(args: argparse.Namespace) -> int:
-    from twin.demo import coupling_demo, summary
-
-    config = ideal_config() if args.ideal else PlantConfig()
-    start = time.perf_counter()
-    try:
-        result = coupling_demo(duration=args.duration, seed=args.seed, config=config)
-    except PhysicsError as err:
-        print(summary(err.result))
-        print(f"twin demo: simulation failed: {err}", file=sys.stderr)
-        return 1
-    wall = time.perf_counter() - start
-    print(summary(result))
-    print(f"wall time {wall:.2f} s, real-time factor {args.duration / wall:.1f}x (this machine)")
-    return 0
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``twin`` console script."""
     args = build_parser().parse_args(argv)
@@ -309,7 +310,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         "report": _report,
         "sweep": _sweep,
         "view": _view,
-        "demo": _demo,
     }
     return handlers[args.command](args)
 

@@ -10,8 +10,9 @@ from typing import Any
 import numpy as np
 
 from twin.scenarios.metrics import HEADLINE
-from twin.scenarios.runs import Run
-from twin.sim.log import PhysicsError, SimResult
+from twin.scenarios.reproduce import Reproduction
+from twin.scenarios.runs import ScenarioRuns
+from twin.sim.log import SimResult
 
 
 def _clean(value: Any) -> Any:
@@ -41,92 +42,95 @@ def log_arrays(prefix: str, result: SimResult) -> dict[str, np.ndarray]:
     return out
 
 
-def run_arrays(runs: dict[str, Run], failure: PhysicsError | None = None) -> dict[str, np.ndarray]:
+def run_arrays(done: ScenarioRuns) -> dict[str, np.ndarray]:
     """Npz entries for every run (``smc/q``, ``smc/nominal/q``, ...) and a failed one."""
     arrays: dict[str, np.ndarray] = {}
-    for name, run in runs.items():
+    for name, run in done.runs.items():
         arrays.update(log_arrays(name, run.result))
         if run.nominal is not None:
             arrays.update(log_arrays(f"{name}/nominal", run.nominal))
-    if failure is not None:
-        arrays.update(log_arrays(getattr(failure, "controller", "failed"), failure.result))
+    if done.failure is not None:
+        arrays.update(log_arrays(done.failure.controller, done.failure.error.result))
     return arrays
 
 
-def write_rrd(
-    path: Path, scenario: str, runs: dict[str, Run], failure: PhysicsError | None = None
-) -> None:
+def write_rrd(path: Path, done: ScenarioRuns) -> None:
     """A Rerun recording of the runs (payload scenario: the nominal runs too)."""
-    from twin.scenarios.registry import nominal_params
+    from twin.plant.nominal import NOMINAL
     from twin.viz.recording import write_recording
 
     entries: dict[str, tuple[Any, Any]] = {}
     mass = 0.0
-    for name, run in runs.items():
+    for name, run in done.runs.items():
         entries[name] = (run.result.log, run.result.events)
         mass = max(mass, run.result.config.payload_mass)
         if run.nominal is not None:
             entries[f"{name}_nominal"] = (run.nominal.log, run.nominal.events)
-    if failure is not None and failure.result.log.length:
-        name = getattr(failure, "controller", "failed")
-        entries[name] = (failure.result.log, failure.result.events)
-    write_recording(path, title=scenario, runs=entries, params=nominal_params(), payload_mass=mass)
+    failure = done.failure
+    if failure is not None and failure.error.result.log.length:
+        entries[failure.controller] = (failure.error.result.log, failure.error.result.events)
+    write_recording(path, title=done.scenario, runs=entries, params=NOMINAL, payload_mass=mass)
+
+
+def run_body(done: ScenarioRuns) -> dict[str, Any]:
+    """The ``twin run`` JSON: ``{"scenario", "results": {CTRL: METRICS}[, "failed"]}``."""
+    body: dict[str, Any] = {
+        "scenario": done.scenario,
+        "results": {c: r.metrics for c, r in done.runs.items()},
+    }
+    if done.failure is not None:
+        err = done.failure.error
+        body["failed"] = {"controller": done.failure.controller, "error": str(err), "t": err.t}
+    return body
 
 
 def write_run(
-    scenario: str,
-    runs: dict[str, Run],
+    done: ScenarioRuns,
     json_path: Path | None,
     npz_path: Path | None,
-    failure: PhysicsError | None = None,
     rrd_path: Path | None = None,
 ) -> None:
-    """Writes a ``twin run``: ``{"scenario", "results": {CTRL: METRICS}}`` and the logs."""
+    """Writes a ``twin run``: the JSON, the logs (.npz) and the recording (.rrd)."""
     if json_path is not None:
-        body: dict[str, Any] = {
-            "scenario": scenario,
-            "results": {c: r.metrics for c, r in runs.items()},
-        }
-        if failure is not None:
-            body["failed"] = {
-                "controller": getattr(failure, "controller", None),
-                "error": str(failure),
-                "t": failure.t,
-            }
-        write_json(json_path, body)
+        write_json(json_path, run_body(done))
     if npz_path is not None:
-        np.savez_compressed(npz_path, **run_arrays(runs, failure))
+        np.savez_compressed(npz_path, **run_arrays(done))
     if rrd_path is not None:
-        write_rrd(rrd_path, scenario, runs, failure)
+        write_rrd(rrd_path, done)
 
 
-def write_reproduce(rep: dict[str, Any], out_dir: Path | None, json_path: Path | None) -> None:
-    """Writes the reproduce JSON and, in ``out_dir``, one .npz per scenario + claims.json."""
+def write_reproduce(rep: Reproduction, out_dir: Path | None, json_path: Path | None) -> None:
+    """Writes the reproduce JSON and, in ``out_dir``, one .npz and .rrd per scenario."""
     if json_path is not None:
-        write_json(json_path, rep["json"])
+        write_json(json_path, rep.body)
     if out_dir is not None:
         out_dir.mkdir(exist_ok=True)
-        for name, runs in rep["runs"].items():
-            np.savez_compressed(out_dir / f"{name}.npz", **run_arrays(runs))
-            write_rrd(out_dir / f"{name}.rrd", name, runs)
-        write_json(out_dir / "reproduce.json", rep["json"])
+        for name, done in rep.scenarios.items():
+            np.savez_compressed(out_dir / f"{name}.npz", **run_arrays(done))
+            write_rrd(out_dir / f"{name}.rrd", done)
+        write_json(out_dir / "reproduce.json", rep.body)
 
 
-def format_metrics(scenario: str, runs: dict[str, Run]) -> str:
+def format_metrics(done: ScenarioRuns) -> str:
     """A small table of the headline metrics, one row per controller."""
-    keys = [*HEADLINE, "success", "final_passive_error_deg", "final_active_error_deg"]
+    keys = [*HEADLINE, "success", "final_elbow_error_deg", "final_shoulder_error_deg"]
+    runs = done.runs
     present = [k for k in keys if any(k in r.metrics for r in runs.values())]
-    lines = [f"scenario {scenario}", "controller  " + "  ".join(f"{k:>14s}" for k in present)]
+    width = max([10, *(len(n) for n in runs)])
+    lines = [
+        f"scenario {done.scenario}",
+        f"{'controller':{width}s}  " + "  ".join(f"{k:>14s}" for k in present),
+    ]
     for name, run in runs.items():
         cells = []
         for k in present:
             v = run.metrics.get(k)
             cells.append(f"{v:14.4f}" if isinstance(v, float) else f"{v!s:>14s}")
-        lines.append(f"{name:10s}  " + "  ".join(cells))
+        lines.append(f"{name:{width}s}  " + "  ".join(cells))
     for name, run in runs.items():
-        lo, hi = run.metrics["active_range_deg"]
+        lo, hi = run.metrics["shoulder_range_deg"]
         lines.append(
-            f"{name}: active range {lo:.1f} .. {hi:.1f} deg, saturated samples "
+            f"{name}: shoulder range {lo:.1f} .. {hi:.1f} deg, saturated samples "
             f"D/A {run.result.dac_saturated}, tachometer {run.result.tach_saturated}, "
             f"limit hits {run.result.limit_hits}"
         )

@@ -15,9 +15,9 @@ import numpy as np
 
 from twin.models import SCENE_XML
 from twin.plant.config import PlantConfig
-from twin.plant.params import ArmParams
+from twin.plant.params import ArmParams, combine_link
 
-JOINTS = ("active", "passive")
+JOINTS = ("shoulder", "elbow")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,10 +80,10 @@ def resolve(model: mujoco.MjModel) -> Handles:
     Raises:
         ValueError: An element the twin needs is missing.
     """
-    z_j = _id(model, mujoco.mjtObj.mjOBJ_JOINT, "active")
+    z_j = _id(model, mujoco.mjtObj.mjOBJ_JOINT, "shoulder")
     (z_qpos, z_dof), (q_qpos, q_dof) = (
-        joint_address(model, "active"),
-        joint_address(model, "passive"),
+        joint_address(model, "shoulder"),
+        joint_address(model, "elbow"),
     )
     motor = _id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "motor")
     return Handles(
@@ -100,7 +100,7 @@ def resolve(model: mujoco.MjModel) -> Handles:
     )
 
 
-def load_spec(path: str | Path = SCENE_XML) -> mujoco.MjSpec:
+def parse_mjcf(path: str | Path = SCENE_XML) -> mujoco.MjSpec:
     """Parses an MJCF file into a spec.
 
     Raises:
@@ -134,13 +134,13 @@ def build_model(
         ValueError: Unreadable file, missing names, or invalid config values.
     """
     config = config or PlantConfig()
-    spec = load_spec(path)
+    spec = parse_mjcf(path)
     spec.option.timestep = config.timestep
     names = {j.name for j in spec.joints}
     for name in JOINTS:
         if name not in names:
             raise ValueError(f"model file {str(path)!r} has no joint named {name!r}")
-    active = spec.joint("active")
+    active = spec.joint("shoulder")
     if not joint_limits:
         active.limited = mujoco.mjtLimited.mjLIMITED_FALSE
     if not config.use_friction:
@@ -210,19 +210,17 @@ def arm_params(model: mujoco.MjModel) -> ArmParams:
         body("payload"),
     )
     l1 = float(np.hypot(*model.body_pos[link2][:2]))
-    m2_link = float(model.body_mass[link2])
     c2_link = model.body_ipos[link2][:2]
-    mp = float(model.body_mass[payload])
     cp = model.body_pos[payload][:2] + model.body_ipos[payload][:2]
     if abs(c2_link[1]) > 1e-12 or abs(cp[1]) > 1e-12:
         raise ValueError("link-2 and payload centres of mass must lie on link 2's x axis")
-    m2 = m2_link + mp
-    lc2 = float((m2_link * c2_link[0] + mp * cp[0]) / m2)
-    i2 = (
-        _planar_izz(model, link2)
-        + m2_link * (c2_link[0] - lc2) ** 2
-        + _planar_izz(model, payload)
-        + mp * (cp[0] - lc2) ** 2
+    m2, lc2, i2 = combine_link(
+        float(model.body_mass[link2]),
+        float(c2_link[0]),
+        _planar_izz(model, link2),
+        float(model.body_mass[payload]),
+        float(cp[0]),
+        _planar_izz(model, payload),
     )
     return ArmParams(
         m1=float(model.body_mass[link1]),

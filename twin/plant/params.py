@@ -85,3 +85,24 @@ def stack_params(params: list[ArmParams]) -> ArmParams:
     """
     names = [f.name for f in dataclasses.fields(ArmParams)]
     return ArmParams(**{n: np.array([getattr(p, n) for p in params]) for n in names})
+
+
+def combine_link(
+    m_link: float,
+    c_link: float,
+    i_link: float,
+    m_payload: float,
+    c_payload: float,
+    i_payload: float,
+) -> tuple[float, float, float]:
+    """Link 2 and its payload as one rigid link: (mass [kg], lc2 [m], I2 about its CoM [kg m^2]).
+
+    The two centres of mass lie on link 2's axis at ``c_link`` and ``c_payload`` [m] from the
+    elbow; ``i_*`` are the inertias about each body's own centre of mass (vertical axis).
+    Both readers of the MJCF (with and without MuJoCo) use this one formula, so they agree
+    to the last bit.
+    """
+    m = m_link + m_payload
+    lc = (m_link * c_link + m_payload * c_payload) / m
+    inertia = i_link + m_link * (c_link - lc) ** 2 + i_payload + m_payload * (c_payload - lc) ** 2
+    return m, lc, inertia

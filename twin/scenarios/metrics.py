@@ -40,13 +40,13 @@ def max_abs(x: ArrayLike) -> float:
     return float(np.abs(x).max()) if x.size else 0.0
 
 
-def reach_time(t: ArrayLike, s: ArrayLike, phi: float) -> tuple[float | None, bool]:
+def reach_time(t: ArrayLike, s: ArrayLike, phi: ArrayLike) -> tuple[float | None, bool]:
     """First time |s| <= Phi (entering the boundary layer) and whether it stays inside.
 
     Args:
         t: Sample times [s], shape (N,).
         s: Sliding variable [rad/s], shape (N,).
-        phi: Boundary-layer thickness [rad/s].
+        phi: Boundary-layer thickness [rad/s], scalar or (N,).
 
     Returns:
         (time or None if it never enters, True if |s| <= Phi at every later sample).
@@ -86,31 +86,32 @@ def reduction(smc: float, ctc: float) -> float:
     return 100.0 * (1.0 - smc / ctc) if ctc else float("nan")
 
 
-def tracking_metrics(
-    log: Any, phi: float | None = None, q_ref: ArrayLike | None = None
-) -> dict[str, Any]:
+def tracking_metrics(log: Any, q_ref: ArrayLike | None = None) -> dict[str, Any]:
     """The METRICS block of a run (reads the log, never changes it).
 
     Args:
-        log: A :class:`twin.sim.log.Log` with the controller's telemetry.
-        phi: Boundary layer for ``reach_time_s`` (None: not a sliding-mode run).
+        log: A :class:`twin.sim.log.Log`; the reach time needs the controller's ``s`` and
+            ``phi`` telemetry (a boundary-layer law such as ``SlidingMode``).
         q_ref: The elbow reference [rad] (scalar or (N,)); default: the logged ``q_ref``.
 
     Returns:
-        rms/max/final error [deg], rms/max applied torque [N m], active range [deg],
+        rms/max/final error [deg], rms/max applied torque [N m], shoulder range [deg],
         reach time [s] or None, whether s stays in the layer, saturation counts.
     """
     err = log.q - (log.q_ref if q_ref is None else np.asarray(q_ref, dtype=float))
     reach, stays = (None, False)
-    if phi is not None and "s" in log.arrays:
-        reach, stays = reach_time(log.t, log.s, phi)
+    if "s" in log.arrays and "phi" in log.arrays and log.length:
+        reach, stays = reach_time(log.t, log.s, log.phi)
+    z = log.z
     return {
         "rms_error_deg": math.degrees(rms(err)),
         "max_error_deg": math.degrees(max_abs(err)),
         "final_error_deg": math.degrees(float(err[-1])) if err.size else 0.0,
         "rms_torque_nm": rms(log.u_applied),
         "max_torque_nm": max_abs(log.u_applied),
-        "active_range_deg": [math.degrees(float(log.z.min())), math.degrees(float(log.z.max()))],
+        "shoulder_range_deg": [math.degrees(float(z.min())), math.degrees(float(z.max()))]
+        if z.size
+        else [0.0, 0.0],
         "reach_time_s": reach,
         "stays_in_layer": stays,
         "dac_saturated_samples": int(log.dac_saturated.sum()),

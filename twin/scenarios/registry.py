@@ -1,48 +1,56 @@
-"""The paper's scenarios as data, a registry, and one function that runs them.
+"""The paper's scenarios as data, in one registry.
 
 A scenario fixes the plant options (ideal or realistic, Sec IV uncertainty, payload), the
-reference, the duration and which controllers it compares.  Controllers are always built
-with the *nominal* parameters read from the MJCF (payload 0): the payload scenario tests
-robustness to a plant the controller was not designed for.
+goal the controller is given (reference and targets), the duration, a brake schedule and
+which controllers it compares by default.  Controllers always keep the *nominal* model
+(``twin.plant.nominal``): the payload scenario tests a plant they were not designed for.
+Which built-in controllers apply to a scenario follows from its kind
+(``twin.scenarios.controllers``); a user's controller applies to every scenario.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
-from typing import Any
 
 import numpy as np
 
-from twin.controllers.active import JointPD
-from twin.controllers.base import Controller, NoControl
-from twin.controllers.passive import ETA, KD, KP, LAMBDA, PHI, ComputedTorque, SlidingMode
-from twin.controllers.position import TwoStepPosition
+from twin.controllers.position import STEER_TIME, check_passive_target
 from twin.controllers.references import CosineTracking, MinimumJerk, Step
 from twin.plant.config import PlantConfig
-from twin.plant.mjcf import arm_params, build_model
-from twin.plant.params import ArmParams
+from twin.plant.nominal import NOMINAL, nominal_params
+from twin.sim.goal import Goal
 
 PAYLOAD_FACTOR = 1.08  # Sec V.D: "increased by 108 % on the mass of the second link"
 LONG_RUN_S = 5.0  # runs at least this long report progress once per simulated second
+KINDS = ("tracking", "step", "position", "open-loop")
+
+#: Step and position defaults [rad] and the position tolerances.
+STEP_TARGET = math.pi / 3  # Sec V.B: the 60 deg step
+POSITION_Q_TARGET = math.radians(45.0)
+POSITION_Z_TARGET = math.radians(20.0)
+POSITION_Q_TOL = math.radians(1.0)  # lock tolerance 0.5 deg + the brake's stopping travel
+POSITION_Z_TOL = math.radians(0.5)
+
+__all__ = ["SCENARIOS", "Scenario", "get_scenario", "nominal_params"]
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class Scenario:
-    """One experiment of the paper.
+    """One experiment.
 
     Attributes:
         name: Registry key.
         summary: One line for ``twin list``.
         paper: Where in the paper.
-        kind: ``tracking`` (eq. 45), ``step`` (60 deg) or ``position`` (Sec II).
+        kind: ``tracking`` (eq. 45), ``step`` (60 deg), ``position`` (Sec II) or
+            ``open-loop`` (no reference: the coupling demonstration).
         duration: Default simulated time [s].
         controllers: Controllers run by default (compared in ``reproduce``).
-        allowed: Controllers that apply to this scenario.
         ideal: Ideal sensors, exact torque, no friction.
         uncertainty: Sec IV uncertainty on f and b.
         payload: Run with +108 % of link 2's mass at the tip, and the nominal run to compare.
+        brake_schedule: (time [s], engage) brake commands of the scenario.
     """
 
     name: str
@@ -51,79 +59,122 @@ class Scenario:
     kind: str
     duration: float
     controllers: tuple[str, ...]
-    allowed: tuple[str, ...]
     ideal: bool = False
     uncertainty: bool = False
     payload: bool = False
+    brake_schedule: tuple[tuple[float, bool], ...] = ()
+
+    def targets(
+        self, q_target: float | None = None, z_target: float | None = None
+    ) -> tuple[float, float]:
+        """(q*, z*) [rad] with command-line overrides; NaN where the kind has none.
+
+        Raises:
+            ValueError: A position target the coupling cannot reach, or a target given to a
+                scenario kind that has none.
+        """
+        if self.kind not in ("step", "position") and q_target is not None:
+            raise ValueError(f"scenario {self.name!r} has no elbow target")
+        if self.kind != "position" and z_target is not None:
+            raise ValueError(f"scenario {self.name!r} has no shoulder target")
+        if self.kind == "step":
+            return (STEP_TARGET if q_target is None else q_target), math.nan
+        if self.kind == "position":
+            qt = POSITION_Q_TARGET if q_target is None else q_target
+            check_passive_target(NOMINAL, qt)
+            return qt, (POSITION_Z_TARGET if z_target is None else z_target)
+        return math.nan, math.nan
+
+    def goal(
+        self, q0: np.ndarray, q_target: float, z_target: float, *, elbow_locked: bool = False
+    ) -> Goal:
+        """The goal for B runs starting at elbow angles ``q0`` (B,) [rad].
+
+        With the elbow locked from the start (a shoulder-only controller in ``position``)
+        the elbow's target is its lock angle.
+        """
+        if self.kind == "tracking":
+            return Goal(CosineTracking())
+        if self.kind == "step":
+            return Goal(Step(q_target), q_target=q_target)
+        if self.kind == "position":
+            if elbow_locked:
+                return Goal(Step(q0.copy()), q_target=q0.copy(), z_target=z_target, two_step=True)
+            profile = MinimumJerk(q0.copy(), q_target, STEER_TIME)
+            return Goal(profile, q_target=q_target, z_target=z_target, two_step=True)
+        return Goal()
+
+    def plant_config(
+        self, *, ideal: bool | None = None, payload_mass: float | None = None
+    ) -> PlantConfig:
+        """The plant options of the scenario, with command-line overrides."""
+        mass = payload_mass
+        if mass is None:
+            mass = PAYLOAD_FACTOR * NOMINAL.m2 if self.payload else 0.0
+        return PlantConfig(
+            ideal=self.ideal if ideal is None else ideal,
+            uncertainty=self.uncertainty,
+            payload_mass=mass,
+        )
 
 
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
         Scenario(
-            "paper-sim",
-            "ideal sensors, Sec IV uncertainty on f and b, eq. (45) tracking",
-            "Sec IV, Figs. 3-5",
-            "tracking",
-            4.0,
-            ("smc", "ctc"),
-            ("smc", "ctc", "none"),
+            name="paper-sim",
+            summary="ideal sensors, Sec IV uncertainty on f and b, eq. (45) tracking",
+            paper="Sec IV, Figs. 3-5",
+            kind="tracking",
+            duration=4.0,
+            controllers=("smc", "ctc"),
             ideal=True,
             uncertainty=True,
         ),
         Scenario(
-            "step",
-            "60 deg step of the elbow from rest, realistic sensors and motor",
-            "Sec V.B, Figs. 9-10",
-            "step",
-            3.0,
-            ("smc",),
-            ("smc", "ctc", "none"),
+            name="step",
+            summary="60 deg step of the elbow from rest, realistic sensors and motor",
+            paper="Sec V.B, Figs. 9-10",
+            kind="step",
+            duration=3.0,
+            controllers=("smc",),
         ),
         Scenario(
-            "tracking",
-            "eq. (45) tracking with realistic sensors and motor",
-            "Sec V.C, Figs. 11-14",
-            "tracking",
-            4.0,
-            ("smc", "ctc"),
-            ("smc", "ctc", "none"),
+            name="tracking",
+            summary="eq. (45) tracking with realistic sensors and motor",
+            paper="Sec V.C, Figs. 11-14",
+            kind="tracking",
+            duration=4.0,
+            controllers=("smc", "ctc"),
         ),
         Scenario(
-            "payload",
-            "eq. (45) tracking, link 2 mass +108 % at its tip, nominal design",
-            "Sec V.D, Figs. 15-16",
-            "tracking",
-            4.0,
-            ("smc", "ctc"),
-            ("smc", "ctc", "none"),
+            name="payload",
+            summary="eq. (45) tracking, link 2 mass +108 % at its tip, nominal design",
+            paper="Sec V.D, Figs. 15-16",
+            kind="tracking",
+            duration=4.0,
+            controllers=("smc", "ctc"),
             payload=True,
         ),
         Scenario(
-            "position",
-            "two-step positioning: steer the elbow, lock it, move the shoulder",
-            "Sec II",
-            "position",
-            6.0,
-            ("smc",),
-            ("smc", "ctc", "pd"),
+            name="position",
+            summary="two-step positioning: steer the elbow, lock it, move the shoulder",
+            paper="Sec II",
+            kind="position",
+            duration=6.0,
+            controllers=("smc",),
+        ),
+        Scenario(
+            name="coupling",
+            summary="open loop: 1 s shoulder torque pulse swings the free elbow, lock at 1 s",
+            paper="Sec II (the dynamic coupling)",
+            kind="open-loop",
+            duration=2.0,
+            controllers=("pulse",),
+            brake_schedule=((1.0, True),),
         ),
     )
 }
-
-CONTROLLERS: dict[str, str] = {
-    "smc": f"sliding mode with boundary layer, eqs. (48)-(49): lambda {LAMBDA:g}, Phi {PHI:g}, "
-    f"eta {ETA:g}",
-    "ctc": f"computed torque on eq. (39): Kp = lambda^2 = {KP:g}, Kd = 2 lambda = {KD:g}",
-    "pd": "shoulder PD scaled by H11 with the elbow locked (position: no steering step)",
-    "none": "zero torque",
-}
-
-#: Position scenario defaults [rad] and tolerances.
-POSITION_Q_TARGET = math.radians(45.0)
-POSITION_Z_TARGET = math.radians(20.0)
-POSITION_Q_TOL = math.radians(1.0)  # lock tolerance 0.5 deg + the brake's stopping travel
-POSITION_Z_TOL = math.radians(0.5)
 
 
 def get_scenario(name: str) -> Scenario:
@@ -131,97 +182,3 @@ def get_scenario(name: str) -> Scenario:
     if name not in SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
     return SCENARIOS[name]
-
-
-@functools.cache
-def nominal_params() -> ArmParams:
-    """The controllers' model: Table 1 as read from the MJCF (no payload); compiled once."""
-    return arm_params(build_model(PlantConfig(ideal=True)))
-
-
-def plant_config(
-    scenario: Scenario, *, ideal: bool | None = None, payload_mass: float | None = None
-) -> PlantConfig:
-    """The plant options of a scenario, with command-line overrides."""
-    mass = payload_mass
-    if mass is None:
-        mass = PAYLOAD_FACTOR * nominal_params().m2 if scenario.payload else 0.0
-    return PlantConfig(
-        ideal=scenario.ideal if ideal is None else ideal,
-        uncertainty=scenario.uncertainty,
-        payload_mass=mass,
-    )
-
-
-def make_controller(
-    scenario: Scenario,
-    name: str,
-    params: ArmParams,
-    *,
-    q_target: float | None = None,
-    z_target: float | None = None,
-    **gains: Any,
-) -> Controller:
-    """Builds controller ``name`` for ``scenario`` on the nominal ``params``.
-
-    ``gains`` (scalars or (B,) arrays) override the law's defaults: lam, phi, eta,
-    upsilon_f, upsilon_b for smc; kp, kd for ctc and pd (in ``position`` they go to the
-    steering law).
-    """
-    if name not in scenario.allowed:
-        raise ValueError(
-            f"controller {name!r} does not apply to scenario {scenario.name!r}; "
-            f"allowed: {', '.join(scenario.allowed)}"
-        )
-    allowed = GAINS.get(name, ())
-    unknown = sorted(set(gains) - set(allowed))
-    if unknown:
-        raise ValueError(
-            f"gain {unknown[0]!r} does not apply to controller {name!r}; "
-            f"allowed: {', '.join(allowed) or 'none'}"
-        )
-    if scenario.kind == "position":
-        qt = POSITION_Q_TARGET if q_target is None else q_target
-        zt = POSITION_Z_TARGET if z_target is None else z_target
-        if name == "pd":
-            return JointPD(params, MinimumJerk(0.0, zt, 1.5), **gains)
-        return TwoStepPosition(params, q_target=qt, z_target=zt, steer=name, gains=gains)
-    reference = (
-        CosineTracking()
-        if scenario.kind == "tracking"
-        else Step(math.pi / 3 if q_target is None else q_target)
-    )
-    if name == "smc":
-        return SlidingMode(params, reference, **gains)
-    if name == "ctc":
-        return ComputedTorque(params, reference, **gains)
-    return _Passive(NoControl(), reference)
-
-
-#: Gains each controller accepts (``make_controller(..., **gains)``, sweeps).
-GAINS: dict[str, tuple[str, ...]] = {
-    "smc": ("lam", "phi", "eta", "upsilon_f", "upsilon_b"),
-    "ctc": ("kp", "kd"),
-    "pd": ("kp", "kd"),
-    "none": (),
-}
-
-
-class _Passive:
-    """Wraps a controller so that its log carries the elbow reference (for metrics)."""
-
-    def __init__(self, inner: Controller, reference: Any) -> None:
-        self.inner, self.reference = inner, reference
-        self.telemetry: dict[str, np.ndarray] = {}
-
-    def reset(self) -> None:
-        """Resets the wrapped controller."""
-        self.inner.reset()
-
-    def __call__(self, obs: Any) -> Any:
-        """The wrapped controller's torque; the reference goes to the telemetry."""
-        if not self.telemetry or self.telemetry["q_ref"].shape != obs.t.shape:
-            self.telemetry = {k: np.zeros(obs.t.shape) for k in ("q_ref", "qd_ref", "qdd_ref")}
-        tm = self.telemetry
-        self.reference(obs.t, tm["q_ref"], tm["qd_ref"], tm["qdd_ref"])
-        return self.inner(obs)

@@ -13,17 +13,20 @@ fixed before the twin was run (docs/claims.md):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any
 
 from twin.scenarios.metrics import reduction
 from twin.scenarios.registry import SCENARIOS
-from twin.scenarios.runs import Run, run_scenario
+from twin.scenarios.runs import Run, RunFailure, ScenarioRuns, run_scenario
 
 REACH_TOL_S = 0.1  # reading a reach time off Fig. 10 is good to about a tenth of a second
 FINAL_ERROR_DEG = 1.0
 FINAL_RATE = 0.05  # rad/s
+#: The scenarios ``twin reproduce`` runs: the paper's five (not the coupling demonstration).
+PAPER_SCENARIOS = ("paper-sim", "step", "tracking", "payload", "position")
 
 
 def _claim(cid: str, claim: str, paper: str, twin: str, holds: bool) -> dict[str, Any]:
@@ -122,26 +125,45 @@ def claims(runs: dict[str, dict[str, Run]]) -> list[dict[str, Any]]:
     return out
 
 
-def reproduce(*, seed: int = 0, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Runs every scenario with its default controllers; returns runs, JSON body and claims.
+@dataclasses.dataclass
+class Reproduction:
+    """Every scenario's runs, the JSON body (output contract) and the failure, if any.
 
-    Returns:
-        ``{"runs": {name: {controller: Run}}, "json": {...}}`` where ``json`` follows the
-        output contract ``{"scenarios": {NAME: {"results": {CTRL: METRICS}}}, "claims": [...]}``.
+    Attributes:
+        scenarios: Scenario name -> its :class:`ScenarioRuns`.
+        body: ``{"scenarios": {NAME: {"results": {CTRL: METRICS}}}, "claims": [...]}``
+            (empty when a run failed).
+        failure: The first failed run (the scenarios before it are kept).
     """
-    runs: dict[str, dict[str, Run]] = {}
-    for i, name in enumerate(SCENARIOS, 1):
+
+    scenarios: dict[str, ScenarioRuns]
+    body: dict[str, Any]
+    failure: RunFailure | None = None
+
+    @property
+    def runs(self) -> dict[str, dict[str, Run]]:
+        """Scenario -> controller -> :class:`Run`."""
+        return {n: d.runs for n, d in self.scenarios.items()}
+
+
+def reproduce(*, seed: int = 0, progress: Callable[[str], None] | None = None) -> Reproduction:
+    """Runs every paper scenario with its default controllers, then judges the claims."""
+    done: dict[str, ScenarioRuns] = {}
+    names = [n for n in SCENARIOS if n in PAPER_SCENARIOS]
+    for i, name in enumerate(names, 1):
         if progress:
-            progress(f"[{i}/{len(SCENARIOS)}] {name}")
-        runs[name] = run_scenario(name, seed=seed, progress=progress)
-    table = claims(runs)
+            progress(f"[{i}/{len(names)}] {name}")
+        done[name] = run_scenario(name, seed=seed, progress=progress)
+        if done[name].failure is not None:
+            return Reproduction(done, {}, done[name].failure)
+    runs = {n: d.runs for n, d in done.items()}
     body = {
         "scenarios": {
             n: {"results": {c: r.metrics for c, r in rs.items()}} for n, rs in runs.items()
         },
-        "claims": table,
+        "claims": claims(runs),
     }
-    return {"runs": runs, "json": body}
+    return Reproduction(done, body)
 
 
 def format_claims(table: list[dict[str, Any]]) -> str:

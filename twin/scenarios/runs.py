@@ -1,34 +1,32 @@
-"""Running a scenario: :func:`run_scenario` and the METRICS of each run.
+"""Running a scenario for any controllers: :func:`run_scenario` and each run's METRICS.
 
-For each controller of a scenario (or the one asked for) the controller is built on the
-nominal model, the plant on the scenario's config, and the run's metrics computed by the
-pure functions of ``twin.scenarios.metrics``; the payload scenario also runs the nominal arm for
-the error change.
+Each controller SPEC (built-in or your own) is built with its ``ctrl.*`` keywords, the
+plant from the scenario's config and the parameter values, the goal from the scenario,
+and the run's metrics computed by the pure functions of ``twin.scenarios.metrics``; the
+payload scenario also runs the nominal arm for the error change.  A run that fails is
+returned as a :class:`RunFailure` beside the runs that finished (nothing is raised).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
-from twin.controllers.passive import PHI
-from twin.controllers.position import check_passive_target
-from twin.plant.mjcf import build_model
+import numpy as np
+
+from twin.scenarios.controllers import ControllerSpec, parse_controller, signature
 from twin.scenarios.metrics import error_change, settle_time, tracking_metrics
+from twin.scenarios.parameters import CTRL_PREFIX, is_ctrl, setup
 from twin.scenarios.registry import (
     LONG_RUN_S,
-    POSITION_Q_TARGET,
     POSITION_Q_TOL,
-    POSITION_Z_TARGET,
     POSITION_Z_TOL,
     Scenario,
     get_scenario,
-    make_controller,
-    nominal_params,
-    plant_config,
 )
+from twin.sim.contract import bind
 from twin.sim.log import PhysicsError, SimResult
 from twin.sim.simulate import simulate
 
@@ -44,13 +42,28 @@ class Run:
     nominal: SimResult | None = None
 
 
+@dataclasses.dataclass
+class RunFailure:
+    """A run that failed: which controller, and the error with the log it kept."""
+
+    controller: str
+    error: PhysicsError
+
+
+@dataclasses.dataclass
+class ScenarioRuns:
+    """The runs of one scenario, keyed by controller, and the failure that stopped it."""
+
+    scenario: str
+    runs: dict[str, Run]
+    failure: RunFailure | None = None
+
+
 def position_metrics(result: SimResult, q_target: float, z_target: float) -> dict[str, Any]:
     """Success, final errors and time to finish of a position run."""
     log = result.log
-    eq = log.q - q_target
-    ez = log.z - z_target
-    # the elbow was locked throughout (pd) when there is no logged reference: it is fixed
-    metrics = tracking_metrics(log, q_ref=None if "q_ref" in log.arrays else q_target)
+    eq, ez = log.q - q_target, log.z - z_target
+    metrics = tracking_metrics(log)
     done = settle_time(log.t, ez, POSITION_Z_TOL) if log.brake[-1] else None
     success = bool(
         log.brake[-1]
@@ -61,8 +74,8 @@ def position_metrics(result: SimResult, q_target: float, z_target: float) -> dic
     metrics.update(
         {
             "success": success,
-            "final_passive_error_deg": math.degrees(float(eq[-1])),
-            "final_active_error_deg": math.degrees(float(ez[-1])),
+            "final_elbow_error_deg": math.degrees(float(eq[-1])),
+            "final_shoulder_error_deg": math.degrees(float(ez[-1])),
             "time_s": done if success else None,
             "brake_events": len(result.events_of("brake_engage"))
             + len(result.events_of("brake_release")),
@@ -73,82 +86,170 @@ def position_metrics(result: SimResult, q_target: float, z_target: float) -> dic
 
 def scenario_metrics(
     scenario: Scenario,
-    controller: str,
     result: SimResult,
     nominal: SimResult | None = None,
     *,
-    q_target: float | None = None,
-    z_target: float | None = None,
+    targets: tuple[float, float] = (math.nan, math.nan),
 ) -> dict[str, Any]:
-    """The METRICS block of one run (and, for the payload scenario, its nominal twin)."""
+    """The METRICS block of one run (and, for the payload scenario, its nominal twin).
+
+    Errors are against the reference the engine logged (``q_ref``); ``targets`` (q*, z*)
+    [rad] are the run's final targets (position).
+    """
+    log = result.log
     if scenario.kind == "position":
-        qt = POSITION_Q_TARGET if q_target is None else q_target
-        zt = POSITION_Z_TARGET if z_target is None else z_target
-        metrics = position_metrics(result, 0.0 if controller == "pd" else qt, zt)
+        metrics = position_metrics(result, *targets)
     else:
-        metrics = tracking_metrics(result.log, PHI if controller == "smc" else None)
+        metrics = tracking_metrics(log)
     metrics["limit_hits"] = result.limit_hits
     if nominal is not None:
-        base = nominal.log.q - nominal.log.q_ref
-        err = result.log.q - result.log.q_ref
+        err, base = log.q - log.q_ref, nominal.log.q - nominal.log.q_ref
         metrics["error_change_deg"] = math.degrees(error_change(err, base))
         metrics["nominal_rms_error_deg"] = tracking_metrics(nominal.log)["rms_error_deg"]
         metrics["payload_mass_kg"] = result.config.payload_mass
     return metrics
 
 
-def run_scenario(
-    name: str,
-    controller: str | None = None,
+def run_one(
+    scenario: Scenario,
+    spec: ControllerSpec,
     *,
-    duration: float | None = None,
-    payload_mass: float | None = None,
+    values: Mapping[str, Any],
+    duration: float,
     ideal: bool | None = None,
     seed: int = 0,
+    targets: tuple[float, float] = (math.nan, math.nan),
+    progress: Callable[[float, float], None] | None = None,
+) -> tuple[SimResult, SimResult | None, tuple[float, float]]:
+    """One controller on one scenario.
+
+    Returns:
+        The result, the nominal run (payload scenario, else None) and the run's resolved
+        targets (q*, z*) [rad]: with the elbow locked from the start, q* is its lock angle.
+
+    Raises:
+        ValueError: Bad parameter values or controller keywords (one line).
+        ControllerError: The controller breaks the contract before the run.
+        PhysicsError: The run failed (``err.result`` keeps its log).
+    """
+    base = scenario.plant_config(ideal=ideal)
+    run = setup(base, values, seed)
+    controller = spec.build(scenario.kind, run.ctrl)
+    locked = bind(controller).elbow_locked_at_start
+    q0 = np.array([run.initial_state[1]])
+    goal = scenario.goal(q0, *targets, elbow_locked=locked)
+    resolved = (float(np.asarray(goal.q_target).ravel()[0]), targets[1])
+    kwargs: dict[str, Any] = dict(
+        controller=controller,
+        duration=duration,
+        initial_state=run.initial_state,
+        brake_schedule=scenario.brake_schedule,
+        seed=run.seed,
+        goal=goal,
+        progress=progress,
+    )
+    result = simulate(config=run.config, **kwargs)
+    nominal = None
+    if scenario.payload and run.config.payload_mass > 0:
+        controller = spec.build(scenario.kind, run.ctrl)
+        nominal = simulate(
+            config=run.config.replace(payload_mass=0.0),
+            **kwargs | {"controller": controller, "progress": None},
+        )
+    return result, nominal, resolved
+
+
+def run_scenario(
+    name: str,
+    controllers: Sequence[str] | None = None,
+    *,
+    duration: float | None = None,
+    ideal: bool | None = None,
+    seed: int = 0,
+    values: Mapping[str, Any] | None = None,
     q_target: float | None = None,
     z_target: float | None = None,
     progress: Callable[[str], None] | None = None,
-) -> dict[str, Run]:
-    """Runs a scenario for one controller (or its default set) and computes the metrics.
+) -> ScenarioRuns:
+    """Runs a scenario for the given controller SPECs (default: its comparison set).
+
+    Args:
+        name: Scenario name.
+        controllers: Controller SPECs (``twin.scenarios.controllers``).
+        duration: Simulated time [s] (default: the scenario's).
+        ideal: Override the scenario's ideal switch.
+        seed: Seed of each run (unless ``values`` has a ``seed``).
+        values: Parameter values (``twin.scenarios.parameters``), ``ctrl.*`` included.
+        q_target: Elbow target override [rad] (step and position).
+        z_target: Shoulder target override [rad] (position).
+        progress: Called with one line per run (and per simulated second of long runs).
 
     Raises:
-        ValueError: Unknown scenario or controller, bad payload/duration, unreachable target.
-        PhysicsError: A run diverged (``err.result`` keeps its log).
+        ValueError: Unknown scenario or controller, bad values or targets (one line).
+        ControllerError: A controller breaks the contract before its run starts.
     """
     scenario = get_scenario(name)
-    names = scenario.controllers if controller is None else (controller,)
-    params = nominal_params()
-    config = plant_config(scenario, ideal=ideal, payload_mass=payload_mass)
-    if scenario.kind == "position":
-        check_passive_target(params, POSITION_Q_TARGET if q_target is None else q_target)
-    model = build_model(config)
-    runs: dict[str, Run] = {}
-    for cname in names:
-        ctrl = make_controller(scenario, cname, params, q_target=q_target, z_target=z_target)
+    specs = [parse_controller(c) for c in (controllers or scenario.controllers)]
+    keys = [s.name for s in specs]
+    for key in keys:
+        if keys.count(key) > 1:
+            raise ValueError(f"controller {key!r} is given twice (results are keyed by name)")
+    targets = scenario.targets(q_target, z_target)
+    values = dict(values or {})
+    check_ctrl_keywords(specs, scenario, values)
+    span = scenario.duration if duration is None else duration
+    out = ScenarioRuns(name, {})
+    for spec in specs:
         if progress:
-            progress(f"{name}: {cname}")
-        kwargs: dict[str, Any] = dict(
-            duration=scenario.duration if duration is None else duration, seed=seed
-        )
-        if progress and kwargs["duration"] >= LONG_RUN_S:
-            kwargs["progress"] = lambda done, total, c=cname: progress(
+            progress(f"{name}: {spec.name}")
+        tick = None
+        if progress and span >= LONG_RUN_S:
+            tick = lambda done, total, c=spec.name: progress(  # noqa: E731
                 f"{name}: {c} {done:.0f} / {total:g} s simulated"
             )
-        if scenario.kind == "position" and cname == "pd":
-            kwargs["brake_engaged"] = True
+        mine = values_for(spec, scenario, values)
         try:
-            result = simulate(controller=ctrl, config=config, model=model, **kwargs)
+            result, nominal, resolved = run_one(
+                scenario,
+                spec,
+                values=mine,
+                duration=span,
+                ideal=ideal,
+                seed=seed,
+                targets=targets,
+                progress=tick,
+            )
         except PhysicsError as err:
-            err.runs, err.controller = runs, cname  # what finished, for the caller to write
-            raise
-        nominal = None
-        if scenario.payload and config.payload_mass > 0:
-            if progress:
-                progress(f"{name}: {cname} (nominal arm)")
-            ctrl = make_controller(scenario, cname, params, q_target=q_target)
-            nominal = simulate(controller=ctrl, config=config.replace(payload_mass=0.0), **kwargs)
-        metrics = scenario_metrics(
-            scenario, cname, result, nominal, q_target=q_target, z_target=z_target
-        )
-        runs[cname] = Run(name, cname, result, metrics, nominal)
-    return runs
+            out.failure = RunFailure(spec.name, err)
+            return out
+        metrics = scenario_metrics(scenario, result, nominal, targets=resolved)
+        out.runs[spec.name] = Run(name, spec.name, result, metrics, nominal)
+    return out
+
+
+def values_for(spec: ControllerSpec, scenario: Scenario, values: Mapping[str, Any]) -> dict:
+    """The values for one controller: ``ctrl.*`` only where its constructor takes them."""
+    return {
+        k: v
+        for k, v in values.items()
+        if not is_ctrl(k) or spec.accepts(scenario.kind, k[len(CTRL_PREFIX) :])
+    }
+
+
+def check_ctrl_keywords(
+    specs: Sequence[ControllerSpec], scenario: Scenario, names: Iterable[str]
+) -> None:
+    """Every ``ctrl.NAME`` must be a constructor keyword of at least one controller.
+
+    Raises:
+        ValueError: One that no controller takes, with their signatures.
+    """
+    for name in names:
+        if is_ctrl(name) and not any(
+            s.accepts(scenario.kind, name[len(CTRL_PREFIX) :]) for s in specs
+        ):
+            sigs = "; ".join(signature(s.factory(scenario.kind)) for s in specs)
+            raise ValueError(
+                f"parameter {name}: no controller of the run takes keyword "
+                f"{name[len(CTRL_PREFIX) :]!r}; signatures: {sigs}"
+            )

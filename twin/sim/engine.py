@@ -1,19 +1,20 @@
 """The batched 2.9 kHz sample-and-hold loop: B variants in lock step on ``mujoco.batch``.
 
-Every control sample k (t_k = k / rate, counted in integers, no drift), for all variants
-at once (numpy over the batch axis; no Python loop over variants inside a period):
+One control sample k (t_k = k / rate, counted in integers, no drift), for all variants at
+once (numpy over the batch axis; no Python loop over variants inside a period):
 
-1. read the true states, sample the sensors (encoders, tachometer, velocity filter);
+1. ``rig.sample``: the true state into the frame, the sensors read it; the goal's
+   reference at t_k into the frame (it is part of the observation and of the log);
 2. brake commands (schedule or controller) start their latency; due switches apply;
-3. the controller maps the observations to torques; the D/A quantizes/saturates them;
-4. the Sec IV uncertainty torque (if on) is computed from the state at t_k and held;
-5. ``Batch.step`` advances every live variant ``substeps`` RK4 steps on both cores;
-6. brake torques, limit hits and divergence are checked; a failed variant is frozen and
-   recorded with its reason, the others go on.
+3. the controller maps the observation to torques; ``rig.command`` sends them through the
+   D/A and computes the Sec IV disturbance torque (if on), both held over the period;
+4. ``Batch.step`` advances every live variant ``substeps`` RK4 steps on both cores;
+5. ``rig.after_step`` reads the brake torque, the log records the frame, the monitor
+   checks divergence and stop hits; a failed variant is frozen with its reason.
 
 ``mujoco.batch`` is bit-identical to a loop over one MjData per simulation at any thread
 count, and everything else is element-wise, so a variant gives the same log in a batch as
-alone (``twin.simulate`` is this loop with B = 1).
+alone (``twin.sim.simulate.simulate`` is this loop with B = 1).
 """
 
 from __future__ import annotations
@@ -28,28 +29,16 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from twin.controllers.base import Controller, Observation
+from twin.controllers.base import Observation
 from twin.plant.config import PlantConfig
-from twin.plant.mjcf import arm_params, build_model, resolve
-from twin.plant.params import stack_params
-from twin.rig.actuator import CommandPath
-from twin.rig.brake import Brake
-from twin.rig.sensors import Sensors
-from twin.rig.uncertainty import uncertainty_torque
-from twin.sim.log import CHANNELS, Event, Log
+from twin.plant.mjcf import build_model
+from twin.rig.io import RigIO, StateViews
+from twin.sim.contract import Bound, ControllerError, bind, output_problem, telemetry_problem
+from twin.sim.goal import Goal
+from twin.sim.log import CHANNELS, FLAGS, Event, Failure, Frame, Log, SimResult
+from twin.sim.monitor import RunMonitor
 
-MAX_RATE = 1.0e3  # rad/s; a joint faster than this is taken as diverged
-EPISODE_GAP = 29  # samples (10 ms) without saturation that end a saturation episode
-BAD_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
-
-
-@dataclasses.dataclass
-class Failure:
-    """Why and when a variant stopped: sample time [s], reason, state (z, q, zd, qd)."""
-
-    t: float
-    reason: str
-    state: tuple[float, float, float, float]
+TIME_EPS = 1e-12  # s; a scheduled brake command is due at the first sample >= its time
 
 
 @dataclasses.dataclass
@@ -88,15 +77,87 @@ def models_for(configs: Sequence[PlantConfig]) -> list[mujoco.MjModel]:
     return out
 
 
+@dataclasses.dataclass
+class _Parts:
+    """The wired components of one batched run."""
+
+    batch: Any
+    rig: RigIO
+    monitor: RunMonitor
+    frame: Frame
+    log: Log
+    obs: Observation
+    ctrl: Bound
+    goal: Goal
+    telemetry: list[tuple[np.ndarray, str]]
+
+
+def _wire(
+    controller: Any,
+    configs: Sequence[PlantConfig],
+    models: list[mujoco.MjModel],
+    n: int,
+    seeds: Sequence[int],
+    goal: Goal,
+    channels: Collection[str] | None,
+    nthread: int | None,
+) -> _Parts:
+    """Builds the batch, the rig, the monitor, the frame, the log and the observation."""
+    size = len(configs)
+    ctrl = bind(controller, reserved={*CHANNELS, *FLAGS})
+    batch = mjbatch.Batch(models[0], nsim=size, nthread=nthread or (1 if size == 1 else 2))
+    batch.set_models(models)
+    views = StateViews(
+        *(
+            batch.bind(k)
+            for k in ("qpos", "qvel", "ctrl", "qfrc_applied", "eq_active", "qfrc_constraint")
+        )
+    )
+    frame = Frame(size)
+    rngs = [np.random.default_rng(s) for s in seeds]
+    rig = RigIO(configs, models, views, rngs, frame, lambda: batch.set_models(models))
+    h = rig.h
+    monitor = RunMonitor(
+        size,
+        rig.rate,
+        h.z_range,
+        views.qvel,
+        views.qpos[:, h.z_qpos],
+        views.qpos[:, h.q_qpos],
+        batch.warning,
+        rig.state,
+    )
+    log = Log(n, size, channels)
+    telemetry = [(log.add_channel(name), name) for name in ctrl.telemetry_names]
+    m = frame.meas
+    q_target, z_target = goal.targets(size)
+    obs = Observation(
+        np.zeros(size),
+        m[0],
+        m[1],
+        m[2],
+        m[3],
+        frame.brake,
+        *frame.ref,
+        q_target,
+        z_target,
+        np.zeros(size),
+    )
+    if goal.reference is None:
+        frame.ref[:] = np.nan
+    return _Parts(batch, rig, monitor, frame, log, obs, ctrl, goal, telemetry)
+
+
 def run_batch(
     *,
-    controller: Controller,
+    controller: Any,
     configs: Sequence[PlantConfig],
     duration: float,
     initial_states: np.ndarray,
     brake_engaged: np.ndarray,
     brake_schedule: Sequence[tuple[float, bool]] = (),
     seeds: Sequence[int],
+    goal: Goal | None = None,
     models: Sequence[mujoco.MjModel] | None = None,
     nthread: int | None = None,
     channels: Collection[str] | None = None,
@@ -105,209 +166,128 @@ def run_batch(
     """Runs B variants of the closed loop in lock step (arguments validated by the caller).
 
     Args:
-        controller: Batched torque law (``twin.controllers.base``), optionally ``brake_command``.
+        controller: A controller following ``twin.controllers.base`` (batched over B).
         configs: B plant configs with one sample rate and substep count.
         duration: Simulated time [s].
         initial_states: (B, 4) initial (z, q, zd, qd).
-        brake_engaged: (B,) brake state at t = 0.
+        brake_engaged: (B,) brake state at t = 0 (or'ed with the controller's
+            ``elbow_locked_at_start``).
         brake_schedule: (time, engage) commands shared by all variants.
         seeds: B seeds, one ``numpy.random.Generator`` per variant.
+        goal: The scenario's reference and targets (default: none).
         models: B models compiled for the configs (default: built from the MJCF).
         nthread: Threads of the batch (default: 1 for one variant, else 2).
         channels: Log channels to keep (None: all).
         progress: Called as ``progress(simulated, total)`` once per simulated second.
+
+    Raises:
+        ControllerError: The controller breaks the contract before the first physics step.
     """
-    cfg0 = configs[0]
-    size, rate, substeps = len(configs), cfg0.sample_rate_hz, cfg0.substeps
+    rate = configs[0].sample_rate_hz
     n = round(duration * rate)
     models = [copy.copy(m) for m in models] if models is not None else models_for(configs)
-    h = resolve(models[0])
-    batch = mjbatch.Batch(models[0], nsim=size, nthread=nthread or (1 if size == 1 else 2))
-    batch.set_models(models)
-    qpos, qvel, ctrl = batch.bind("qpos"), batch.bind("qvel"), batch.bind("ctrl")
-    qfrc, eq_active = batch.bind("qfrc_applied"), batch.bind("eq_active")
-    qfrc_con = batch.bind("qfrc_constraint")
-    qpos[:, h.z_qpos], qpos[:, h.q_qpos] = initial_states[:, 0], initial_states[:, 1]
-    qvel[:, h.z_dof], qvel[:, h.q_dof] = initial_states[:, 2], initial_states[:, 3]
-
-    # brake state and saturation flags live in one (3, B) frame: logged with one copy
-    flag_frame = np.zeros((3, size), dtype=bool)
-    sensors = Sensors(configs, [np.random.default_rng(s) for s in seeds], saturated=flag_frame[2])
-    sensors.reset(initial_states[:, 1], initial_states[:, 3])
-    gear = np.array([resolve(m).gear for m in models])
-    dac = CommandPath(
-        configs, np.array([resolve(m).torque_max for m in models]), saturated=flag_frame[1]
-    )
-    brake = Brake(
-        models,
-        qpos,
-        eq_active,
-        h,
-        [c.engage_latency for c in configs],
-        [c.release_latency for c in configs],
-        lambda: batch.set_models(models),
-        engaged=flag_frame[0],
-    )
-    brake.set(brake_engaged)
+    p = _wire(controller, configs, models, n, seeds, goal or Goal(), channels, nthread)
+    p.rig.reset(initial_states, np.asarray(brake_engaged, bool) | p.ctrl.elbow_locked_at_start)
     controller.reset()
-    brake_policy = getattr(controller, "brake_command", None)
-    uncertain = np.array([c.uncertainty for c in configs])
-    any_uncertain = bool(uncertain.any())
-    if any_uncertain:
-        plant = stack_params([arm_params(m) for m in models])
-        amp_f = np.array([c.uncertainty_f for c in configs]) * uncertain
-        amp_b = np.array([c.uncertainty_b for c in configs]) * uncertain
-        freq = np.array([c.uncertainty_hz for c in configs])
-
-    log = Log(n, size, channels)
-    a = log.arrays
-    # One frame per sample: every float channel, written in place by its producer (sensors,
-    # D/A, uncertainty, brake) and copied into the log with one call.
-    frame = np.zeros((len(CHANNELS) - 1, size))
-    row_of = {name: j for j, name in enumerate(k for k in CHANNELS if k != "t")}
-    meas = frame[row_of["z_meas"] : row_of["qd_meas"] + 1]
-    true = frame[row_of["z"] : row_of["qd"] + 1]
-    u_cmd, applied = frame[row_of["u_cmd"]], frame[row_of["u_applied"]]
-    tau, hold = frame[row_of["tau_dist"]], frame[row_of["brake_torque"]]
-    keep_rows = np.array([row_of[k] for k in log.floats], dtype=np.intp)
-    all_rows = len(keep_rows) == len(frame)
-    # the controller reads the sensor buffers and the brake state in place (no copies)
-    obs = Observation(np.zeros(size), meas[0], meas[1], meas[2], meas[3], brake.engaged)
-    zcol, qcol = qpos[:, h.z_qpos], qpos[:, h.q_qpos]
-    zdcol, qdcol = qvel[:, h.z_dof], qvel[:, h.q_dof]
-    ctrl_col, qfrc_col, hold_col = ctrl[:, h.motor], qfrc[:, h.z_dof], qfrc_con[:, h.q_dof]
-    ordered = (h.z_qpos, h.q_qpos, h.z_dof, h.q_dof) == (0, 1, 0, 1)  # copy (B, 2) at once
-    finite, okbuf, hit = (np.zeros(size, dtype=bool) for _ in range(3))
-    vbuf, lbuf = np.zeros_like(qvel), np.zeros(size)
-    okv = np.zeros(qvel.shape, dtype=bool)
-    events: list[list[Event]] = [[] for _ in range(size)]
-    failures: list[Failure | None] = [None] * size
-    alive = np.ones(size, dtype=bool)
-    ids: np.ndarray | None = None  # None: step all
-    mid, half = 0.5 * (h.z_range[0] + h.z_range[1]), 0.5 * (h.z_range[1] - h.z_range[0])
-    at_limit = np.zeros(size, dtype=bool)
-    limit_hits = np.zeros(size, dtype=np.int64)
-    last_dac = np.full(size, -EPISODE_GAP - 1)
-    last_tach = np.full(size, -EPISODE_GAP - 1)
-    warn_view = batch.warning[:, BAD_QACC, 1]
-    warn0 = warn_view.copy()
-    warn_sum = warn0.sum()
-    warn_start = batch.warning[:, :, 1].copy()
-    any_at_limit = False
     schedule = sorted((float(t), bool(e)) for t, e in brake_schedule)
-    next_cmd, telemetry = 0, []
-    dac_sat, tach_sat = flag_frame[1], flag_frame[2]
-    flag_rows = np.array(
-        [("brake", "dac_saturated", "tach_saturated").index(k) for k in log.flags], dtype=np.intp
-    )
-    per_second = round(rate)
+    _loop(p, n, configs[0].substeps, schedule, progress)
+    return _result(p, n, configs)
 
-    def fail(mask: np.ndarray, t: float, reason: str, done: int) -> None:
-        nonlocal ids
-        for i in np.flatnonzero(mask & alive):
-            failures[i] = Failure(
-                t, reason, (float(zcol[i]), float(qcol[i]), float(zdcol[i]), float(qdcol[i]))
-            )
-            log.lengths[i] = done
-        alive[mask] = False
-        ids = np.flatnonzero(alive)
 
+def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
+    """The controller's brake command and torque at sample k; None if it broke the contract."""
+    obs, size, ctrl = p.obs, p.obs.t.shape[0], p.ctrl
+    try:
+        if ctrl.brake_command is not None:
+            cmd = ctrl.brake_command(obs)
+            if not (isinstance(cmd, np.ndarray) and cmd.shape == (size,)):
+                raise ControllerError(output_problem(cmd, size, "brake command"))
+            p.rig.brake.command(t, cmd)
+        switched = p.rig.brake.update(t)
+        if switched is not None:
+            p.monitor.brake_switched(t, switched, p.rig.brake.engaged)
+        if p.goal.two_step:
+            np.add(p.rig.brake.engaged, 1.0, out=obs.phase)
+        u = ctrl.controller(obs)
+        if not (isinstance(u, np.ndarray) and u.shape == (size,) and u.dtype == np.float64):
+            raise ControllerError(output_problem(u, size))
+        if p.telemetry:
+            tele = ctrl.controller.telemetry
+            for row, name in p.telemetry:
+                row[k] = tele[name]
+        return u
+    except Exception as err:  # a user's controller may raise anything: contain it
+        problem = telemetry_problem(ctrl.controller, ctrl.telemetry_names) if p.telemetry else None
+        text = problem or (
+            str(err) if isinstance(err, ControllerError) else f"raised {type(err).__name__}: {err}"
+        )
+        message = f"controller {ctrl.name}: {text}"
+        if k == 0:
+            raise ControllerError(f"{message} (at the first sample)") from None
+        p.monitor.fail(p.monitor.alive, t, message, k)
+        return None
+
+
+def _loop(
+    p: _Parts,
+    n: int,
+    substeps: int,
+    schedule: list[tuple[float, bool]],
+    progress: Callable[[float, float], None] | None,
+) -> None:
+    """The samples: sense, command, step, record, check (see the module docstring)."""
+    rig, mon, obs, batch, frame = p.rig, p.monitor, p.obs, p.batch, p.frame
+    rate, reference, next_cmd, per_second = rig.rate, p.goal.reference, 0, round(rig.rate)
     for k in range(n):
         t = k / rate
-        if ordered:
-            np.copyto(true[0:2], qpos.T)
-            np.copyto(true[2:4], qvel.T)
-        else:
-            true[0], true[1], true[2], true[3] = zcol, qcol, zdcol, qdcol
-        sensors.read(k, true, meas)
-        while next_cmd < len(schedule) and schedule[next_cmd][0] <= t + 1e-12:
-            brake.command(t, schedule[next_cmd][1])
-            next_cmd += 1
+        rig.sample(k)
         obs.t[:] = t
-        if brake_policy is not None:
-            brake.command(t, brake_policy(obs))
-        switched = brake.update(t)
-        if switched is not None:
-            for i in np.flatnonzero(switched & alive):
-                kind = "brake_engage" if brake.engaged[i] else "brake_release"
-                events[i].append(Event(t, kind, f"passive at {qcol[i]:.6f} rad"))
-        u = controller(obs)
-        if k == 0:
-            tele = getattr(controller, "telemetry", {})
-            telemetry = [
-                (log.add_channel(name if name not in a else f"ctrl_{name}"), name) for name in tele
-            ]
+        if reference is not None:
+            reference(obs.t, obs.q_ref, obs.qd_ref, obs.qdd_ref)
+        while next_cmd < len(schedule) and schedule[next_cmd][0] <= t + TIME_EPS:
+            rig.brake.command(t, schedule[next_cmd][1])
+            next_cmd += 1
+        u = _control(p, k, t)
+        if u is None:
+            break
         if not math.isfinite(u.sum()):  # a NaN or inf anywhere makes the sum non-finite
-            np.isfinite(u, out=finite)
-            fail(~finite, t, "controller returned a non-finite torque", k)
-        np.copyto(u_cmd, u)
-        if ids is not None:
-            u_cmd[~alive] = 0.0
-        dac.apply(u_cmd, applied)
-        np.divide(applied, gear, out=ctrl_col)
-        if any_uncertain:
-            tau[:] = uncertainty_torque(plant, t, qcol, zdcol, qdcol, applied, amp_f, amp_b, freq)
-            tau[brake.engaged] = 0.0
-            qfrc_col[:] = tau
-        if telemetry:  # looked up every sample: a controller may rebind its arrays
-            tele = controller.telemetry
-            for row, name in telemetry:
-                row[k] = tele[name]
-        if dac_sat.any():
-            for i in np.flatnonzero(dac_sat & (k - last_dac > EPISODE_GAP) & alive):
-                events[i].append(Event(t, "dac_saturation", f"command {u_cmd[i]:.3f}"))
-            last_dac[dac_sat] = k
-        if tach_sat.any():
-            for i in np.flatnonzero(tach_sat & (k - last_tach > EPISODE_GAP) & alive):
-                events[i].append(Event(t, "tach_saturation", f"active rate {zdcol[i]:.3f}"))
-            last_tach[tach_sat] = k
+            mon.fail(
+                ~np.isfinite(u), t, f"controller {p.ctrl.name} returned a non-finite torque", k
+            )
+        rig.command(t, u, mon.stopped)
+        if frame.dac_saturated.any():
+            mon.saturation(k, t, "dac", frame.dac_saturated, frame.u_cmd)
+        if frame.tach_saturated.any():
+            mon.saturation(k, t, "tach", frame.tach_saturated, frame.true[2])
         try:
-            batch.step(ids=ids, nstep=substeps)
+            batch.step(ids=mon.ids, nstep=substeps)
         except mjbatch.SimulationError as err:
-            bad = np.zeros(size, dtype=bool)
+            bad = np.zeros(len(mon.alive), dtype=bool)
             bad[err.ids] = True
-            fail(bad, t + 1 / rate, f"MuJoCo error: {batch.error(int(err.ids[0]))}", k + 1)
-        np.multiply(hold_col, brake.engaged, out=hold)
-        if all_rows:
-            log.block[k] = frame
-        else:
-            np.take(frame, keep_rows, axis=0, out=log.block[k])
-        np.take(flag_frame, flag_rows, axis=0, out=log.flag_block[k])
-        # divergence: a rate beyond MAX_RATE or NaN (the max is then NaN), or a bad qacc
-        fastest = np.abs(qvel, out=vbuf).max()
-        if not fastest < MAX_RATE or warn_view.sum() != warn_sum:
-            np.less(vbuf, MAX_RATE, out=okv)
-            np.logical_and.reduce(okv, axis=1, out=okbuf)
-            okbuf &= warn_view == warn0
-            if not okbuf[alive].all():
-                fail(~okbuf, t + 1 / rate, "simulation diverged", k + 1)
-            warn0[:] = warn_view
-            warn_sum = warn_view.sum()
-        if np.abs(np.subtract(zcol, mid, out=lbuf), out=lbuf).max() > half or any_at_limit:
-            np.greater(lbuf, half, out=hit)
-            new = hit & ~at_limit & alive
-            limit_hits += new
-            for i in np.flatnonzero(new):
-                events[i].append(
-                    Event(t + 1 / rate, "limit_hit", f"active at {math.degrees(zcol[i]):.2f} deg")
-                )
-            at_limit[:] = hit
-            any_at_limit = bool(hit.any())
+            mon.fail(bad, t + 1 / rate, f"MuJoCo error: {batch.error(int(err.ids[0]))}", k + 1)
+        rig.after_step()
+        p.log.record(k, frame)
+        mon.check(k, t + 1 / rate)
+        if not mon.alive.any():
+            break
         if progress is not None and (k + 1) % per_second == 0:
             progress((k + 1) / rate, n / rate)
 
-    log.lengths[alive] = n
-    a["t"][:] = np.arange(n) / rate
+
+def _result(p: _Parts, n: int, configs: Sequence[PlantConfig]) -> BatchResult:
+    log, mon, rig = p.log, p.monitor, p.rig
+    log.lengths[:] = np.where(mon.alive, n, mon.done)
+    log.arrays["t"][:] = np.arange(n) / rig.rate
     log.length = int(log.lengths.max(initial=0))
-    warnings = batch.warning[:, :, 1] - warn_start
+    warnings = p.batch.warning[:, :, 1] - mon.warn_start
     return BatchResult(
         log=log,
-        events=events,
-        dac_saturated=dac.saturated.copy(),
-        tach_saturated=sensors.tach_saturated.copy(),
-        limit_hits=limit_hits,
-        final_state=np.column_stack([zcol, qcol, zdcol, qdcol]),
-        failures=failures,
+        events=mon.events,
+        dac_saturated=rig.dac.saturated.copy(),
+        tach_saturated=rig.sensors.tach_saturated.copy(),
+        limit_hits=mon.limit_hits,
+        final_state=rig.state(),
+        failures=mon.failures,
         mujoco_warnings=[
             {mujoco.mjtWarning(j).name: int(c) for j, c in enumerate(w) if c} for w in warnings
         ],
@@ -315,10 +295,8 @@ def run_batch(
     )
 
 
-def variant_result(result: BatchResult, i: int) -> Any:
+def variant_result(result: BatchResult, i: int) -> SimResult:
     """The :class:`twin.sim.log.SimResult` of variant ``i`` (its log as (N,) views)."""
-    from twin.sim.log import SimResult
-
     return SimResult(
         log=result.log.variant(i),
         events=result.events[i],

@@ -1,20 +1,22 @@
 """dm_control environments of the twin, in the suite's conventions: ``load(task)``.
 
 * One environment step is one 2.9 kHz control period (``n_sub_steps`` physics steps).
+* The rig around the arm is the simulation's own component (``twin.rig.io.RigIO``):
+  same sensors, D/A, brake and Sec IV disturbance (when the config turns it on), so for
+  the same torques an episode is bit-identical to :func:`twin.simulate` with the same seed.
+  The run monitor watches it too: a diverged episode ends with discount 0, and the
+  events (brake, stop hits, saturation) are in ``env.task.events``.
 * Observations are what the rig's computer sees, sampled after the step: encoder angles
-  (2,), tachometer (1,), filtered passive rate (1,), brake state (1,), time (1,), plus the
-  task's reference: ``reference`` = (q_d, q_d', q_d'') for ``tracking``, ``targets`` =
-  (q*, z*) for ``position``.
+  (2,) (z, q), tachometer (1,), filtered elbow rate (1,), brake state (1,), time (1,),
+  plus the task's goal: ``reference`` = (q_d, q_d', q_d'') for ``tracking``, ``targets``
+  = (q*, z*) for ``position``.
 * The action is the shoulder torque command [N m] (spec: the motor's rated range at the
-  joint, +-229.585 N m); it goes through the 12-bit D/A as in :func:`twin.simulate`.
-  In ``position`` the action has a second entry, the brake command in [0, 1] (>= 0.5
-  engages, after the brake's latency): locking is the agent's decision, so it belongs in
-  the action.  In ``tracking`` the brake stays released.
+  joint, +-229.585 N m); it goes through the 12-bit D/A.  In ``position`` the action has a
+  second entry, the brake command in [0, 1] (>= 0.5 engages, after the brake's latency):
+  locking is the agent's decision, so it belongs in the action.
 * Rewards are in [0, 1] (``dm_control.utils.rewards.tolerance``): 1 while the elbow is
   within 0.5 deg of the reference (tracking), or both joints within 0.5 deg of their
   targets (position), with a Gaussian fall-off over 5 deg.
-* The Sec IV uncertainty is not applied (it is a simulation device of the paper); the
-  plant is the realistic ``PlantConfig()`` unless a config is given.
 """
 
 from __future__ import annotations
@@ -35,13 +37,13 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
-from twin.controllers.references import CosineTracking
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model, resolve
-from twin.rig.actuator import CommandPath
-from twin.rig.brake import Brake
-from twin.rig.sensors import Sensors
-from twin.scenarios.registry import POSITION_Q_TARGET, POSITION_Z_TARGET, SCENARIOS
+from twin.rig.io import RigIO, StateViews
+from twin.scenarios.registry import SCENARIOS
+from twin.sim.goal import Goal
+from twin.sim.log import Frame
+from twin.sim.monitor import BAD_QACC, RunMonitor
 
 TASKS = ("tracking", "position")
 _TOL = math.radians(0.5)
@@ -49,60 +51,69 @@ _MARGIN = math.radians(5.0)
 
 
 class Physics(dm_mujoco.Physics):
-    """The arm's physics; named access works: ``physics.named.data.qpos['passive']``."""
+    """The arm's physics; named access works: ``physics.named.data.qpos['elbow']``."""
 
 
 class ArmTask(base.Task):
-    """Shared sensor/actuator plumbing of the arm's tasks.
+    """The rig, the monitor and the goal of one arm; tasks add action, reward, goal.
 
     Args:
         config: Plant options.
-        time_limit: Episode length [s].
-        seed: Seed of the task's ``numpy.random.Generator``.
+        goal: The scenario's goal (reference and targets).
+        seed: Seed of the task's ``numpy.random.Generator`` (tachometer noise).
     """
 
-    def __init__(self, config: PlantConfig, time_limit: float, seed: int | None) -> None:
-        super().__init__(random=None)
-        self.config = config
-        self.rng = np.random.default_rng(seed)
-        self._buf = np.zeros((4, 1))
-        self._true = np.zeros((4, 1))
-        self._applied = np.zeros(1)
-        self._k = 0
+    extra_observation: tuple[str, int] = ("reference", 3)
 
-    def _handles(self, physics: Physics) -> None:
-        self.h = resolve(physics.model.ptr)
-        data = physics.data.ptr
-        self.dac = CommandPath([self.config], self.h.torque_max)
-        self.brake = Brake(
-            [physics.model.ptr],
-            data.qpos[None, :],
-            data.eq_active[None, :],
-            self.h,
-            self.config.engage_latency,
-            self.config.release_latency,
-        )
+    def __init__(self, config: PlantConfig, goal: Goal, seed: int | None) -> None:
+        super().__init__(random=None)
+        self.config, self.goal = config, goal
+        self.rng = np.random.default_rng(seed)
+        self._k = 0
 
     def initialize_episode(self, physics: Physics) -> None:
         """Arm at rest at zero, brake released, sensors reset, new noise drawn."""
-        self._handles(physics)
+        data, model = physics.data.ptr, physics.model.ptr
+        views = StateViews(
+            *(
+                getattr(data, k)[None, :]
+                for k in ("qpos", "qvel", "ctrl", "qfrc_applied", "eq_active", "qfrc_constraint")
+            )
+        )
         with physics.reset_context():
-            physics.named.data.qpos["active"] = 0.0
-            physics.named.data.qpos["passive"] = 0.0
+            physics.named.data.qpos["shoulder"] = 0.0
+            physics.named.data.qpos["elbow"] = 0.0
             physics.named.data.qvel[:] = 0.0
-        self.sensors = Sensors([self.config], [self.rng])
-        self.sensors.reset(np.zeros(1), np.zeros(1))
-        self.brake.set([False])
+        self.frame = Frame(1)
+        self.rig = RigIO([self.config], [model], views, [self.rng], self.frame)
+        self.rig.reset(np.zeros((1, 4)), np.zeros(1, dtype=bool))
+        self._warnings = np.zeros((1, len(data.warning), 2))
+        h = self.rig.h
+        self.monitor = RunMonitor(
+            1,
+            self.rig.rate,
+            h.z_range,
+            views.qvel,
+            views.qpos[:, h.z_qpos],
+            views.qpos[:, h.q_qpos],
+            self._warnings,
+            self.rig.state,
+        )
+        self._ref = np.zeros((3, 1))
+        self._t = np.zeros(1)
         self._k = 0
 
-    extra_observation: tuple[str, int] = ("reference", 3)
+    @property
+    def events(self) -> list:
+        """Events of the current episode (``twin.sim.log.Event``)."""
+        return self.monitor.events[0]
 
     def observation_spec(self, physics: Physics) -> collections.OrderedDict:
         """Shapes of the observations (float64 arrays)."""
         shapes = [
             ("encoders", 2),
             ("tachometer", 1),
-            ("passive_rate", 1),
+            ("elbow_rate", 1),
             ("brake", 1),
             ("time", 1),
             self.extra_observation,
@@ -111,58 +122,73 @@ class ArmTask(base.Task):
             (name, specs.Array((size,), np.float64, name=name)) for name, size in shapes
         )
 
-    def _torque(self, action: np.ndarray, physics: Physics) -> None:
-        self.dac.apply(np.asarray(action[:1], dtype=float), self._applied)
-        physics.data.ctrl[self.h.motor] = self._applied[0] / self.h.gear
+    def _time(self) -> float:
+        return self._k / self.config.sample_rate_hz
+
+    def _command(self, action: np.ndarray) -> None:
+        """Torque through the D/A (and the disturbance torque) for this period."""
+        self.rig.command(self._time(), np.asarray(action[:1], dtype=float))
 
     def after_step(self, physics: Physics) -> None:
-        """Advances the sample counter and applies a due brake switch."""
+        """Brake torque, monitor checks, next sample: due brake switch, sensors, reference."""
+        self.rig.after_step()
+        self._warnings[0, BAD_QACC, 1] = physics.data.ptr.warning[BAD_QACC].number
+        self.monitor.check(self._k, (self._k + 1) / self.config.sample_rate_hz)
         self._k += 1
-        self.brake.update(self._k / self.config.sample_rate_hz)
+        t = self._time()
+        switched = self.rig.brake.update(t)
+        if switched is not None:
+            self.monitor.brake_switched(t, switched, self.rig.brake.engaged)
+        self._sample()
 
-    def _sample(self, physics: Physics) -> collections.OrderedDict:
-        d, h, b, tr = physics.data, self.h, self._buf, self._true
-        tr[:, 0] = d.qpos[h.z_qpos], d.qpos[h.q_qpos], d.qvel[h.z_dof], d.qvel[h.q_dof]
-        self.sensors.read(self._k, tr, b)
+    def _sample(self) -> None:
+        self.rig.sample(self._k)
+        self._t[0] = self._time()
+        if self.goal.reference is not None:
+            r = self._ref
+            self.goal.reference(self._t, r[0], r[1], r[2])
+
+    def _observation(self) -> collections.OrderedDict:
+        m = self.frame.meas
         obs = collections.OrderedDict()
-        obs["encoders"] = np.array([b[0, 0], b[1, 0]])
-        obs["tachometer"] = b[2].copy()
-        obs["passive_rate"] = b[3].copy()
-        obs["brake"] = self.brake.engaged.astype(float)
-        obs["time"] = np.array([self._k / self.config.sample_rate_hz])
+        obs["encoders"] = np.array([m[0, 0], m[1, 0]])
+        obs["tachometer"] = m[2].copy()
+        obs["elbow_rate"] = m[3].copy()
+        obs["brake"] = self.rig.brake.engaged.astype(float)
+        obs["time"] = self._t.copy()
         return obs
+
+    def get_termination(self, physics: Physics) -> float | None:
+        """0.0 (terminal, discount 0) once the run monitor saw the simulation fail."""
+        return 0.0 if self.monitor.failures[0] is not None else None
 
 
 class Tracking(ArmTask):
     """Track eq. (45) with the free elbow; action = shoulder torque."""
-
-    def __init__(self, config: PlantConfig, time_limit: float, seed: int | None) -> None:
-        super().__init__(config, time_limit, seed)
-        self.reference = CosineTracking()
-        self._ref = np.zeros((3, 1))
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
         """Shoulder torque [N m] within the motor's rating at the joint."""
         tmax = resolve(physics.model.ptr).torque_max
         return specs.BoundedArray((1,), float, -tmax, tmax, name="shoulder_torque")
 
+    def initialize_episode(self, physics: Physics) -> None:
+        """As :class:`ArmTask`, then the first sample."""
+        super().initialize_episode(physics)
+        self._sample()
+
     def before_step(self, action: np.ndarray, physics: Physics) -> None:
         """D/A the torque; the brake stays released."""
-        self._torque(action, physics)
+        self._command(action)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         """Sensor readings and the reference at this sample."""
-        obs = self._sample(physics)
-        r = self._ref
-        self.reference(obs["time"], r[0], r[1], r[2])
-        obs["reference"] = r[:, 0].copy()
+        obs = self._observation()
+        obs["reference"] = self._ref[:, 0].copy()
         return obs
 
     def get_reward(self, physics: Physics) -> float:
         """1 within 0.5 deg of the reference, Gaussian fall-off over 5 deg."""
-        r = self._ref
-        self.reference(np.array([self._k / self.config.sample_rate_hz]), r[0], r[1], r[2])
-        err = physics.named.data.qpos["passive"][0] - r[0, 0]
+        err = physics.named.data.qpos["elbow"][0] - self._ref[0, 0]
         return float(rewards.tolerance(err, bounds=(-_TOL, _TOL), margin=_MARGIN))
 
 
@@ -171,38 +197,35 @@ class Position(ArmTask):
 
     extra_observation = ("targets", 2)
 
-    def __init__(
-        self,
-        config: PlantConfig,
-        time_limit: float,
-        seed: int | None,
-        q_target: float = POSITION_Q_TARGET,
-        z_target: float = POSITION_Z_TARGET,
-    ):
-        super().__init__(config, time_limit, seed)
-        self.targets = np.array([q_target, z_target])
-
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
         """(shoulder torque [N m], brake command in [0, 1])."""
         tmax = resolve(physics.model.ptr).torque_max
         return specs.BoundedArray((2,), float, [-tmax, 0.0], [tmax, 1.0], name="torque_and_brake")
 
+    def initialize_episode(self, physics: Physics) -> None:
+        """As :class:`ArmTask`, then the first sample."""
+        super().initialize_episode(physics)
+        self._sample()
+
     def before_step(self, action: np.ndarray, physics: Physics) -> None:
-        """D/A the torque; a brake command >= 0.5 engages (after latency)."""
-        self._torque(action, physics)
-        self.brake.command(self._k / self.config.sample_rate_hz, [bool(action[1] >= 0.5)])
-        self.brake.update(self._k / self.config.sample_rate_hz)
+        """A brake command >= 0.5 engages (after latency); D/A the torque."""
+        t = self._time()
+        self.rig.brake.command(t, np.array([bool(action[1] >= 0.5)]))
+        switched = self.rig.brake.update(t)
+        if switched is not None:
+            self.monitor.brake_switched(t, switched, self.rig.brake.engaged)
+        self._command(action)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         """Sensor readings and the targets (q*, z*)."""
-        obs = self._sample(physics)
-        obs["targets"] = self.targets.copy()
+        obs = self._observation()
+        obs["targets"] = np.array([self.goal.q_target, self.goal.z_target], dtype=float)
         return obs
 
     def get_reward(self, physics: Physics) -> float:
         """Product of the two joints' tolerances (1 within 0.5 deg of both targets)."""
-        eq = physics.named.data.qpos["passive"][0] - self.targets[0]
-        ez = physics.named.data.qpos["active"][0] - self.targets[1]
+        eq = physics.named.data.qpos["elbow"][0] - float(self.goal.q_target)
+        ez = physics.named.data.qpos["shoulder"][0] - float(self.goal.z_target)
         return float(
             rewards.tolerance(eq, bounds=(-_TOL, _TOL), margin=_MARGIN)
             * rewards.tolerance(ez, bounds=(-_TOL, _TOL), margin=_MARGIN)
@@ -219,8 +242,9 @@ def load(
     """A ``control.Environment`` for ``task`` in ``("tracking", "position")``.
 
     Args:
-        task: Task name.
-        config: Plant options (default realistic).
+        task: Task name; its goal is the scenario's of the same name.
+        config: Plant options (default realistic; ``PlantConfig(ideal=True,
+            uncertainty=True)`` is the paper's Sec IV simulation).
         time_limit: Episode length [s] (default: the scenario's duration, 4 s / 6 s).
         seed: Seed of the task's generator (tachometer noise).
 
@@ -230,17 +254,19 @@ def load(
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
     config = config or PlantConfig()
-    limit = time_limit if time_limit is not None else SCENARIOS[task].duration
+    scenario = SCENARIOS[task]
+    limit = time_limit if time_limit is not None else scenario.duration
     if not (isinstance(limit, int | float) and math.isfinite(limit) and limit > 0):
         raise ValueError(f"time_limit must be a finite number of seconds > 0, got {limit!r}")
     physics = Physics.from_model(dm_mujoco.wrapper.MjModel(build_model(config)))
+    goal = scenario.goal(np.zeros(1), *scenario.targets())
     cls = Tracking if task == "tracking" else Position
     # dm_control ends an episode after time_limit / control_timestep steps (rounded up);
     # half a period below the limit makes that exactly round(limit * rate) steps.
     steps = max(1, round(limit * config.sample_rate_hz))
     return control.Environment(
         physics,
-        cls(config, limit, seed),
+        cls(config, goal, seed),
         time_limit=(steps - 0.5) / config.sample_rate_hz,
         n_sub_steps=config.substeps,
     )

@@ -1,4 +1,9 @@
-"""The run log: preallocated arrays at the control rate, events, and the result object."""
+"""The run log: the per-sample frame, preallocated arrays, events, results.
+
+Public channel names (the paper's symbols: z shoulder, q elbow) are listed in
+:data:`CHANNELS` and :data:`FLAGS` and in docs/controllers.md; a controller's declared
+telemetry channels follow them in the log.
+"""
 
 from __future__ import annotations
 
@@ -14,18 +19,21 @@ Array = NDArray[np.float64]
 #: Float channels of the log, one value per control sample (name: unit and meaning).
 CHANNELS: dict[str, str] = {
     "t": "s, sample time k / sample_rate",
-    "z": "rad, true active angle at the sample",
-    "q": "rad, true passive angle",
-    "zd": "rad/s, true active rate",
-    "qd": "rad/s, true passive rate",
-    "z_meas": "rad, active encoder reading",
-    "q_meas": "rad, passive encoder reading",
+    "z": "rad, true shoulder angle at the sample",
+    "q": "rad, true elbow angle",
+    "zd": "rad/s, true shoulder rate",
+    "qd": "rad/s, true elbow rate",
+    "z_meas": "rad, shoulder encoder reading",
+    "q_meas": "rad, elbow encoder reading",
     "zd_meas": "rad/s, tachometer reading",
-    "qd_meas": "rad/s, filtered passive-velocity estimate",
+    "qd_meas": "rad/s, filtered elbow-rate estimate",
+    "q_ref": "rad, the scenario's elbow reference q_d (NaN: none)",
+    "qd_ref": "rad/s, reference rate q_d'",
+    "qdd_ref": "rad/s^2, reference acceleration q_d''",
     "u_cmd": "N m, commanded shoulder torque",
     "u_applied": "N m, motor torque at the joint after D/A and saturation (held over the period)",
     "tau_dist": "N m, Sec IV uncertainty torque computed at the sample, held (0 if off)",
-    "brake_torque": "N m, brake holding torque on the passive joint at the period's last substep",
+    "brake_torque": "N m, brake holding torque on the elbow at the period's last substep",
 }
 #: Boolean channels.
 FLAGS: dict[str, str] = {
@@ -33,6 +41,44 @@ FLAGS: dict[str, str] = {
     "dac_saturated": "the command saturated the D/A",
     "tach_saturated": "the tachometer reading was clipped by the A/D",
 }
+
+
+class Frame:
+    """One control sample of every channel for B variants, written in place by its producers.
+
+    The rig writes the true state, the sensor readings, the reference, the torques and the
+    brake's holding torque into the rows of ``values``; the brake and saturation flags go
+    into ``flags``.  :meth:`Log.record` copies a frame into the log with one call per dtype.
+
+    Args:
+        size: Variants B.
+    """
+
+    FLOAT_ROWS: tuple[str, ...] = tuple(k for k in CHANNELS if k != "t")
+
+    def __init__(self, size: int) -> None:
+        self.values = np.zeros((len(self.FLOAT_ROWS), size))
+        self.flags = np.zeros((len(FLAGS), size), dtype=bool)
+        row = {name: j for j, name in enumerate(self.FLOAT_ROWS)}
+        self.row = row
+        self.true = self.values[row["z"] : row["qd"] + 1]  # (4, B): z, q, zd, qd
+        self.meas = self.values[row["z_meas"] : row["qd_meas"] + 1]  # (4, B)
+        self.ref = self.values[row["q_ref"] : row["qdd_ref"] + 1]  # (3, B)
+        self.u_cmd, self.u_applied = self.values[row["u_cmd"]], self.values[row["u_applied"]]
+        self.tau_dist, self.brake_torque = (
+            self.values[row["tau_dist"]],
+            self.values[row["brake_torque"]],
+        )
+        self.brake, self.dac_saturated, self.tach_saturated = self.flags
+
+
+@dataclasses.dataclass(frozen=True)
+class Failure:
+    """Why and when a variant stopped: sample time [s], reason, state (z, q, zd, qd)."""
+
+    t: float
+    reason: str
+    state: tuple[float, ...]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +124,18 @@ class Log:
         self.arrays: dict[str, NDArray[Any]] = {"t": np.zeros(n)}
         self.arrays.update({k: self.block[:, j, :] for j, k in enumerate(self.floats)})
         self.arrays.update({k: self.flag_block[:, j, :] for j, k in enumerate(self.flags)})
+        self._float_rows = np.array([Frame.FLOAT_ROWS.index(k) for k in self.floats], np.intp)
+        self._flag_rows = np.array([list(FLAGS).index(k) for k in self.flags], np.intp)
+        self._all = len(self.floats) == len(Frame.FLOAT_ROWS) and len(self.flags) == len(FLAGS)
+
+    def record(self, k: int, frame: Frame) -> None:
+        """Copies sample ``k`` of every kept channel from ``frame`` (one copy per dtype)."""
+        if self._all:
+            self.block[k] = frame.values
+            self.flag_block[k] = frame.flags
+        else:
+            np.take(frame.values, self._float_rows, axis=0, out=self.block[k])
+            np.take(frame.flags, self._flag_rows, axis=0, out=self.flag_block[k])
 
     def add_channel(self, name: str) -> NDArray[Any]:
         """Adds a float channel (e.g. a controller's telemetry) and returns its full array."""

@@ -18,6 +18,7 @@ import numpy as np
 from twin.controllers.base import Controller
 from twin.plant.config import PlantConfig
 from twin.sim.engine import run_batch, variant_result
+from twin.sim.goal import Goal
 from twin.sim.log import PhysicsError, SimResult
 
 MAX_SAMPLES = 100_000_000
@@ -43,6 +44,7 @@ def simulate(
     brake_engaged: bool = False,
     brake_schedule: Sequence[tuple[float, bool]] = (),
     seed: int = 0,
+    goal: Goal | None = None,
     model: mujoco.MjModel | None = None,
     progress: Callable[[float, float], None] | None = None,
 ) -> SimResult:
@@ -53,9 +55,11 @@ def simulate(
         duration: Simulated time [s]; round(duration * rate) samples are taken.
         config: Plant options (default: realistic ``PlantConfig()``).
         initial_state: (z, q, zd, qd) at t = 0 [rad, rad, rad/s, rad/s].
-        brake_engaged: Brake state at t = 0 (applied without latency).
+        brake_engaged: Brake state at t = 0 (applied without latency; also engaged when
+            the controller declares ``elbow_locked_at_start``).
         brake_schedule: (time [s], engage) commands, subject to latency.
         seed: Seed of the run's single ``numpy.random.Generator``.
+        goal: The reference and targets the controller sees (default: none, NaN).
         model: A model compiled for ``config`` (default: built from the MJCF).
         progress: Called as ``progress(simulated, total)`` [s] once per simulated second.
 
@@ -64,7 +68,9 @@ def simulate(
 
     Raises:
         ValueError: Invalid arguments (each names the parameter and its value).
-        PhysicsError: The simulation diverged; ``err.result`` keeps the log so far.
+        ControllerError: The controller breaks its contract before the first step.
+        PhysicsError: The run failed (diverged, or the controller failed or returned a
+            non-finite torque); ``err.result`` keeps the log so far.
     """
     config = config or PlantConfig()
     _samples(duration, config.sample_rate_hz)
@@ -90,6 +96,7 @@ def simulate(
         brake_engaged=np.array([bool(brake_engaged)]),
         brake_schedule=brake_schedule,
         seeds=[int(seed)],
+        goal=goal,
         models=None if model is None else [model],
         progress=progress,
     )

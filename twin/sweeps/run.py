@@ -20,16 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from twin.scenarios.registry import (
-    GAINS,
-    get_scenario,
-    make_controller,
-    nominal_params,
-    plant_config,
-)
-from twin.scenarios.runs import scenario_metrics
+from twin.scenarios.controllers import ControllerSpec, parse_controller
+from twin.scenarios.parameters import PARAMETERS, is_ctrl, setup, stack
+from twin.scenarios.registry import Scenario, get_scenario
+from twin.scenarios.runs import scenario_metrics, values_for
+from twin.sim.contract import bind
 from twin.sim.engine import run_batch, variant_result
-from twin.sweeps.spec import PARAMETERS, SUMMARY_METRICS, SweepSpec, variants
+from twin.sweeps.spec import SUMMARY_METRICS, SweepSpec, variants
 
 
 def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
@@ -43,46 +40,86 @@ def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
     todo = variants(spec)[start:stop]
     if not todo:
         return []
-    params = nominal_params()
-    duration = scenario.duration if spec.duration is None else spec.duration
-    base = plant_config(scenario, ideal=spec.ideal)
-    configs, states, seeds = [], [], []
-    for i, v in enumerate(todo, start):
-        plant = {k: x for k, x in v.items() if PARAMETERS[k][0] == "plant"}
-        configs.append(base.replace(**plant))
-        states.append([v.get("z0", 0.0), v.get("q0", 0.0), v.get("zd0", 0.0), v.get("qd0", 0.0)])
-        seeds.append(int(v["seed"]) if "seed" in v else spec.seed + i)
+    rows = []
+    for text in spec.names:
+        cspec = parse_controller(text)
+        mine = [values_for(cspec, scenario, v) for v in todo]
+        ctrl = [{k: x for k, x in v.items() if is_ctrl(k)} for v in mine]
+        if cspec.batched(scenario.kind):
+            groups = [list(range(len(todo)))]
+        else:  # one batch per distinct set of constructor values
+            keyed: dict[str, list[int]] = {}
+            for j, c in enumerate(ctrl):
+                keyed.setdefault(repr(sorted(c.items())), []).append(j)
+            groups = list(keyed.values())
+        done: dict[int, dict[str, Any]] = {}
+        for group in groups:
+            done.update(
+                _run_group(
+                    spec, scenario, cspec, [mine[j] for j in group], [start + j for j in group]
+                )
+            )
+        for j, v in enumerate(todo):
+            rows.append({"variant": start + j, "controller": cspec.name, **v, **done[start + j]})
+    return rows
+
+
+def _run_group(
+    spec: SweepSpec,
+    scenario: Scenario,
+    cspec: ControllerSpec,
+    values: list[dict[str, Any]],
+    index: list[int],
+) -> dict[int, dict[str, Any]]:
+    """One batch: variants with their parameter values -> {index: failed/reason/metrics}."""
+    base = scenario.plant_config(ideal=spec.ideal)
+    runs = [setup(base, v, spec.seed + i) for v, i in zip(values, index, strict=True)]
     paired = scenario.payload  # each payload variant runs with its nominal twin
+    configs = [r.config for r in runs]
+    states = np.array([r.initial_state for r in runs])
+    seeds = [r.seed for r in runs]
     if paired:
         configs = configs + [c.replace(payload_mass=0.0) for c in configs]
-        states, seeds = states + states, seeds + seeds
-    rows = []
-    for name in spec.names:
-        gains = {
-            k: np.array([v.get(k, np.nan) for v in todo])
-            for k in GAINS[name]
-            if any(k in v for v in todo)
-        }
-        gains = {k: np.tile(g, 2) if paired else g for k, g in gains.items()}
-        ctrl = make_controller(scenario, name, params, **gains)
-        batch = run_batch(
-            controller=ctrl,
-            configs=configs,
-            duration=duration,
-            initial_states=np.array(states),
-            brake_engaged=np.full(len(configs), scenario.kind == "position" and name == "pd"),
-            seeds=seeds,
-            channels=("q", "z", "u_applied", "brake", "dac_saturated", "tach_saturated"),
-        )
-        for j, v in enumerate(todo):
-            row: dict[str, Any] = {"variant": start + j, "controller": name, **v}
-            fail = batch.failures[j] or (batch.failures[j + len(todo)] if paired else None)
-            row["failed"], row["reason"] = fail is not None, fail.reason if fail else ""
-            if fail is None:
-                nominal = variant_result(batch, j + len(todo)) if paired else None
-                row.update(scenario_metrics(scenario, name, variant_result(batch, j), nominal))
-            rows.append(row)
-    return rows
+        states, seeds = np.concatenate([states, states]), seeds + seeds
+    keys = runs[0].ctrl.keys()
+    kwargs = {k: stack([r.ctrl[k] for r in runs] * (2 if paired else 1)) for k in keys}
+    controller = cspec.build(scenario.kind, kwargs)
+    locked = bind(controller).elbow_locked_at_start
+    targets = scenario.targets()
+    goal = scenario.goal(states[:, 1], *targets, elbow_locked=locked)
+    batch = run_batch(
+        controller=controller,
+        configs=configs,
+        duration=scenario.duration if spec.duration is None else spec.duration,
+        initial_states=states,
+        brake_engaged=np.zeros(len(configs), dtype=bool),
+        brake_schedule=scenario.brake_schedule,
+        seeds=seeds,
+        goal=goal,
+        channels=METRIC_CHANNELS,
+    )
+    q_targets = goal.targets(len(configs))[0]
+    out: dict[int, dict[str, Any]] = {}
+    n = len(runs)
+    for j, i in enumerate(index):
+        fail = batch.failures[j] or (batch.failures[j + n] if paired else None)
+        row: dict[str, Any] = {"failed": fail is not None, "reason": fail.reason if fail else ""}
+        if fail is None:
+            nominal = variant_result(batch, j + n) if paired else None
+            row.update(
+                scenario_metrics(
+                    scenario,
+                    variant_result(batch, j),
+                    nominal,
+                    targets=(float(q_targets[j]), targets[1]),
+                )
+            )
+        out[i] = row
+    return out
+
+
+#: The log channels the metrics read (a sweep keeps only these).
+METRIC_CHANNELS = ("q", "z", "q_ref", "u_applied", "brake", "dac_saturated", "tach_saturated")
 
 
 def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
@@ -114,8 +151,8 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 
 def _flat(row: Mapping[str, Any]) -> dict[str, Any]:
     flat = dict(row)
-    if "active_range_deg" in flat:
-        flat["active_min_deg"], flat["active_max_deg"] = flat.pop("active_range_deg")
+    if "shoulder_range_deg" in flat:
+        flat["shoulder_min_deg"], flat["shoulder_max_deg"] = flat.pop("shoulder_range_deg")
     return flat
 
 
@@ -123,7 +160,11 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
     """Rows of a ``variants.jsonl`` file, keeping parameters, status and summary metrics."""
     keep = {"variant", "controller", "failed", "reason", *SUMMARY_METRICS, *PARAMETERS}
     with path.open() as fh:
-        return [{k: v for k, v in json.loads(line).items() if k in keep} for line in fh if line]
+        return [
+            {k: v for k, v in json.loads(line).items() if k in keep or is_ctrl(k)}
+            for line in fh
+            if line
+        ]
 
 
 def run_sweep(

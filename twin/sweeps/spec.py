@@ -1,4 +1,8 @@
-"""What a sweep varies: the parameters, the spec, its variants, and the TOML format."""
+"""What a sweep varies: the spec, its variants, and the TOML file.
+
+The parameters are those of ``twin run --set`` (``twin.scenarios.parameters``), judged by
+the same rules; ``ctrl.NAME`` varies a controller's constructor keyword.
+"""
 
 from __future__ import annotations
 
@@ -8,42 +12,15 @@ import math
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from twin.plant.config import PlantConfig
+from twin.scenarios.controllers import parse_controller
 from twin.scenarios.metrics import HEADLINE
-from twin.scenarios.registry import GAINS, SCENARIOS, get_scenario, make_controller, nominal_params
+from twin.scenarios.parameters import check
+from twin.scenarios.registry import get_scenario
+from twin.scenarios.runs import check_ctrl_keywords
 
-#: Sweepable parameters: name -> (group, lower bound, upper bound or None, meaning).
-#: The bounds are the parameter's domain (a quick first check with a plain message); the
-#: exact rules (Nyquist, b-bound < 1, strictly positive gains) belong to ``PlantConfig`` and
-#: the controllers, which judge every value too (``_check_owner``).
-PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
-    "payload_mass": ("plant", 0.0, None, "payload at the payload body [kg]"),
-    "payload_distance": ("plant", 0.0, None, "elbow to payload along link 2 [m]"),
-    "uncertainty_f": ("plant", 0.0, None, "Sec IV amplitude on f (needs the uncertainty on)"),
-    "uncertainty_b": ("plant", 0.0, None, "Sec IV amplitude on b"),
-    "friction_viscous": ("plant", 0.0, None, "shoulder viscous friction [N m s/rad]"),
-    "friction_coulomb": ("plant", 0.0, None, "shoulder Coulomb friction [N m]"),
-    "tach_noise_std": ("plant", 0.0, None, "tachometer noise [rad/s rms]"),
-    "tach_resolution": ("plant", 0.0, None, "tachometer A/D resolution [rad/s]"),
-    "velocity_filter_hz": ("plant", 0.0, None, "passive-velocity filter cut-off [Hz]"),
-    "brake_engage_latency": ("plant", 0.0, None, "brake engage latency [s]"),
-    "lam": ("gain", 0.0, None, "SMC lambda [1/s]"),
-    "phi": ("gain", 0.0, None, "SMC boundary layer Phi [rad/s]"),
-    "eta": ("gain", 0.0, None, "SMC reaching rate eta [rad/s^2]"),
-    "upsilon_f": ("gain", 0.0, None, "SMC bound on f's uncertainty"),
-    "upsilon_b": ("gain", 0.0, None, "SMC bound on b's uncertainty"),
-    "kp": ("gain", 0.0, None, "CTC / PD position gain [1/s^2]"),
-    "kd": ("gain", 0.0, None, "CTC / PD rate gain [1/s]"),
-    "z0": ("state", -math.pi, math.pi, "initial shoulder angle [rad]"),
-    "q0": ("state", -math.pi, math.pi, "initial elbow angle [rad]"),
-    "zd0": ("state", -50.0, 50.0, "initial shoulder rate [rad/s]"),
-    "qd0": ("state", -50.0, 50.0, "initial elbow rate [rad/s]"),
-    "seed": ("seed", 0.0, None, "seed of the variant's generator"),
-}
 #: Metrics summarized (mean, median, p95, max) when present.
 SUMMARY_METRICS = HEADLINE
 
@@ -54,7 +31,8 @@ class SweepSpec:
 
     Attributes:
         scenario: Scenario name.
-        controllers: Controllers, each run on every variant.
+        controllers: Controller SPECs (built-in names, ``module:Class``, ``file.py:Class``),
+            each run on every variant.
         grid: Parameter -> values; the variants are their cartesian product.
         samples: Monte Carlo variants drawn uniformly from ``ranges`` (0: grid only).
         ranges: Parameter -> (low, high) for Monte Carlo.
@@ -76,12 +54,13 @@ class SweepSpec:
 
     def __post_init__(self) -> None:
         scenario = get_scenario(self.scenario)
-        for c in self.controllers:
-            if c not in scenario.allowed:
-                raise ValueError(
-                    f"controller {c!r} does not apply to scenario {self.scenario!r}"
-                    f"; allowed: {', '.join(scenario.allowed)}"
-                )
+        specs = [parse_controller(c) for c in self.names]
+        keys = [c.name for c in specs]
+        for key in keys:
+            if keys.count(key) > 1:
+                raise ValueError(f"controller {key!r} is given twice (rows are keyed by name)")
+        for c in specs:
+            c.factory(scenario.kind)  # a built-in that does not apply: refused here
         for name, value in (("samples", self.samples), ("chunk", self.chunk), ("seed", self.seed)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"sweep {name} must be a non-negative integer, got {value!r}")
@@ -90,66 +69,42 @@ class SweepSpec:
         if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"sweep duration must be finite and > 0 s, got {self.duration!r}")
         for name, values in self.grid.items():
-            _check_name(name)
             if len(values) == 0:
                 raise ValueError(f"grid parameter {name!r} has no values")
             for v in values:
-                _check_value(name, v)
+                check(name, v)
         for name, bounds in self.ranges.items():
-            _check_name(name)
             if len(bounds) != 2 or not bounds[0] <= bounds[1]:
                 raise ValueError(
                     f"range of {name!r} must be [low, high] with low <= high, got {list(bounds)!r}"
                 )
             for v in bounds:
-                _check_value(name, v)
+                check(name, v)
         if self.ranges and not self.samples:
             raise ValueError("Monte Carlo ranges need samples > 0")
         if not self.grid and not self.samples:
             raise ValueError("empty sweep: give grid values or Monte Carlo samples")
-        gains = {n for n in (*self.grid, *self.ranges) if PARAMETERS[n][0] == "gain"}
-        usable = {g for c in self.names for g in GAINS[c]}
-        for g in sorted(gains - usable):  # a gain applies to the controllers that have it
-            raise ValueError(
-                f"gain {g!r} applies to none of the controllers "
-                f"{', '.join(self.names)}; their gains: {', '.join(sorted(usable))}"
-            )
-        for name, values in (*self.grid.items(), *self.ranges.items()):
-            for v in values:
-                self._check_owner(name, v)
+        check_ctrl_keywords(specs, scenario, [*self.grid, *self.ranges])
+        self._check_ctrl_values(specs, scenario.kind)
 
-    def _check_owner(self, name: str, value: float) -> None:
-        """Lets the owner of a parameter judge a value: PlantConfig or the twin.controllers."""
-        group = PARAMETERS[name][0]
-        try:
-            if group == "plant":
-                PlantConfig(**{name: value})
-            elif group == "gain":
-                scenario = get_scenario(self.scenario)
-                for c in self.names:
-                    if name in GAINS[c]:
-                        make_controller(scenario, c, nominal_params(), **{name: value})
-        except ValueError as err:
-            raise ValueError(f"sweep parameter {name}: {err}") from None
+    def _check_ctrl_values(self, specs: list, kind: str) -> None:
+        """Lets each controller judge its ``ctrl.*`` values (bad gains refused up front)."""
+        for name, values in (*self.grid.items(), *self.ranges.items()):
+            if not name.startswith("ctrl."):
+                continue
+            key = name[len("ctrl.") :]
+            for c in specs:
+                if c.accepts(kind, key):
+                    for v in values:
+                        try:
+                            c.build(kind, {key: v})
+                        except ValueError as err:
+                            raise ValueError(f"sweep parameter {name}: {err}") from None
 
     @property
     def names(self) -> tuple[str, ...]:
-        """The controllers run (the scenario's default set if none were given)."""
-        return self.controllers or SCENARIOS[self.scenario].controllers
-
-
-def _check_name(name: str) -> None:
-    if name not in PARAMETERS:
-        raise ValueError(f"unknown sweep parameter {name!r}; allowed: {', '.join(PARAMETERS)}")
-
-
-def _check_value(name: str, value: Any) -> None:
-    _, low, high, _ = PARAMETERS[name]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ValueError(f"sweep parameter {name} must be a finite number, got {value!r}")
-    if value < low or (high is not None and value > high):
-        bound = f">= {low:g}" if high is None else f"in [{low:g}, {high:g}]"
-        raise ValueError(f"sweep parameter {name} must be {bound}, got {value!r}")
+        """The controller SPECs run (the scenario's default set if none were given)."""
+        return self.controllers or get_scenario(self.scenario).controllers
 
 
 def variants(spec: SweepSpec) -> list[dict[str, float]]:
@@ -175,7 +130,7 @@ def variants(spec: SweepSpec) -> list[dict[str, float]]:
     return out
 
 
-def load_spec(path: Path) -> SweepSpec:
+def read_sweep_file(path: Path) -> SweepSpec:
     """Reads a sweep TOML file (see docs/sweeps.md).
 
     Raises:

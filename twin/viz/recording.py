@@ -7,10 +7,13 @@ left, overlaid time series on the right, events below.  ``write_recording`` call
 
 from __future__ import annotations
 
+import hashlib
+import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -97,6 +100,21 @@ def blueprint(controllers: Sequence[str], title: str) -> rrb.Blueprint:
     )
 
 
+def recording_id(title: str, runs: Mapping[str, tuple[Any, Sequence[Event]]]) -> str:
+    """A recording id unique to the recorded data and deterministic in it.
+
+    Two recordings of different runs (say, two seeds) never share an id, so the viewer
+    never merges them when both are opened; the same run recorded twice gets the same id
+    (and the same bytes).
+    """
+    digest = hashlib.sha256(title.encode())
+    for name, (log, _) in runs.items():
+        digest.update(name.encode())
+        for channel in ("t", "z", "q", "u_applied"):
+            digest.update(np.ascontiguousarray(getattr(log, channel)).tobytes())
+    return str(uuid.UUID(bytes=digest.digest()[:16], version=5))
+
+
 def write_recording(
     path: str | Path,
     *,
@@ -118,7 +136,9 @@ def write_recording(
         lam: lambda of the sliding surface (phase-portrait lines).
         phi: Boundary layer Phi [rad/s].
     """
-    rec = rr.RecordingStream(application_id="passive_arm_twin", recording_id=title)
+    rec = rr.RecordingStream(
+        application_id="passive_arm_twin", recording_id=recording_id(title, runs)
+    )
     rec.save(str(path), default_blueprint=blueprint(list(runs), title))
     for name, (log, events) in runs.items():
         color = COLORS.get(name, (128, 0, 128))

@@ -62,12 +62,17 @@ def _zquat(angle: np.ndarray) -> np.ndarray:
     return np.column_stack([zeros, zeros, np.sin(half), np.cos(half)])
 
 
+def _has_reference(log: Any) -> bool:
+    """Whether the run had an elbow reference (the engine logs NaN when it had none)."""
+    return "q_ref" in log.arrays and log.length > 0 and bool(np.isfinite(log.q_ref).all())
+
+
 def log_joint_motion(rec: rr.RecordingStream, prefix: str, log: Any, color: Sequence[int]) -> None:
     """q, q_ref, z and their rates, true and measured [deg, deg/s]."""
     t = log.t
     light = _shade(color, 0.5)
     _series(rec, f"{prefix}/joints/q", t, log.q * DEG, f"{prefix} q true", color)
-    if "q_ref" in log.arrays:
+    if _has_reference(log):
         _series(rec, f"{prefix}/joints/q_ref", t, log.q_ref * DEG, f"{prefix} q_d", (0, 0, 0), 1.0)
     _series(rec, f"{prefix}/joints/q_meas", t, log.q_meas * DEG, f"{prefix} q encoder", light, 1.0)
     _series(rec, f"{prefix}/joints/z", t, log.z * DEG, f"{prefix} z true", color)
@@ -82,7 +87,7 @@ def log_joint_motion(rec: rr.RecordingStream, prefix: str, log: Any, color: Sequ
 
 def log_error(rec: rr.RecordingStream, prefix: str, log: Any, color: Sequence[int]) -> None:
     """Elbow tracking error q - q_ref [deg] (nothing without a reference)."""
-    if "q_ref" in log.arrays:
+    if _has_reference(log):
         _series(rec, f"{prefix}/error", log.t, (log.q - log.q_ref) * DEG, f"{prefix} error", color)
 
 
@@ -107,12 +112,13 @@ def log_sliding(
     if "s" not in log.arrays:
         return
     _series(rec, f"{prefix}/sliding/s", log.t, log.s, f"{prefix} s", color)
+    band = log.phi if "phi" in log.arrays else np.full(log.length, phi)  # the run's own Phi
     for sign, name in ((1.0, "phi_plus"), (-1.0, "phi_minus")):
         _series(
             rec,
             f"{prefix}/sliding/{name}",
             log.t,
-            np.full(log.length, sign * phi),
+            sign * band,
             f"{prefix} {'+' if sign > 0 else '-'}Phi",
             (0, 0, 0),
             1.0,
@@ -144,7 +150,7 @@ def log_phase_portrait(
     so the vertical axis is q' / lambda [rad] (the lines s = +-Phi then have slope -1 and sit
     +-Phi/lambda from the target) and it points up.  Units on both axes: rad.
     """
-    if "q_ref" not in log.arrays:
+    if not _has_reference(log):
         return
     fixed = bool(np.ptp(log.q_ref) == 0.0)
     if fixed:

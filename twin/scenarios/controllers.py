@@ -1,0 +1,219 @@
+"""Which controller: a built-in name or your own class, as one ``--controller SPEC``.
+
+SPEC is one of
+
+* a built-in name (``smc``, ``ctc``, ``pd``, ``none``, ``pulse``; which apply to a scenario
+  follows from its kind), keyed in results by that name;
+* ``package.module:Class``, importable from the current environment;
+* ``path/to/file.py:Class``, a file anywhere (imported under a private module name);
+
+the last two keyed by the class name.  Constructor keywords come from parameters named
+``ctrl.NAME`` (``--set ctrl.kp=400``, ``--grid ctrl.kp=100,400``); every error is one line
+naming the controller (an unknown keyword lists the constructor's signature).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import importlib
+import importlib.util
+import inspect
+import sys
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from twin.controllers.active import JointPD
+from twin.controllers.base import NoControl
+from twin.controllers.open_loop import CosinePulse
+from twin.controllers.passive import ETA, KD, KP, LAMBDA, PHI, ComputedTorque, SlidingMode
+from twin.controllers.position import TwoStepPosition
+
+_STEER = ("tracking", "step")
+
+
+@dataclasses.dataclass(frozen=True)
+class Builtin:
+    """A built-in controller: its line for ``twin list`` and its class per scenario kind."""
+
+    summary: str
+    factories: Mapping[str, Callable[..., Any]]
+
+
+BUILTINS: dict[str, Builtin] = {
+    "smc": Builtin(
+        f"sliding mode with boundary layer, eqs. (48)-(49): lambda {LAMBDA:g}, Phi {PHI:g}, "
+        f"eta {ETA:g} (position: steers the elbow, then locks it and moves the shoulder)",
+        {
+            **dict.fromkeys(_STEER, SlidingMode),
+            "position": functools.partial(TwoStepPosition, steer="smc"),
+        },
+    ),
+    "ctc": Builtin(
+        f"computed torque on eq. (39): Kp = lambda^2 = {KP:g}, Kd = 2 lambda = {KD:g}",
+        {
+            **dict.fromkeys(_STEER, ComputedTorque),
+            "position": functools.partial(TwoStepPosition, steer="ctc"),
+        },
+    ),
+    "pd": Builtin(
+        "shoulder PD scaled by H11 with the elbow locked from the start (position only)",
+        {"position": JointPD},
+    ),
+    "none": Builtin("zero torque", dict.fromkeys(_STEER, NoControl)),
+    "pulse": Builtin("open-loop 1.5 N m cosine torque pulse of 1 s", {"open-loop": CosinePulse}),
+}
+
+
+def builtins_for(kind: str) -> tuple[str, ...]:
+    """The built-in controllers that apply to a scenario kind."""
+    return tuple(name for name, b in BUILTINS.items() if kind in b.factories)
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerSpec:
+    """A parsed ``--controller`` value.
+
+    Attributes:
+        text: The SPEC as given.
+        name: Key of its results: the built-in name or the class name.
+        target: The class (or factory) for user controllers; None for built-ins.
+    """
+
+    text: str
+    name: str
+    target: Callable[..., Any] | None = None
+
+    @property
+    def builtin(self) -> bool:
+        """Whether this is one of :data:`BUILTINS`."""
+        return self.target is None
+
+    def factory(self, kind: str) -> Callable[..., Any]:
+        """The class to construct for a scenario kind.
+
+        Raises:
+            ValueError: A built-in that does not apply to the kind.
+        """
+        if self.target is not None:
+            return self.target
+        factories = BUILTINS[self.name].factories
+        if kind not in factories:
+            raise ValueError(
+                f"controller {self.name!r} does not apply to {kind} scenarios; built-ins "
+                f"that do: {', '.join(builtins_for(kind)) or 'none'}"
+            )
+        return factories[kind]
+
+    def batched(self, kind: str) -> bool:
+        """Whether its constructor takes (B,) arrays (``batched_params``): one batch per sweep."""
+        factory = self.factory(kind)
+        target = factory.func if isinstance(factory, functools.partial) else factory
+        return getattr(target, "batched_params", False) is True
+
+    def build(self, kind: str, kwargs: Mapping[str, Any] | None = None) -> Any:
+        """Constructs the controller with constructor keywords ``kwargs``.
+
+        Raises:
+            ValueError: Unknown keyword (with the signature) or a value the constructor
+                refuses, in one line naming the controller.
+        """
+        factory = self.factory(kind)
+        try:
+            return factory(**dict(kwargs or {}))
+        except TypeError as err:
+            raise ValueError(
+                f"controller {self.name}: {err}; signature: {signature(factory)}"
+            ) from None
+        except Exception as err:  # a user's constructor may raise anything: one line
+            raise ValueError(f"controller {self.name}: {type(err).__name__}: {err}") from None
+
+    def accepts(self, kind: str, keyword: str) -> bool:
+        """Whether the constructor takes ``keyword`` (by signature; ``**kw`` by trying)."""
+        factory = self.factory(kind)
+        params = _parameters(factory)
+        if keyword in params:
+            return True
+        if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+            return False
+        try:  # e.g. TwoStepPosition passes **gains to its steering law; probe with 1.0
+            factory(**{keyword: 1.0})
+        except TypeError:
+            return False
+        except Exception:  # the keyword was taken; the probe value may be refused
+            return True
+        return True
+
+
+def _parameters(factory: Callable[..., Any]) -> Mapping[str, inspect.Parameter]:
+    try:
+        return inspect.signature(factory).parameters
+    except (TypeError, ValueError):
+        return {}
+
+
+def signature(factory: Callable[..., Any]) -> str:
+    """``Name(arg, *, kw=default, ...)`` of a controller's constructor."""
+    target = factory.func if isinstance(factory, functools.partial) else factory
+    name = getattr(target, "__name__", repr(target))
+    try:
+        return f"{name}{inspect.signature(factory)}"
+    except (TypeError, ValueError):
+        return f"{name}(...)"
+
+
+def parse_controller(text: str) -> ControllerSpec:
+    """Parses a SPEC (see the module docstring).
+
+    Raises:
+        ValueError: Unknown name, unimportable module or file, missing class (one line).
+    """
+    text = str(text).strip()
+    if text in BUILTINS:
+        return ControllerSpec(text, text)
+    source, sep, cls_name = text.rpartition(":")
+    if not sep or not source or not cls_name.isidentifier():
+        raise ValueError(
+            f"controller {text!r}: expected a built-in ({', '.join(BUILTINS)}), "
+            f"package.module:Class or path/to/file.py:Class"
+        )
+    module = _load_file(source) if source.endswith(".py") or "/" in source else _import(source)
+    target = getattr(module, cls_name, None)
+    if target is None or not callable(target):
+        raise ValueError(f"controller {text!r}: {source} has no class {cls_name!r}")
+    return ControllerSpec(text, cls_name, target)
+
+
+def _import(name: str) -> Any:
+    try:
+        return importlib.import_module(name)
+    except Exception as err:  # ImportError, or anything the module raises at import
+        raise ValueError(f"controller module {name!r} does not import: {_why(err)}") from None
+
+
+@functools.cache
+def _load_file(source: str) -> Any:
+    """Imports a controller file once per process under a private, path-derived name."""
+    path = Path(source).expanduser().resolve()
+    if not path.is_file():
+        raise ValueError(f"controller file {source!r} does not exist")
+    name = f"_twin_user_{path.stem}_{hashlib.sha1(str(path).encode()).hexdigest()[:10]}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise ValueError(f"controller file {source!r} is not a Python module")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as err:
+        del sys.modules[name]
+        raise ValueError(f"controller file {source!r} does not import: {_why(err)}") from None
+    return module
+
+
+def _why(err: BaseException) -> str:
+    if isinstance(err, SyntaxError):
+        return f"SyntaxError: {err.msg} (line {err.lineno})"
+    return f"{type(err).__name__}: {err}"

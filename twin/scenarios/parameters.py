@@ -1,0 +1,150 @@
+"""The named parameters of a run, the same for ``twin run --set`` and every sweep variant.
+
+A parameter is a plant option (``payload_mass``, ``friction_coulomb``, sensor and brake
+options; judged by ``PlantConfig``), an initial state (``z0``, ``q0``, ``zd0``, ``qd0``), the
+``seed``, or a controller constructor keyword ``ctrl.NAME`` (judged by the controller's
+constructor).  :func:`setup` turns a mapping of values into what one run needs, so one run
+and one sweep variant with the same values are the same thing spelled the same way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from twin.plant.config import PlantConfig
+
+CTRL_PREFIX = "ctrl."
+
+#: Parameters: name -> (group, lower bound, upper bound or None, meaning).  The bounds are
+#: the parameter's domain (a first check with a plain message); the exact rules (Nyquist,
+#: b-bound < 1, ...) belong to ``PlantConfig``, which judges every plant value too.
+PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
+    "payload_mass": ("plant", 0.0, None, "payload at the payload body [kg]"),
+    "payload_distance": ("plant", 0.0, None, "elbow to payload along link 2 [m]"),
+    "uncertainty_f": ("plant", 0.0, None, "Sec IV amplitude on f (needs the uncertainty on)"),
+    "uncertainty_b": ("plant", 0.0, None, "Sec IV amplitude on b"),
+    "friction_viscous": ("plant", 0.0, None, "shoulder viscous friction [N m s/rad]"),
+    "friction_coulomb": ("plant", 0.0, None, "shoulder Coulomb friction [N m]"),
+    "tach_noise_std": ("plant", 0.0, None, "tachometer noise [rad/s rms]"),
+    "tach_resolution": ("plant", 0.0, None, "tachometer A/D resolution [rad/s]"),
+    "velocity_filter_hz": ("plant", 0.0, None, "elbow-rate filter cut-off [Hz]"),
+    "brake_engage_latency": ("plant", 0.0, None, "brake engage latency [s]"),
+    "brake_release_latency": ("plant", 0.0, None, "brake release latency [s]"),
+    "z0": ("state", -math.pi, math.pi, "initial shoulder angle [rad]"),
+    "q0": ("state", -math.pi, math.pi, "initial elbow angle [rad]"),
+    "zd0": ("state", -50.0, 50.0, "initial shoulder rate [rad/s]"),
+    "qd0": ("state", -50.0, 50.0, "initial elbow rate [rad/s]"),
+    "seed": ("seed", 0.0, None, "seed of the run's generator (tachometer noise)"),
+}
+STATE = ("z0", "q0", "zd0", "qd0")
+
+Value = float | int | bool
+
+
+def is_ctrl(name: str) -> bool:
+    """Whether ``name`` is a controller constructor keyword (``ctrl.NAME``)."""
+    return name.startswith(CTRL_PREFIX)
+
+
+def parse_value(text: str) -> Value:
+    """A command-line value: ``true``/``false``, an integer, or a float.
+
+    Raises:
+        ValueError: Anything else.
+    """
+    low = text.strip().lower()
+    if low in ("true", "false"):
+        return low == "true"
+    try:
+        return int(low)
+    except ValueError:
+        pass
+    try:
+        return float(low)
+    except ValueError:
+        raise ValueError(f"{text!r} is not a number or true/false") from None
+
+
+def check(name: str, value: Any) -> None:
+    """Validates one parameter value (name, domain, and the owner's rules for plant values).
+
+    Raises:
+        ValueError: Unknown name or a value outside its domain (one line).
+    """
+    if is_ctrl(name):
+        key = name[len(CTRL_PREFIX) :]
+        if not key.isidentifier():
+            raise ValueError(f"parameter {name!r}: expected ctrl.NAME with a keyword NAME")
+        ok = isinstance(value, bool | int | float) and (
+            isinstance(value, bool) or math.isfinite(value)
+        )
+        if not ok:
+            raise ValueError(
+                f"parameter {name} must be a finite number or a boolean, got {value!r}"
+            )
+        return
+    if name not in PARAMETERS:
+        raise ValueError(f"unknown parameter {name!r}; allowed: {', '.join(PARAMETERS)}, ctrl.NAME")
+    group, low, high, _ = PARAMETERS[name]
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"parameter {name} must be a finite number, got {value!r}")
+    if value < low or (high is not None and value > high):
+        bound = f">= {low:g}" if high is None else f"in [{low:g}, {high:g}]"
+        raise ValueError(f"parameter {name} must be {bound}, got {value!r}")
+    if group == "seed" and value != int(value):
+        raise ValueError(f"parameter seed must be a whole number, got {value!r}")
+    if group == "plant":
+        try:
+            PlantConfig(**{name: value})
+        except ValueError as err:
+            raise ValueError(f"parameter {name}: {err}") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSetup:
+    """What one run needs, from a scenario's base config and parameter values.
+
+    Attributes:
+        config: The plant config.
+        initial_state: (z, q, zd, qd) [rad, rad, rad/s, rad/s].
+        seed: Seed of the run's generator.
+        ctrl: Controller constructor keywords (``ctrl.`` stripped).
+    """
+
+    config: PlantConfig
+    initial_state: tuple[float, float, float, float]
+    seed: int
+    ctrl: dict[str, Value]
+
+
+def setup(base: PlantConfig, values: Mapping[str, Any], seed: int) -> RunSetup:
+    """Applies parameter values (validated with :func:`check`) to a base config.
+
+    Args:
+        base: The scenario's plant config.
+        values: Parameter name -> value.
+        seed: The seed used when ``values`` has none.
+    """
+    for name, value in values.items():
+        check(name, value)
+    plant = {k: v for k, v in values.items() if k in PARAMETERS and PARAMETERS[k][0] == "plant"}
+    state = tuple(float(values.get(k, 0.0)) for k in STATE)
+    return RunSetup(
+        config=base.replace(**plant) if plant else base,
+        initial_state=state,  # type: ignore[arg-type]
+        seed=int(values["seed"]) if "seed" in values else int(seed),
+        ctrl={k[len(CTRL_PREFIX) :]: v for k, v in values.items() if is_ctrl(k)},
+    )
+
+
+def stack(values: list[Any]) -> Any:
+    """One constructor value for a batch: the scalar if all agree, else a (B,) array."""
+    first = values[0]
+    if all(v == first and type(v) is type(first) for v in values):
+        return first
+    return np.array(values)
