@@ -38,14 +38,15 @@ from mujoco import rollout
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from numpy_rk4 import simulate_rk4
-from twin.controllers.passive import SlidingMode
-from twin.controllers.references import CosineTracking
 
 import twin
 from twin.cli.output import write_rrd
-from twin.scenarios.registry import nominal_params
+from twin.controllers.passive import SlidingMode
+from twin.controllers.references import CosineTracking
+from twin.plant.nominal import nominal_params
 from twin.scenarios.runs import run_scenario
 from twin.sim.engine import models_for, run_batch
+from twin.sim.goal import Goal
 
 
 def median_time(fn: Callable[[], Any], repeats: int) -> float:
@@ -59,9 +60,9 @@ def median_time(fn: Callable[[], Any], repeats: int) -> float:
     return statistics.median(times)
 
 
-def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> dict[str, Any]:
-    """Measures every figure; returns them with the settings used."""
-    p = nominal_params()
+def _single(repeats: int, duration: float) -> dict[str, float]:
+    """One closed-loop run against bare mj_step loops (its own torques, and zero torque)."""
+    p, goal = nominal_params(), Goal(CosineTracking())
     cfg = twin.PlantConfig(uncertainty=True)
     model = twin.build_model(cfg)
     h = twin.resolve(model)
@@ -69,12 +70,11 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
 
     def single() -> twin.SimResult:
         return twin.simulate(
-            controller=SlidingMode(p, CosineTracking()), duration=duration, config=cfg, model=model
+            controller=SlidingMode(p), duration=duration, config=cfg, model=model, goal=goal
         )
 
     run = single()
-    u = run.log.u_applied / h.gear
-    tau = run.log.tau_dist
+    u, tau = run.log.u_applied / h.gear, run.log.tau_dist
 
     def raw_replay() -> None:
         data = mujoco.MjData(model)
@@ -89,26 +89,33 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
         for _ in range(n * cfg.substeps):
             mujoco.mj_step(model, data)
 
-    t_single = median_time(single, repeats)
-    t_raw = median_time(raw_replay, repeats)
-    t_idle = median_time(raw_idle, repeats)
+    return {
+        "single": median_time(single, repeats),
+        "raw_replay": median_time(raw_replay, repeats),
+        "raw_idle": median_time(raw_idle, repeats),
+    }
 
+
+def _sweep(repeats: int, sweep_duration: float, nsweep: int) -> tuple[dict[str, float], int]:
+    """A closed-loop batched sweep against an open-loop rollout of the same models."""
+    p, goal = nominal_params(), Goal(CosineTracking())
     configs = [twin.PlantConfig(payload_mass=m) for m in np.linspace(0.0, 1.8, nsweep)]
     models = models_for(configs)
-    ns = round(sweep_duration * cfg.sample_rate_hz)
-    steps = nsweep * ns * cfg.substeps
+    substeps = configs[0].substeps
+    ns = round(sweep_duration * configs[0].sample_rate_hz)
 
     def sweep() -> None:
         run_batch(
-            controller=SlidingMode(p, CosineTracking()),
+            controller=SlidingMode(p),
             configs=configs,
             duration=sweep_duration,
             initial_states=np.zeros((nsweep, 4)),
             brake_engaged=np.zeros(nsweep, bool),
             seeds=list(range(nsweep)),
+            goal=goal,
             models=models,
             nthread=2,
-            channels=("q", "z", "u_applied", "brake", "dac_saturated", "tach_saturated"),
+            channels=("q", "z", "q_ref", "u_applied", "brake", "dac_saturated", "tach_saturated"),
         )
 
     datas = [mujoco.MjData(models[0]) for _ in range(2)]
@@ -116,8 +123,8 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
     state0 = np.zeros((nsweep, mujoco.mj_stateSize(models[0], spec)))
     for i, m in enumerate(models):
         mujoco.mj_getState(m, mujoco.MjData(m), state0[i], spec)
-    control = np.zeros((nsweep, ns * cfg.substeps, models[0].nu))
-    state_out = np.zeros((nsweep, ns * cfg.substeps, state0.shape[1]))
+    control = np.zeros((nsweep, ns * substeps, models[0].nu))
+    state_out = np.zeros((nsweep, ns * substeps, state0.shape[1]))
     with rollout.Rollout(nthread=2) as pool:
 
         def open_loop() -> None:
@@ -125,33 +132,50 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
 
         t_roll = median_time(open_loop, repeats)
     t_sweep = median_time(sweep, max(1, repeats // 2))
+    return {"sweep": t_sweep, "rollout": t_roll}, nsweep * ns * substeps
 
+
+def _peer(repeats: int, duration: float) -> dict[str, float]:
+    """The twin's ideal paper-sim run against the hand-written numpy RK4 peer."""
+    p, goal = nominal_params(), Goal(CosineTracking())
     ideal = twin.ideal_config(uncertainty=True)
     ideal_model = twin.build_model(ideal)
 
     def twin_ideal() -> None:
         twin.simulate(
-            controller=SlidingMode(p, CosineTracking()),
-            duration=duration,
-            config=ideal,
-            model=ideal_model,
-        )
+            controller=SlidingMode(p), duration=duration, config=ideal, model=ideal_model,
+            goal=goal,
+        )  # fmt: skip
 
     def peer() -> None:
-        simulate_rk4(SlidingMode(p, CosineTracking()), p, duration=duration)
+        simulate_rk4(SlidingMode(p), p, reference=CosineTracking(), duration=duration)
 
-    t_twin_ideal = median_time(twin_ideal, repeats)
-    t_peer = median_time(peer, max(1, repeats // 2))
+    return {
+        "twin_ideal": median_time(twin_ideal, repeats),
+        "numpy_rk4": median_time(peer, max(1, repeats // 2)),
+    }
 
-    runs: dict[str, Any] = {}
+
+def _logging(repeats: int, duration: float) -> dict[str, float]:
+    """Writing the tracking scenario's recording against running it."""
+    runs: list[Any] = []
 
     def scenario() -> None:
-        runs.update(run_scenario("tracking", duration=duration))
+        runs[:] = [run_scenario("tracking", duration=duration)]
 
     t_scenario = median_time(scenario, repeats)
     out = Path("/tmp") / "bench_tracking.rrd"
-    t_rrd = median_time(lambda: write_rrd(out, "tracking", runs), repeats)
+    return {
+        "tracking_run": t_scenario,
+        "tracking_rrd": median_time(lambda: write_rrd(out, runs[0]), repeats),
+    }
 
+
+def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> dict[str, Any]:
+    """Measures every figure; returns them with the settings used."""
+    sec = _single(repeats, duration)
+    sweep, steps = _sweep(repeats, sweep_duration, nsweep)
+    sec |= sweep | _peer(repeats, duration) | _logging(repeats, duration)
     return {
         "machine": f"{platform.machine()}, {platform.python_version()}, mujoco "
         f"{mujoco.__version__}, numpy {np.__version__}",
@@ -160,25 +184,15 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
             "duration_s": duration,
             "sweep_duration_s": sweep_duration,
             "sweep_variants": nsweep,
-            "substeps": cfg.substeps,
+            "substeps": twin.PlantConfig().substeps,
         },
-        "seconds": {
-            "single": t_single,
-            "raw_replay": t_raw,
-            "raw_idle": t_idle,
-            "sweep": t_sweep,
-            "rollout": t_roll,
-            "twin_ideal": t_twin_ideal,
-            "numpy_rk4": t_peer,
-            "tracking_run": t_scenario,
-            "tracking_rrd": t_rrd,
-        },
+        "seconds": sec,
         "ratios": {
-            "single_vs_raw": t_single / t_raw,
-            "single_vs_raw_idle": t_single / t_idle,
-            "sweep_vs_rollout": (steps / t_sweep) / (steps / t_roll),
-            "vs_numpy_rk4": t_peer / t_twin_ideal,
-            "logging_fraction": t_rrd / t_scenario,
+            "single_vs_raw": sec["single"] / sec["raw_replay"],
+            "single_vs_raw_idle": sec["single"] / sec["raw_idle"],
+            "sweep_vs_rollout": (steps / sec["sweep"]) / (steps / sec["rollout"]),
+            "vs_numpy_rk4": sec["numpy_rk4"] / sec["twin_ideal"],
+            "logging_fraction": sec["tracking_rrd"] / sec["tracking_run"],
         },
         "goals": {
             "single_vs_raw": "<= 3",
@@ -187,10 +201,10 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
             "logging_fraction": "<= 0.1",
         },
         "absolute": {
-            "single_real_time_factor": duration / t_single,
-            "sweep_real_time_factor": nsweep * sweep_duration / t_sweep,
-            "sweep_physics_steps_per_s": steps / t_sweep,
-            "rollout_physics_steps_per_s": steps / t_roll,
+            "single_real_time_factor": duration / sec["single"],
+            "sweep_real_time_factor": nsweep * sweep_duration / sec["sweep"],
+            "sweep_physics_steps_per_s": steps / sec["sweep"],
+            "rollout_physics_steps_per_s": steps / sec["rollout"],
             "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         },
     }

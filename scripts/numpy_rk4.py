@@ -1,7 +1,7 @@
 """A hand-written peer of the twin: fixed-step RK4 of eqs. (37)-(39) in plain numpy.
 
 This is the program a control engineer would otherwise write: the same controller and
-2.9 kHz zero-order hold, ideal sensors, the Sec IV uncertainty torque held per period,
+reference, 2.9 kHz zero-order hold, ideal sensors, the Sec IV uncertainty torque held per period,
 and RK4 with the twin's physics step (period / 4).  ``scripts/bench.py`` times it against
 the twin; ``tests/test_peer.py`` uses it to cross-check the twin's trajectory.
 
@@ -13,8 +13,9 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from twin.controllers.base import Controller, Observation
 
+from twin.controllers.base import Controller, Observation
+from twin.controllers.references import Reference
 from twin.plant.config import PlantConfig
 from twin.plant.dynamics import accelerations
 from twin.plant.params import ArmParams
@@ -25,6 +26,7 @@ def simulate_rk4(
     controller: Controller,
     params: ArmParams,
     *,
+    reference: Reference,
     duration: float,
     rate: float = 2900.0,
     substeps: int = 4,
@@ -47,6 +49,7 @@ def simulate_rk4(
     for k in range(n):
         t = k / rate
         obs.t[0], obs.z[0], obs.q[0], obs.zd[0], obs.qd[0] = t, x[0], x[1], x[2], x[3]
+        reference(obs.t, obs.q_ref, obs.qd_ref, obs.qdd_ref)
         u = float(np.clip(controller(obs)[0], -torque_max, torque_max))
         tau = u
         if uncertainty:
@@ -78,13 +81,11 @@ def main() -> None:
     """Runs the peer on the paper-sim SMC case and prints the RMS tracking error."""
     from twin.controllers.passive import SlidingMode
     from twin.controllers.references import CosineTracking
-
-    from twin.scenarios.registry import nominal_params
+    from twin.plant.nominal import NOMINAL
 
     duration = float(sys.argv[1]) if len(sys.argv) > 1 else 4.0
-    p = nominal_params()
     ref = CosineTracking()
-    log = simulate_rk4(SlidingMode(p, ref), p, duration=duration)
+    log = simulate_rk4(SlidingMode(NOMINAL), NOMINAL, reference=ref, duration=duration)
     qr, qd, qdd = (np.zeros_like(log["t"]) for _ in range(3))
     ref(log["t"], qr, qd, qdd)
     print(f"rms error {np.degrees(np.sqrt(np.mean((log['q'] - qr) ** 2))):.4f} deg")

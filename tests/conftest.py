@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from twin.controllers.base import Observation
 
 import twin
+from twin.controllers.base import Observation
 
 
 class FnController:

@@ -10,21 +10,25 @@ import pytest
 from twin.cli.main import main
 
 
-def test_demo_runs_and_prints_summary(capsys):
-    assert main(["demo", "--duration", "1.2"]) == 0
-    out = capsys.readouterr().out
-    assert "samples: 3480 at 2900 Hz" in out
-    assert "brake_engage" in out
+def test_coupling_scenario_runs_open_loop_and_locks(tmp_path, capsys):
+    import json
+
+    js = tmp_path / "c.json"
+    assert main(["run", "coupling", "--duration", "1.2", "--json", str(js)]) == 0
+    assert "pulse" in capsys.readouterr().out
+    metrics = json.loads(js.read_text())["results"]["pulse"]
+    assert metrics["rms_error_deg"] is None  # no reference: no tracking error
+    assert metrics["brake_events"] == 1  # the schedule's lock at 1.0 s
 
 
 @pytest.mark.parametrize(
     "argv",
     [
-        ["demo", "--duration", "0"],
-        ["demo", "--duration", "-1"],
-        ["demo", "--duration", "nan"],
-        ["demo", "--seed", "-2"],
-        ["dmeo"],
+        ["run", "coupling", "--duration", "0"],
+        ["run", "coupling", "--duration", "-1"],
+        ["run", "coupling", "--duration", "nan"],
+        ["run", "coupling", "--seed", "-2"],
+        ["demo"],
         [],
     ],
 )
@@ -40,14 +44,20 @@ def test_bad_usage_exits_2_with_one_line(argv):
     ("argv", "needle"),
     [
         (["run", "stpe"], "invalid choice: 'stpe'"),
-        (["run", "step", "--controller", "lqr"], "invalid choice: 'lqr'"),
+        (["run", "step", "--controller", "lqr"], "controller 'lqr': expected a built-in"),
         (["run", "payload", "--payload-mass", "-1"], "--payload-mass"),
         (["run", "payload", "--payload-mass", "nan"], "--payload-mass"),
         (["run", "step", "--duration", "0"], "--duration"),
         (["run", "position", "--target-elbow", "118"], "cannot be reached through the coupling"),
         (["run", "step", "--json", "/nonexistent-folder/x.json"], "does not exist"),
         (["reproduce", "--out", "/nonexistent-folder/sub"], "does not exist"),
-        (["run", "tracking", "--controller", "pd"], "allowed: smc, ctc, none"),
+        (["run", "tracking", "--controller", "pd"], "built-ins that do: smc, ctc, none"),
+        (["run", "step", "--set", "mass=1"], "unknown parameter 'mass'"),
+        (["run", "step", "--set", "payload_mass=-1"], "payload_mass must be >= 0"),
+        (["run", "step", "--set", "ctrl.lam=0"], "lambda must be finite and > 0"),
+        (["run", "step", "--set", "ctrl.kq=3"], "no controller of the run takes keyword 'kq'"),
+        (["run", "step", "--set", "seed"], "expected NAME=VALUE"),
+        (["run", "step", "--set", "q0=abc"], "not a number"),
     ],
 )
 def test_run_bad_usage(argv, needle):
@@ -70,37 +80,30 @@ def test_run_writes_json_and_npz(tmp_path, capsys):
     assert len(data["smc/t"]) == 1450 and "smc/s" in data
 
 
-def test_physics_failure_exits_1_and_keeps_data(tmp_path, monkeypatch):
+def test_physics_failure_exits_1_and_keeps_data(tmp_path):
+    """A user's controller that returns NaN at 0.2 s: exit 1, JSON and log of 0.2 s kept."""
     import json
 
     import numpy as np
 
-    import twin.scenarios.runs as sc
-
-    real = sc.simulate
-
-    def failing(*, controller, **kw):
-        inner = controller
-
-        class Breaks:
-            telemetry = getattr(inner, "telemetry", {})
-
-            def reset(self):
-                inner.reset()
-
-            def __call__(self, obs):
-                u = inner(obs)
-                self.telemetry = inner.telemetry
-                return u * np.nan if obs.t[0] >= 0.2 else u
-
-        return real(controller=Breaks(), **kw)
-
-    monkeypatch.setattr(sc, "simulate", failing)
+    law = tmp_path / "breaks.py"
+    law.write_text(
+        "import numpy as np\n"
+        "class Breaks:\n"
+        "    def reset(self):\n"
+        "        pass\n"
+        "    def __call__(self, obs):\n"
+        "        return np.where(obs.t >= 0.2, np.nan, 0.5)\n"
+    )
     js, npz = tmp_path / "f.json", tmp_path / "f.npz"
-    assert main(["run", "step", "--json", str(js), "--npz", str(npz)]) == 1
+    argv = ["run", "step", "--controller", f"{law}:Breaks", "--json", str(js), "--npz", str(npz)]
+    proc = subprocess.run([sys.executable, "-m", "twin", *argv], capture_output=True, text=True)
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "controller Breaks returned a non-finite torque" in proc.stderr
     body = json.loads(js.read_text())
-    assert body["failed"]["controller"] == "smc"
-    assert len(np.load(npz)["smc/t"]) == 580  # 0.2 s of samples kept
+    assert body["failed"]["controller"] == "Breaks"
+    assert len(np.load(npz)["Breaks/t"]) == 580  # 0.2 s of samples kept
 
 
 def test_list_one_line_each(capsys):
@@ -116,6 +119,8 @@ def test_list_one_line_each(capsys):
         "ctc",
         "pd",
         "none",
+        "coupling",
+        "pulse",
     ):
         assert sum(line.split()[0] == name for line in out.splitlines() if line.strip()) == 1
 

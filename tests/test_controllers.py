@@ -8,27 +8,32 @@ import sys
 
 import numpy as np
 import pytest
+
+import twin
 from twin.controllers.active import JointPD
 from twin.controllers.base import Observation
 from twin.controllers.passive import ComputedTorque, SlidingMode
 from twin.controllers.references import CosineTracking, MinimumJerk, Step
-
-import twin
 from twin.plant import dynamics as dyn
 from twin.scenarios.metrics import reach_time, reach_time_bound
+from twin.sim.goal import Goal
 
 
-def obs_of(t, z, q, zd, qd, brake=False):
+def obs_of(t, z, q, zd, qd, brake=False, ref=None):
+    """An observation; ``ref`` (a reference) fills q_ref, qd_ref, qdd_ref at ``t``."""
     o = Observation.zeros(np.size(t))
     o.t[:], o.z[:], o.q[:], o.zd[:], o.qd[:] = t, z, q, zd, qd
     o.brake[:] = brake
+    if ref is not None:
+        ref(o.t, o.q_ref, o.qd_ref, o.qdd_ref)
     return o
 
 
 def test_controllers_and_analytic_model_import_without_mujoco():
     code = (
         "import sys, twin.controllers.passive, twin.controllers.active, twin.controllers.position, "
-        "twin.controllers.references, twin.plant.dynamics, twin.scenarios.metrics; "
+        "twin.controllers.references, twin.controllers.open_loop, twin.plant.dynamics, "
+        "twin.plant.nominal, twin.scenarios.metrics; "
         "print('mujoco' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -74,8 +79,8 @@ def test_sliding_mode_matches_eq48_49(nominal_params):
     n = 50
     t, z, q = rng.uniform(0, 2, n), rng.uniform(-1, 0.5, n), rng.uniform(-1.5, 1.5, n)
     zd, qd = rng.uniform(-2, 2, n), rng.uniform(-3, 3, n)
-    smc = SlidingMode(p, CosineTracking())
-    u = smc(obs_of(t, z, q, zd, qd)).copy()
+    smc = SlidingMode(p)
+    u = smc(obs_of(t, z, q, zd, qd, ref=CosineTracking())).copy()
     qr, qdr, qddr = np.zeros(n), np.zeros(n), np.zeros(n)
     CosineTracking()(t, qr, qdr, qddr)
     e, ed = q - qr, qd - qdr
@@ -89,8 +94,9 @@ def test_sliding_mode_matches_eq48_49(nominal_params):
 
 def test_computed_torque_formula_and_default_gains(nominal_params):
     p = nominal_params
-    o = obs_of(np.array([0.3]), 0.0, np.array([-0.2]), np.array([0.5]), np.array([-1.0]))
-    ctc = ComputedTorque(p, CosineTracking())
+    o = obs_of(np.array([0.3]), 0.0, np.array([-0.2]), np.array([0.5]), np.array([-1.0]),
+               ref=CosineTracking())  # fmt: skip
+    ctc = ComputedTorque(p)
     u = ctc(o)[0]
     qr, qdr, qddr = np.zeros(1), np.zeros(1), np.zeros(1)
     CosineTracking()(o.t, qr, qdr, qddr)
@@ -111,16 +117,17 @@ def test_batch_equals_single(nominal_params):
         rng.uniform(-3, 3, n),
     )
     for law in (SlidingMode, ComputedTorque):
-        batch = law(nominal_params, CosineTracking())(obs_of(*args)).copy()
+        ref = CosineTracking()
+        batch = law(nominal_params)(obs_of(*args, ref=ref)).copy()
         for i in range(n):
-            single = law(nominal_params, CosineTracking())(obs_of(*(a[i : i + 1] for a in args)))
+            single = law(nominal_params)(obs_of(*(a[i : i + 1] for a in args), ref=ref))
             assert single[0] == batch[i]
 
 
 def test_singularity_gives_finite_torque_and_is_counted(nominal_params):
     qs = nominal_params.singular_angle
-    smc = SlidingMode(nominal_params, Step(0.0))
-    u = smc(obs_of(np.zeros(3), 0.0, np.array([qs, -qs, 0.1]), 1.0, 0.5))
+    smc = SlidingMode(nominal_params)
+    u = smc(obs_of(np.zeros(3), 0.0, np.array([qs, -qs, 0.1]), 1.0, 0.5, ref=Step(0.0)))
     assert np.all(np.isfinite(u))
     np.testing.assert_array_equal(smc.singular_samples, [1, 1, 0])
 
@@ -129,7 +136,10 @@ def test_ideal_step_reaches_within_eta_bound_and_stays():
     """Exact model, no uncertainty: |s| falls at >= eta outside the layer, never leaves it."""
     p = twin.arm_params(twin.build_model(twin.ideal_config()))
     r = twin.simulate(
-        controller=SlidingMode(p, Step(math.pi / 3)), duration=2.0, config=twin.ideal_config()
+        controller=SlidingMode(p),
+        duration=2.0,
+        config=twin.ideal_config(),
+        goal=Goal(Step(math.pi / 3), q_target=math.pi / 3),
     )
     L = r.log
     reach, stays = reach_time(L.t, L.s, 2.0)
@@ -143,9 +153,10 @@ def test_sliding_mode_is_robust_to_the_sec4_uncertainty():
     """With the bounds of eq. (49) covering eqs. (41)-(42), s stays in the layer."""
     p = twin.arm_params(twin.build_model(twin.ideal_config()))
     r = twin.simulate(
-        controller=SlidingMode(p, CosineTracking()),
+        controller=SlidingMode(p),
         duration=4.0,
         config=twin.ideal_config(uncertainty=True),
+        goal=Goal(CosineTracking()),
     )
     assert np.abs(r.log.s).max() <= 2.0
     # inside the layer the error is bounded by Phi / lambda = 0.2 rad (Slotine's bound)
@@ -153,21 +164,21 @@ def test_sliding_mode_is_robust_to_the_sec4_uncertainty():
 
 
 def test_joint_pd_moves_locked_arm(nominal_params):
-    ref = MinimumJerk(0.0, 0.5, 1.0)
     r = twin.simulate(
-        controller=JointPD(nominal_params, ref),
+        controller=JointPD(nominal_params, move_time=1.0),
         duration=2.0,
         config=twin.ideal_config(),
-        brake_engaged=True,
+        goal=Goal(z_target=0.5),
     )
+    assert r.log.brake.all()  # JointPD declares elbow_locked_at_start
     assert abs(r.log.z[-1] - 0.5) < 1e-3
     assert np.abs(r.log.z - r.log.z_ref).max() < 1e-3  # exact model: tracking to 1 mrad
 
 
 def test_bad_gains_rejected(nominal_params):
     with pytest.raises(ValueError, match="lambda"):
-        SlidingMode(nominal_params, Step(), lam=0.0)
+        SlidingMode(nominal_params, lam=0.0)
     with pytest.raises(ValueError, match="upsilon_b"):
-        SlidingMode(nominal_params, Step(), upsilon_b=1.0)
+        SlidingMode(nominal_params, upsilon_b=1.0)
     with pytest.raises(ValueError, match="duration"):
         MinimumJerk(0, 1, 0.0)

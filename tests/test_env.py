@@ -54,31 +54,71 @@ def test_action_spec_is_the_motor_rating_and_named_access():
     assert env.physics.named.data.qpos["elbow"][0] == 0.0
 
 
-def test_env_matches_simulate_for_the_same_torques():
-    """Same plant, same D/A, same sensors: the env's trajectory equals twin.simulate's."""
-    cfg = twin.PlantConfig(tach_noise_std=0.0)
-    env = twin_env.load("tracking", config=cfg, time_limit=0.2)
+def env_and_simulate(task, cfg, torque, duration, brake_at=None, seed=5):
+    """The env driven by torque(t) (and a brake command from ``brake_at``) vs twin.simulate."""
+    env = twin_env.load(task, config=cfg, time_limit=duration, seed=seed)
     ts = env.reset()
-    qs = []
+    states, obs = [], []
     k = 0
     while not ts.last():
-        ts = env.step(np.array([2.0 * math.sin(5 * k / 2900)]))
-        qs.append(env.physics.named.data.qpos["elbow"][0])
+        t = k / 2900
+        action = [torque(t)] if task == "tracking" else [torque(t), float(t >= brake_at)]
+        ts = env.step(np.array(action))
+        d = env.physics.named.data
+        states.append([d.qpos["shoulder"][0], d.qpos["elbow"][0], d.qvel["shoulder"][0],
+                       d.qvel["elbow"][0]])  # fmt: skip
+        obs.append([*ts.observation["encoders"], ts.observation["tachometer"][0],
+                    ts.observation["elbow_rate"][0], ts.observation["brake"][0]])  # fmt: skip
         k += 1
 
-    class Sine:
-        out = np.zeros(1)
-
+    class Open:
         def reset(self):
             pass
 
-        def __call__(self, obs):
-            self.out[0] = 2.0 * math.sin(5 * obs.t[0])
-            return self.out
+        def __call__(self, o):
+            return np.array([torque(float(o.t[0]))])
 
-    r = twin.simulate(controller=Sine(), duration=0.2, config=cfg)
+    schedule = [] if brake_at is None else [(brake_at, True)]
+    r = twin.simulate(controller=Open(), duration=duration, config=cfg, seed=seed,
+                      brake_schedule=schedule)  # fmt: skip
+    return np.array(states), np.array(obs), r
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [twin.PlantConfig(), twin.ideal_config(uncertainty=True), twin.PlantConfig(uncertainty=True)],
+    ids=["realistic", "paper-sim", "realistic+uncertainty"],
+)
+def test_env_is_bit_identical_to_simulate(cfg):
+    """Same rig component, same seed: the env's states and observations equal the log's."""
+    states, obs, r = env_and_simulate("tracking", cfg, lambda t: 3.0 * math.sin(5 * t), 0.3)
+    log = r.log
     # the log holds the state at the start of each period; the env reports it at the end
-    np.testing.assert_allclose(qs[:-1], r.log.q[1:], atol=1e-12)
+    true = np.column_stack([log.z, log.q, log.zd, log.qd])[1:]
+    np.testing.assert_array_equal(states[:-1], true)
+    meas = np.column_stack([log.z_meas, log.q_meas, log.zd_meas, log.qd_meas, log.brake])[1:]
+    np.testing.assert_array_equal(obs[:-1], meas)
+    if cfg.uncertainty:
+        assert np.abs(log.tau_dist).max() > 0.1  # the Sec IV torque acted in both
+
+
+def test_env_brake_is_bit_identical_to_simulate():
+    cfg = twin.PlantConfig()
+    states, obs, r = env_and_simulate("position", cfg, lambda t: 2.0, 0.3, brake_at=0.1)
+    true = np.column_stack([r.log.z, r.log.q, r.log.zd, r.log.qd])[1:]
+    np.testing.assert_array_equal(states[:-1], true)
+    np.testing.assert_array_equal(obs[:-1, 4], r.log.brake[1:])
+    assert r.log.brake.any()
+
+
+def test_env_monitor_ends_a_diverged_episode():
+    env = twin_env.load("tracking", config=twin.ideal_config(), time_limit=0.5)
+    env.reset()
+    ts = env.step(np.array([0.0]))
+    env.physics.named.data.qvel["elbow"] = 5e3  # beyond the monitor's 1000 rad/s
+    ts = env.step(np.array([0.0]))
+    assert ts.last() and ts.discount == 0.0
+    assert env.task.monitor.failures[0].reason == "simulation diverged"
 
 
 def test_brake_is_part_of_the_position_action():

@@ -100,8 +100,8 @@ def test_bad_simulate_arguments(kwargs, needle):
 
 
 def test_unknown_joint_name():
-    with pytest.raises(ValueError, match="unknown joint name 'elbow'; allowed: active, passive"):
-        joint_address(twin.build_model(), "elbow")
+    with pytest.raises(ValueError, match="unknown joint name 'wrist'; allowed: shoulder, elbow"):
+        joint_address(twin.build_model(), "wrist")
 
 
 def test_unreadable_or_wrong_model_file(tmp_path):

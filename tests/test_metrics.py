@@ -51,6 +51,7 @@ def test_error_change_and_reduction():
 class FakeLog:
     def __init__(self, **arrays):
         self.arrays = arrays
+        self.length = len(arrays["t"])
         for k, v in arrays.items():
             setattr(self, k, v)
 
@@ -67,11 +68,16 @@ def test_tracking_metrics_block():
         dac_saturated=np.zeros(4, bool),
         tach_saturated=np.array([0, 1, 1, 0], bool),
     )
-    m = metrics.tracking_metrics(log, phi=2.0)
+    assert metrics.tracking_metrics(log)["reach_time_s"] is None  # no phi: not a layer law
+    log = FakeLog(**log.arrays, phi=np.full(4, 2.0))  # a boundary-layer law logs its Phi
+    m = metrics.tracking_metrics(log)
     assert m["max_error_deg"] == pytest.approx(2.0)
     assert m["final_error_deg"] == pytest.approx(0.5)
     assert m["rms_torque_nm"] == pytest.approx(1.0)
     assert m["shoulder_range_deg"] == [pytest.approx(-10.0), pytest.approx(20.0)]
     assert m["reach_time_s"] == pytest.approx(0.5) and m["stays_in_layer"]
     assert m["tach_saturated_samples"] == 2
-    assert metrics.tracking_metrics(log)["reach_time_s"] is None
+    no_ref = FakeLog(**{**log.arrays, "q_ref": np.full(4, np.nan)})
+    m = metrics.tracking_metrics(no_ref)  # an open-loop run: no error metrics, never NaN
+    assert m["rms_error_deg"] is None and m["max_error_deg"] is None
+    assert m["rms_torque_nm"] == pytest.approx(1.0)

@@ -9,11 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from twin.controllers.passive import SlidingMode
-from twin.controllers.references import CosineTracking
 
 import twin
-from twin.scenarios.registry import nominal_params
+from twin.controllers.passive import SlidingMode
+from twin.controllers.references import CosineTracking
+from twin.plant.nominal import nominal_params
+from twin.sim.goal import Goal
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
@@ -28,11 +29,12 @@ def load(name):
 def test_numpy_rk4_peer_matches_the_twin():
     peer = load("numpy_rk4")
     p = nominal_params()
-    ref = peer.simulate_rk4(SlidingMode(p, CosineTracking()), p, duration=1.0)
+    ref = peer.simulate_rk4(SlidingMode(p), p, reference=CosineTracking(), duration=1.0)
     run = twin.simulate(
-        controller=SlidingMode(p, CosineTracking()),
+        controller=SlidingMode(p),
         duration=1.0,
         config=twin.ideal_config(uncertainty=True),
+        goal=Goal(CosineTracking()),
     )
     # Same ODE (eq. 37 + the held Sec IV torque), same RK4 step, same controller: only the
     # order of floating-point operations differs.  Seen: 3e-16 rad; bound 1e-9 rad leaves

@@ -5,9 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from twin.controllers.base import NoControl
 
 import twin
+from twin.controllers.base import NoControl
 from twin.plant import dynamics as dyn
 from twin.rig.uncertainty import uncertain_reduced, uncertainty_torque
 

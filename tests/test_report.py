@@ -24,7 +24,7 @@ EXPECTED = [
 
 
 def test_report_writes_every_figure(reproduced, tmp_path):
-    paths = write_report(reproduced["runs"], tmp_path / "figs")
+    paths = write_report(reproduced.runs, tmp_path / "figs")
     assert [p.stem for p in paths] == EXPECTED
     for p in paths:
         head = p.read_bytes()[:8]

@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from twin.scenarios.registry import SCENARIOS, get_scenario, plant_config
+from twin.scenarios.registry import SCENARIOS, get_scenario
+from twin.scenarios.reproduce import PAPER_SCENARIOS
 from twin.scenarios.runs import run_scenario
 
 
@@ -16,14 +17,14 @@ def test_unknown_scenario_lists_known():
 
 
 def test_controller_must_apply():
-    with pytest.raises(ValueError, match="controller 'pd' does not apply to scenario 'tracking'"):
-        run_scenario("tracking", "pd", duration=0.1)
+    with pytest.raises(ValueError, match="controller 'pd' does not apply to tracking scenarios"):
+        run_scenario("tracking", ["pd"], duration=0.1)
 
 
 def test_payload_is_108_percent_of_link2():
-    cfg = plant_config(get_scenario("payload"))
+    cfg = get_scenario("payload").plant_config()
     assert cfg.payload_mass == pytest.approx(1.08 * 0.836)
-    assert plant_config(get_scenario("tracking")).payload_mass == 0.0
+    assert get_scenario("tracking").plant_config().payload_mass == 0.0
 
 
 def test_scenario_configs_follow_the_paper():
@@ -38,8 +39,8 @@ def test_position_target_near_singularity_rejected():
 
 
 def test_reproduce_json_contract(reproduced):
-    body = reproduced["json"]
-    assert set(body["scenarios"]) == set(SCENARIOS)
+    body = reproduced.body
+    assert set(body["scenarios"]) == set(PAPER_SCENARIOS)
     keys = {
         "rms_error_deg",
         "max_error_deg",
@@ -60,7 +61,7 @@ def test_reproduce_json_contract(reproduced):
 
 
 def test_position_two_step_succeeds(reproduced):
-    run = reproduced["runs"]["position"]["smc"]
+    run = reproduced.runs["position"]["smc"]
     m = run.metrics
     assert m["success"]
     assert abs(m["final_elbow_error_deg"]) <= 1.0 and abs(m["final_shoulder_error_deg"]) <= 0.5
@@ -92,11 +93,11 @@ REGRESSION = {
 @pytest.mark.parametrize(("key", "value"), list(REGRESSION.items()))
 def test_regression_values(reproduced, key, value):
     scenario, controller, metric = key
-    got = reproduced["json"]["scenarios"][scenario]["results"][controller][metric]
+    got = reproduced.body["scenarios"][scenario]["results"][controller][metric]
     assert got == pytest.approx(value, rel=0.05)
 
 
 def test_claim_verdicts_as_measured(reproduced):
     """The verdicts the twin gives today (regression, not a target to tune for)."""
-    verdicts = {c["id"]: c["holds"] for c in reproduced["json"]["claims"]}
+    verdicts = {c["id"]: c["holds"] for c in reproduced.body["claims"]}
     assert verdicts == {"a": True, "b": False, "c": False, "d": True, "e": True}

@@ -19,3 +19,18 @@ def test_ruff_check_and_format_clean():
         ["ruff", "format", "--check", "."], cwd=ROOT, capture_output=True, text=True
     )
     assert fmt.returncode == 0, fmt.stdout
+
+
+def test_no_function_is_longer_than_one_screen():
+    """Functions short enough to read in one screen: at most 100 lines each (issue 8's bound)."""
+    import ast
+
+    long = []
+    for folder in ("twin", "controllers", "scripts"):
+        for path in (ROOT / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    size = node.end_lineno - node.lineno + 1
+                    if size > 100:
+                        long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} ({size})")
+    assert not long, long

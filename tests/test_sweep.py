@@ -9,13 +9,14 @@ import tracemalloc
 
 import numpy as np
 import pytest
-from twin.controllers.passive import SlidingMode
-from twin.controllers.references import CosineTracking
 
 import twin
-from twin.scenarios.registry import nominal_params
+from twin.controllers.passive import SlidingMode
+from twin.controllers.references import CosineTracking
+from twin.plant.nominal import nominal_params
 from twin.scenarios.runs import run_scenario
 from twin.sim.engine import run_batch, variant_result
+from twin.sim.goal import Goal
 from twin.sweeps.run import run_chunk, run_sweep
 from twin.sweeps.spec import SweepSpec, read_sweep_file, variants
 
@@ -32,20 +33,22 @@ def test_mixed_batch_equals_single_runs_bit_for_bit():
     seeds = [0, 1, 2, 3]
     p = nominal_params()
     batch = run_batch(
-        controller=SlidingMode(p, CosineTracking(), lam=np.array([10, 8, 12, 10.0])),
+        controller=SlidingMode(p, lam=np.array([10, 8, 12, 10.0])),
         configs=configs,
         duration=0.5,
         initial_states=states,
         brake_engaged=np.zeros(4, bool),
         seeds=seeds,
+        goal=Goal(CosineTracking()),
     )
     for i, cfg in enumerate(configs):
         alone = twin.simulate(
-            controller=SlidingMode(p, CosineTracking(), lam=[10, 8, 12, 10.0][i]),
+            controller=SlidingMode(p, lam=[10, 8, 12, 10.0][i]),
             duration=0.5,
             config=cfg,
             initial_state=states[i],
             seed=seeds[i],
+            goal=Goal(CosineTracking()),
         )
         mine = variant_result(batch, i)
         for key, value in alone.log.as_dict().items():
@@ -56,7 +59,7 @@ def test_mixed_batch_equals_single_runs_bit_for_bit():
 def test_failed_variant_does_not_stop_the_batch():
     class NanForOne:
         def __init__(self):
-            self.inner = SlidingMode(nominal_params(), CosineTracking())
+            self.inner = SlidingMode(nominal_params())
 
         def reset(self):
             self.inner.reset()
@@ -75,9 +78,10 @@ def test_failed_variant_does_not_stop_the_batch():
         initial_states=np.zeros((3, 4)),
         brake_engaged=np.zeros(3, bool),
         seeds=[0, 1, 2],
+        goal=Goal(CosineTracking()),
     )
     assert batch.failures[0] is None and batch.failures[2] is None
-    assert batch.failures[1].reason == "controller returned a non-finite torque"
+    assert batch.failures[1].reason == "controller NanForOne returned a non-finite torque"
     assert batch.failures[1].t == pytest.approx(0.1, abs=1 / 2900)
     np.testing.assert_array_equal(batch.log.lengths, [870, 290, 870])
 
@@ -88,25 +92,26 @@ def test_sweep_variant_equals_twin_run(tmp_path):
     for row in rows:
         single = run_scenario(
             "payload",
-            row["controller"],
+            [row["controller"]],
             duration=0.5,
-            payload_mass=row["payload_mass"],
-            seed=row["variant"],
+            values={"payload_mass": row["payload_mass"], "seed": row["variant"]},
         )
-        metrics = single[row["controller"]].metrics
+        metrics = single.runs[row["controller"]].metrics
         for key, value in metrics.items():
             assert row[key] == value, key  # bit-identical: same engine, B = 1 vs B = 2
 
 
 def test_grid_and_monte_carlo_variants():
     spec = SweepSpec(
-        scenario="tracking", grid={"lam": (5.0, 10.0), "phi": (1.0, 2.0)}, controllers=("smc",)
+        scenario="tracking",
+        grid={"ctrl.lam": (5.0, 10.0), "ctrl.phi": (1.0, 2.0)},
+        controllers=("smc",),
     )
     assert variants(spec) == [
-        {"lam": 5.0, "phi": 1.0},
-        {"lam": 5.0, "phi": 2.0},
-        {"lam": 10.0, "phi": 1.0},
-        {"lam": 10.0, "phi": 2.0},
+        {"ctrl.lam": 5.0, "ctrl.phi": 1.0},
+        {"ctrl.lam": 5.0, "ctrl.phi": 2.0},
+        {"ctrl.lam": 10.0, "ctrl.phi": 1.0},
+        {"ctrl.lam": 10.0, "ctrl.phi": 2.0},
     ]
     mc = SweepSpec(scenario="tracking", samples=5, ranges={"payload_mass": (0.0, 1.0)}, seed=4)
     first, again = variants(mc), variants(mc)
@@ -116,7 +121,7 @@ def test_grid_and_monte_carlo_variants():
 
 def test_gain_sweep_changes_the_result():
     spec = SweepSpec(
-        scenario="paper-sim", grid={"lam": (5.0, 20.0)}, controllers=("smc",), duration=0.5
+        scenario="paper-sim", grid={"ctrl.lam": (5.0, 20.0)}, controllers=("smc",), duration=0.5
     )
     rows = run_chunk(spec, 0, 2)
     assert rows[0]["rms_error_deg"] != rows[1]["rms_error_deg"]
@@ -195,7 +200,7 @@ def test_toml_file(tmp_path):
 @pytest.mark.parametrize(
     ("text", "needle"),
     [
-        ("scenario = 'payload'\n[grid]\nmass = [1.0]\n", "unknown sweep parameter 'mass'"),
+        ("scenario = 'payload'\n[grid]\nmass = [1.0]\n", "unknown parameter 'mass'"),
         ("scenario = 'payload'\n[grid]\n", "empty sweep"),
         ("scenario = 'payload'\n[grid]\npayload_mass = [-1.0]\n", "must be >= 0"),
         ("scenario = 'payload'\n[grid]\npayload_mass = []\n", "has no values"),
@@ -211,7 +216,7 @@ def test_bad_sweep_files_exit_2(tmp_path, text, needle):
         [
             sys.executable,
             "-m",
-            "twin.cli.main",
+            "twin",
             "sweep",
             "--file",
             str(path),
@@ -226,37 +231,24 @@ def test_bad_sweep_files_exit_2(tmp_path, text, needle):
     assert len(lines) == 1 and needle in lines[0], proc.stderr
 
 
-def test_failed_variant_is_recorded_and_the_sweep_goes_on(monkeypatch):
-    import twin.sweeps.run as sw
-
-    real = sw.make_controller
-
-    def breaks_second(*args, **kwargs):
-        inner = real(*args, **kwargs)
-
-        class Wrapped:
-            def __init__(self):
-                self.telemetry = {}
-
-            def reset(self):
-                inner.reset()
-
-            def __call__(self, obs):
-                u = inner(obs).copy()
-                self.telemetry = inner.telemetry
-                u[1] = np.nan
-                return u
-
-        return Wrapped()
-
-    monkeypatch.setattr(sw, "make_controller", breaks_second)
+def test_failed_variant_is_recorded_and_the_sweep_goes_on(tmp_path):
+    law = tmp_path / "nan_second.py"
+    law.write_text(
+        "import numpy as np\n"
+        "from twin.controllers.passive import SlidingMode\n"
+        "class NanSecond(SlidingMode):\n"
+        "    def __call__(self, obs):\n"
+        "        u = super().__call__(obs).copy()\n"
+        "        u[1] = np.nan\n"
+        "        return u\n"
+    )
     spec = SweepSpec(
         scenario="tracking",
         grid={"payload_mass": (0.0, 0.3, 0.6)},
         duration=0.2,
-        controllers=("smc",),
+        controllers=(f"{law}:NanSecond",),
     )
     rows = run_chunk(spec, 0, 3)
     assert [r["failed"] for r in rows] == [False, True, False]
-    assert rows[1]["reason"] == "controller returned a non-finite torque"
+    assert rows[1]["reason"] == "controller NanSecond returned a non-finite torque"
     assert "rms_error_deg" in rows[0] and "rms_error_deg" not in rows[1]

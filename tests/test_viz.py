@@ -17,7 +17,7 @@ from twin.scenarios.runs import run_scenario
 def tracking_rrd(tmp_path_factory):
     runs = run_scenario("tracking", duration=0.5)
     path = tmp_path_factory.mktemp("rrd") / "tracking.rrd"
-    write_rrd(path, "tracking", runs)
+    write_rrd(path, runs)
     return path, runs
 
 
@@ -36,7 +36,7 @@ def rows_by_entity(path):
 def test_time_series_have_one_row_per_sample(tracking_rrd):
     path, runs = tracking_rrd
     rows, _ = rows_by_entity(path)
-    n = runs["smc"].result.log.length
+    n = runs.runs["smc"].result.log.length
     assert n == 1450
     series = [
         "joints/q",
@@ -76,7 +76,7 @@ def test_static_scene_and_events(tracking_rrd):
         "/smc/phase/layer",
     ):
         assert e in static, e
-    n_events = len(runs["smc"].result.events)
+    n_events = len(runs.runs["smc"].result.events)
     assert rows.get("/smc/events", 0) == n_events
 
 
@@ -110,3 +110,17 @@ def test_cli_writes_rrd_without_display(tmp_path):
     assert proc.returncode == 0, proc.stderr
     rows, _ = rows_by_entity(out)
     assert rows["/smc/joints/q"] == 870
+
+
+def test_recording_ids_are_unique_per_run_and_deterministic(tmp_path):
+    """Two step.rrd from different seeds never merge in the viewer; the same run repeats."""
+
+    def rid(seed, name):
+        path = tmp_path / name
+        write_rrd(path, run_scenario("step", duration=0.2, seed=seed))
+        (entry,) = [e for e in RrdReader(path).recordings() if e.kind == "recording"]
+        return entry.recording_id
+
+    a, b, again = rid(0, "a.rrd"), rid(1, "b.rrd"), rid(0, "c.rrd")
+    assert a != b
+    assert a == again

@@ -95,18 +95,20 @@ def tracking_metrics(log: Any, q_ref: ArrayLike | None = None) -> dict[str, Any]
         q_ref: The elbow reference [rad] (scalar or (N,)); default: the logged ``q_ref``.
 
     Returns:
-        rms/max/final error [deg], rms/max applied torque [N m], shoulder range [deg],
+        rms/max/final error [deg] (None without a reference: an open-loop run, or a
+        non-finite state), rms/max applied torque [N m], shoulder range [deg],
         reach time [s] or None, whether s stays in the layer, saturation counts.
     """
     err = log.q - (log.q_ref if q_ref is None else np.asarray(q_ref, dtype=float))
+    has_ref = bool(np.isfinite(err).all())  # the engine logs NaN when there is no reference
     reach, stays = (None, False)
     if "s" in log.arrays and "phi" in log.arrays and log.length:
         reach, stays = reach_time(log.t, log.s, log.phi)
     z = log.z
     return {
-        "rms_error_deg": math.degrees(rms(err)),
-        "max_error_deg": math.degrees(max_abs(err)),
-        "final_error_deg": math.degrees(float(err[-1])) if err.size else 0.0,
+        "rms_error_deg": math.degrees(rms(err)) if has_ref else None,
+        "max_error_deg": math.degrees(max_abs(err)) if has_ref else None,
+        "final_error_deg": math.degrees(float(err[-1])) if has_ref and err.size else None,
         "rms_torque_nm": rms(log.u_applied),
         "max_torque_nm": max_abs(log.u_applied),
         "shoulder_range_deg": [math.degrees(float(z.min())), math.degrees(float(z.max()))]

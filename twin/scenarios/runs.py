@@ -101,6 +101,12 @@ def scenario_metrics(
         metrics = position_metrics(result, *targets)
     else:
         metrics = tracking_metrics(log)
+    if scenario.kind == "open-loop":  # no reference: how far the coupling swung the elbow
+        q = log.q
+        metrics["elbow_range_deg"] = [math.degrees(float(q.min())), math.degrees(float(q.max()))]
+        metrics["brake_events"] = len(result.events_of("brake_engage")) + len(
+            result.events_of("brake_release")
+        )
     metrics["limit_hits"] = result.limit_hits
     if nominal is not None:
         err, base = log.q - log.q_ref, nominal.log.q - nominal.log.q_ref
@@ -197,13 +203,15 @@ def run_scenario(
     targets = scenario.targets(q_target, z_target)
     values = dict(values or {})
     check_ctrl_keywords(specs, scenario, values)
+    for spec in specs:  # every controller is built once before any run: errors come first
+        mine = values_for(spec, scenario, values)
+        spec.build(scenario.kind, setup(scenario.plant_config(ideal=ideal), mine, seed).ctrl)
     span = scenario.duration if duration is None else duration
     out = ScenarioRuns(name, {})
     for spec in specs:
-        if progress:
-            progress(f"{name}: {spec.name}")
         tick = None
-        if progress and span >= LONG_RUN_S:
+        if progress and span >= LONG_RUN_S:  # short runs print nothing but their result
+            progress(f"{name}: {spec.name}")
             tick = lambda done, total, c=spec.name: progress(  # noqa: E731
                 f"{name}: {c} {done:.0f} / {total:g} s simulated"
             )

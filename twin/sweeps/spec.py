@@ -12,6 +12,7 @@ import math
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -149,16 +150,26 @@ def read_sweep_file(path: Path) -> SweepSpec:
     if "scenario" not in data:
         raise ValueError(f"sweep file {str(path)!r} has no 'scenario'")
     mc = data.get("monte_carlo", {})
+    grid = _dotted(data.get("grid", {}))
     return SweepSpec(
         scenario=data["scenario"],
         controllers=tuple(data.get("controllers", ())),
-        grid={
-            k: tuple(v) if isinstance(v, list) else (v,) for k, v in data.get("grid", {}).items()
-        },
+        grid={k: tuple(v) if isinstance(v, list) else (v,) for k, v in grid.items()},
         samples=mc.get("samples", 0),
-        ranges={k: tuple(v) for k, v in mc.get("ranges", {}).items()},
+        ranges={k: tuple(v) for k, v in _dotted(mc.get("ranges", {})).items()},
         seed=data.get("seed", mc.get("seed", 0)),
         duration=data.get("duration"),
         ideal=data.get("ideal"),
         chunk=data.get("chunk", 64),
     )
+
+
+def _dotted(table: Mapping[str, Any]) -> dict[str, Any]:
+    """``ctrl.kp = [...]`` (a sub-table in TOML) and ``"ctrl.kp" = [...]`` alike."""
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        if key == "ctrl" and isinstance(value, dict):
+            out.update({f"ctrl.{k}": v for k, v in value.items()})
+        else:
+            out[key] = value
+    return out

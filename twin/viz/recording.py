@@ -110,8 +110,9 @@ def recording_id(title: str, runs: Mapping[str, tuple[Any, Sequence[Event]]]) ->
     digest = hashlib.sha256(title.encode())
     for name, (log, _) in runs.items():
         digest.update(name.encode())
-        for channel in ("t", "z", "q", "u_applied"):
-            digest.update(np.ascontiguousarray(getattr(log, channel)).tobytes())
+        for channel, values in sorted(log.as_dict().items()):  # every channel: seeds differ
+            digest.update(channel.encode())
+            digest.update(np.ascontiguousarray(values).tobytes())
     return str(uuid.UUID(bytes=digest.digest()[:16], version=5))
 
 
