@@ -14,9 +14,9 @@
   Choices where the paper is silent (see docs/assumptions.md):
     * the 210 deg sweep is placed at [-150, +60] deg (asymmetric: the tracking experiment of
       Sec V.C drives the shoulder far negative, see docs/assumptions.md);
-    * harmonic-drive friction at the active joint: viscous 0.1 N m s/rad, Coulomb 0.5 N m
+    * harmonic-drive friction at the shoulder: viscous 0.1 N m s/rad, Coulomb 0.5 N m
       (defaults below; the twin's ideal configuration zeroes them);
-    * the brake is a joint equality on `passive`, inactive at start; the twin writes the lock
+    * the brake is a joint equality on `elbow`, inactive at start; the twin writes the lock
       angle into its data at engagement.  solref/solimp make it stiff (see docs).
     * payload: a point mass at the tip of link 2, 0 kg by default (Sec V.D raises it).
   Units: SI, radians.  diaginertia of a link along x is (1e-6, I, I): MuJoCo needs the triangle

@@ -1,8 +1,10 @@
 <!--
   Scene for the passive-jointed arm: includes the robot (passive_arm.xml) and adds the
-  integrator settings, floor, light and two cameras.  The timestep is 1/(2900*4) s: four
-  RK4 physics steps per 2.9 kHz control period (Sec V.A sampling rate); the twin checks that
-  the timestep divides the period exactly.  See docs/assumptions.md for why RK4 and 4 substeps.
+  integrator settings, floor, light and two cameras.  The timestep below is 1/(2900*4) s: four
+  RK4 physics steps per 2.9 kHz control period (Sec V.A sampling rate), the default.  The
+  twin's build_model sets timestep = 1 / (sample_rate * substeps) from its PlantConfig, so
+  this value is what a plain MuJoCo viewer uses.  See docs/assumptions.md for why RK4 and 4
+  substeps.
 -->
 <mujoco model="passive_arm_scene">
   <include file="passive_arm.xml"/>

@@ -62,7 +62,8 @@ def test_mass_matrix_and_bias_match_eq37(payload):
         expect = np.array([[h11, h12], [h12, h22]])
         worst_m = max(worst_m, np.abs(M[np.ix_(ix, ix)] - expect).max())
         worst_c = max(worst_c, abs(data.qfrc_bias[h.z_dof] - c1), abs(data.qfrc_bias[h.q_dof] - c2))
-    # 1e-9 (issue): both sides are exact rigid-body algebra; seen ~1e-15.
+    # Bound 1e-9: both sides are exact rigid-body algebra, so only round-off separates
+    # them (seen ~1e-15); a wrong term of any Table 1 size would be >= 1e-4.
     assert worst_m <= 1e-9
     assert worst_c <= 1e-9
 
@@ -187,7 +188,16 @@ def test_payload_folds_into_link2():
 
 def test_mjcf_ships_as_package_data(tmp_path: Path):
     """A non-editable install carries the XML files next to the models package."""
-    root = Path(__file__).resolve().parents[1]
+    import shutil
+
+    # a copy of the tree: pip builds in place, and a build/ folder left in the repository
+    # could carry files that were deleted since
+    root = tmp_path / "src"
+    shutil.copytree(
+        Path(__file__).resolve().parents[1],
+        root,
+        ignore=shutil.ignore_patterns(".git", "build", "*.egg-info", "__pycache__", "out"),
+    )
     target = tmp_path / "site"
     subprocess.run(
         [

@@ -26,7 +26,9 @@ def test_energy_and_momentum_conserved(state):
     L = r.log
     energy = dyn.kinetic_energy(p, L.q, L.zd, L.qd)
     momentum = dyn.shoulder_momentum(p, L.q, L.zd, L.qd)
-    # 1e-6 relative over 5 s (issue); RK4 at 4 substeps gives ~1e-14 (Euler: ~1e-4).
+    # Bound 1e-6 relative over 5 s: a drift that small is invisible next to the rig's
+    # friction (0.1 N m s/rad dissipates ~1e-2 of the energy per second); RK4 at 4
+    # substeps gives ~1e-14 (Euler: ~1e-4, which this bound would catch).
     assert np.abs(energy - energy[0]).max() / energy[0] <= 1e-6
     assert np.abs(momentum - momentum[0]).max() / abs(momentum[0]) <= 1e-6
 
@@ -57,7 +59,8 @@ def test_brake_holds_and_arm_turns_as_one_body(amp, bound):
     zdd = np.diff(L.zd) * 2900.0
     steady = np.diff(L.u_applied) == 0.0
     rel = np.abs(zdd[steady] - L.u_applied[:-1][steady] / h11) / (amp / h11)
-    # 1e-3 (issue); seen 4.4e-5: the soft lock lets the elbow move ~1e-7 rad.
+    # Bound 1e-3 relative: a 0.1 % error in the locked arm's inertia is below Table 1's
+    # 3-4 significant digits; seen 4.4e-5 (the soft lock lets the elbow move ~1e-7 rad).
     assert rel.max() <= 1e-3
     # the holding torque is logged every sample and equals the elbow's share H21 z''
     h21 = dyn.mass_matrix(p, q_lock)[1]

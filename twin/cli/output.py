@@ -100,7 +100,7 @@ def write_run(
 
 
 def write_reproduce(rep: Reproduction, out_dir: Path | None, json_path: Path | None) -> None:
-    """Writes the reproduce JSON and, in ``out_dir``, one .npz and .rrd per scenario."""
+    """Writes the reproduce JSON; in ``out_dir`` .npz/.rrd per scenario and reproduce.json."""
     if json_path is not None:
         write_json(json_path, rep.body)
     if out_dir is not None:

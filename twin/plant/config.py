@@ -2,7 +2,7 @@
 
 Physical parameters of the arm live in the MJCF only (see ``twin.plant.params``); this module
 holds what the MJCF cannot express: the DT2811 board's converters (Sec V.A), the encoder
-resolution, the passive-velocity filter, brake latency, friction switches and the Sec IV
+resolution, the elbow-rate filter, brake latency, friction switches and the Sec IV
 uncertainty.  Every default is documented in docs/assumptions.md with its source.
 
 ``ideal=True`` switches every sensor, converter, filter, latency and friction effect off:
@@ -16,14 +16,14 @@ import math
 
 SAMPLE_RATE_HZ = 2900.0  # Sec V.A: "sampling rate of 2.9 kHz"
 ENCODER_COUNTS_PER_REV = 1000  # Sec V.A: 1000 pulses/rev -> 0.006283 rad, no x4 decoding
-TACH_RESOLUTION = 0.0005411  # Sec V.A: rad/s per A/D count at the active joint
+TACH_RESOLUTION = 0.0005411  # Sec V.A: rad/s per A/D count at the shoulder
 CONVERTER_BITS = 12  # Sec V.A: 12-bit D/A and A/D on the DT2811-PGH
 DAC_VOLTS = 5.0  # Sec V.A: D/A range +-5.0 V
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class PlantConfig:
-    """Options of the simulated plant.  All fields are keyword arguments with defaults.
+    """Options of the simulated plant.  All fields are keyword-only, with defaults.
 
     Attributes:
         ideal: Turn every quantization, filter, D/A, latency and friction effect off.
@@ -31,16 +31,16 @@ class PlantConfig:
         substeps: Physics steps per control period (positive integer).
         payload_mass: Payload mass at the payload body [kg] (0 = nominal arm).
         payload_distance: Elbow to payload [m] along link 2; None keeps the MJCF's (the tip).
-        friction: Harmonic-drive friction at the active joint on/off.
+        friction: Harmonic-drive friction at the shoulder on/off.
         friction_viscous: Viscous coefficient [N m s/rad]; None keeps the MJCF's damping.
         friction_coulomb: Coulomb level [N m]; None keeps the MJCF's frictionloss.
         encoder_counts: Encoder counts per revolution on both joints.
-        tach_resolution: Tachometer A/D resolution at the active joint [rad/s per count].
+        tach_resolution: Tachometer A/D resolution at the shoulder [rad/s per count].
         tach_noise_std: Gaussian noise on the tachometer voltage, in rad/s, before the A/D.
         converter_bits: Bits of the D/A and the A/D.
         dac_volts: D/A full scale [V]; +-dac_volts maps to +-rated joint torque.
         velocity_filter_hz: Cut-off of the 2nd-order Butterworth on the differentiated
-            passive encoder [Hz].
+            elbow encoder [Hz].
         brake_engage_latency: Delay from engage command to lock [s].
         brake_release_latency: Delay from release command to free [s].
         uncertainty: Apply the Sec IV uncertainty, eqs. (41)-(42), while the elbow is free.

@@ -15,7 +15,7 @@ batch axis is the usual case) and returns arrays of that shape; nothing assumes 
     q'' = f + b u,  b = [H12 - H11 H22 / H21]^-1,
           f = b (H11 h z'^2 / H21 + 2 h z' q' + h q'^2)                    (39)
 
-b -> 0 where H21 -> 0 (|q| near 120.8 deg for Table 1): there the passive joint cannot be
+b -> 0 where H21 -> 0 (|q| near 120.8 deg for Table 1): there the elbow cannot be
 steered.  :func:`reduced` is written over the common denominator H21 H12 - H11 H22 (= -det H,
 never zero), so at H21 = 0 it returns b = 0 and the finite f = -h z'^2 / H22 instead of a NaN.
 """

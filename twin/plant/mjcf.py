@@ -25,16 +25,16 @@ class Handles:
     """Indices of the named elements, resolved once per model.
 
     Attributes:
-        z_qpos: qpos address of joint ``active``.
-        q_qpos: qpos address of joint ``passive``.
-        z_dof: dof address of ``active``.
-        q_dof: dof address of ``passive``.
+        z_qpos: qpos address of joint ``shoulder``.
+        q_qpos: qpos address of joint ``elbow``.
+        z_dof: dof address of ``shoulder``.
+        q_dof: dof address of ``elbow``.
         motor: Actuator id of ``motor``.
         brake: Equality id of ``brake``.
         payload: Body id of ``payload``.
         gear: Transmission gear of ``motor`` (joint torque per unit ctrl).
         ctrl_max: Upper end of the motor's ctrlrange [N m at the motor shaft].
-        z_range: (lower, upper) limits of ``active`` [rad].
+        z_range: (lower, upper) limits of ``shoulder`` [rad].
     """
 
     z_qpos: int
@@ -50,7 +50,7 @@ class Handles:
 
     @property
     def torque_max(self) -> float:
-        """Rated torque at the active joint, gear * ctrl_max [N m]."""
+        """Rated torque at the shoulder, gear * ctrl_max [N m]."""
         return self.gear * self.ctrl_max
 
 
@@ -119,12 +119,12 @@ def build_model(
     """Compiles the arm for ``config``.
 
     Applies: timestep = 1 / (sample_rate * substeps); payload mass and distance; the
-    active joint's friction (MJCF values, overridden, or zero when friction is off).
+    shoulder's friction (MJCF values, overridden, or zero when friction is off).
 
     Args:
         config: Plant options (default: realistic ``PlantConfig()``).
         path: The scene MJCF.
-        joint_limits: Keep the active joint's sweep limit (False: free rotation, for
+        joint_limits: Keep the shoulder's sweep limit (False: free rotation, for
             conservation tests that run longer than the sweep allows).
 
     Returns:

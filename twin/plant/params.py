@@ -70,7 +70,7 @@ class ArmParams:
 
     @property
     def singular_angle(self) -> float:
-        """|q| [rad] where H21 = 0 and the passive joint loses controllability (b -> 0).
+        """|q| [rad] where H21 = 0 and the elbow loses controllability (b -> 0).
 
         Returns ``nan`` if H21 never vanishes (coupling smaller than H22).
         """

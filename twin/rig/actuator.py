@@ -26,7 +26,7 @@ class CommandPath:
 
     Args:
         configs: One plant config per variant (bits, ideal switch).
-        torque_max: Rated torque at the active joint [N m] (gear * motor rating), per
+        torque_max: Rated torque at the shoulder [N m] (gear * motor rating), per
             variant, shape (B,) or scalar.
         saturated: Optional (B,) bool buffer for the per-sample saturation flags.
     """

@@ -1,6 +1,6 @@
 """The elbow brake of B simulations: the ``brake`` joint equality, with latency.
 
-Engaging writes the passive angle at the moment of engagement into the equality's data
+Engaging writes the elbow angle at the moment of engagement into the equality's data
 (``eq_data[brake, 0]`` of that variant's model, relative to qpos0) and activates it
 (``eq_active``, part of the simulation state); release deactivates it.  A command takes
 effect at the first control sample at or after command time + latency.
@@ -100,12 +100,3 @@ class Brake:
             self.models_changed()
         self.eq_active[which, h.brake] = state[which]
         self.engaged[which] = state[which]
-
-    def torque(self, qfrc_constraint: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """Holding torques on the passive joints [N m], shape (B,) (0 where free).
-
-        Read from ``qfrc_constraint`` at the passive dof: the brake is the only constraint
-        acting on that dof (the elbow has no limit and no friction).
-        """
-        np.multiply(qfrc_constraint[:, self.h.q_dof], self.engaged, out=out)
-        return out

@@ -7,7 +7,7 @@
   the A/D spans counts -2048 ... 2047, i.e. -1.108 ... +1.108 rad/s at the joint.  Readings
   outside are clipped and counted.  Gaussian noise (default one count rms, an assumption
   for an analog tachometer's ripple) is added before the A/D.
-* Passive-joint velocity: backward difference of the passive encoder (one count per sample
+* Elbow rate: backward difference of the elbow encoder (one count per sample
   is 2 pi / 1000 * 2900 = 18.2 rad/s) filtered by a 2nd-order Butterworth low-pass
   (bilinear transform, pre-warped; default cut-off 25 Hz).  Its low-frequency lag is
   sqrt(2) / (2 pi fc) + T / 2 (9.17 ms at 25 Hz and 2.9 kHz), see :func:`filter_lag`.
@@ -52,7 +52,7 @@ def butterworth2(
 
 
 def filter_lag(cutoff_hz: float, sample_rate_hz: float) -> float:
-    """Low-frequency delay of the passive-velocity estimate [s].
+    """Low-frequency delay of the elbow-rate estimate [s].
 
     A 2nd-order Butterworth's group delay at DC is sqrt(2) / omega_c; the backward
     difference adds half a sample.
@@ -61,19 +61,18 @@ def filter_lag(cutoff_hz: float, sample_rate_hz: float) -> float:
 
 
 class Sensors:
-    """Encoders, tachometer A/D and passive-velocity filter for a batch of B arms.
+    """Encoders, tachometer A/D and elbow-rate filter for a batch of B arms.
 
     Every parameter is per variant (arrays of shape (B,)), so one batch can mix sensor
-    options.  Tachometer noise is drawn from each variant's own generator in blocks of one
-    simulated second (the same numbers as one draw of the whole run).
+    options.  Tachometer noise is drawn from each variant's own generator in blocks of
+    ``block`` samples, one simulated second at the sample rate (2900 at the rig's 2.9 kHz);
+    the numbers are the same as one draw of the whole run.
 
     Args:
         configs: One plant config per variant (B of them).
         rngs: One generator per variant (its run's single ``numpy.random.Generator``).
         saturated: Optional (B,) bool buffer for the per-sample saturation flags.
     """
-
-    BLOCK = 2900  # noise samples drawn per variant at a time
 
     def __init__(
         self,
@@ -91,8 +90,9 @@ class Sensors:
         self.tach_noise = np.array([c.tach_noise_std if c.use_sensors else 0.0 for c in configs])
         self.noisy = np.flatnonzero(self.tach_noise > 0)
         self.rngs = list(rngs)
-        self.noise = np.zeros((self.BLOCK, size))
         self.rate = configs[0].sample_rate_hz
+        self.block = max(1, round(self.rate))  # noise samples drawn per variant at a time
+        self.noise = np.zeros((self.block, size))
         coef = np.array([butterworth2(c.velocity_filter_hz, c.sample_rate_hz) for c in configs])
         self.b0, self.b1, self.b2, self.a1, self.a2 = (coef[:, j].copy() for j in range(5))
         self.b0_rate = self.b0 * self.rate
@@ -119,8 +119,8 @@ class Sensors:
             k: Sample index (selects the noise row).
             true: True state rows (z [rad], q [rad], z' [rad/s], q' [rad/s]), shape (4, B);
                 q' is used only where the sensors are off (it is estimated otherwise).
-            meas: Output rows (active encoder, passive encoder [rad], tachometer, filtered
-                passive rate [rad/s]), shape (4, B), written in place.
+            meas: Output rows (active encoder, elbow encoder [rad], tachometer, filtered
+                elbow rate [rad/s]), shape (4, B), written in place.
 
         Returns:
             Boolean array (B,): the tachometer saturated at this sample.
@@ -133,10 +133,10 @@ class Sensors:
         # Tachometer: noise, 12-bit A/D (round to nearest count), clip, count saturation.
         tmp = self.tmp
         if self.noisy.size:
-            row = k % self.BLOCK
+            row = k % self.block
             if row == 0:
                 for i in self.noisy:  # once per simulated second, not per sample
-                    self.noise[:, i] = self.rngs[i].standard_normal(self.BLOCK)
+                    self.noise[:, i] = self.rngs[i].standard_normal(self.block)
                     self.noise[:, i] *= self.tach_noise[i]
             np.add(self.noise[row], zd, out=tmp)
         else:

@@ -2,7 +2,7 @@
 
 The paper's plant is q'' = (1 + a_f sin w t) f + (1 + a_b sin w t) b u with a_f = 0.5,
 a_b = 0.2, w = 6 pi rad/s.  The uncertainty is matched to the input, so applying at the
-active joint the extra torque
+shoulder the extra torque
 
     tau_d = a_b sin(w t) u + a_f sin(w t) f / b
 

@@ -1,6 +1,6 @@
 """Metrics as pure functions of logged arrays (numpy only).
 
-Errors are of the *true* passive angle against the reference (the twin knows the truth;
+Errors are of the *true* elbow angle against the reference (the twin knows the truth;
 the rig's own plots could only show the encoder's view, which differs by < 1 count).
 Angles are reported in degrees, torques in N m, times in seconds.
 """

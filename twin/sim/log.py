@@ -174,7 +174,7 @@ class SimResult:
         events: Events in time order.
         dac_saturated: Number of samples the D/A saturated.
         tach_saturated: Number of samples the tachometer A/D clipped.
-        limit_hits: Number of times the active joint hit a limit.
+        limit_hits: Number of times the shoulder hit a limit.
         final_state: (z, q, zd, qd) after the last period.
         config: The plant configuration used.
         mujoco_warnings: MuJoCo warnings raised during the run, name -> count.

@@ -34,7 +34,7 @@ from twin.viz.streams import (
 )
 
 
-def blueprint(controllers: Sequence[str], title: str) -> rrb.Blueprint:
+def blueprint(controllers: Sequence[str]) -> rrb.Blueprint:
     """The default layout: arms and phase portraits left, overlaid time series right."""
     cs = list(controllers)
     past = rrb.VisibleTimeRange(
@@ -140,7 +140,7 @@ def write_recording(
     rec = rr.RecordingStream(
         application_id="passive_arm_twin", recording_id=recording_id(title, runs)
     )
-    rec.save(str(path), default_blueprint=blueprint(list(runs), title))
+    rec.save(str(path), default_blueprint=blueprint(list(runs)))
     for name, (log, events) in runs.items():
         color = COLORS.get(name, (128, 0, 128))
         log_joint_motion(rec, name, log, color)
