@@ -190,7 +190,10 @@ def _import(name: str) -> Any:
     try:
         return importlib.import_module(name)
     except Exception as err:  # ImportError, or anything the module raises at import
-        raise ValueError(f"controller module {name!r} does not import: {_why(err)}") from None
+        path = Path(*name.split(".")).with_suffix(".py")
+        hint = f" (give the file, {path}:CLASS, or put its folder on PYTHONPATH)"
+        hint = hint if isinstance(err, ModuleNotFoundError) and path.is_file() else ""
+        raise ValueError(f"controller module {name!r} does not import: {_why(err)}{hint}") from None
 
 
 @functools.cache

@@ -89,7 +89,9 @@ def check(name: str, value: Any) -> None:
             )
         return
     if name not in PARAMETERS:
-        raise ValueError(f"unknown parameter {name!r}; allowed: {', '.join(PARAMETERS)}, ctrl.NAME")
+        hint = f" (a controller keyword: ctrl.{name}?)" if name.isidentifier() else ""
+        allowed = ", ".join(PARAMETERS)
+        raise ValueError(f"unknown parameter {name!r}{hint}; allowed: {allowed}, ctrl.NAME")
     group, low, high, _ = PARAMETERS[name]
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ValueError(f"parameter {name} must be a finite number, got {value!r}")
