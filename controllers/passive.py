@@ -120,10 +120,12 @@ class SlidingMode(_PassiveLaw):
 
     def __call__(self, obs: Observation) -> Array:
         """Shoulder torque [N m], shape (B,)."""
+        size = self._size
         _, ed, qdd_ref = self._common(obs)
+        if size != self._size:  # new buffers: the (constant) boundary layer, once
+            self.telemetry["phi"][:] = self.phi
         tm = self.telemetry
         f, b, s = tm["f_hat"], tm["b_hat"], tm["s"]
-        tm["phi"][:] = self.phi
         nominal = qdd_ref - f - self.lam * ed  # -f + q_d'' - lambda e'   [rad/s^2]
         # Eq. (49) with Y1 = upsilon_f |f| and Y2 = upsilon_b |b|: Y2 |b^-1 x| = upsilon_b |x|
         # and Y2 |b^-1| = upsilon_b, so k = (upsilon_f |f| + upsilon_b |x| + eta) / (1 - ub).

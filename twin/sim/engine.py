@@ -90,6 +90,7 @@ class _Parts:
     ctrl: Bound
     goal: Goal
     telemetry: list[tuple[np.ndarray, str]]
+    shape: tuple[int]
 
 
 def _wire(
@@ -145,7 +146,7 @@ def _wire(
     )
     if goal.reference is None:
         frame.ref[:] = np.nan
-    return _Parts(batch, rig, monitor, frame, log, obs, ctrl, goal, telemetry)
+    return _Parts(batch, rig, monitor, frame, log, obs, ctrl, goal, telemetry, (size,))
 
 
 def run_batch(
@@ -194,30 +195,37 @@ def run_batch(
     return _result(p, n, configs)
 
 
+F64 = np.dtype(np.float64)
+
+
 def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
     """The controller's brake command and torque at sample k; None if it broke the contract."""
-    obs, size, ctrl = p.obs, p.obs.t.shape[0], p.ctrl
+    obs, ctrl, brake = p.obs, p.ctrl, p.rig.brake
+    stage = "call"
     try:
         if ctrl.brake_command is not None:
             cmd = ctrl.brake_command(obs)
-            if not (isinstance(cmd, np.ndarray) and cmd.shape == (size,)):
-                raise ControllerError(output_problem(cmd, size, "brake command"))
-            p.rig.brake.command(t, cmd)
-        switched = p.rig.brake.update(t)
+            if type(cmd) is not np.ndarray or cmd.shape != p.shape:
+                raise ControllerError(output_problem(cmd, p.shape[0], "brake command"))
+            brake.command(t, cmd)
+        switched = brake.update(t)
         if switched is not None:
-            p.monitor.brake_switched(t, switched, p.rig.brake.engaged)
+            p.monitor.brake_switched(t, switched, brake.engaged)
         if p.goal.two_step:
-            np.add(p.rig.brake.engaged, 1.0, out=obs.phase)
+            np.add(brake.engaged, 1.0, out=obs.phase)
         u = ctrl.controller(obs)
-        if not (isinstance(u, np.ndarray) and u.shape == (size,) and u.dtype == np.float64):
-            raise ControllerError(output_problem(u, size))
+        if type(u) is not np.ndarray or u.shape != p.shape or u.dtype != F64:
+            raise ControllerError(output_problem(u, p.shape[0]))
         if p.telemetry:
+            stage = "telemetry"
             tele = ctrl.controller.telemetry
             for row, name in p.telemetry:
                 row[k] = tele[name]
         return u
     except Exception as err:  # a user's controller may raise anything: contain it
-        problem = telemetry_problem(ctrl.controller, ctrl.telemetry_names) if p.telemetry else None
+        problem = None
+        if stage == "telemetry":
+            problem = telemetry_problem(ctrl.controller, ctrl.telemetry_names)
         text = problem or (
             str(err) if isinstance(err, ControllerError) else f"raised {type(err).__name__}: {err}"
         )
