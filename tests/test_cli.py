@@ -53,11 +53,16 @@ def test_bad_usage_exits_2_with_one_line(argv):
         (["reproduce", "--out", "/nonexistent-folder/sub"], "does not exist"),
         (["run", "tracking", "--controller", "pd"], "built-ins that do: smc, ctc, none"),
         (["run", "step", "--set", "mass=1"], "unknown parameter 'mass'"),
-        (["run", "step", "--set", "payload_mass=-1"], "payload_mass must be >= 0"),
+        (["run", "step", "--set", "payload_mass=-1"], "payload_mass must be in [0, 8.36] kg"),
         (["run", "step", "--set", "ctrl.lam=0"], "lambda must be finite and > 0"),
         (["run", "step", "--set", "ctrl.kq=3"], "no controller of the run takes keyword 'kq'"),
         (["run", "step", "--set", "seed"], "expected NAME=VALUE"),
         (["run", "step", "--set", "q0=abc"], "not a number"),
+        (["run", "position", "--target-shoulder", "500"], "outside the shoulder's sweep"),
+        (["run", "tracking", "--payload-mass", "500"], "must be in [0, 8.36] kg, got 500"),
+        (["run", "tracking", "--set", "payload_mass=1e30"], "a mass in grams?"),
+        (["run", "tracking", "--target-elbow", "3"], "scenario 'tracking' has no elbow target"),
+        (["run", "step", "--target-shoulder", "3"], "scenario 'step' has no shoulder target"),
     ],
 )
 def test_run_bad_usage(argv, needle):

@@ -238,3 +238,15 @@ def test_mjcf_ships_as_package_data(tmp_path: Path):
         env={"PYTHONPATH": str(target)},
     ).stdout
     assert str(target) in out
+
+
+def test_parameters_that_make_mujoco_warn_are_refused():
+    """A singular inertia (here an absurd payload) is a ValueError, not a frozen, silent run."""
+    with pytest.raises(ValueError, match="Inertia matrix is too close to singular"):
+        twin.build_model(twin.PlantConfig(payload_mass=1e30))
+
+
+def test_shoulder_range_without_mujoco_is_the_compiled_one():
+    from twin.plant.nominal import SHOULDER_RANGE
+
+    assert SHOULDER_RANGE == twin.resolve(twin.build_model()).z_range

@@ -244,7 +244,7 @@ def _sweep(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
         summary = run_sweep(spec, args.out, progress=_progress)
-    except ControllerError as err:
+    except (ControllerError, ValueError) as err:  # a controller or a model refused at run time
         return _fail_usage("sweep", str(err))
     for name, block in summary["controllers"].items():
         m = block["metrics"].get("rms_error_deg")

@@ -8,6 +8,7 @@ module only applies the config's overrides (timestep, payload, friction) through
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from pathlib import Path
 
 import mujoco
@@ -161,10 +162,18 @@ def build_model(
         payload.mass = config.payload_mass
         payload.ipos = [0.0, 0.0, 0.0]
         payload.inertia = [0.0, 0.0, 0.0]  # a point mass: Sec V.D gives no distribution
-    try:
-        model = spec.compile()
-    except Exception as exc:
-        raise ValueError(f"model file {str(path)!r} does not compile: {exc}") from exc
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            model = spec.compile()
+        except Exception as exc:
+            raise ValueError(f"model file {str(path)!r} does not compile: {exc}") from exc
+    if caught:  # e.g. a singular inertia: the run would be nonsense, refuse the parameters
+        text = str(caught[0].message).split(". Check model")[0]
+        raise ValueError(
+            f"the plant parameters make MuJoCo warn: {text} (payload "
+            f"{config.payload_mass:g} kg, distance {config.payload_distance})"
+        )
     resolve(model)  # fail early on missing names
     return model
 

@@ -73,6 +73,15 @@ def read_params(path: Path = ROBOT_XML) -> ArmParams:
     )
 
 
+def read_shoulder_range(path: Path = ROBOT_XML) -> tuple[float, float]:
+    """The shoulder's sweep (the joint ``shoulder``'s range) [rad], without MuJoCo."""
+    for joint in ET.parse(path).getroot().iter("joint"):
+        if joint.get("name") == "shoulder":
+            low, high = _vector(joint, "range", "nan nan")
+            return low, high
+    raise ValueError(f"{path.name} has no joint named 'shoulder'")
+
+
 @functools.cache
 def nominal_params() -> ArmParams:
     """The nominal parameters (read once per process)."""
@@ -81,3 +90,5 @@ def nominal_params() -> ArmParams:
 
 #: The controllers' model: Table 1 exactly (m1, m2, m3, I1, I2, l1, lc1, l2, lc2).
 NOMINAL: ArmParams = nominal_params()
+#: The shoulder's sweep (lower, upper) [rad], Sec V.A's "approximately 210 deg".
+SHOULDER_RANGE: tuple[float, float] = read_shoulder_range()

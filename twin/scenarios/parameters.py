@@ -17,14 +17,17 @@ from typing import Any
 import numpy as np
 
 from twin.plant.config import PlantConfig
+from twin.plant.nominal import NOMINAL
 
 CTRL_PREFIX = "ctrl."
+#: A payload beyond this is not a payload of this arm (10 x m2; Sec V.D used 1.08 x m2).
+PAYLOAD_MAX = 10.0 * NOMINAL.m2
 
 #: Parameters: name -> (group, lower bound, upper bound or None, meaning).  The bounds are
 #: the parameter's domain (a first check with a plain message); the exact rules (Nyquist,
 #: b-bound < 1, ...) belong to ``PlantConfig``, which judges every plant value too.
 PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
-    "payload_mass": ("plant", 0.0, None, "payload at the payload body [kg]"),
+    "payload_mass": ("plant", 0.0, PAYLOAD_MAX, "payload at the payload body [kg]"),
     "payload_distance": ("plant", 0.0, None, "elbow to payload along link 2 [m]"),
     "uncertainty_f": ("plant", 0.0, None, "Sec IV amplitude on f (needs the uncertainty on)"),
     "uncertainty_b": ("plant", 0.0, None, "Sec IV amplitude on b"),
@@ -96,8 +99,10 @@ def check(name: str, value: Any) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ValueError(f"parameter {name} must be a finite number, got {value!r}")
     if value < low or (high is not None and value > high):
-        bound = f">= {low:g}" if high is None else f"in [{low:g}, {high:g}]"
-        raise ValueError(f"parameter {name} must be {bound}, got {value!r}")
+        unit = _unit(PARAMETERS[name][3])
+        bound = f">= {low:g}{unit}" if high is None else f"in [{low:g}, {high:g}]{unit}"
+        why = " (10 x m2 = 10 x 0.836 kg; a mass in grams?)" if name == "payload_mass" else ""
+        raise ValueError(f"parameter {name} must be {bound}, got {value!r}{why}")
     if group == "seed" and value != int(value):
         raise ValueError(f"parameter seed must be a whole number, got {value!r}")
     if group == "plant":
@@ -105,6 +110,11 @@ def check(name: str, value: Any) -> None:
             PlantConfig(**{name: value})
         except ValueError as err:
             raise ValueError(f"parameter {name}: {err}") from None
+
+
+def _unit(meaning: str) -> str:
+    """`` kg`` from ``"... [kg]"`` (empty without a unit)."""
+    return f" {meaning[meaning.rindex('[') + 1 : -1]}" if meaning.endswith("]") else ""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,7 +18,7 @@ import numpy as np
 from twin.controllers.position import STEER_TIME, check_passive_target
 from twin.controllers.references import CosineTracking, MinimumJerk, Step
 from twin.plant.config import PlantConfig
-from twin.plant.nominal import NOMINAL, nominal_params
+from twin.plant.nominal import NOMINAL, SHOULDER_RANGE, nominal_params
 from twin.sim.goal import Goal
 
 PAYLOAD_FACTOR = 1.08  # Sec V.D: "increased by 108 % on the mass of the second link"
@@ -82,7 +82,14 @@ class Scenario:
         if self.kind == "position":
             qt = POSITION_Q_TARGET if q_target is None else q_target
             check_passive_target(NOMINAL, qt)
-            return qt, (POSITION_Z_TARGET if z_target is None else z_target)
+            zt = POSITION_Z_TARGET if z_target is None else z_target
+            low, high = SHOULDER_RANGE
+            if not low <= zt <= high:
+                raise ValueError(
+                    f"shoulder target {math.degrees(zt):.1f} deg is outside the shoulder's "
+                    f"sweep [{math.degrees(low):.1f}, {math.degrees(high):.1f}] deg"
+                )
+            return qt, zt
         return math.nan, math.nan
 
     def goal(
