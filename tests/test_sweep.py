@@ -202,7 +202,7 @@ def test_toml_file(tmp_path):
     [
         ("scenario = 'payload'\n[grid]\nmass = [1.0]\n", "unknown parameter 'mass'"),
         ("scenario = 'payload'\n[grid]\n", "empty sweep"),
-        ("scenario = 'payload'\n[grid]\npayload_mass = [-1.0]\n", "must be >= 0"),
+        ("scenario = 'payload'\n[grid]\npayload_mass = [-1.0]\n", "must be in [0, 8.36] kg"),
         ("scenario = 'payload'\n[grid]\npayload_mass = []\n", "has no values"),
         ("scenario = 'payload\n", "does not parse"),
         ("scenario = 'payload'\nfoo = 1\n[grid]\npayload_mass = [1.0]\n", "unknown key 'foo'"),
