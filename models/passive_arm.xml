@@ -19,6 +19,16 @@
     * the brake is a joint equality on `elbow`, inactive at start; the twin writes the lock
       angle into its data at engagement.  solref/solimp make it stiff (see docs).
     * payload: a point mass at the tip of link 2, 0 kg by default (Sec V.D raises it).
+    * the shoulder's stops (the ends of the sweep; the paper gives none): a stiff, critically
+      damped hard stop, solreflimit = (timeconst 0.0004 s, dampratio 1), solimplimit =
+      (0.99, 0.99, 0.001, 0.5, 2).  0.0004 s is 4.6 physics steps of 1/11600 s (MuJoCo
+      needs timeconst >= 2 timesteps: with substeps = 1 it silently uses 2 x 1/2900 s).
+      MuJoCo scales the stiffness by the effective inertia: about m_eff / timeconst^2 =
+      4.0e6 N m/rad with the elbow free (m_eff = 0.633 kg m^2), 5.4e6 with it locked.
+      Measured at the fastest hit the motor can make (full torque from the far stop,
+      43.5 rad/s, 841 J): 0.32 deg penetration, peak stop torque 1.15e5 N m, 20 % of the
+      kinetic energy kept (elbow free; 1.4 % locked), no bad-qacc warning.  MuJoCo's default
+      (0.02 s, 0.9/0.95) let the shoulder 16 deg through.  See docs/assumptions.md.
   Units: SI, radians.  diaginertia of a link along x is (1e-6, I, I): MuJoCo needs the triangle
   inequality; only the z (vertical) component enters the planar dynamics.
 -->
@@ -43,7 +53,8 @@
       <geom name="base_hub" class="hub"/>
       <body name="link1">
         <joint name="shoulder" range="-2.6179938779914944 1.0471975511965976"
-               damping="0.1" frictionloss="0.5"/>
+               damping="0.1" frictionloss="0.5"
+               solreflimit="0.0004 1" solimplimit="0.99 0.99 0.001 0.5 2"/>
         <inertial pos="0.1985 0 0" mass="0.874" diaginertia="1e-6 0.1148 0.1148"/>
         <geom name="link1_geom" class="link" fromto="0 0 0 0.397 0 0"/>
         <body name="brake_housing" pos="0.397 0 0">

@@ -7,6 +7,7 @@ Exit status: 0 done; 1 the simulation failed (what was computed is still written
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -120,7 +121,11 @@ def _list(_: argparse.Namespace) -> int:
 
     print("scenarios:")
     for s in SCENARIOS.values():
-        print(f"  {s.name:10s} {s.summary} ({s.paper}; default: {', '.join(s.controllers)})")
+        valid = "any length" if s.validated_s == math.inf else f"up to {s.validated_s:g} s"
+        print(
+            f"  {s.name:10s} {s.summary} ({s.paper}; default: {', '.join(s.controllers)}; "
+            f"{s.duration:g} s, validated {valid})"
+        )
     print("controllers (or your own: --controller module:Class / file.py:Class):")
     for name, b in BUILTINS.items():
         print(f"  {name:10s} {b.summary} [{', '.join(b.factories)}]")
@@ -153,10 +158,14 @@ def _values(args: argparse.Namespace) -> dict[str, object]:
 
 def _run(args: argparse.Namespace) -> int:
     from twin.cli import output
+    from twin.scenarios.registry import get_scenario
     from twin.scenarios.runs import run_scenario
     from twin.sim.contract import ControllerError
 
     start = time.perf_counter()
+    past = get_scenario(args.scenario).past_validated(args.duration)
+    if past is not None:
+        print(f"twin run: warning: --duration {past}", file=sys.stderr)
     try:
         done = run_scenario(
             args.scenario,
@@ -176,6 +185,8 @@ def _run(args: argparse.Namespace) -> int:
         print(f"twin run: simulation failed: {done.failure.error}", file=sys.stderr)
         return 1
     print(output.format_metrics(done))
+    for line in output.stop_hit_lines(done):
+        print(f"twin run: {line}", file=sys.stderr)
     print(f"wall time {time.perf_counter() - start:.2f} s (this machine)", file=sys.stderr)
     return 0
 
@@ -234,6 +245,7 @@ def _sweep_spec(args: argparse.Namespace) -> object:
 def _sweep(args: argparse.Namespace) -> int:
     import json as _json
 
+    from twin.scenarios.registry import get_scenario
     from twin.sim.contract import ControllerError
     from twin.sweeps.run import run_sweep
 
@@ -241,6 +253,9 @@ def _sweep(args: argparse.Namespace) -> int:
         spec = _sweep_spec(args)
     except ValueError as err:
         return _fail_usage("sweep", str(err))
+    past = get_scenario(spec.scenario).past_validated(spec.duration)
+    if past is not None:
+        print(f"twin sweep: warning: duration {past}", file=sys.stderr)
     start = time.perf_counter()
     try:
         summary = run_sweep(spec, args.out, progress=_progress)

@@ -129,9 +129,28 @@ def format_metrics(done: ScenarioRuns) -> str:
         lines.append(f"{name:{width}s}  " + "  ".join(cells))
     for name, run in runs.items():
         lo, hi = run.metrics["shoulder_range_deg"]
+        first = run.metrics["first_stop_hit_s"]
+        after = "" if first is None else f" (first at {first:.3f} s: metrics after a stop hit)"
         lines.append(
             f"{name}: shoulder range {lo:.1f} .. {hi:.1f} deg, saturated samples "
             f"D/A {run.result.dac_saturated}, tachometer {run.result.tach_saturated}, "
-            f"limit hits {run.result.limit_hits}"
+            f"stop hits {run.metrics['stop_hits']}{after}"
         )
     return "\n".join(lines)
+
+
+def stop_hit_lines(done: ScenarioRuns) -> list[str]:
+    """One line per run that hit a shoulder stop: count, first hit, deepest, the caveat."""
+    out = []
+    for name, run in done.runs.items():
+        hits = run.result.stop_hits
+        if hits:
+            first = hits[0]
+            out.append(
+                f"{name} hit a shoulder stop "
+                f"{'once' if len(hits) == 1 else f'{len(hits)} times'}, "
+                f"first at {first.t:.3f} s ({first.stop} stop, {first.speed:.2f} rad/s), "
+                f"deepest {run.metrics['max_stop_penetration_deg']:.3f} deg; its metrics are "
+                "after a stop hit, not tracking performance"
+            )
+    return out

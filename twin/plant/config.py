@@ -47,6 +47,9 @@ class PlantConfig:
         uncertainty_f: Amplitude on f (0.5 in the paper).
         uncertainty_b: Amplitude on b (0.2 in the paper).
         uncertainty_hz: Frequency of the sin term [Hz] (sin 6 pi t -> 3 Hz).
+        uncertainty_cap: Bound on abs(disturbance torque) [N m]; None: the motor's rated
+            joint torque from the MJCF (229.585 N m).  Near the elbow's singularity the
+            Sec IV torque f / b grows without bound; capped samples are counted.
     """
 
     ideal: bool = False
@@ -69,6 +72,7 @@ class PlantConfig:
     uncertainty_f: float = 0.5
     uncertainty_b: float = 0.2
     uncertainty_hz: float = 3.0
+    uncertainty_cap: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("substeps", "encoder_counts", "converter_bits"):
@@ -86,6 +90,7 @@ class PlantConfig:
             "dac_volts",
             "velocity_filter_hz",
             "uncertainty_hz",
+            "uncertainty_cap",
         )
         nonneg = (
             "payload_mass",
@@ -96,9 +101,10 @@ class PlantConfig:
             "uncertainty_b",
         )
         optional_nonneg = ("payload_distance", "friction_viscous", "friction_coulomb")
+        may_be_none = (*optional_nonneg, "uncertainty_cap")
         for name in positive + nonneg + optional_nonneg:
             value = getattr(self, name)
-            if value is None and name in optional_nonneg:
+            if value is None and name in may_be_none:
                 continue
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ValueError(f"PlantConfig.{name} must be a number, got {value!r}")

@@ -27,7 +27,7 @@ from twin.plant.params import stack_params
 from twin.rig.actuator import CommandPath
 from twin.rig.brake import Brake
 from twin.rig.sensors import Sensors
-from twin.rig.uncertainty import uncertainty_torque
+from twin.rig.uncertainty import cap_torque, uncertainty_torque
 from twin.sim.log import Frame
 
 
@@ -94,11 +94,18 @@ class RigIO:
     ) -> None:
         on = np.array([c.uncertainty for c in configs])
         self.any_uncertain = bool(on.any())
+        self.disturbance_capped = np.zeros(len(configs), dtype=np.int64)
         if self.any_uncertain:
             self.plant = stack_params([arm_params(m) for m in models])
             self.amp_f = np.array([c.uncertainty_f for c in configs]) * on
             self.amp_b = np.array([c.uncertainty_b for c in configs]) * on
             self.freq = np.array([c.uncertainty_hz for c in configs])
+            self.cap = np.array(
+                [
+                    resolve(m).torque_max if c.uncertainty_cap is None else c.uncertainty_cap
+                    for c, m in zip(configs, models, strict=True)
+                ]
+            )
 
     def reset(self, initial_states: np.ndarray, brake_engaged: np.ndarray) -> None:
         """Puts (B, 4) states (z, q, zd, qd) into the simulation; sets the brakes, no latency."""
@@ -145,6 +152,7 @@ class RigIO:
                 self.freq,
             )
             fr.tau_dist[self.brake.engaged] = 0.0
+            cap_torque(fr.tau_dist, self.cap, self.disturbance_capped)
             self._qfrc[:] = fr.tau_dist
 
     def after_step(self) -> None:

@@ -11,6 +11,13 @@ still obeys eq. (38) (the elbow torque is zero).  f and b are those of the true 
 (payload included).  tau_d is computed from the state at each 2.9 kHz sample and held over
 the period, like the motor torque.  It acts only while the brake is released (f and b
 describe the free elbow).
+
+Near the elbow's singularity (H21 = 0, abs(q) = 120.8 deg) b -> 0 and f / b grows without
+bound: realizing a 50 % change of f through the shoulder would take an unbounded torque.
+The rig's drive cannot apply more than its rated torque, so the twin caps abs(tau_d) at a
+physical bound (``PlantConfig.uncertainty_cap``, default the motor's rated joint torque,
+229.585 N m) with :func:`cap_torque` and counts the capped samples.  Inside the paper's
+envelope (eq. (45) for 4 s) abs(tau_d) stays below 2 N m and the cap never binds.
 """
 
 from __future__ import annotations
@@ -57,6 +64,22 @@ def uncertainty_torque(
     if not math.isfinite(float(tau.sum())):  # only at H21 = 0 exactly
         tau = np.where(np.isfinite(tau), tau, 0.0)
     return tau
+
+
+def cap_torque(tau: np.ndarray, cap: np.ndarray, capped: np.ndarray) -> None:
+    """Clips ``tau`` (B,) [N m] in place to +-``cap`` (B,) [N m]; counts clipped samples.
+
+    The common case (nothing beyond the cap) costs two array operations.
+
+    Args:
+        tau: Disturbance torques, (B,), changed in place.
+        cap: Bounds [N m], (B,), > 0.
+        capped: Per-variant counts of clipped samples, (B,) integers, incremented in place.
+    """
+    over = np.abs(tau) > cap
+    if over.any():
+        capped += over
+        np.clip(tau, -cap, cap, out=tau)
 
 
 def uncertain_reduced(

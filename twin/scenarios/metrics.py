@@ -8,6 +8,7 @@ Angles are reported in degrees, torques in N m, times in seconds.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -118,4 +119,26 @@ def tracking_metrics(log: Any, q_ref: ArrayLike | None = None) -> dict[str, Any]
         "stays_in_layer": stays,
         "dac_saturated_samples": int(log.dac_saturated.sum()),
         "tach_saturated_samples": int(log.tach_saturated.sum()),
+    }
+
+
+def stop_metrics(hits: Sequence[Any]) -> dict[str, Any]:
+    """The shoulder-stop block of a run's METRICS, from its stop hits.
+
+    Args:
+        hits: The run's :class:`twin.sim.log.StopHit` records, in time order.
+
+    Returns:
+        ``stop_hits`` (count), ``first_stop_hit_s`` [s] or None, ``after_stop_hit`` (True:
+        the run's other metrics include the time after a stop hit, they are not tracking
+        performance), ``max_stop_speed_rad_s`` and ``max_stop_penetration_deg`` (0 without
+        a hit).
+    """
+    pens = [h.penetration_deg for h in hits if math.isfinite(h.penetration_deg)]
+    return {
+        "stop_hits": len(hits),
+        "first_stop_hit_s": hits[0].t if hits else None,
+        "after_stop_hit": bool(hits),
+        "max_stop_speed_rad_s": max((h.speed for h in hits), default=0.0),
+        "max_stop_penetration_deg": max(pens, default=0.0),
     }

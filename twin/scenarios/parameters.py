@@ -28,6 +28,7 @@ PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
     "payload_distance": ("plant", 0.0, None, "elbow to payload along link 2 [m]"),
     "uncertainty_f": ("plant", 0.0, None, "Sec IV amplitude on f (needs the uncertainty on)"),
     "uncertainty_b": ("plant", 0.0, None, "Sec IV amplitude on b"),
+    "uncertainty_cap": ("plant", 0.0, None, "bound on the Sec IV torque [N m] (default: rated)"),
     "friction_viscous": ("plant", 0.0, None, "shoulder viscous friction [N m s/rad]"),
     "friction_coulomb": ("plant", 0.0, None, "shoulder Coulomb friction [N m]"),
     "tach_noise_std": ("plant", 0.0, None, "tachometer noise [rad/s rms]"),

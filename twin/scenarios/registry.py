@@ -32,6 +32,19 @@ POSITION_Z_TARGET = math.radians(20.0)
 POSITION_Q_TOL = math.radians(1.0)  # lock tolerance 0.5 deg + the brake's stopping travel
 POSITION_Z_TOL = math.radians(0.5)
 
+#: Tracking scenarios (eq. 45) end their validated length at 5 s: holding q = q_d, the
+#: free shoulder follows eq. (38), the zero dynamics, which drifts -42 deg in the first
+#: 2 s period and about -80 deg in each later one (docs/assumptions.md); it reaches its
+#: -150 deg stop at 5.27 s (paper-sim), 5.29 / 5.30 s (tracking, smc / ctc), 5.39 s
+#: (payload).
+TRACKING_VALIDATED_S = 5.0
+TRACKING_DRIFT = (
+    "eq. (45) drives the free shoulder about -80 deg per 2 s period (its zero dynamics), "
+    "so it reaches its -150 deg stop near 5.3 s"
+)
+#: The step scenario's shoulder reaches its +60 deg stop at 9.72 s (smc, defaults).
+STEP_VALIDATED_S = 9.0
+
 __all__ = ["SCENARIOS", "Scenario", "get_scenario", "nominal_params"]
 
 
@@ -51,6 +64,9 @@ class Scenario:
         uncertainty: Sec IV uncertainty on f and b.
         payload: Run with +108 % of link 2's mass at the tip, and the nominal run to compare.
         brake_schedule: (time [s], engage) brake commands of the scenario.
+        validated_s: The longest run [s] that still means what the scenario says, measured
+            at the default settings (inf: any length); longer runs are warned about.
+        validated_why: What ends the validated length, one clause for the warning.
     """
 
     name: str
@@ -63,6 +79,17 @@ class Scenario:
     uncertainty: bool = False
     payload: bool = False
     brake_schedule: tuple[tuple[float, bool], ...] = ()
+    validated_s: float = math.inf
+    validated_why: str = ""
+
+    def past_validated(self, duration: float | None) -> str | None:
+        """The warning for a run of ``duration`` [s] past ``validated_s``; None if within."""
+        if duration is None or duration <= self.validated_s:
+            return None
+        return (
+            f"{duration:g} s is past {self.name}'s validated {self.validated_s:g} s: "
+            f"{self.validated_why}"
+        )
 
     def targets(
         self, q_target: float | None = None, z_target: float | None = None
@@ -130,6 +157,8 @@ SCENARIOS: dict[str, Scenario] = {
             controllers=("smc", "ctc"),
             ideal=True,
             uncertainty=True,
+            validated_s=TRACKING_VALIDATED_S,
+            validated_why=TRACKING_DRIFT,
         ),
         Scenario(
             name="step",
@@ -138,6 +167,9 @@ SCENARIOS: dict[str, Scenario] = {
             kind="step",
             duration=3.0,
             controllers=("smc",),
+            validated_s=STEP_VALIDATED_S,
+            validated_why="holding the elbow at 60 deg the shoulder keeps drifting "
+            "(0.1-0.2 rad/s) into its +60 deg stop near 9.7 s",
         ),
         Scenario(
             name="tracking",
@@ -146,6 +178,8 @@ SCENARIOS: dict[str, Scenario] = {
             kind="tracking",
             duration=4.0,
             controllers=("smc", "ctc"),
+            validated_s=TRACKING_VALIDATED_S,
+            validated_why=TRACKING_DRIFT,
         ),
         Scenario(
             name="payload",
@@ -155,6 +189,8 @@ SCENARIOS: dict[str, Scenario] = {
             duration=4.0,
             controllers=("smc", "ctc"),
             payload=True,
+            validated_s=TRACKING_VALIDATED_S,
+            validated_why=TRACKING_DRIFT,
         ),
         Scenario(
             name="position",

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from twin.scenarios.controllers import ControllerSpec, parse_controller, signature
-from twin.scenarios.metrics import error_change, settle_time, tracking_metrics
+from twin.scenarios.metrics import error_change, settle_time, stop_metrics, tracking_metrics
 from twin.scenarios.parameters import CTRL_PREFIX, is_ctrl, setup
 from twin.scenarios.registry import (
     LONG_RUN_S,
@@ -107,7 +107,10 @@ def scenario_metrics(
         metrics["brake_events"] = len(result.events_of("brake_engage")) + len(
             result.events_of("brake_release")
         )
-    metrics["limit_hits"] = result.limit_hits
+    metrics["limit_hits"] = result.limit_hits  # the old name of stop_hits, kept (docs/changes.md)
+    metrics.update(stop_metrics(result.stop_hits))
+    if result.config is not None and result.config.uncertainty:
+        metrics["disturbance_capped_samples"] = result.disturbance_capped
     if nominal is not None:
         err, base = log.q - log.q_ref, nominal.log.q - nominal.log.q_ref
         metrics["error_change_deg"] = math.degrees(error_change(err, base))

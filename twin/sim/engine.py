@@ -35,7 +35,7 @@ from twin.plant.mjcf import build_model
 from twin.rig.io import RigIO, StateViews
 from twin.sim.contract import Bound, ControllerError, bind, output_problem, telemetry_problem
 from twin.sim.goal import Goal
-from twin.sim.log import CHANNELS, FLAGS, Event, Failure, Frame, Log, SimResult
+from twin.sim.log import CHANNELS, FLAGS, Event, Failure, Frame, Log, SimResult, StopHit
 from twin.sim.monitor import RunMonitor
 
 TIME_EPS = 1e-12  # s; a scheduled brake command is due at the first sample >= its time
@@ -49,6 +49,8 @@ class BatchResult:
         log: (N, B) channels; ``log.lengths[i]`` samples are valid for variant i.
         events: Events per variant.
         dac_saturated, tach_saturated, limit_hits: Counts per variant, shape (B,).
+        stop_hits: The shoulder's stop hits per variant.
+        disturbance_capped: Samples with the Sec IV disturbance at its cap, shape (B,).
         final_state: (B, 4) states (z, q, zd, qd) after the last step each variant took.
         failures: None or a :class:`Failure` per variant.
         mujoco_warnings: MuJoCo warning counts per variant (name -> count).
@@ -60,6 +62,8 @@ class BatchResult:
     dac_saturated: np.ndarray
     tach_saturated: np.ndarray
     limit_hits: np.ndarray
+    stop_hits: list[list[StopHit]]
+    disturbance_capped: np.ndarray
     final_state: np.ndarray
     failures: list[Failure | None]
     mujoco_warnings: list[dict[str, int]]
@@ -127,6 +131,7 @@ def _wire(
         views.qpos[:, h.q_qpos],
         batch.warning,
         rig.state,
+        frame.true[2],
     )
     log = Log(n, size, channels)
     telemetry = [(log.add_channel(name), name) for name in ctrl.telemetry_names]
@@ -294,6 +299,8 @@ def _result(p: _Parts, n: int, configs: Sequence[PlantConfig]) -> BatchResult:
         dac_saturated=rig.dac.saturated.copy(),
         tach_saturated=rig.sensors.tach_saturated.copy(),
         limit_hits=mon.limit_hits,
+        stop_hits=mon.finish(),
+        disturbance_capped=rig.disturbance_capped.copy(),
         final_state=rig.state(),
         failures=mon.failures,
         mujoco_warnings=[
@@ -311,6 +318,8 @@ def variant_result(result: BatchResult, i: int) -> SimResult:
         dac_saturated=int(result.dac_saturated[i]),
         tach_saturated=int(result.tach_saturated[i]),
         limit_hits=int(result.limit_hits[i]),
+        stop_hits=list(result.stop_hits[i]),
+        disturbance_capped=int(result.disturbance_capped[i]),
         final_state=tuple(float(x) for x in result.final_state[i]),
         config=result.configs[i],
         mujoco_warnings=result.mujoco_warnings[i],

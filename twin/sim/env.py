@@ -98,6 +98,7 @@ class ArmTask(base.Task):
             views.qpos[:, h.q_qpos],
             self._warnings,
             self.rig.state,
+            self.frame.true[2],
         )
         self._ref = np.zeros((3, 1))
         self._t = np.zeros(1)

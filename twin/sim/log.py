@@ -8,6 +8,7 @@ telemetry channels follow them in the log.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Collection
 from typing import Any
 
@@ -87,7 +88,8 @@ class Event:
 
     Attributes:
         t: Sample time [s].
-        kind: One of ``brake_engage``, ``brake_release``, ``limit_hit``, ``dac_saturation``,
+        kind: One of ``brake_engage``, ``brake_release``, ``stop_hit`` (the shoulder ran
+            into a stop of its sweep; see :class:`StopHit`), ``dac_saturation``,
             ``tach_saturation``.
         detail: Human-readable detail.
     """
@@ -95,6 +97,39 @@ class Event:
     t: float
     kind: str
     detail: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class StopHit:
+    """One hit of a shoulder stop (the ends of its 210 deg sweep, the MJCF joint range).
+
+    A hit starts at the first sample beyond the range and ends at the first sample back
+    inside it.  The penetration is the deepest *sampled* (2.9 kHz) angle beyond the stop;
+    the physics steps between samples may go a little deeper (docs/assumptions.md).
+
+    Attributes:
+        t: Sample time of the first sample beyond the stop [s].
+        stop: ``lower`` or ``upper``.
+        speed: abs(z') at the last sample before the hit [rad/s].
+        penetration_deg: Deepest sampled angle beyond the stop [deg] (NaN while the hit
+            is in progress).
+        t_exit: Sample time of the first sample back inside [s]; None if the run ended
+            (or the variant failed) at the stop.
+    """
+
+    t: float
+    stop: str
+    speed: float
+    penetration_deg: float
+    t_exit: float | None = None
+
+    def detail(self) -> str:
+        """The event's text: stop, speed, penetration and time out."""
+        text = f"{self.stop} stop at {self.speed:.2f} rad/s"
+        if math.isnan(self.penetration_deg):
+            return f"{text} (in the stop)"
+        out = "at the stop at the end" if self.t_exit is None else f"out at {self.t_exit:.6f} s"
+        return f"{text}, penetration {self.penetration_deg:.3f} deg, {out}"
 
 
 class Log:
@@ -174,7 +209,9 @@ class SimResult:
         events: Events in time order.
         dac_saturated: Number of samples the D/A saturated.
         tach_saturated: Number of samples the tachometer A/D clipped.
-        limit_hits: Number of times the shoulder hit a limit.
+        limit_hits: Number of times the shoulder hit a stop (= ``len(stop_hits)``).
+        stop_hits: The shoulder's stop hits, in time order.
+        disturbance_capped: Samples whose Sec IV disturbance torque was capped at its bound.
         final_state: (z, q, zd, qd) after the last period.
         config: The plant configuration used.
         mujoco_warnings: MuJoCo warnings raised during the run, name -> count.
@@ -185,6 +222,8 @@ class SimResult:
     dac_saturated: int = 0
     tach_saturated: int = 0
     limit_hits: int = 0
+    stop_hits: list[StopHit] = dataclasses.field(default_factory=list)
+    disturbance_capped: int = 0
     final_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     config: Any = None
     mujoco_warnings: dict[str, int] = dataclasses.field(default_factory=dict)

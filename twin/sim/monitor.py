@@ -1,7 +1,10 @@
 """The run monitor: what happened to each of B variants, checked cheaply once per sample.
 
-* events: brake switches, shoulder stop (sweep limit) hits, saturation episodes of the D/A
-  and the tachometer (one event per episode: ``EPISODE_GAP`` quiet samples end one);
+* events: brake switches, shoulder stop hits (:class:`twin.sim.log.StopHit`: time and
+  speed at entry; the penetration, the deepest sampled angle beyond the stop, is known when
+  the joint comes back inside or the run ends, and is then written into the hit and its
+  event), saturation episodes of the D/A and the tachometer (one event per episode:
+  ``EPISODE_GAP`` quiet samples end one);
 * divergence: a joint rate beyond ``MAX_RATE`` or NaN, or a MuJoCo bad-qacc warning;
 * failures: a variant that diverged, raised a MuJoCo error or whose controller failed is
   frozen (not stepped again) with its reason, time and state; the others go on.
@@ -12,17 +15,22 @@ only when something happened.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 
 import mujoco
 import numpy as np
 
-from twin.sim.log import Event, Failure
+from twin.sim.log import Event, Failure, StopHit
 
 MAX_RATE = 1.0e3  # rad/s; a joint faster than this is taken as diverged
 EPISODE_GAP = 29  # samples (10 ms) without saturation that end a saturation episode
 BAD_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+#: rad; a stop hit ends when the shoulder is this far back inside its range (0.1 deg, a
+#: sixth of an encoder count): a joint resting on its stop chatters across the limit by
+#: micro-radians, which is one contact, not many hits.
+STOP_HYSTERESIS = math.radians(0.1)
 
 
 class RunMonitor:
@@ -35,6 +43,8 @@ class RunMonitor:
         qvel: The batch's live (B, nv) velocities.
         z: The live (B,) shoulder angles.
         q: The live (B,) elbow angles.
+        zd_sampled: The (B,) shoulder rates at the current sample, before its physics
+            steps (the frame's true z'), read as a hit's entry speed [rad/s].
         warnings: The live (B, n_warnings, 2) MuJoCo warning array (count in [..., 1]).
         state: Returns the current (B, 4) states (z, q, zd, qd), for failure records.
     """
@@ -49,6 +59,7 @@ class RunMonitor:
         q: np.ndarray,
         warnings: np.ndarray,
         state: Callable[[], np.ndarray],
+        zd_sampled: np.ndarray,
     ) -> None:
         self.size, self.rate = size, rate
         self.events: list[list[Event]] = [[] for _ in range(size)]
@@ -58,7 +69,9 @@ class RunMonitor:
         self.ids: np.ndarray | None = None  # None: step all
         self.done = np.zeros(size, dtype=np.int64)  # valid samples of a failed variant
         self.limit_hits = np.zeros(size, dtype=np.int64)
+        self.stop_hits: list[list[StopHit]] = [[] for _ in range(size)]
         self._qvel, self._z, self._q, self._state = qvel, z, q, state
+        self._zd_sampled = zd_sampled
         self._warn = warnings[:, BAD_QACC, 1]
         self._warn0 = self._warn.copy()
         self._warn_sum = self._warn0.sum()
@@ -67,6 +80,8 @@ class RunMonitor:
         self._half = 0.5 * (z_range[1] - z_range[0])
         self._at_limit = np.zeros(size, dtype=bool)
         self._any_at_limit = False
+        self._deepest = np.zeros(size)  # max |z - mid| [rad] of the hit in progress
+        self._open: dict[int, int] = {}  # variant -> index of its open hit's event
         self._last = {
             "dac": np.full(size, -EPISODE_GAP - 1),
             "tach": np.full(size, -EPISODE_GAP - 1),
@@ -119,11 +134,51 @@ class RunMonitor:
         if np.abs(np.subtract(self._z, self._mid, out=lbuf), out=lbuf).max() > self._half or (
             self._any_at_limit
         ):
-            hit = np.greater(lbuf, self._half, out=self._hit)
-            new = hit & ~self._at_limit & self.alive
+            self._stops(t_next)
+
+    def _stops(self, t_next: float) -> None:
+        """Stop hits: opens a hit at entry, tracks its depth, closes it on the way out.
+
+        A hit opens at the first sample beyond the range and closes at the first sample
+        ``STOP_HYSTERESIS`` back inside; its penetration is the deepest sample between.
+        """
+        lbuf = self._lbuf  # |z - mid| [rad], (B,)
+        at = self._at_limit
+        left = at & (lbuf < self._half - STOP_HYSTERESIS)  # a failed variant never leaves
+        if left.any():
+            self._close(np.flatnonzero(left), t_next)
+            at &= ~left
+        beyond = np.greater(lbuf, self._half, out=self._hit)
+        new = beyond & ~at & self.alive
+        at |= new
+        np.maximum(self._deepest, lbuf, out=self._deepest, where=at)
+        if new.any():
             self.limit_hits += new
             for i in np.flatnonzero(new):
-                deg = math.degrees(self._z[i])
-                self.events[i].append(Event(t_next, "limit_hit", f"shoulder at {deg:.2f} deg"))
-            self._at_limit[:] = hit
-            self._any_at_limit = bool(hit.any())
+                stop = "upper" if self._z[i] > self._mid else "lower"
+                record = StopHit(float(t_next), stop, abs(float(self._zd_sampled[i])), math.nan)
+                self._open[int(i)] = len(self.events[i])
+                self.stop_hits[i].append(record)
+                self.events[i].append(Event(t_next, "stop_hit", record.detail()))
+        self._any_at_limit = bool(at.any())
+
+    def _close(self, ids: np.ndarray, t_exit: float | None) -> None:
+        """Writes the depth (and exit time) into the open hits of variants ``ids``."""
+        for i in ids:
+            j = self._open.pop(int(i), None)
+            if j is None:
+                continue
+            pen = math.degrees(float(self._deepest[i]) - self._half)
+            done = dataclasses.replace(self.stop_hits[i][-1], penetration_deg=pen, t_exit=t_exit)
+            self.stop_hits[i][-1] = done
+            event = self.events[i][j]
+            self.events[i][j] = Event(event.t, event.kind, done.detail())
+        self._deepest[ids] = 0.0
+
+    def finish(self) -> list[list[StopHit]]:
+        """Closes the hits still open at the end (exit time None); the hits per variant."""
+        if self._open:
+            self._close(np.array(sorted(self._open)), None)
+            self._at_limit[:] = False
+            self._any_at_limit = False
+        return self.stop_hits

@@ -274,13 +274,13 @@ def log_arm(
 
 
 def log_events(rec: rr.RecordingStream, prefix: str, events: Sequence[Event]) -> None:
-    """Events as a text log on the timeline (brake, limit hits, saturation)."""
+    """Events as a text log on the timeline (brake, stop hits, saturation)."""
     if not events:
         return
     t = np.array([e.t for e in events])
     text = [f"{prefix}: {e.kind} {e.detail}" for e in events]
     level = [
-        "WARN" if e.kind in ("limit_hit", "dac_saturation", "tach_saturation") else "INFO"
+        "WARN" if e.kind in ("stop_hit", "dac_saturation", "tach_saturation") else "INFO"
         for e in events
     ]
     rec.send_columns(
