@@ -54,9 +54,13 @@ def test_action_spec_is_the_motor_rating_and_named_access():
     assert env.physics.named.data.qpos["elbow"][0] == 0.0
 
 
-def env_and_simulate(task, cfg, torque, duration, brake_at=None, seed=5):
-    """The env driven by torque(t) (and a brake command from ``brake_at``) vs twin.simulate."""
-    env = twin_env.load(task, config=cfg, time_limit=duration, seed=seed)
+def env_and_simulate(task, cfg, torque, duration, brake_at=None, seed=5, faults=()):
+    """The env driven by torque(t) (and a brake command from ``brake_at``) vs twin.simulate.
+
+    With faults the simulation's brake command comes from the controller at every sample,
+    as the env's action gives it (a schedule commands once: a lost command stays lost).
+    """
+    env = twin_env.load(task, config=cfg, time_limit=duration, seed=seed, faults=faults)
     ts = env.reset()
     states, obs = [], []
     k = 0
@@ -78,10 +82,15 @@ def env_and_simulate(task, cfg, torque, duration, brake_at=None, seed=5):
         def __call__(self, o):
             return np.array([torque(float(o.t[0]))])
 
-    schedule = [] if brake_at is None else [(brake_at, True)]
-    r = twin.simulate(controller=Open(), duration=duration, config=cfg, seed=seed,
-                      brake_schedule=schedule)  # fmt: skip
-    return np.array(states), np.array(obs), r
+    class OpenWithBrake(Open):
+        def brake_command(self, o):
+            return o.t >= brake_at
+
+    by_controller = brake_at is not None and bool(faults)
+    schedule = [] if brake_at is None or by_controller else [(brake_at, True)]
+    r = twin.simulate(controller=OpenWithBrake() if by_controller else Open(), duration=duration,
+                      config=cfg, seed=seed, brake_schedule=schedule, faults=faults)  # fmt: skip
+    return np.array(states), np.array(obs), r, env.task.events
 
 
 @pytest.mark.parametrize(
@@ -91,7 +100,7 @@ def env_and_simulate(task, cfg, torque, duration, brake_at=None, seed=5):
 )
 def test_env_is_bit_identical_to_simulate(cfg):
     """Same rig component, same seed: the env's states and observations equal the log's."""
-    states, obs, r = env_and_simulate("tracking", cfg, lambda t: 3.0 * math.sin(5 * t), 0.3)
+    states, obs, r, _ = env_and_simulate("tracking", cfg, lambda t: 3.0 * math.sin(5 * t), 0.3)
     log = r.log
     # the log holds the state at the start of each period; the env reports it at the end
     true = np.column_stack([log.z, log.q, log.zd, log.qd])[1:]
@@ -104,11 +113,70 @@ def test_env_is_bit_identical_to_simulate(cfg):
 
 def test_env_brake_is_bit_identical_to_simulate():
     cfg = twin.PlantConfig()
-    states, obs, r = env_and_simulate("position", cfg, lambda t: 2.0, 0.3, brake_at=0.1)
+    states, obs, r, _ = env_and_simulate("position", cfg, lambda t: 2.0, 0.3, brake_at=0.1)
     true = np.column_stack([r.log.z, r.log.q, r.log.zd, r.log.qd])[1:]
     np.testing.assert_array_equal(states[:-1], true)
     np.testing.assert_array_equal(obs[:-1, 4], r.log.brake[1:])
     assert r.log.brake.any()
+
+
+TIMING = twin.PlantConfig(
+    compute_delay=2, elbow_encoder_delay=3, tach_delay=1, overrun_probability=0.05
+)
+FAULTS = ("tach_bias@0.05+0.1", "encoder_glitch:elbow=2@0.1", "motor_loss@0.2+0.03",
+          "loop_overrun@0.25+0.02", "encoder_stuck:shoulder@0.12+0.05")  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("cfg", "faults"),
+    [
+        (TIMING, ()),
+        (twin.PlantConfig(), FAULTS),
+        (TIMING, FAULTS),
+        (twin.ideal_config(uncertainty=True, compute_delay=1), FAULTS),
+    ],
+    ids=["delays+overruns", "faults", "both", "paper-sim+both"],
+)
+def test_env_with_delays_and_faults_is_bit_identical_to_simulate(cfg, faults):
+    """Delays, overruns and faults live in the rig: the env and the simulation agree exactly."""
+    states, obs, r, events = env_and_simulate(
+        "tracking", cfg, lambda t: 3.0 * math.sin(5 * t), 0.3, faults=faults
+    )
+    true = np.column_stack([r.log.z, r.log.q, r.log.zd, r.log.qd])[1:]
+    np.testing.assert_array_equal(states[:-1], true)
+    meas = np.column_stack([r.log.z_meas, r.log.q_meas, r.log.zd_meas, r.log.qd_meas])[1:]
+    np.testing.assert_array_equal(obs[:-1, :4], meas)
+    if faults:
+        assert np.all(r.log.u_applied[(r.log.t >= 0.2) & (r.log.t < 0.23)] == 0.0)  # motor_loss
+        assert len(r.events_of("fault_start")) == len(faults)
+    assert events == r.events  # the env's monitor saw the same events, faults included
+    if cfg.overrun_probability or faults:
+        assert r.missed_samples > 0
+
+
+def test_env_brake_no_engage_is_bit_identical_to_simulate():
+    faults = ("brake_no_engage@0.05+0.1",)
+    states, obs, r, events = env_and_simulate(
+        "position", twin.PlantConfig(), lambda t: 2.0, 0.3, brake_at=0.1, faults=faults
+    )
+    assert events == r.events
+    true = np.column_stack([r.log.z, r.log.q, r.log.zd, r.log.qd])[1:]
+    np.testing.assert_array_equal(states[:-1], true)
+    np.testing.assert_array_equal(obs[:-1, 4], r.log.brake[1:])
+    # commanded from 0.1 s on, lost until 0.15 s, then engaged after the 20 ms latency
+    engaged = r.log.t[r.log.brake]
+    assert engaged[0] == pytest.approx(0.17, abs=0.5 / 2900)
+
+
+def test_env_events_include_faults():
+    env = twin_env.load("tracking", time_limit=0.1, faults=["tach_dropout@0.02+0.03"])
+    ts = env.reset()
+    while not ts.last():
+        ts = env.step(np.array([1.0]))
+    kinds = [(e.kind, round(e.t, 6)) for e in env.task.events if e.kind.startswith("fault")]
+    assert kinds == [("fault_start", 0.02), ("fault_end", 0.05)]
+    with pytest.raises(ValueError, match="unknown fault 'motorloss'"):
+        twin_env.load("tracking", faults=["motorloss@1"])
 
 
 def test_env_monitor_ends_a_diverged_episode():

@@ -34,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a parameter, as in sweeps (payload_mass, friction_coulomb, q0, seed, "
         "ctrl.NAME, ...; repeat)",
     )
+    _fault_option(run)
     run.add_argument("--duration", type=args_t.duration, help="simulated seconds")
     run.add_argument("--payload-mass", type=args_t.mass, help="same as --set payload_mass=KG")
     run.add_argument(
@@ -74,6 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME=LOW:HIGH",
         help="uniform Monte Carlo range of a parameter (repeat)",
     )
+    _fault_option(sweep)
     sweep.add_argument("--seed", type=args_t.seed, default=0, help="Monte Carlo / base seed")
     sweep.add_argument("--duration", type=args_t.duration, help="simulated seconds per run")
     sweep.add_argument("--chunk", type=args_t.count, default=64, help="variants per batch (64)")
@@ -105,6 +107,17 @@ def _controller_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _fault_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="NAME@START[+DURATION]",
+        help="a scheduled fault, NAME[:JOINT][=VALUE]@START[+DURATION] in seconds, e.g. "
+        "motor_loss@2.0, tach_dropout@1.0+0.5, encoder_stuck:elbow@1 (repeat; see twin list)",
+    )
+
+
 def _progress(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
@@ -115,6 +128,7 @@ def _fail_usage(command: str, message: str) -> int:
 
 
 def _list(_: argparse.Namespace) -> int:
+    from twin.rig.faults import SYNTAX, catalogue
     from twin.scenarios.controllers import BUILTINS
     from twin.scenarios.registry import SCENARIOS
 
@@ -124,12 +138,18 @@ def _list(_: argparse.Namespace) -> int:
     print("controllers (or your own: --controller module:Class / file.py:Class):")
     for name, b in BUILTINS.items():
         print(f"  {name:10s} {b.summary} [{', '.join(b.factories)}]")
+    print(
+        f"faults (--fault {SYNTAX}, times in seconds, on for START <= t < START + DURATION, "
+        "no DURATION: to the end; JOINT: shoulder or elbow; repeatable):"
+    )
+    for line in catalogue():
+        print(f"  {line}")
     return 0
 
 
 def _values(args: argparse.Namespace) -> dict[str, object]:
     """``--set NAME=VALUE`` (and ``--payload-mass``) as parameter values."""
-    from twin.scenarios.parameters import check, parse_value
+    from twin.scenarios.parameters import check, parse_param
 
     values: dict[str, object] = {}
     for item in args.set:
@@ -140,7 +160,7 @@ def _values(args: argparse.Namespace) -> dict[str, object]:
         if name in values:
             raise ValueError(f"--set {name} is given twice")
         try:
-            values[name] = parse_value(text)
+            values[name] = parse_param(name, text)
         except ValueError as err:
             raise ValueError(f"--set {name}: {err}") from None
         check(name, values[name])
@@ -168,6 +188,7 @@ def _run(args: argparse.Namespace) -> int:
             q_target=args.target_elbow,
             z_target=args.target_shoulder,
             progress=_progress,
+            faults=args.fault,
         )
     except (ValueError, ControllerError) as err:
         return _fail_usage("run", str(err))
@@ -194,20 +215,23 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _sweep_spec(args: argparse.Namespace) -> object:
-    from twin.scenarios.parameters import parse_value
+    from twin.scenarios.parameters import parse_param
     from twin.sweeps.spec import SweepSpec, read_sweep_file
 
     if args.file is not None:
-        if args.scenario or args.grid or args.range or args.samples:
-            raise ValueError("give either --file or the scenario with --grid/--range/--samples")
+        if args.scenario or args.grid or args.range or args.samples or args.fault:
+            raise ValueError(
+                "give either --file or the scenario with --grid/--range/--samples/--fault"
+            )
         return read_sweep_file(args.file)
     if args.scenario is None:
         raise ValueError("give a scenario (or --file)")
     grid: dict[str, tuple[float, ...]] = {}
     for item in args.grid:
         name, _, values = item.partition("=")
+        name = name.strip()
         try:
-            grid[name.strip()] = tuple(parse_value(v) for v in values.split(",") if v.strip())
+            grid[name] = tuple(parse_param(name, v) for v in values.split(",") if v.strip())
         except ValueError:
             raise ValueError(f"--grid {item!r}: expected NAME=V1,V2,... with numbers") from None
     ranges: dict[str, tuple[float, float]] = {}
@@ -228,6 +252,7 @@ def _sweep_spec(args: argparse.Namespace) -> object:
         duration=args.duration,
         ideal=True if args.ideal else None,
         chunk=args.chunk,
+        faults=tuple(args.fault),
     )
 
 

@@ -19,6 +19,8 @@ ENCODER_COUNTS_PER_REV = 1000  # Sec V.A: 1000 pulses/rev -> 0.006283 rad, no x4
 TACH_RESOLUTION = 0.0005411  # Sec V.A: rad/s per A/D count at the shoulder
 CONVERTER_BITS = 12  # Sec V.A: 12-bit D/A and A/D on the DT2811-PGH
 DAC_VOLTS = 5.0  # Sec V.A: D/A range +-5.0 V
+MAX_DELAY_SAMPLES = 1000  # a delay line's bound (0.34 s at 2.9 kHz); the paper gives no delay
+DELAYS = ("compute_delay", "shoulder_encoder_delay", "elbow_encoder_delay", "tach_delay")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -47,6 +49,18 @@ class PlantConfig:
         uncertainty_f: Amplitude on f (0.5 in the paper).
         uncertainty_b: Amplitude on b (0.2 in the paper).
         uncertainty_hz: Frequency of the sin term [Hz] (sin 6 pi t -> 3 Hz).
+        compute_delay: Computation delay [samples]: the command computed from sample k is
+            applied from sample k + d (the D/A outputs 0 before the first one arrives).
+        shoulder_encoder_delay: Delay of the shoulder encoder reading [samples].
+        elbow_encoder_delay: Delay of the elbow encoder reading and of the elbow-rate
+            estimate computed from it [samples].
+        tach_delay: Delay of the tachometer reading [samples].
+        overrun_probability: Chance per sample that the loop overruns: the sample's D/A
+            update is missed and the previous command is held (drawn from a generator of
+            its own, seeded from the run's seed).
+
+    The delays and the overrun model are off by default (0) and act also with
+    ``ideal=True`` (the ideal switch turns off what is on by default).
     """
 
     ideal: bool = False
@@ -69,12 +83,28 @@ class PlantConfig:
     uncertainty_f: float = 0.5
     uncertainty_b: float = 0.2
     uncertainty_hz: float = 3.0
+    compute_delay: int = 0
+    shoulder_encoder_delay: int = 0
+    elbow_encoder_delay: int = 0
+    tach_delay: int = 0
+    overrun_probability: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("substeps", "encoder_counts", "converter_bits"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"PlantConfig.{name} must be a positive integer, got {value!r}")
+        for name in DELAYS:
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int)
+                or not 0 <= value <= MAX_DELAY_SAMPLES
+            ):
+                raise ValueError(
+                    f"PlantConfig.{name} must be a whole number of samples in "
+                    f"[0, {MAX_DELAY_SAMPLES}], got {value!r}"
+                )
         for name in ("ideal", "friction", "uncertainty"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(
@@ -94,6 +124,7 @@ class PlantConfig:
             "brake_release_latency",
             "uncertainty_f",
             "uncertainty_b",
+            "overrun_probability",
         )
         optional_nonneg = ("payload_distance", "friction_viscous", "friction_coulomb")
         for name in positive + nonneg + optional_nonneg:
@@ -110,6 +141,9 @@ class PlantConfig:
                 f"PlantConfig.velocity_filter_hz must be below the Nyquist rate "
                 f"{self.sample_rate_hz / 2:g} Hz, got {self.velocity_filter_hz!r}"
             )
+        if self.overrun_probability > 1.0:
+            p = self.overrun_probability
+            raise ValueError(f"PlantConfig.overrun_probability must be in [0, 1], got {p!r}")
         if self.uncertainty_b >= 1.0:
             raise ValueError(f"PlantConfig.uncertainty_b must be < 1, got {self.uncertainty_b!r}")
 

@@ -56,6 +56,7 @@ class Brake:
         self.pending_at = np.full(size, np.inf)
         self.next_due = np.inf  # earliest pending time: the common no-op case is one compare
         self._rows = np.arange(size)
+        self.blocked: Bools | None = None  # where True engaging has no effect (a fault)
 
     def set(self, engaged: ArrayLike) -> None:
         """Sets the brakes immediately (no latency), e.g. for the initial state."""
@@ -69,6 +70,8 @@ class Brake:
         """Requests engage (True) or release (False) at time ``t`` [s], per variant (B,)."""
         engage = np.broadcast_to(np.asarray(engage, dtype=bool), self.commanded.shape)
         changed = engage != self.commanded
+        if self.blocked is not None:  # an engage command of a blocked brake is lost
+            changed &= ~(engage & self.blocked)
         if changed.any():
             self.commanded[changed] = engage[changed]
             lat = self.latency[self._rows[changed], engage[changed].astype(int)]
@@ -85,6 +88,10 @@ class Brake:
         self.pending_at[due] = np.inf
         self.next_due = float(self.pending_at.min())
         switch = due & (self.commanded != self.engaged)
+        if self.blocked is not None:  # a pending engage falling due while blocked is lost
+            lost = switch & self.commanded & self.blocked
+            self.commanded[lost] = False
+            switch &= ~lost
         if not switch.any():
             return None
         self._switch(switch, self.commanded)

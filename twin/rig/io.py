@@ -2,13 +2,18 @@
 
 Per control sample k the loop calls, in this order:
 
-1. :meth:`RigIO.sample` - the true state into the frame, the sensors read it;
-2. :meth:`RigIO.command` - the torque command through the D/A into ``ctrl``, and the Sec IV
-   disturbance torque (when on) into ``qfrc_applied``, both held over the period;
+1. :meth:`RigIO.sample` - faults due at k start or end, the true state into the frame,
+   the sensors read it (sensor faults act on the readings), the sensor delays;
+2. :meth:`RigIO.command` - the torque command, after the computation delay and with the
+   previous command held on a missed (overrun) sample, through the D/A (and the actuator
+   faults) into ``ctrl``, and the Sec IV disturbance torque (when on) into
+   ``qfrc_applied``, both held over the period;
 3. (the physics steps)
 4. :meth:`RigIO.after_step` - the brake's holding torque into the frame.
 
-The brake is ``RigIO.brake`` (commands, latency, switching).  The component works on
+The brake is ``RigIO.brake`` (commands, latency, switching).  Faults (``twin.rig.faults``)
+and loop timing (``twin.rig.timing``) exist only when a run has them: otherwise each costs
+one check per sample.  The component works on
 (B, n) views of the simulation state, so the batched engine (``mujoco.batch``) and the
 dm_control environment (one ``MjData``) share it, and give bit-identical results.
 """
@@ -16,6 +21,7 @@ dm_control environment (one ``MjData``) share it, and give bit-identical results
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Sequence
 
 import mujoco
@@ -26,9 +32,11 @@ from twin.plant.mjcf import Handles, arm_params, resolve
 from twin.plant.params import stack_params
 from twin.rig.actuator import CommandPath
 from twin.rig.brake import Brake
+from twin.rig.faults import Fault, FaultSchedule
 from twin.rig.sensors import Sensors
+from twin.rig.timing import DelayLine, Overruns
 from twin.rig.uncertainty import uncertainty_torque
-from twin.sim.log import Frame
+from twin.sim.log import Event, Frame
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +61,15 @@ class RigIO:
         rngs: B generators, one per variant (tachometer noise).
         frame: The frame the rig writes each sample into.
         models_changed: Called after lock angles were written (a batch re-reads models).
+        faults: The scheduled faults of each variant (None: none).
+        loop_rngs: B generators for the overruns (needed when a config has
+            ``overrun_probability > 0``; not the tachometer-noise generators).
+
+    Attributes:
+        events: (variant, event) of faults started or ended at the last sample; the loop
+            hands them to its monitor and clears the list.
+        missed_samples: (B,) samples whose D/A update was missed (overruns).
+        dac_in: The (B,) commands the D/A converted at the last sample.
     """
 
     def __init__(
@@ -63,6 +80,9 @@ class RigIO:
         rngs: Sequence[np.random.Generator],
         frame: Frame,
         models_changed: Callable[[], None] = lambda: None,
+        *,
+        faults: Sequence[Sequence[Fault]] | None = None,
+        loop_rngs: Sequence[np.random.Generator] | None = None,
     ) -> None:
         self.h: Handles = resolve(models[0])
         self.v, self.frame = views, frame
@@ -88,6 +108,49 @@ class RigIO:
         self._ctrl, self._qfrc = views.ctrl[:, h.motor], views.qfrc_applied[:, h.z_dof]
         self._hold = views.qfrc_constraint[:, h.q_dof]
         self._ordered = (h.z_qpos, h.q_qpos, h.z_dof, h.q_dof) == (0, 1, 0, 1)
+        self._faults(faults)
+        self._timing(configs, loop_rngs)
+
+    def _faults(self, faults: Sequence[Sequence[Fault]] | None) -> None:
+        size = len(self.gear)
+        self.k = 0
+        self.faults: FaultSchedule | None = None
+        self.events: list[tuple[int, Event]] = []
+        self._next_fault: float = math.inf
+        self._output_faults = False
+        if faults is not None and any(faults):
+            units = {"counts": self.sensors.encoder_res, "rad/s": np.ones(size)}
+            self.faults = schedule = FaultSchedule(faults, self.rate, units)
+            self.events = schedule.events
+            self._next_fault = schedule.next_k
+            self._output_faults = schedule.has("output")
+            if schedule.has("encoder", "tach"):
+                self.sensors.faults = schedule
+
+    def _timing(
+        self, configs: Sequence[PlantConfig], loop_rngs: Sequence[np.random.Generator] | None
+    ) -> None:
+        size = len(configs)
+        # (4, B): rows z, q, zd, qd of the measurement; the elbow rate, computed from the
+        # elbow encoder, has its delay
+        sensor = np.array(
+            [[c.shoulder_encoder_delay, c.elbow_encoder_delay, c.tach_delay] for c in configs]
+        ).T
+        sensor = np.vstack([sensor, sensor[1:2]])
+        self.sensor_delay = DelayLine(sensor, prefill=True) if sensor.any() else None
+        compute = np.array([c.compute_delay for c in configs])
+        self.command_delay = DelayLine(compute, prefill=False) if compute.any() else None
+        p = np.array([c.overrun_probability for c in configs])
+        self.overruns = None
+        if p.any():
+            if loop_rngs is None:
+                raise ValueError("RigIO: overrun_probability > 0 needs loop_rngs")
+            self.overruns = Overruns(p, loop_rngs, self.rate)
+        loops = self.faults is not None and self.faults.has("loop")
+        self._plain = self.command_delay is None and self.overruns is None and not loops
+        self.missed_samples = np.zeros(size, dtype=np.int64)
+        self._delayed, self._missed = np.zeros(size), np.zeros(size, dtype=bool)
+        self.dac_in = self.frame.u_cmd if self._plain else np.zeros(size)
 
     def _uncertainty(
         self, configs: Sequence[PlantConfig], models: Sequence[mujoco.MjModel]
@@ -113,6 +176,10 @@ class RigIO:
 
     def sample(self, k: int) -> None:
         """Sample k: the true state into ``frame.true``, the sensor readings into ``frame.meas``."""
+        self.k = k
+        if k >= self._next_fault:
+            self._next_fault = self.faults.advance(k)  # type: ignore[union-attr]
+            self.brake.blocked = self.faults.brake_blocked  # type: ignore[union-attr]
         true = self.frame.true
         if self._ordered:  # z, q and zd, qd are adjacent: (B, 2) at once
             np.copyto(true[0:2], self.v.qpos.T)
@@ -120,6 +187,8 @@ class RigIO:
         else:
             true[0], true[1], true[2], true[3] = self._z, self._q, self._zd, self._qd
         self.sensors.read(k, true, self.frame.meas)
+        if self.sensor_delay is not None:
+            self.sensor_delay(k, self.frame.meas, self.frame.meas)
 
     def command(self, t: float, u: np.ndarray, stopped: np.ndarray | None = None) -> None:
         """Torque command u [N m], (B,), through the D/A; the disturbance torque at time t.
@@ -130,7 +199,11 @@ class RigIO:
         np.copyto(fr.u_cmd, u)
         if stopped is not None:
             fr.u_cmd[stopped] = 0.0
-        self.dac.apply(fr.u_cmd, fr.u_applied)
+        if not self._plain:
+            self._loop_timing(fr.u_cmd)
+        self.dac.apply(self.dac_in, fr.u_applied)
+        if self._output_faults:
+            self.faults.apply("output", fr.u_applied, self.k)  # type: ignore[union-attr]
         np.divide(fr.u_applied, self.gear, out=self._ctrl)
         if self.any_uncertain:
             fr.tau_dist[:] = uncertainty_torque(
@@ -146,6 +219,25 @@ class RigIO:
             )
             fr.tau_dist[self.brake.engaged] = 0.0
             self._qfrc[:] = fr.tau_dist
+
+    def _loop_timing(self, u_cmd: np.ndarray) -> None:
+        """The D/A's input: the command of sample k - d, the previous one where missed."""
+        src = u_cmd
+        if self.command_delay is not None:
+            self.command_delay(self.k, u_cmd, self._delayed)
+            src = self._delayed
+        missed = self._missed
+        if self.overruns is not None:
+            np.copyto(missed, self.overruns.missed(self.k))
+        else:
+            missed[:] = False
+        if self.faults is not None:
+            self.faults.apply("loop", missed, self.k)
+        if missed.any():
+            np.copyto(self.dac_in, src, where=~missed)
+            self.missed_samples += missed
+        else:
+            np.copyto(self.dac_in, src)
 
     def after_step(self) -> None:
         """The brake's holding torque at the period's last substep into the frame."""

@@ -19,11 +19,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from twin.plant.config import PlantConfig
+
+if TYPE_CHECKING:
+    from twin.rig.faults import FaultSchedule
 
 Array = NDArray[np.float64]
 
@@ -104,6 +108,8 @@ class Sensors:
         self.tach_saturated = np.zeros(size, dtype=np.int64)
         self._sat = np.zeros(size, dtype=bool) if saturated is None else saturated
         self._off = ~self.enabled
+        self._where = None if self.all_on else self.enabled
+        self.faults: FaultSchedule | None = None  # sensor faults (twin.rig.faults), if any
 
     def reset(self, q: Array, qd: Array) -> None:
         """Initializes the filter as if it had run at steady state with rate ``qd`` [rad/s]."""
@@ -125,11 +131,17 @@ class Sensors:
         Returns:
             Boolean array (B,): the tachometer saturated at this sample.
         """
+        faults = self.faults
         if self.all_off:
             meas[:] = true
+            if faults is not None:
+                faults.apply("encoder", meas, k)
+                faults.apply("tach", meas[2], k)
             return self._sat
         zd, zd_m, qd_m, q_m = true[2], meas[2], meas[3], meas[1]
         quantize_floor(true[0:2], self.encoder_res, meas[0:2])  # both encoders at once
+        if faults is not None:  # encoder faults, before the elbow rate is differentiated
+            faults.apply("encoder", meas, k, self._where)
         # Tachometer: noise, 12-bit A/D (round to nearest count), clip, count saturation.
         tmp = self.tmp
         if self.noisy.size:
@@ -141,6 +153,8 @@ class Sensors:
             np.add(self.noise[row], zd, out=tmp)
         else:
             tmp[:] = zd
+        if faults is not None:  # tachometer faults act on the signal before the A/D
+            faults.apply("tach", tmp, k, self._where)
         np.divide(tmp, self.tach_res, out=tmp)
         np.rint(tmp, out=tmp)
         tmp *= self.tach_res
@@ -162,5 +176,8 @@ class Sensors:
         if not self.all_on:  # ideal variants: the true state, no saturation
             np.copyto(meas, true, where=self._off)
             self._sat &= self.enabled
+            if faults is not None:
+                faults.apply("encoder", meas, k, self._off)
+                faults.apply("tach", meas[2], k, self._off)
         self.tach_saturated += self._sat
         return self._sat

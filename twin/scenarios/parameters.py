@@ -1,22 +1,25 @@
 """The named parameters of a run, the same for ``twin run --set`` and every sweep variant.
 
 A parameter is a plant option (``payload_mass``, ``friction_coulomb``, sensor and brake
-options; judged by ``PlantConfig``), an initial state (``z0``, ``q0``, ``zd0``, ``qd0``), the
-``seed``, or a controller constructor keyword ``ctrl.NAME`` (judged by the controller's
-constructor).  :func:`setup` turns a mapping of values into what one run needs, so one run
-and one sweep variant with the same values are the same thing spelled the same way.
+options, delays and overruns; judged by ``PlantConfig``), an initial state (``z0``, ``q0``,
+``zd0``, ``qd0``), the ``seed``, a fault (``fault``: one more scheduled fault as text, or
+``none``; ``fault_start``: the start time of every fault of the run), or a controller
+constructor keyword ``ctrl.NAME`` (judged by the controller's constructor).  :func:`setup`
+turns a mapping of values into what one run needs, so one run and one sweep variant with
+the same values are the same thing spelled the same way.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from twin.plant.config import PlantConfig
+from twin.plant.config import DELAYS, MAX_DELAY_SAMPLES, PlantConfig
+from twin.rig.faults import SYNTAX, Fault, as_faults, parse_fault
 
 CTRL_PREFIX = "ctrl."
 
@@ -35,6 +38,13 @@ PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
     "velocity_filter_hz": ("plant", 0.0, None, "elbow-rate filter cut-off [Hz]"),
     "brake_engage_latency": ("plant", 0.0, None, "brake engage latency [s]"),
     "brake_release_latency": ("plant", 0.0, None, "brake release latency [s]"),
+    "compute_delay": ("plant", 0, MAX_DELAY_SAMPLES, "command of sample k applied from k + d"),
+    "shoulder_encoder_delay": ("plant", 0, MAX_DELAY_SAMPLES, "shoulder encoder [samples]"),
+    "elbow_encoder_delay": ("plant", 0, MAX_DELAY_SAMPLES, "elbow encoder and rate [samples]"),
+    "tach_delay": ("plant", 0, MAX_DELAY_SAMPLES, "tachometer delay [samples]"),
+    "overrun_probability": ("plant", 0.0, 1.0, "chance per sample of a missed D/A update"),
+    "fault": ("fault", 0.0, None, f"one more fault {SYNTAX} (text), or none"),
+    "fault_start": ("fault", 0.0, None, "start [s] of every fault of the run (for @START)"),
     "z0": ("state", -math.pi, math.pi, "initial shoulder angle [rad]"),
     "q0": ("state", -math.pi, math.pi, "initial elbow angle [rad]"),
     "zd0": ("state", -50.0, 50.0, "initial shoulder rate [rad/s]"),
@@ -42,8 +52,10 @@ PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
     "seed": ("seed", 0.0, None, "seed of the run's generator (tachometer noise)"),
 }
 STATE = ("z0", "q0", "zd0", "qd0")
+INTEGER = ("seed", *DELAYS)  # whole numbers: a grid, not a Monte Carlo range
+TEXT = ("fault",)  # text values
 
-Value = float | int | bool
+Value = float | int | bool | str
 
 
 def is_ctrl(name: str) -> bool:
@@ -70,6 +82,11 @@ def parse_value(text: str) -> Value:
         raise ValueError(f"{text!r} is not a number or true/false") from None
 
 
+def parse_param(name: str, text: str) -> Value:
+    """A command-line value of parameter ``name``: text for a text parameter, else a number."""
+    return text.strip() if name in TEXT else parse_value(text)
+
+
 def check(name: str, value: Any) -> None:
     """Validates one parameter value (name, domain, and the owner's rules for plant values).
 
@@ -93,6 +110,15 @@ def check(name: str, value: Any) -> None:
         allowed = ", ".join(PARAMETERS)
         raise ValueError(f"unknown parameter {name!r}{hint}; allowed: {allowed}, ctrl.NAME")
     group, low, high, _ = PARAMETERS[name]
+    if name in TEXT:
+        if not isinstance(value, str):
+            raise ValueError(f"parameter {name} must be a fault {SYNTAX} or none, got {value!r}")
+        if value != "none":
+            try:
+                parse_fault(value)
+            except ValueError as err:
+                raise ValueError(f"parameter {name}: {err}") from None
+        return
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ValueError(f"parameter {name} must be a finite number, got {value!r}")
     if value < low or (high is not None and value > high):
@@ -116,21 +142,45 @@ class RunSetup:
         initial_state: (z, q, zd, qd) [rad, rad, rad/s, rad/s].
         seed: Seed of the run's generator.
         ctrl: Controller constructor keywords (``ctrl.`` stripped).
+        faults: The run's scheduled faults.
     """
 
     config: PlantConfig
     initial_state: tuple[float, float, float, float]
     seed: int
     ctrl: dict[str, Value]
+    faults: tuple[Fault, ...] = ()
 
 
-def setup(base: PlantConfig, values: Mapping[str, Any], seed: int) -> RunSetup:
+def run_faults(faults: Sequence[Fault | str], values: Mapping[str, Any]) -> tuple[Fault, ...]:
+    """The faults of a run: ``faults``, the ``fault`` parameter's, started at ``fault_start``.
+
+    Raises:
+        ValueError: A bad fault, ``fault_start`` without a fault, or overlapping faults.
+    """
+    out = list(as_faults(faults))
+    extra = values.get("fault", "none")
+    if extra != "none":
+        out.append(parse_fault(extra))
+    if "fault_start" in values:
+        if not out:
+            raise ValueError(
+                "parameter fault_start: the run has no fault to start (give --fault or fault)"
+            )
+        out = [f.replace(start=float(values["fault_start"])) for f in out]
+    return as_faults(out)
+
+
+def setup(
+    base: PlantConfig, values: Mapping[str, Any], seed: int, faults: Sequence[Fault | str] = ()
+) -> RunSetup:
     """Applies parameter values (validated with :func:`check`) to a base config.
 
     Args:
         base: The scenario's plant config.
         values: Parameter name -> value.
         seed: The seed used when ``values`` has none.
+        faults: The faults of every run (``--fault``; the ``fault`` parameter adds one).
     """
     for name, value in values.items():
         check(name, value)
@@ -141,6 +191,7 @@ def setup(base: PlantConfig, values: Mapping[str, Any], seed: int) -> RunSetup:
         initial_state=state,  # type: ignore[arg-type]
         seed=int(values["seed"]) if "seed" in values else int(seed),
         ctrl={k[len(CTRL_PREFIX) :]: v for k, v in values.items() if is_ctrl(k)},
+        faults=run_faults(faults, values),
     )
 
 

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from twin.rig.faults import Fault, as_faults, fault_report
 from twin.scenarios.controllers import ControllerSpec, parse_controller, signature
 from twin.scenarios.metrics import error_change, settle_time, tracking_metrics
 from twin.scenarios.parameters import CTRL_PREFIX, is_ctrl, setup
@@ -108,6 +109,11 @@ def scenario_metrics(
             result.events_of("brake_release")
         )
     metrics["limit_hits"] = result.limit_hits
+    if result.faults:  # only runs with faults: the paper's runs keep their JSON
+        metrics["faults"] = fault_report(result.faults, result.events)
+    overruns = result.config is not None and result.config.overrun_probability > 0
+    if overruns or any(f.name == "loop_overrun" for f in result.faults):
+        metrics["missed_samples"] = result.missed_samples
     if nominal is not None:
         err, base = log.q - log.q_ref, nominal.log.q - nominal.log.q_ref
         metrics["error_change_deg"] = math.degrees(error_change(err, base))
@@ -126,8 +132,9 @@ def run_one(
     seed: int = 0,
     targets: tuple[float, float] = (math.nan, math.nan),
     progress: Callable[[float, float], None] | None = None,
+    faults: Sequence[Fault | str] = (),
 ) -> tuple[SimResult, SimResult | None, tuple[float, float]]:
-    """One controller on one scenario.
+    """One controller on one scenario (a payload scenario's nominal run has the same faults).
 
     Returns:
         The result, the nominal run (payload scenario, else None) and the run's resolved
@@ -139,7 +146,7 @@ def run_one(
         PhysicsError: The run failed (``err.result`` keeps its log).
     """
     base = scenario.plant_config(ideal=ideal)
-    run = setup(base, values, seed)
+    run = setup(base, values, seed, faults)
     controller = spec.build(scenario.kind, run.ctrl)
     locked = bind(controller).elbow_locked_at_start
     q0 = np.array([run.initial_state[1]])
@@ -153,6 +160,7 @@ def run_one(
         seed=run.seed,
         goal=goal,
         progress=progress,
+        faults=run.faults,
     )
     result = simulate(config=run.config, **kwargs)
     nominal = None
@@ -176,6 +184,7 @@ def run_scenario(
     q_target: float | None = None,
     z_target: float | None = None,
     progress: Callable[[str], None] | None = None,
+    faults: Sequence[Fault | str] = (),
 ) -> ScenarioRuns:
     """Runs a scenario for the given controller SPECs (default: its comparison set).
 
@@ -189,9 +198,10 @@ def run_scenario(
         q_target: Elbow target override [rad] (step and position).
         z_target: Shoulder target override [rad] (position).
         progress: Called with one line per run (and per simulated second of long runs).
+        faults: Scheduled faults of every run (``twin.rig.faults``: text or ``Fault``).
 
     Raises:
-        ValueError: Unknown scenario or controller, bad values or targets (one line).
+        ValueError: Unknown scenario or controller, bad values, targets or faults (one line).
         ControllerError: A controller breaks the contract before its run starts.
     """
     scenario = get_scenario(name)
@@ -202,10 +212,12 @@ def run_scenario(
             raise ValueError(f"controller {key!r} is given twice (results are keyed by name)")
     targets = scenario.targets(q_target, z_target)
     values = dict(values or {})
+    faults = as_faults(faults)
     check_ctrl_keywords(specs, scenario, values)
     for spec in specs:  # every controller is built once before any run: errors come first
         mine = values_for(spec, scenario, values)
-        spec.build(scenario.kind, setup(scenario.plant_config(ideal=ideal), mine, seed).ctrl)
+        run = setup(scenario.plant_config(ideal=ideal), mine, seed, faults)
+        spec.build(scenario.kind, run.ctrl)
     span = scenario.duration if duration is None else duration
     out = ScenarioRuns(name, {})
     for spec in specs:
@@ -226,6 +238,7 @@ def run_scenario(
                 seed=seed,
                 targets=targets,
                 progress=tick,
+                faults=faults,
             )
         except PhysicsError as err:
             out.failure = RunFailure(spec.name, err)

@@ -3,11 +3,13 @@
 One control sample k (t_k = k / rate, counted in integers, no drift), for all variants at
 once (numpy over the batch axis; no Python loop over variants inside a period):
 
-1. ``rig.sample``: the true state into the frame, the sensors read it; the goal's
-   reference at t_k into the frame (it is part of the observation and of the log);
+1. ``rig.sample``: faults due at k start or end (their events go to the monitor), the
+   true state into the frame, the sensors read it; the goal's reference at t_k into the
+   frame (it is part of the observation and of the log);
 2. brake commands (schedule or controller) start their latency; due switches apply;
-3. the controller maps the observation to torques; ``rig.command`` sends them through the
-   D/A and computes the Sec IV disturbance torque (if on), both held over the period;
+3. the controller maps the observation to torques; ``rig.command`` sends them (delayed,
+   or held on a missed sample, when the loop timing says so) through the D/A and computes
+   the Sec IV disturbance torque (if on), both held over the period;
 4. ``Batch.step`` advances every live variant ``substeps`` RK4 steps on both cores;
 5. ``rig.after_step`` reads the brake torque, the log records the frame, the monitor
    checks divergence and stop hits; a failed variant is frozen with its reason.
@@ -32,6 +34,7 @@ from mujoco import batch as mjbatch
 from twin.controllers.base import Observation
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model
+from twin.rig.faults import Fault
 from twin.rig.io import RigIO, StateViews
 from twin.sim.contract import Bound, ControllerError, bind, output_problem, telemetry_problem
 from twin.sim.goal import Goal
@@ -53,6 +56,8 @@ class BatchResult:
         failures: None or a :class:`Failure` per variant.
         mujoco_warnings: MuJoCo warning counts per variant (name -> count).
         configs: The plant configs.
+        faults: The scheduled faults per variant.
+        missed_samples: Samples whose D/A update was missed (overruns), shape (B,).
     """
 
     log: Log
@@ -64,6 +69,8 @@ class BatchResult:
     failures: list[Failure | None]
     mujoco_warnings: list[dict[str, int]]
     configs: list[PlantConfig]
+    faults: list[tuple[Fault, ...]]
+    missed_samples: np.ndarray
 
 
 def models_for(configs: Sequence[PlantConfig]) -> list[mujoco.MjModel]:
@@ -102,6 +109,7 @@ def _wire(
     goal: Goal,
     channels: Collection[str] | None,
     nthread: int | None,
+    faults: Sequence[Sequence[Fault]],
 ) -> _Parts:
     """Builds the batch, the rig, the monitor, the frame, the log and the observation."""
     size = len(configs)
@@ -116,7 +124,19 @@ def _wire(
     )
     frame = Frame(size)
     rngs = [np.random.default_rng(s) for s in seeds]
-    rig = RigIO(configs, models, views, rngs, frame, lambda: batch.set_models(models))
+    loop_rngs = None  # a second stream per variant: the tachometer noise stays the same
+    if any(c.overrun_probability > 0 for c in configs):
+        loop_rngs = [np.random.default_rng([s, 1]) for s in seeds]
+    rig = RigIO(
+        configs,
+        models,
+        views,
+        rngs,
+        frame,
+        lambda: batch.set_models(models),
+        faults=faults,
+        loop_rngs=loop_rngs,
+    )
     h = rig.h
     monitor = RunMonitor(
         size,
@@ -163,6 +183,7 @@ def run_batch(
     nthread: int | None = None,
     channels: Collection[str] | None = None,
     progress: Callable[[float, float], None] | None = None,
+    faults: Sequence[Sequence[Fault]] | None = None,
 ) -> BatchResult:
     """Runs B variants of the closed loop in lock step (arguments validated by the caller).
 
@@ -180,6 +201,8 @@ def run_batch(
         nthread: Threads of the batch (default: 1 for one variant, else 2).
         channels: Log channels to keep (None: all).
         progress: Called as ``progress(simulated, total)`` once per simulated second.
+        faults: B sequences of scheduled faults (``twin.rig.faults``; default none),
+            validated by the caller (``twin.rig.faults.as_faults``).
 
     Raises:
         ControllerError: The controller breaks the contract before the first physics step.
@@ -187,12 +210,13 @@ def run_batch(
     rate = configs[0].sample_rate_hz
     n = round(duration * rate)
     models = [copy.copy(m) for m in models] if models is not None else models_for(configs)
-    p = _wire(controller, configs, models, n, seeds, goal or Goal(), channels, nthread)
+    faults = [tuple(f) for f in faults] if faults is not None else [()] * len(configs)
+    p = _wire(controller, configs, models, n, seeds, goal or Goal(), channels, nthread, faults)
     p.rig.reset(initial_states, np.asarray(brake_engaged, bool) | p.ctrl.elbow_locked_at_start)
     controller.reset()
     schedule = sorted((float(t), bool(e)) for t, e in brake_schedule)
     _loop(p, n, configs[0].substeps, schedule, progress)
-    return _result(p, n, configs)
+    return _result(p, n, configs, faults)
 
 
 F64 = np.dtype(np.float64)
@@ -249,6 +273,9 @@ def _loop(
     for k in range(n):
         t = k / rate
         rig.sample(k)
+        if rig.events:  # a fault started or ended
+            mon.record(rig.events)
+            rig.events.clear()
         obs.t[:] = t
         if reference is not None:
             reference(obs.t, obs.q_ref, obs.qd_ref, obs.qdd_ref)
@@ -264,7 +291,7 @@ def _loop(
             )
         rig.command(t, u, mon.stopped)
         if frame.dac_saturated.any():
-            mon.saturation(k, t, "dac", frame.dac_saturated, frame.u_cmd)
+            mon.saturation(k, t, "dac", frame.dac_saturated, rig.dac_in)
         if frame.tach_saturated.any():
             mon.saturation(k, t, "tach", frame.tach_saturated, frame.true[2])
         try:
@@ -282,7 +309,9 @@ def _loop(
             progress((k + 1) / rate, n / rate)
 
 
-def _result(p: _Parts, n: int, configs: Sequence[PlantConfig]) -> BatchResult:
+def _result(
+    p: _Parts, n: int, configs: Sequence[PlantConfig], faults: list[tuple[Fault, ...]]
+) -> BatchResult:
     log, mon, rig = p.log, p.monitor, p.rig
     log.lengths[:] = np.where(mon.alive, n, mon.done)
     log.arrays["t"][:] = np.arange(n) / rig.rate
@@ -300,6 +329,8 @@ def _result(p: _Parts, n: int, configs: Sequence[PlantConfig]) -> BatchResult:
             {mujoco.mjtWarning(j).name: int(c) for j, c in enumerate(w) if c} for w in warnings
         ],
         configs=list(configs),
+        faults=faults,
+        missed_samples=rig.missed_samples.copy(),
     )
 
 
@@ -314,4 +345,6 @@ def variant_result(result: BatchResult, i: int) -> SimResult:
         final_state=tuple(float(x) for x in result.final_state[i]),
         config=result.configs[i],
         mujoco_warnings=result.mujoco_warnings[i],
+        faults=result.faults[i],
+        missed_samples=int(result.missed_samples[i]),
     )

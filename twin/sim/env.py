@@ -5,7 +5,9 @@
   same sensors, D/A, brake and Sec IV disturbance (when the config turns it on), so for
   the same torques an episode is bit-identical to :func:`twin.simulate` with the same seed.
   The run monitor watches it too: a diverged episode ends with discount 0, and the
-  events (brake, stop hits, saturation) are in ``env.task.events``.
+  events (brake, stop hits, saturation, faults) are in ``env.task.events``.  Scheduled
+  faults (``load(..., faults=[...])``, ``twin.rig.faults``) and the loop timing of the
+  config (delays, overruns) act as in the simulation: they live in the rig component.
 * Observations are what the rig's computer sees, sampled after the step: encoder angles
   (2,) (z, q), tachometer (1,), filtered elbow rate (1,), brake state (1,), time (1,),
   plus the task's goal: ``reference`` = (q_d, q_d', q_d'') for ``tracking``, ``targets``
@@ -24,6 +26,7 @@ from __future__ import annotations
 import collections
 import math
 import os
+from collections.abc import Sequence
 
 # Headless by default: without a display and without an explicit MUJOCO_GL, dm_control would
 # probe GLFW and warn.  Rendering (physics.render) then needs MUJOCO_GL=egl set by the user.
@@ -39,6 +42,7 @@ from dm_env import specs
 
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model, resolve
+from twin.rig.faults import Fault, as_faults
 from twin.rig.io import RigIO, StateViews
 from twin.scenarios.registry import SCENARIOS
 from twin.sim.goal import Goal
@@ -60,15 +64,20 @@ class ArmTask(base.Task):
     Args:
         config: Plant options.
         goal: The scenario's goal (reference and targets).
-        seed: Seed of the task's ``numpy.random.Generator`` (tachometer noise).
+        seed: Seed of the task's ``numpy.random.Generator`` (tachometer noise); overruns
+            draw from ``numpy.random.default_rng([seed, 1])``, as in the simulation.
+        faults: Scheduled faults of every episode (times from the episode's start).
     """
 
     extra_observation: tuple[str, int] = ("reference", 3)
 
-    def __init__(self, config: PlantConfig, goal: Goal, seed: int | None) -> None:
+    def __init__(
+        self, config: PlantConfig, goal: Goal, seed: int | None, faults: tuple[Fault, ...] = ()
+    ) -> None:
         super().__init__(random=None)
-        self.config, self.goal = config, goal
+        self.config, self.goal, self.faults = config, goal, faults
         self.rng = np.random.default_rng(seed)
+        self.loop_rng = np.random.default_rng(None if seed is None else [seed, 1])
         self._k = 0
 
     def initialize_episode(self, physics: Physics) -> None:
@@ -85,7 +94,15 @@ class ArmTask(base.Task):
             physics.named.data.qpos["elbow"] = 0.0
             physics.named.data.qvel[:] = 0.0
         self.frame = Frame(1)
-        self.rig = RigIO([self.config], [model], views, [self.rng], self.frame)
+        self.rig = RigIO(
+            [self.config],
+            [model],
+            views,
+            [self.rng],
+            self.frame,
+            faults=[self.faults],
+            loop_rngs=[self.loop_rng],
+        )
         self.rig.reset(np.zeros((1, 4)), np.zeros(1, dtype=bool))
         self._warnings = np.zeros((1, len(data.warning), 2))
         h = self.rig.h
@@ -130,19 +147,26 @@ class ArmTask(base.Task):
         self.rig.command(self._time(), np.asarray(action[:1], dtype=float))
 
     def after_step(self, physics: Physics) -> None:
-        """Brake torque, monitor checks, next sample: due brake switch, sensors, reference."""
+        """Brake torque, monitor checks, next sample: faults, sensors, reference, brake switch.
+
+        The order within the sample is the simulation's: the rig's sample (faults due
+        start or end) before the brake's due switch.
+        """
         self.rig.after_step()
         self._warnings[0, BAD_QACC, 1] = physics.data.ptr.warning[BAD_QACC].number
         self.monitor.check(self._k, (self._k + 1) / self.config.sample_rate_hz)
         self._k += 1
         t = self._time()
+        self._sample()
         switched = self.rig.brake.update(t)
         if switched is not None:
             self.monitor.brake_switched(t, switched, self.rig.brake.engaged)
-        self._sample()
 
     def _sample(self) -> None:
         self.rig.sample(self._k)
+        if self.rig.events:
+            self.monitor.record(self.rig.events)
+            self.rig.events.clear()
         self._t[0] = self._time()
         if self.goal.reference is not None:
             r = self._ref
@@ -238,6 +262,7 @@ def load(
     config: PlantConfig | None = None,
     time_limit: float | None = None,
     seed: int | None = 0,
+    faults: Sequence[Fault | str] = (),
 ) -> control.Environment:
     """A ``control.Environment`` for ``task`` in ``("tracking", "position")``.
 
@@ -247,13 +272,16 @@ def load(
             uncertainty=True)`` is the paper's Sec IV simulation).
         time_limit: Episode length [s] (default: the scenario's duration, 4 s / 6 s).
         seed: Seed of the task's generator (tachometer noise).
+        faults: Scheduled faults of every episode, as ``twin.rig.faults.Fault`` or text
+            (``"motor_loss@2.0"``, ``"tach_dropout@1.0+0.5"``; see ``twin list``).
 
     Raises:
-        ValueError: Unknown task (lists the known ones) or a bad time limit.
+        ValueError: Unknown task (lists the known ones), a bad time limit or a bad fault.
     """
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
     config = config or PlantConfig()
+    scheduled = as_faults(faults)
     scenario = SCENARIOS[task]
     limit = time_limit if time_limit is not None else scenario.duration
     if not (isinstance(limit, int | float) and math.isfinite(limit) and limit > 0):
@@ -266,7 +294,7 @@ def load(
     steps = max(1, round(limit * config.sample_rate_hz))
     return control.Environment(
         physics,
-        cls(config, goal, seed),
+        cls(config, goal, seed, scheduled),
         time_limit=(steps - 0.5) / config.sample_rate_hz,
         n_sub_steps=config.substeps,
     )

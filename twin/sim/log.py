@@ -88,8 +88,8 @@ class Event:
     Attributes:
         t: Sample time [s].
         kind: One of ``brake_engage``, ``brake_release``, ``limit_hit``, ``dac_saturation``,
-            ``tach_saturation``.
-        detail: Human-readable detail.
+            ``tach_saturation``, ``fault_start``, ``fault_end``.
+        detail: Human-readable detail (a fault's: its text, ``motor_loss@2``).
     """
 
     t: float
@@ -178,6 +178,8 @@ class SimResult:
         final_state: (z, q, zd, qd) after the last period.
         config: The plant configuration used.
         mujoco_warnings: MuJoCo warnings raised during the run, name -> count.
+        faults: The scheduled faults (``twin.rig.faults.Fault``).
+        missed_samples: Samples whose D/A update was missed (loop overruns).
     """
 
     log: Log
@@ -188,6 +190,8 @@ class SimResult:
     final_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     config: Any = None
     mujoco_warnings: dict[str, int] = dataclasses.field(default_factory=dict)
+    faults: tuple[Any, ...] = ()
+    missed_samples: int = 0
 
     def events_of(self, kind: str) -> list[Event]:
         """Events of one kind."""

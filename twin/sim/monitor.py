@@ -1,7 +1,8 @@
 """The run monitor: what happened to each of B variants, checked cheaply once per sample.
 
 * events: brake switches, shoulder stop (sweep limit) hits, saturation episodes of the D/A
-  and the tachometer (one event per episode: ``EPISODE_GAP`` quiet samples end one);
+  and the tachometer (one event per episode: ``EPISODE_GAP`` quiet samples end one), and
+  the fault starts and ends the rig reports (:meth:`RunMonitor.record`);
 * divergence: a joint rate beyond ``MAX_RATE`` or NaN, or a MuJoCo bad-qacc warning;
 * failures: a variant that diverged, raised a MuJoCo error or whose controller failed is
   frozen (not stepped again) with its reason, time and state; the others go on.
@@ -90,6 +91,12 @@ class RunMonitor:
         for i in np.flatnonzero(switched & self.alive):
             kind = "brake_engage" if engaged[i] else "brake_release"
             self.events[i].append(Event(t, kind, f"elbow at {self._q[i]:.6f} rad"))
+
+    def record(self, events: list[tuple[int, Event]]) -> None:
+        """Events of other components (faults), as (variant, event), for the live variants."""
+        for i, event in events:
+            if self.alive[i]:
+                self.events[i].append(event)
 
     def saturation(
         self, k: int, t: float, which: str, flags: np.ndarray, value: np.ndarray

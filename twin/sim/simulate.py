@@ -17,6 +17,7 @@ import numpy as np
 
 from twin.controllers.base import Controller
 from twin.plant.config import PlantConfig
+from twin.rig.faults import Fault, as_faults
 from twin.sim.engine import run_batch, variant_result
 from twin.sim.goal import Goal
 from twin.sim.log import PhysicsError, SimResult
@@ -47,6 +48,7 @@ def simulate(
     goal: Goal | None = None,
     model: mujoco.MjModel | None = None,
     progress: Callable[[float, float], None] | None = None,
+    faults: Sequence[Fault | str] = (),
 ) -> SimResult:
     """Runs the closed loop for ``duration`` seconds and returns the log.
 
@@ -62,6 +64,8 @@ def simulate(
         goal: The reference and targets the controller sees (default: none, NaN).
         model: A model compiled for ``config`` (default: built from the MJCF).
         progress: Called as ``progress(simulated, total)`` [s] once per simulated second.
+        faults: Scheduled faults, as :class:`twin.rig.faults.Fault` or their text
+            ``NAME[:JOINT][=VALUE]@START[+DURATION]`` (``twin.rig.faults``).
 
     Returns:
         The :class:`SimResult`.
@@ -79,6 +83,7 @@ def simulate(
         raise ValueError(
             f"initial_state must be 4 finite numbers (z, q, zd, qd), got {initial_state!r}"
         )
+    scheduled = as_faults(faults)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     if model is not None and not math.isclose(
@@ -99,6 +104,7 @@ def simulate(
         goal=goal,
         models=None if model is None else [model],
         progress=progress,
+        faults=[scheduled],
     )
     result = variant_result(batch, 0)
     failure = batch.failures[0]

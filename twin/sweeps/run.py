@@ -73,14 +73,16 @@ def _run_group(
 ) -> dict[int, dict[str, Any]]:
     """One batch: variants with their parameter values -> {index: failed/reason/metrics}."""
     base = scenario.plant_config(ideal=spec.ideal)
-    runs = [setup(base, v, spec.seed + i) for v, i in zip(values, index, strict=True)]
+    runs = [setup(base, v, spec.seed + i, spec.faults) for v, i in zip(values, index, strict=True)]
     paired = scenario.payload  # each payload variant runs with its nominal twin
     configs = [r.config for r in runs]
     states = np.array([r.initial_state for r in runs])
     seeds = [r.seed for r in runs]
+    faults = [r.faults for r in runs]
     if paired:
         configs = configs + [c.replace(payload_mass=0.0) for c in configs]
         states, seeds = np.concatenate([states, states]), seeds + seeds
+        faults = faults + faults
     keys = runs[0].ctrl.keys()
     kwargs = {k: stack([r.ctrl[k] for r in runs] * (2 if paired else 1)) for k in keys}
     controller = cspec.build(scenario.kind, kwargs)
@@ -97,6 +99,7 @@ def _run_group(
         seeds=seeds,
         goal=goal,
         channels=METRIC_CHANNELS,
+        faults=faults,
     )
     q_targets = goal.targets(len(configs))[0]
     out: dict[int, dict[str, Any]] = {}
@@ -153,6 +156,8 @@ def _flat(row: Mapping[str, Any]) -> dict[str, Any]:
     flat = dict(row)
     if "shoulder_range_deg" in flat:
         flat["shoulder_min_deg"], flat["shoulder_max_deg"] = flat.pop("shoulder_range_deg")
+    if "faults" in flat:  # one cell: the run's faults (their times are in variants.jsonl)
+        flat["faults"] = " ".join(f["fault"] for f in flat["faults"])
     return flat
 
 

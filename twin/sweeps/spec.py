@@ -16,9 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from twin.rig.faults import as_faults
 from twin.scenarios.controllers import parse_controller
 from twin.scenarios.metrics import HEADLINE
-from twin.scenarios.parameters import check
+from twin.scenarios.parameters import INTEGER, TEXT, check, run_faults
 from twin.scenarios.registry import get_scenario
 from twin.scenarios.runs import check_ctrl_keywords
 
@@ -41,6 +42,8 @@ class SweepSpec:
         duration: Simulated time per run [s] (None: the scenario's).
         ideal: Override the scenario's ideal switch (None: keep).
         chunk: Variants per batch.
+        faults: Scheduled faults of every variant (texts ``NAME[:JOINT][=VALUE]@START
+            [+DURATION]``); a ``fault`` grid adds one per variant, ``fault_start`` moves them.
     """
 
     scenario: str
@@ -52,6 +55,7 @@ class SweepSpec:
     duration: float | None = None
     ideal: bool | None = None
     chunk: int = 64
+    faults: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         scenario = get_scenario(self.scenario)
@@ -75,6 +79,9 @@ class SweepSpec:
             for v in values:
                 check(name, v)
         for name, bounds in self.ranges.items():
+            if name in INTEGER or name in TEXT:
+                what = "whole numbers" if name in INTEGER else "fault texts"
+                raise ValueError(f"parameter {name} takes {what}: give it grid values, not a range")
             if len(bounds) != 2 or not bounds[0] <= bounds[1]:
                 raise ValueError(
                     f"range of {name!r} must be [low, high] with low <= high, got {list(bounds)!r}"
@@ -87,6 +94,17 @@ class SweepSpec:
             raise ValueError("empty sweep: give grid values or Monte Carlo samples")
         check_ctrl_keywords(specs, scenario, [*self.grid, *self.ranges])
         self._check_ctrl_values(specs, scenario.kind)
+        self._check_faults()
+
+    def _check_faults(self) -> None:
+        """The common faults, and every variant's faults when the sweep varies them."""
+        if isinstance(self.faults, str) or not all(isinstance(f, str) for f in self.faults):
+            raise ValueError(f"sweep faults must be a list of fault texts, got {self.faults!r}")
+        as_faults(self.faults)
+        varied = {"fault", "fault_start"} & {*self.grid, *self.ranges}
+        if varied:  # e.g. fault_start without a fault, or two faults moved onto each other
+            for v in variants(self):
+                run_faults(self.faults, v)
 
     def _check_ctrl_values(self, specs: list, kind: str) -> None:
         """Lets each controller judge its ``ctrl.*`` values (bad gains refused up front)."""
@@ -141,7 +159,17 @@ def read_sweep_file(path: Path) -> SweepSpec:
         data = tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"sweep file {str(path)!r} does not parse: {exc}") from None
-    known = {"scenario", "controllers", "grid", "monte_carlo", "duration", "ideal", "chunk", "seed"}
+    known = {
+        "scenario",
+        "controllers",
+        "grid",
+        "monte_carlo",
+        "duration",
+        "ideal",
+        "chunk",
+        "seed",
+        "faults",
+    }
     unknown = sorted(set(data) - known)
     if unknown:
         raise ValueError(
@@ -151,6 +179,7 @@ def read_sweep_file(path: Path) -> SweepSpec:
         raise ValueError(f"sweep file {str(path)!r} has no 'scenario'")
     mc = data.get("monte_carlo", {})
     grid = _dotted(data.get("grid", {}))
+    faults = data.get("faults", [])
     return SweepSpec(
         scenario=data["scenario"],
         controllers=tuple(data.get("controllers", ())),
@@ -161,6 +190,7 @@ def read_sweep_file(path: Path) -> SweepSpec:
         duration=data.get("duration"),
         ideal=data.get("ideal"),
         chunk=data.get("chunk", 64),
+        faults=tuple(faults) if isinstance(faults, list) else faults,
     )
 
 

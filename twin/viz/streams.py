@@ -11,7 +11,7 @@ Entity layout, per controller ``C`` of the recording::
     /C/brake/{engaged, torque}   brake state (0/1) and holding torque [N m]
     /C/phase/{trajectory, path, target, layer}   phase portrait (2D)
     /C/arm/...                   the arm in 3D: links, brake mass, payload, end-effector trail
-    /C/events                    brake engage/release, limit hits, saturation (text log)
+    /C/events                    brake engage/release, limit hits, saturation, faults (text log)
 
 The layout (``twin.viz.recording``) is built once per file; a comparison overlays their
 errors, torques and sliding variables and shows the arms side by side.
@@ -274,13 +274,15 @@ def log_arm(
 
 
 def log_events(rec: rr.RecordingStream, prefix: str, events: Sequence[Event]) -> None:
-    """Events as a text log on the timeline (brake, limit hits, saturation)."""
+    """Events as a text log on the timeline (brake, limit hits, saturation, faults)."""
     if not events:
         return
     t = np.array([e.t for e in events])
     text = [f"{prefix}: {e.kind} {e.detail}" for e in events]
     level = [
-        "WARN" if e.kind in ("limit_hit", "dac_saturation", "tach_saturation") else "INFO"
+        "WARN"
+        if e.kind in ("limit_hit", "dac_saturation", "tach_saturation", "fault_start")
+        else "INFO"
         for e in events
     ]
     rec.send_columns(

@@ -16,7 +16,7 @@ from twin.viz.streams import COLORS
 def write_sweep_recording(
     path: str | Path, rows: Sequence[Mapping[str, Any]], parameters: Sequence[str]
 ) -> None:
-    """A recording of a sweep's summary: each metric against the first swept parameter.
+    """A recording of a sweep's summary: each metric against the first numeric swept parameter.
 
     Two sequence timelines index the variants: ``<parameter> x1000`` (the parameter's
     value in thousandths, so a time-series view plots metric vs parameter directly; for
@@ -36,7 +36,10 @@ def write_sweep_recording(
         )
         if any(r.get(m) is not None for r in rows)
     ]
-    x = parameters[0] if parameters else "variant"
+    numeric = [  # a text parameter (a fault) cannot be an axis
+        p for p in parameters if all(isinstance(r.get(p, 0), int | float) for r in rows)
+    ]
+    x = numeric[0] if numeric else "variant"
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
     views = [
         rrb.TimeSeriesView(
