@@ -23,6 +23,7 @@ _EXPORTS = {
     "SimResult": "twin.sim.log",
     "simulate": "twin.sim.simulate",
     "Goal": "twin.sim.goal",
+    "Fault": "twin.rig.faults",
     "ControllerError": "twin.sim.contract",
     "NOMINAL": "twin.plant.nominal",
     "arm_params": "twin.plant.mjcf",

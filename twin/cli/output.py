@@ -134,4 +134,11 @@ def format_metrics(done: ScenarioRuns) -> str:
             f"D/A {run.result.dac_saturated}, tachometer {run.result.tach_saturated}, "
             f"limit hits {run.result.limit_hits}"
         )
+        for f in run.metrics.get("faults", []):
+            start, end = f["start_s"], f["end_s"]
+            to = "the end" if end is None else f"{end:.4f} s"
+            when = "not reached" if start is None else f"on from {start:.4f} s to {to}"
+            lines.append(f"{name}: fault {f['fault']}: {when}")
+        if "missed_samples" in run.metrics:
+            lines.append(f"{name}: missed samples (overruns) {run.metrics['missed_samples']}")
     return "\n".join(lines)

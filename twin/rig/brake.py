@@ -3,7 +3,8 @@
 Engaging writes the elbow angle at the moment of engagement into the equality's data
 (``eq_data[brake, 0]`` of that variant's model, relative to qpos0) and activates it
 (``eq_active``, part of the simulation state); release deactivates it.  A command takes
-effect at the first control sample at or after command time + latency.
+effect at the first control sample at or after command time + latency.  Where ``blocked``
+is set (the ``brake_no_engage`` fault, ``twin.rig.faults``) engage commands are lost.
 """
 
 from __future__ import annotations

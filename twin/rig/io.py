@@ -52,7 +52,7 @@ class StateViews:
 
 
 class RigIO:
-    """Sensors, D/A, brake and Sec IV disturbance of a batch of B arms.
+    """Sensors, D/A, brake, Sec IV disturbance, faults and loop timing of a batch of B arms.
 
     Args:
         configs: B plant configs (one sample rate).
@@ -175,7 +175,11 @@ class RigIO:
         return np.column_stack([self._z, self._q, self._zd, self._qd])
 
     def sample(self, k: int) -> None:
-        """Sample k: the true state into ``frame.true``, the sensor readings into ``frame.meas``."""
+        """Sample k: the true state into ``frame.true``, the sensor readings into ``frame.meas``.
+
+        Faults due at k start or end first; the sensor faults act on the readings, then the
+        sensor delays.
+        """
         self.k = k
         if k >= self._next_fault:
             self._next_fault = self.faults.advance(k)  # type: ignore[union-attr]

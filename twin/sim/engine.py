@@ -211,6 +211,8 @@ def run_batch(
     n = round(duration * rate)
     models = [copy.copy(m) for m in models] if models is not None else models_for(configs)
     faults = [tuple(f) for f in faults] if faults is not None else [()] * len(configs)
+    if len(faults) != len(configs):
+        raise ValueError(f"faults: one sequence per variant ({len(configs)}), got {len(faults)}")
     p = _wire(controller, configs, models, n, seeds, goal or Goal(), channels, nthread, faults)
     p.rig.reset(initial_states, np.asarray(brake_engaged, bool) | p.ctrl.elbow_locked_at_start)
     controller.reset()
