@@ -317,7 +317,7 @@ class FaultSchedule:
         faults: The faults of each variant (B sequences).
         rate: Sample rate [Hz].
         units: Unit -> (B,) SI factor of a VALUE in that unit (``counts``: the encoder
-            resolution [rad]).
+            resolution [rad]); a unit not named here is SI already (factor 1).
     """
 
     def __init__(
@@ -331,10 +331,11 @@ class FaultSchedule:
                 if f.slot not in self.slots:
                     self.slots[f.slot] = Slot(f.slot, FAULTS[f.name], f.joint, size)
                 k0 = first_sample(f.start, rate)
-                scale = units[FAULTS[f.name].unit][i] if FAULTS[f.name].unit else 1.0
+                factor = units.get(FAULTS[f.name].unit)  # SI factor per variant, else 1
+                scale = 1.0 if factor is None else float(factor[i])
                 steps.append((k0, 1, i, f, f.amount * scale))
-                if f.duration is not None:  # an empty window starts, then ends, at k0
-                    k1 = first_sample(f.end, rate)
+                if f.duration is not None:  # a window holding no sample (k1 == k0) ends
+                    k1 = first_sample(f.end, rate)  # right after it starts (order 2)
                     steps.append((max(k0, k1), 0 if k1 > k0 else 2, i, f, 0.0))
         steps.sort(key=lambda s: (s[0], s[1]))  # ends of one window before the next's start
         self.steps, self.rate, self._next = steps, rate, 0

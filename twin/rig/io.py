@@ -112,14 +112,13 @@ class RigIO:
         self._timing(configs, loop_rngs)
 
     def _faults(self, faults: Sequence[Sequence[Fault]] | None) -> None:
-        size = len(self.gear)
         self.k = 0
         self.faults: FaultSchedule | None = None
         self.events: list[tuple[int, Event]] = []
         self._next_fault: float = math.inf
         self._output_faults = False
         if faults is not None and any(faults):
-            units = {"counts": self.sensors.encoder_res, "rad/s": np.ones(size)}
+            units = {"counts": self.sensors.encoder_res}
             self.faults = schedule = FaultSchedule(faults, self.rate, units)
             self.events = schedule.events
             self._next_fault = schedule.next_k

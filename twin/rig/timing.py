@@ -36,6 +36,10 @@ class DelayLine:
         self.prefill = prefill
         self._idx = np.zeros_like(self.delays)
         self._grid = np.indices(self.delays.shape, sparse=True)
+        # one delay for every element (the common case): a row copy, no gather
+        self._uniform = (
+            int(self.delays.flat[0]) if np.all(self.delays == self.delays.flat[0]) else None
+        )
 
     def __call__(self, k: int, x: np.ndarray, out: np.ndarray) -> None:
         """Writes ``x`` of sample ``k``; ``out`` receives each element's value of k - d.
@@ -45,6 +49,9 @@ class DelayLine:
         if k == 0 and self.prefill:
             self.buf[:] = x
         self.buf[k % self.length] = x
+        if self._uniform is not None:
+            out[...] = self.buf[(k - self._uniform) % self.length]
+            return
         np.subtract(k, self.delays, out=self._idx)
         np.remainder(self._idx, self.length, out=self._idx)
         out[...] = self.buf[(self._idx, *self._grid)]
