@@ -4,7 +4,8 @@
   speed at entry; the penetration, the deepest sampled angle beyond the stop, is known when
   the joint comes back inside or the run ends, and is then written into the hit and its
   event), saturation episodes of the D/A and the tachometer (one event per episode:
-  ``EPISODE_GAP`` quiet samples end one);
+  ``EPISODE_GAP`` quiet samples end one), and the fault starts and ends the rig reports
+  (:meth:`RunMonitor.record`);
 * divergence: a joint rate beyond ``MAX_RATE`` or NaN, or a MuJoCo bad-qacc warning;
 * failures: a variant that diverged, raised a MuJoCo error or whose controller failed is
   frozen (not stepped again) with its reason, time and state; the others go on.
@@ -105,6 +106,12 @@ class RunMonitor:
         for i in np.flatnonzero(switched & self.alive):
             kind = "brake_engage" if engaged[i] else "brake_release"
             self.events[i].append(Event(t, kind, f"elbow at {self._q[i]:.6f} rad"))
+
+    def record(self, events: list[tuple[int, Event]]) -> None:
+        """Events of other components (faults), as (variant, event), for the live variants."""
+        for i, event in events:
+            if self.alive[i]:
+                self.events[i].append(event)
 
     def saturation(
         self, k: int, t: float, which: str, flags: np.ndarray, value: np.ndarray
