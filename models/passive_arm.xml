@@ -17,7 +17,11 @@
     * harmonic-drive friction at the shoulder: viscous 0.1 N m s/rad, Coulomb 0.5 N m
       (defaults below; the twin's ideal configuration zeroes them);
     * the brake is a joint equality on `elbow`, inactive at start; the twin writes the lock
-      angle into its data at engagement.  solref/solimp make it stiff (see docs).
+      angle into its data at engagement.  solref/solimp make it stiff (see docs).  While the
+      brake slips (above its holding torque) the twin switches the equality off and sets the
+      elbow's frictionloss to the kinetic torque; the elbow's solreffriction/solimpfriction
+      make that friction as stiff as the lock.  frictionloss is 0 otherwise: no friction
+      row, so these settings change nothing while the brake holds or is released.
     * payload: a point mass at the tip of link 2, 0 kg by default (Sec V.D raises it).
   Units: SI, radians.  diaginertia of a link along x is (1e-6, I, I): MuJoCo needs the triangle
   inequality; only the z (vertical) component enters the planar dynamics.
@@ -51,7 +55,8 @@
           <geom name="brake_geom" class="hub" rgba="0.75 0.2 0.2 1"/>
         </body>
         <body name="link2" pos="0.397 0 0">
-          <joint name="elbow"/>
+          <joint name="elbow" solreffriction="0.002 1"
+                 solimpfriction="0.9999 0.9999 0.001 0.5 2"/>
           <inertial pos="0.1525 0 0" mass="0.836" diaginertia="1e-6 0.0065 0.0065"/>
           <geom name="link2_geom" class="link" fromto="0 0 0.04 0.305 0 0.04"/>
           <body name="payload" pos="0.305 0 0.04">

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -72,11 +73,29 @@ def write_rrd(path: Path, done: ScenarioRuns) -> None:
     write_recording(path, title=done.scenario, runs=entries, params=NOMINAL, payload_mass=mass)
 
 
+def plant_block(done: ScenarioRuns) -> dict[str, Any] | None:
+    """Every :class:`twin.plant.config.PlantConfig` field of the scenario's runs.
+
+    The controllers of one scenario run share the plant (``ctrl.*`` values are per
+    controller, plant values are not); the payload scenario's nominal runs use the same
+    fields with ``payload_mass`` 0.  None if nothing ran.
+    """
+    results = [r.result for r in done.runs.values()]
+    if done.failure is not None:
+        results.append(done.failure.error.result)
+    config = next((r.config for r in results if r.config is not None), None)
+    return None if config is None else dataclasses.asdict(config)
+
+
 def run_body(done: ScenarioRuns) -> dict[str, Any]:
-    """The ``twin run`` JSON: ``{"scenario", "results": {CTRL: METRICS}[, "failed"]}``."""
+    """The ``twin run`` JSON: ``{"scenario", "results": {CTRL: METRICS}, "plant"[, "failed"]}``.
+
+    ``plant`` holds every plant-config field the runs used (:func:`plant_block`).
+    """
     body: dict[str, Any] = {
         "scenario": done.scenario,
         "results": {c: r.metrics for c, r in done.runs.items()},
+        "plant": plant_block(done),
     }
     if done.failure is not None:
         err = done.failure.error

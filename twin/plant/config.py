@@ -2,11 +2,13 @@
 
 Physical parameters of the arm live in the MJCF only (see ``twin.plant.params``); this module
 holds what the MJCF cannot express: the DT2811 board's converters (Sec V.A), the encoder
-resolution, the elbow-rate filter, brake latency, friction switches and the Sec IV
-uncertainty.  Every default is documented in docs/assumptions.md with its source.
+resolution, the elbow-rate filter, the brake's latencies and torque rating, friction
+switches and the Sec IV uncertainty.  Every default is documented in docs/assumptions.md
+with its source.
 
 ``ideal=True`` switches every sensor, converter, filter, latency and friction effect off:
-the controller sees the true state and the motor applies the commanded torque exactly.
+the controller sees the true state, the motor applies the commanded torque exactly, and the
+brake holds any torque (infinite rating, the paper's rigid lock of eq. (1)).
 """
 
 from __future__ import annotations
@@ -19,6 +21,15 @@ ENCODER_COUNTS_PER_REV = 1000  # Sec V.A: 1000 pulses/rev -> 0.006283 rad, no x4
 TACH_RESOLUTION = 0.0005411  # Sec V.A: rad/s per A/D count at the shoulder
 CONVERTER_BITS = 12  # Sec V.A: 12-bit D/A and A/D on the DT2811-PGH
 DAC_VOLTS = 5.0  # Sec V.A: D/A range +-5.0 V
+#: The brake's rating: the paper gives only its mass (m3 = 2.857 kg).  Assumptions, see
+#: docs/assumptions.md: a spring-applied electromagnetic brake of about 3 kg holds some
+#: 16-32 N m in catalogues; the twin takes the low end.  Dynamic (slip) torque is 70-85 %
+#: of static in catalogues (0.8 in the usual sizing rule); the twin takes 0.75.
+BRAKE_HOLDING_TORQUE = 16.0  # N m, static
+BRAKE_KINETIC_RATIO = 0.75  # kinetic / static torque
+#: Re-lock slip rate [rad/s]: about one control period of kinetic deceleration of the
+#: elbow (T_k / I_eff / 2900 Hz = 0.17-0.22 rad/s), below which a slip cannot be resolved.
+BRAKE_RELOCK_RATE = 0.25
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -43,6 +54,13 @@ class PlantConfig:
             elbow encoder [Hz].
         brake_engage_latency: Delay from engage command to lock [s].
         brake_release_latency: Delay from release command to free [s].
+        brake_holding_torque: Static holding torque of the brake [N m]: the locked elbow
+            slips when the lock needs more.
+        brake_kinetic_ratio: Kinetic (slip) torque / holding torque, in (0, 1]: the
+            friction torque the slipping brake applies (same clamp force, lower friction
+            coefficient; a reduced holding torque reduces it in proportion).
+        brake_relock_rate: Slip rate [rad/s] below which a slipping (or engaging) brake
+            locks.
         uncertainty: Apply the Sec IV uncertainty, eqs. (41)-(42), while the elbow is free.
         uncertainty_f: Amplitude on f (0.5 in the paper).
         uncertainty_b: Amplitude on b (0.2 in the paper).
@@ -65,6 +83,9 @@ class PlantConfig:
     velocity_filter_hz: float = 25.0
     brake_engage_latency: float = 0.02
     brake_release_latency: float = 0.01
+    brake_holding_torque: float = BRAKE_HOLDING_TORQUE
+    brake_kinetic_ratio: float = BRAKE_KINETIC_RATIO
+    brake_relock_rate: float = BRAKE_RELOCK_RATE
     uncertainty: bool = False
     uncertainty_f: float = 0.5
     uncertainty_b: float = 0.2
@@ -86,6 +107,9 @@ class PlantConfig:
             "dac_volts",
             "velocity_filter_hz",
             "uncertainty_hz",
+            "brake_holding_torque",
+            "brake_kinetic_ratio",
+            "brake_relock_rate",
         )
         nonneg = (
             "payload_mass",
@@ -109,6 +133,11 @@ class PlantConfig:
             raise ValueError(
                 f"PlantConfig.velocity_filter_hz must be below the Nyquist rate "
                 f"{self.sample_rate_hz / 2:g} Hz, got {self.velocity_filter_hz!r}"
+            )
+        if self.brake_kinetic_ratio > 1.0:
+            raise ValueError(
+                "PlantConfig.brake_kinetic_ratio must be <= 1 (a brake slips at no more than "
+                f"its holding torque), got {self.brake_kinetic_ratio!r}"
             )
         if self.uncertainty_b >= 1.0:
             raise ValueError(f"PlantConfig.uncertainty_b must be < 1, got {self.uncertainty_b!r}")
@@ -148,6 +177,16 @@ class PlantConfig:
     def release_latency(self) -> float:
         """Effective brake release latency [s]."""
         return 0.0 if self.ideal else self.brake_release_latency
+
+    @property
+    def holding_torque(self) -> float:
+        """Effective static holding torque of the brake [N m] (infinite in the ideal case)."""
+        return math.inf if self.ideal else self.brake_holding_torque
+
+    @property
+    def relock_rate(self) -> float:
+        """Effective re-lock slip rate [rad/s] (infinite in the ideal case: never slips)."""
+        return math.inf if self.ideal else self.brake_relock_rate
 
     def replace(self, **changes: object) -> PlantConfig:
         """Returns a copy with the given fields changed (validated again)."""

@@ -129,3 +129,23 @@ def shoulder_momentum(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) 
     """Angular momentum about the shoulder axis, H11 z' + H12 q' [kg m^2/s], shape (...)."""
     h11, h12, _ = mass_matrix(p, q)
     return h11 * np.asarray(zd) + h12 * np.asarray(qd)
+
+
+def elbow_inertia(p: ArmParams, q: ArrayLike) -> Array:
+    """Inertia the elbow presents to a torque on it alone, the shoulder free [kg m^2].
+
+    A torque T between the links (the brake's) and no shoulder torque: eliminating z''
+    from eq. (37) (H11 z'' + H12 q'' + C1 = 0, H21 z'' + H22 q'' + C2 = T) gives
+    (H22 - H21^2 / H11) q'' = T - C2 + (H21 / H11) C1.  The velocity terms C vanish at
+    rest; the factor is det H / H11 = H22 - H21^2 / H11, less than H22 because the free
+    shoulder turns back as the elbow is braked.
+
+    Args:
+        p: Arm parameters.
+        q: Elbow angle [rad], shape (...).
+
+    Returns:
+        H22 - H21^2 / H11, shape (...).
+    """
+    h11, h12, h22 = mass_matrix(p, q)
+    return h22 - h12 * h12 / h11

@@ -1,61 +1,128 @@
-"""The elbow brake of B simulations: the ``brake`` joint equality, with latency.
+"""The elbow brake of B simulations: latency, lock, slip above its rating, re-lock.
 
-Engaging writes the elbow angle at the moment of engagement into the equality's data
-(``eq_data[brake, 0]`` of that variant's model, relative to qpos0) and activates it
-(``eq_active``, part of the simulation state); release deactivates it.  A command takes
-effect at the first control sample at or after command time + latency.
+Each variant's brake is released, locked or slipping:
+
+* **locked**: the ``brake`` joint equality holds the elbow at its lock angle (the elbow
+  angle when it locked, written into ``eq_data[brake, 0]`` of that variant's model,
+  relative to qpos0);
+* **slipping**: the equality is off and the elbow's ``dof_frictionloss`` (in that variant's
+  model) is the kinetic torque T_k = ``brake_kinetic_ratio`` x holding torque: MuJoCo's
+  friction constraint opposes the slip with at most T_k, and sticks inside the solver;
+* **released**: neither.
+
+Transitions, per variant:
+
+* an engage command takes effect at the first control sample at or after command time +
+  latency: the brake locks if the elbow turns slower than the re-lock rate, else it slips
+  (a brake closing on a moving shaft slips until the shaft stops);
+* locked -> slipping (breakaway): after a period whose lock torque (``qfrc_constraint`` at
+  the elbow after the period's last substep) exceeds the holding torque.  That period is
+  stepped again from its start with the brake slipping (the owner's :class:`Stepper`
+  restores the state), so the brake never holds more than its rating;
+* slipping -> locked: after a period that ends with the slip rate below the re-lock rate
+  and not rising; the lock angle is the elbow angle then;
+* a release command (after latency) frees the elbow from either state.
+
+The ideal configuration has an infinite holding torque and re-lock rate: it never slips.
+The per-period check costs a few array operations while a brake is engaged and one
+attribute test otherwise; per-variant Python work happens only at transitions.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Protocol
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twin.plant.config import PlantConfig
 from twin.plant.mjcf import Handles
 
 Bools = NDArray[np.bool_]
+#: The state a physics step advances (the rest of the state is the step's inputs).
+STEPPED_STATE = int(mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART)
+
+
+class Stepper(Protocol):
+    """How the owner of the simulation repeats a control period (after a breakaway)."""
+
+    def save(self) -> None:
+        """Saves the state the next period starts from (its inputs may still change)."""
+
+    def redo(self, ids: NDArray[np.intp], t: float) -> None:
+        """Restores the saved state of variants ``ids`` and steps period ``t`` [s] again."""
+
+
+#: Called with (time [s], variant, event kind, detail) for slips and re-locks.
+EventSink = Callable[[float, int, str, str], None]
 
 
 class Brake:
     """Brake state machines of a batch.
 
     Args:
-        models: One model per variant (their ``eq_data`` receive the lock angles).
+        configs: B plant configs (latencies, holding torque, kinetic ratio, re-lock rate).
+        models: One model per variant (``eq_data`` receives the lock angles,
+            ``dof_frictionloss`` the kinetic torque while slipping).
         qpos: The batch's live (B, nq) positions.
+        qvel: The batch's live (B, nv) velocities.
         eq_active: The batch's live (B, neq) equality switches.
+        constraint: The batch's live (B, nv) ``qfrc_constraint``.
         handles: Resolved names.
-        engage_latency: Delay from engage command to lock [s], per variant.
-        release_latency: Delay from release command to free [s], per variant.
-        models_changed: Called after lock angles were written (the batch re-reads models).
-        engaged: Optional (B,) bool buffer holding the brake states.
+        models_changed: Called after models were written (the batch re-reads them).
+        engaged: Optional (B,) bool buffer holding the brake states (engaged = applied,
+            locked or slipping).
+        slipped: Optional (B,) bool buffer, set after each period to whether the brake
+            slipped during it.
+
+    Attributes:
+        holding: (B,) static holding torque [N m], read at every check: a run-time change
+            (e.g. a fault) takes effect at once; :meth:`set_holding` also updates the
+            kinetic torque of a slip in progress.
+        stepper: Repeats a period after a breakaway (None: the breakaway period keeps the
+            lock torque it had; the owner should set one).
+        on_event: Receives the slip and re-lock events.
     """
 
     def __init__(
         self,
+        configs: Sequence[PlantConfig],
         models: Sequence[mujoco.MjModel],
         qpos: np.ndarray,
+        qvel: np.ndarray,
         eq_active: np.ndarray,
+        constraint: np.ndarray,
         handles: Handles,
-        engage_latency: ArrayLike,
-        release_latency: ArrayLike,
         models_changed: Callable[[], None] = lambda: None,
+        *,
         engaged: Bools | None = None,
+        slipped: Bools | None = None,
     ) -> None:
         size = len(models)
         self.models, self.qpos, self.eq_active, self.h = models, qpos, eq_active, handles
-        self.latency = np.stack(
-            [np.broadcast_to(release_latency, (size,)), np.broadcast_to(engage_latency, (size,))],
-            axis=1,
-        ).astype(float)
+        self.period = configs[0].period
+        self.latency = np.array([[c.release_latency, c.engage_latency] for c in configs], float)
+        self.holding = np.array([c.holding_torque for c in configs], dtype=float)
+        self.ratio = np.array([c.brake_kinetic_ratio for c in configs], dtype=float)
+        self.relock = np.array([c.relock_rate for c in configs], dtype=float)
         self.models_changed = models_changed
+        self.stepper: Stepper | None = None
+        self.on_event: EventSink | None = None
         self.commanded = np.zeros(size, dtype=bool)
         self.engaged = np.zeros(size, dtype=bool) if engaged is None else engaged
+        self.slipping = np.zeros(size, dtype=bool)
+        self.slipped = np.zeros(size, dtype=bool) if slipped is None else slipped
         self.pending_at = np.full(size, np.inf)
         self.next_due = np.inf  # earliest pending time: the common no-op case is one compare
+        self.any_locked = self.any_slipping = self._any_slipped = False
         self._rows = np.arange(size)
+        self._qd, self._torque = qvel[:, handles.q_dof], constraint[:, handles.q_dof]
+        self._rate, self._prev = np.zeros(size), np.zeros(size)
+        self._over, self._ok = np.zeros(size, dtype=bool), np.zeros(size, dtype=bool)
+        self._slip_start = np.zeros((size, 2))  # time [s] and elbow angle [rad]
+        self._deferred: list[tuple[float, int, str, str]] = []
 
     def set(self, engaged: ArrayLike) -> None:
         """Sets the brakes immediately (no latency), e.g. for the initial state."""
@@ -63,7 +130,11 @@ class Brake:
         self.commanded[:] = want
         self.pending_at[:] = np.inf
         self.next_due = np.inf
-        self._switch(np.ones_like(want), want)
+        self._release(np.ones_like(want))
+        self._engage(0.0, want)
+        np.copyto(self.slipped, self.slipping)
+        self._any_slipped = self.any_slipping
+        self._save()
 
     def command(self, t: float, engage: ArrayLike) -> None:
         """Requests engage (True) or release (False) at time ``t`` [s], per variant (B,)."""
@@ -87,16 +158,153 @@ class Brake:
         switch = due & (self.commanded != self.engaged)
         if not switch.any():
             return None
-        self._switch(switch, self.commanded)
+        self._release(switch & ~self.commanded)
+        self._engage(t, switch & self.commanded)
+        self._save()  # the state this period starts from, for a breakaway in it
         return switch
 
-    def _switch(self, which: Bools, state: Bools) -> None:
+    def after_period(self, t: float, torque: np.ndarray) -> None:
+        """After the period that started at ``t`` [s]: its brake torque, breakaway, re-lock.
+
+        Args:
+            t: Start time of the period just stepped [s].
+            torque: (B,) output: the brake torque on the elbow at the period's last
+                substep [N m] (0 where released).
+        """
+        np.multiply(self._torque, self.engaged, out=torque)
+        if self._deferred:
+            self._flush()
+        if self.any_locked:
+            np.greater(np.abs(torque, out=self._rate), self.holding, out=self._over)
+            if self._over.any():
+                self._breakaway(t, torque)
+        if self.any_slipping or self._any_slipped:
+            np.copyto(self.slipped, self.slipping)
+            self._any_slipped = self.any_slipping
+        if self.any_slipping:
+            self._check_slip(t)
+        if self.any_locked:
+            self._save()
+
+    def set_holding(self, holding: ArrayLike) -> None:
+        """Sets the (B,) holding torques [N m]; a slip in progress gets the new kinetic torque."""
+        self.holding[:] = np.broadcast_to(np.asarray(holding, dtype=float), self.holding.shape)
+        if self.any_slipping:
+            self._set_friction(self.slipping)
+
+    # --- transitions (per-variant work, only at events) ---
+
+    def _engage(self, t: float, which: Bools) -> None:
+        """Engages ``which``: lock below the re-lock rate, else slip."""
+        if not which.any():
+            return
+        rate = np.abs(self._qd)
+        slow = which & (rate < self.relock)
+        self.engaged[which] = True
+        self._lock(slow)
+        fast = which & ~slow
+        if fast.any():
+            self._slip(t, fast)
+            for i in np.flatnonzero(fast):  # reported after the engage event
+                detail = f"engaged at {self._qd[i]:.4f} rad/s (re-lock rate {self.relock[i]:g})"
+                self._deferred.append((t, int(i), "brake_slip", detail))
+        self._prev[which] = rate[which]
+        self._flags()
+
+    def _release(self, which: Bools) -> None:
+        if not which.any():
+            return
+        friction = which & self.slipping
+        self.eq_active[which, self.h.brake] = False
+        self.engaged[which] = False
+        self.slipping[which] = False
+        if friction.any():
+            self._set_friction(friction)
+        self._flags()
+
+    def _lock(self, which: Bools) -> None:
+        """Locks ``which`` at the current elbow angles (equality on, friction off)."""
+        if not which.any():
+            return
         h = self.h
-        engage = which & state
-        for i in np.flatnonzero(engage):  # only at engagement events, not per sample
+        friction = which & self.slipping
+        for i in np.flatnonzero(which):
             m = self.models[i]
             m.eq_data[h.brake, 0] = self.qpos[i, h.q_qpos] - m.qpos0[h.q_qpos]
-        if engage.any():
+        self.slipping[which] = False
+        if friction.any():
+            self._set_friction(friction, notify=False)
+        self.models_changed()
+        self.eq_active[which, h.brake] = True
+        self._flags()
+
+    def _slip(self, t: float, which: Bools) -> None:
+        """Lets ``which`` slip against the kinetic torque (equality off, friction on)."""
+        self.eq_active[which, self.h.brake] = False
+        self.slipping[which] = True
+        self._slip_start[which, 0] = t
+        self._slip_start[which, 1] = self.qpos[which, self.h.q_qpos]
+        self._set_friction(which)
+        self._flags()
+
+    def _set_friction(self, which: Bools, *, notify: bool = True) -> None:
+        """Elbow frictionloss of ``which``: the kinetic torque while slipping, else 0."""
+        for i in np.flatnonzero(which):
+            kinetic = self.ratio[i] * self.holding[i] if self.slipping[i] else 0.0
+            self.models[i].dof_frictionloss[self.h.q_dof] = kinetic
+        if notify:
             self.models_changed()
-        self.eq_active[which, h.brake] = state[which]
-        self.engaged[which] = state[which]
+
+    def _breakaway(self, t: float, torque: np.ndarray) -> None:
+        """Locked variants whose lock torque exceeded the rating slip; the period is redone."""
+        over = self._over & self.engaged & ~self.slipping
+        if not over.any():
+            return
+        ids = np.flatnonzero(over)
+        for i in ids:
+            detail = f"lock torque {torque[i]:.3f} N m > holding {self.holding[i]:.3f} N m"
+            self._event(t, int(i), "brake_slip", detail)
+        self._slip(t, over)
+        self._prev[over] = 0.0  # locked: the slip starts from rest
+        if self.stepper is not None:
+            self.stepper.redo(ids, t)
+            torque[ids] = self._torque[ids]
+
+    def _check_slip(self, t: float) -> None:
+        """Slipping variants whose slip rate fell below the re-lock rate lock again."""
+        rate = np.abs(self._qd, out=self._rate)
+        ok = np.less(rate, self.relock, out=self._ok)
+        ok &= rate <= self._prev
+        ok &= self.slipping
+        np.copyto(self._prev, rate)
+        if not ok.any():
+            return
+        h, t_end = self.h, t + self.period
+        for i in np.flatnonzero(ok):
+            t0, q0 = self._slip_start[i]
+            slip = np.degrees(self.qpos[i, h.q_qpos] - q0)
+            detail = (
+                f"elbow at {self.qpos[i, h.q_qpos]:.6f} rad after {slip:.4f} deg of slip "
+                f"in {t_end - t0:.6f} s"
+            )
+            self._event(t_end, int(i), "brake_hold", detail)
+        self._lock(ok)
+
+    # --- helpers ---
+
+    def _flags(self) -> None:
+        self.any_slipping = bool(self.slipping.any())
+        self.any_locked = bool((self.engaged & ~self.slipping).any())
+
+    def _save(self) -> None:
+        if self.stepper is not None and self.any_locked:
+            self.stepper.save()
+
+    def _event(self, t: float, i: int, kind: str, detail: str) -> None:
+        if self.on_event is not None:
+            self.on_event(t, i, kind, detail)
+
+    def _flush(self) -> None:
+        for event in self._deferred:
+            self._event(*event)
+        self._deferred.clear()

@@ -6,9 +6,11 @@ Per control sample k the loop calls, in this order:
 2. :meth:`RigIO.command` - the torque command through the D/A into ``ctrl``, and the Sec IV
    disturbance torque (when on) into ``qfrc_applied``, both held over the period;
 3. (the physics steps)
-4. :meth:`RigIO.after_step` - the brake's holding torque into the frame.
+4. :meth:`RigIO.after_step` - the brake's torque into the frame; the brake checks its
+   rating (a breakaway repeats the period slipping, through the owner's
+   ``twin.rig.brake.Stepper``) and re-locks a slip that stopped.
 
-The brake is ``RigIO.brake`` (commands, latency, switching).  The component works on
+The brake is ``RigIO.brake`` (commands, latency, lock, slip and re-lock).  The component works on
 (B, n) views of the simulation state, so the batched engine (``mujoco.batch``) and the
 dm_control environment (one ``MjData``) share it, and give bit-identical results.
 """
@@ -72,21 +74,22 @@ class RigIO:
         torque_max = np.array([resolve(m).torque_max for m in models])
         self.dac = CommandPath(configs, torque_max, saturated=frame.dac_saturated)
         self.brake = Brake(
+            configs,
             models,
             views.qpos,
+            views.qvel,
             views.eq_active,
+            views.qfrc_constraint,
             self.h,
-            [c.engage_latency for c in configs],
-            [c.release_latency for c in configs],
             models_changed,
             engaged=frame.brake,
+            slipped=frame.brake_slip,
         )
         self._uncertainty(configs, models)
         h = self.h
         self._z, self._q = views.qpos[:, h.z_qpos], views.qpos[:, h.q_qpos]
         self._zd, self._qd = views.qvel[:, h.z_dof], views.qvel[:, h.q_dof]
         self._ctrl, self._qfrc = views.ctrl[:, h.motor], views.qfrc_applied[:, h.z_dof]
-        self._hold = views.qfrc_constraint[:, h.q_dof]
         self._ordered = (h.z_qpos, h.q_qpos, h.z_dof, h.q_dof) == (0, 1, 0, 1)
 
     def _uncertainty(
@@ -147,6 +150,9 @@ class RigIO:
             fr.tau_dist[self.brake.engaged] = 0.0
             self._qfrc[:] = fr.tau_dist
 
-    def after_step(self) -> None:
-        """The brake's holding torque at the period's last substep into the frame."""
-        np.multiply(self._hold, self.brake.engaged, out=self.frame.brake_torque)
+    def after_step(self, t: float) -> None:
+        """After the period that started at ``t`` [s]: the brake's torque into the frame.
+
+        The brake checks its rating and its slip (``twin.rig.brake.Brake.after_period``).
+        """
+        self.brake.after_period(t, self.frame.brake_torque)

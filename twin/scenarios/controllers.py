@@ -62,7 +62,7 @@ BUILTINS: dict[str, Builtin] = {
         "shoulder PD scaled by H11 with the elbow locked from the start (position only)",
         {"position": JointPD},
     ),
-    "none": Builtin("zero torque", dict.fromkeys(_STEER, NoControl)),
+    "none": Builtin("zero torque", dict.fromkeys((*_STEER, "catch"), NoControl)),
     "pulse": Builtin("open-loop 1.5 N m cosine torque pulse of 1 s", {"open-loop": CosinePulse}),
 }
 

@@ -25,6 +25,9 @@ HEADLINE = (
     "reach_time_s",
     "error_change_deg",
     "time_s",
+    "stop_time_s",
+    "slip_angle_deg",
+    "peak_brake_torque_nm",
 )
 
 
@@ -119,3 +122,46 @@ def tracking_metrics(log: Any, q_ref: ArrayLike | None = None) -> dict[str, Any]
         "dac_saturated_samples": int(log.dac_saturated.sum()),
         "tach_saturated_samples": int(log.tach_saturated.sum()),
     }
+
+
+def catch_metrics(log: Any) -> dict[str, Any]:
+    """How the brake stopped a moving elbow (the ``brake-catch`` scenario; any run).
+
+    The brake engages at sample k_e (the first sample with ``brake`` on) and holds from
+    the first sample k_h >= k_e at which it does not slip.
+
+    Args:
+        log: A :class:`twin.sim.log.Log` with ``t q qd brake brake_slip brake_torque``.
+
+    Returns:
+        ``engage_rate_rad_s`` (elbow rate at k_e), ``stop_time_s`` (t[k_h] - t[k_e]: the
+        slip's duration), ``slip_angle_deg`` (q[k_h] - q[k_e]), ``peak_brake_torque_nm``
+        (max abs brake torque), ``holds`` (locked from k_h to the end, no further slip),
+        ``hold_drift_deg`` (max abs elbow motion from q[k_h] on); None where the brake
+        never engaged or never stopped the elbow.
+    """
+    t, q, qd = log.t, log.q, log.qd
+    engaged, slip = np.asarray(log.brake, bool), np.asarray(log.brake_slip, bool)
+    out: dict[str, Any] = dict.fromkeys(
+        ("engage_rate_rad_s", "stop_time_s", "slip_angle_deg", "hold_drift_deg"), None
+    )
+    out["peak_brake_torque_nm"] = max_abs(log.brake_torque)
+    out["holds"] = False
+    if not engaged.any():
+        return out
+    k_e = int(np.argmax(engaged))
+    out["engage_rate_rad_s"] = float(qd[k_e])
+    held = engaged[k_e:] & ~slip[k_e:]
+    if not held.any():
+        return out
+    k_h = k_e + int(np.argmax(held))
+    drift = math.degrees(max_abs(q[k_h:] - q[k_h]))
+    out.update(
+        {
+            "stop_time_s": float(t[k_h] - t[k_e]),
+            "slip_angle_deg": math.degrees(float(q[k_h] - q[k_e])),
+            "holds": bool(held[k_h - k_e :].all()),
+            "hold_drift_deg": drift,
+        }
+    )
+    return out

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -35,6 +35,9 @@ PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
     "velocity_filter_hz": ("plant", 0.0, None, "elbow-rate filter cut-off [Hz]"),
     "brake_engage_latency": ("plant", 0.0, None, "brake engage latency [s]"),
     "brake_release_latency": ("plant", 0.0, None, "brake release latency [s]"),
+    "brake_holding_torque": ("plant", 0.0, None, "brake static holding torque [N m]"),
+    "brake_kinetic_ratio": ("plant", 0.0, 1.0, "brake kinetic (slip) / holding torque"),
+    "brake_relock_rate": ("plant", 0.0, None, "slip rate below which the brake locks [rad/s]"),
     "z0": ("state", -math.pi, math.pi, "initial shoulder angle [rad]"),
     "q0": ("state", -math.pi, math.pi, "initial elbow angle [rad]"),
     "zd0": ("state", -50.0, 50.0, "initial shoulder rate [rad/s]"),
@@ -124,18 +127,25 @@ class RunSetup:
     ctrl: dict[str, Value]
 
 
-def setup(base: PlantConfig, values: Mapping[str, Any], seed: int) -> RunSetup:
+def setup(
+    base: PlantConfig,
+    values: Mapping[str, Any],
+    seed: int,
+    initial_state: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+) -> RunSetup:
     """Applies parameter values (validated with :func:`check`) to a base config.
 
     Args:
         base: The scenario's plant config.
         values: Parameter name -> value.
         seed: The seed used when ``values`` has none.
+        initial_state: The scenario's (z, q, zd, qd), where ``values`` has no
+            ``z0 q0 zd0 qd0``.
     """
     for name, value in values.items():
         check(name, value)
     plant = {k: v for k, v in values.items() if k in PARAMETERS and PARAMETERS[k][0] == "plant"}
-    state = tuple(float(values.get(k, 0.0)) for k in STATE)
+    state = tuple(float(values.get(k, x)) for k, x in zip(STATE, initial_state, strict=True))
     return RunSetup(
         config=base.replace(**plant) if plant else base,
         initial_state=state,  # type: ignore[arg-type]

@@ -23,7 +23,7 @@ from twin.sim.goal import Goal
 
 PAYLOAD_FACTOR = 1.08  # Sec V.D: "increased by 108 % on the mass of the second link"
 LONG_RUN_S = 5.0  # runs at least this long report progress once per simulated second
-KINDS = ("tracking", "step", "position", "open-loop")
+KINDS = ("tracking", "step", "position", "open-loop", "catch")
 
 #: Step and position defaults [rad] and the position tolerances.
 STEP_TARGET = math.pi / 3  # Sec V.B: the 60 deg step
@@ -31,6 +31,8 @@ POSITION_Q_TARGET = math.radians(45.0)
 POSITION_Z_TARGET = math.radians(20.0)
 POSITION_Q_TOL = math.radians(1.0)  # lock tolerance 0.5 deg + the brake's stopping travel
 POSITION_Z_TOL = math.radians(0.5)
+#: brake-catch: the elbow coasts at this rate [rad/s] when the brake is commanded.
+CATCH_RATE = 10.0
 
 __all__ = ["SCENARIOS", "Scenario", "get_scenario", "nominal_params"]
 
@@ -43,14 +45,17 @@ class Scenario:
         name: Registry key.
         summary: One line for ``twin list``.
         paper: Where in the paper.
-        kind: ``tracking`` (eq. 45), ``step`` (60 deg), ``position`` (Sec II) or
-            ``open-loop`` (no reference: the coupling demonstration).
+        kind: ``tracking`` (eq. 45), ``step`` (60 deg), ``position`` (Sec II),
+            ``open-loop`` (no reference: the coupling demonstration) or ``catch`` (no
+            reference, no torque: the brake stops a coasting elbow).
         duration: Default simulated time [s].
         controllers: Controllers run by default (compared in ``reproduce``).
         ideal: Ideal sensors, exact torque, no friction.
         uncertainty: Sec IV uncertainty on f and b.
         payload: Run with +108 % of link 2's mass at the tip, and the nominal run to compare.
         brake_schedule: (time [s], engage) brake commands of the scenario.
+        initial_state: (z, q, zd, qd) at t = 0 [rad, rad, rad/s, rad/s]; the parameters
+            ``z0 q0 zd0 qd0`` override each entry.
     """
 
     name: str
@@ -63,6 +68,7 @@ class Scenario:
     uncertainty: bool = False
     payload: bool = False
     brake_schedule: tuple[tuple[float, bool], ...] = ()
+    initial_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
     def targets(
         self, q_target: float | None = None, z_target: float | None = None
@@ -172,6 +178,17 @@ SCENARIOS: dict[str, Scenario] = {
             duration=2.0,
             controllers=("pulse",),
             brake_schedule=((1.0, True),),
+        ),
+        Scenario(
+            name="brake-catch",
+            summary=f"the brake catches the elbow coasting at {CATCH_RATE:g} rad/s: it slips "
+            "at its kinetic torque, stops, then holds",
+            paper="none (the brake's rating is an assumption)",
+            kind="catch",
+            duration=0.5,
+            controllers=("none",),
+            brake_schedule=((0.1, True),),
+            initial_state=(0.0, 0.0, 0.0, CATCH_RATE),
         ),
     )
 }

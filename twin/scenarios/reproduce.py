@@ -131,8 +131,9 @@ class Reproduction:
 
     Attributes:
         scenarios: Scenario name -> its :class:`ScenarioRuns`.
-        body: ``{"scenarios": {NAME: {"results": {CTRL: METRICS}}}, "claims": [...]}``
-            (empty when a run failed).
+        body: ``{"scenarios": {NAME: {"results": {CTRL: METRICS}, "plant": {FIELD: VALUE}}},
+            "claims": [...]}`` (empty when a run failed); ``plant`` holds every plant-config
+            field the scenario's runs used.
         failure: The first failed run (the scenarios before it are kept).
     """
 
@@ -159,7 +160,11 @@ def reproduce(*, seed: int = 0, progress: Callable[[str], None] | None = None) -
     runs = {n: d.runs for n, d in done.items()}
     body = {
         "scenarios": {
-            n: {"results": {c: r.metrics for c, r in rs.items()}} for n, rs in runs.items()
+            n: {
+                "results": {c: r.metrics for c, r in rs.items()},
+                "plant": dataclasses.asdict(next(iter(rs.values())).result.config),
+            }
+            for n, rs in runs.items()
         },
         "claims": claims(runs),
     }

@@ -16,8 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from twin.plant.dynamics import elbow_inertia
+from twin.plant.mjcf import arm_params, build_model
 from twin.scenarios.controllers import ControllerSpec, parse_controller, signature
-from twin.scenarios.metrics import error_change, settle_time, tracking_metrics
+from twin.scenarios.metrics import catch_metrics, error_change, settle_time, tracking_metrics
 from twin.scenarios.parameters import CTRL_PREFIX, is_ctrl, setup
 from twin.scenarios.registry import (
     LONG_RUN_S,
@@ -84,6 +86,29 @@ def position_metrics(result: SimResult, q_target: float, z_target: float) -> dic
     return metrics
 
 
+def brake_catch_metrics(result: SimResult) -> dict[str, Any]:
+    """:func:`catch_metrics`, the slip and re-lock counts, and the stopping-time estimate.
+
+    ``stop_time_estimate_s`` = I_eff(q_e) |q'_e| / T_k: the elbow's momentum at engagement
+    over the kinetic torque, with I_eff = H22 - H21^2 / H11 (the shoulder is free,
+    ``twin.plant.dynamics.elbow_inertia``) of the run's own arm; None if the brake never
+    engaged or cannot slip (ideal).
+    """
+    metrics = catch_metrics(result.log)
+    metrics["brake_slips"] = len(result.events_of("brake_slip"))
+    metrics["brake_holds"] = len(result.events_of("brake_hold"))
+    config, rate = result.config, metrics["engage_rate_rad_s"]
+    kinetic = config.brake_kinetic_ratio * config.holding_torque
+    estimate = None
+    if rate is not None and math.isfinite(kinetic):
+        log = result.log
+        q_e = float(log.q[int(np.argmax(log.brake))])
+        inertia = float(elbow_inertia(arm_params(build_model(config)), q_e))
+        estimate = inertia * abs(rate) / kinetic
+    metrics["stop_time_estimate_s"] = estimate
+    return metrics
+
+
 def scenario_metrics(
     scenario: Scenario,
     result: SimResult,
@@ -107,6 +132,8 @@ def scenario_metrics(
         metrics["brake_events"] = len(result.events_of("brake_engage")) + len(
             result.events_of("brake_release")
         )
+    if scenario.kind == "catch":
+        metrics.update(brake_catch_metrics(result))
     metrics["limit_hits"] = result.limit_hits
     if nominal is not None:
         err, base = log.q - log.q_ref, nominal.log.q - nominal.log.q_ref
@@ -139,7 +166,7 @@ def run_one(
         PhysicsError: The run failed (``err.result`` keeps its log).
     """
     base = scenario.plant_config(ideal=ideal)
-    run = setup(base, values, seed)
+    run = setup(base, values, seed, scenario.initial_state)
     controller = spec.build(scenario.kind, run.ctrl)
     locked = bind(controller).elbow_locked_at_start
     q0 = np.array([run.initial_state[1]])

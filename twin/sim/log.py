@@ -33,11 +33,13 @@ CHANNELS: dict[str, str] = {
     "u_cmd": "N m, commanded shoulder torque",
     "u_applied": "N m, motor torque at the joint after D/A and saturation (held over the period)",
     "tau_dist": "N m, Sec IV uncertainty torque computed at the sample, held (0 if off)",
-    "brake_torque": "N m, brake holding torque on the elbow at the period's last substep",
+    "brake_torque": "N m, brake torque on the elbow at the period's last substep: the lock's "
+    "holding torque, or the kinetic friction torque while slipping (never above the rating)",
 }
 #: Boolean channels.
 FLAGS: dict[str, str] = {
-    "brake": "brake engaged (elbow locked) during the period",
+    "brake": "brake engaged (applied: elbow locked or slipping) during the period",
+    "brake_slip": "the engaged brake slipped (kinetic friction, elbow unlocked) in the period",
     "dac_saturated": "the command saturated the D/A",
     "tach_saturated": "the tachometer reading was clipped by the A/D",
 }
@@ -69,7 +71,7 @@ class Frame:
             self.values[row["tau_dist"]],
             self.values[row["brake_torque"]],
         )
-        self.brake, self.dac_saturated, self.tach_saturated = self.flags
+        self.brake, self.brake_slip, self.dac_saturated, self.tach_saturated = self.flags
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,8 +89,10 @@ class Event:
 
     Attributes:
         t: Sample time [s].
-        kind: One of ``brake_engage``, ``brake_release``, ``limit_hit``, ``dac_saturation``,
-            ``tach_saturation``.
+        kind: One of ``brake_engage``, ``brake_release``, ``brake_slip`` (the brake starts
+            slipping: engaged on a moving elbow, or its holding torque was exceeded),
+            ``brake_hold`` (a slip stopped: locked again), ``limit_hit``,
+            ``dac_saturation``, ``tach_saturation``.
         detail: Human-readable detail.
     """
 

@@ -91,6 +91,11 @@ class RunMonitor:
             kind = "brake_engage" if engaged[i] else "brake_release"
             self.events[i].append(Event(t, kind, f"elbow at {self._q[i]:.6f} rad"))
 
+    def brake_event(self, t: float, i: int, kind: str, detail: str) -> None:
+        """A slip or re-lock of variant i's brake at time ``t`` [s] (reported by the brake)."""
+        if self.alive[i]:
+            self.events[i].append(Event(t, kind, detail))
+
     def saturation(
         self, k: int, t: float, which: str, flags: np.ndarray, value: np.ndarray
     ) -> None:

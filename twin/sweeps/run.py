@@ -73,7 +73,10 @@ def _run_group(
 ) -> dict[int, dict[str, Any]]:
     """One batch: variants with their parameter values -> {index: failed/reason/metrics}."""
     base = scenario.plant_config(ideal=spec.ideal)
-    runs = [setup(base, v, spec.seed + i) for v, i in zip(values, index, strict=True)]
+    runs = [
+        setup(base, v, spec.seed + i, scenario.initial_state)
+        for v, i in zip(values, index, strict=True)
+    ]
     paired = scenario.payload  # each payload variant runs with its nominal twin
     configs = [r.config for r in runs]
     states = np.array([r.initial_state for r in runs])
@@ -119,7 +122,18 @@ def _run_group(
 
 
 #: The log channels the metrics read (a sweep keeps only these).
-METRIC_CHANNELS = ("q", "z", "q_ref", "u_applied", "brake", "dac_saturated", "tach_saturated")
+METRIC_CHANNELS = (
+    "q",
+    "qd",
+    "z",
+    "q_ref",
+    "u_applied",
+    "brake",
+    "brake_slip",
+    "brake_torque",
+    "dac_saturated",
+    "tach_saturated",
+)
 
 
 def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:

@@ -8,10 +8,10 @@ Entity layout, per controller ``C`` of the recording::
     /C/error                     elbow tracking error q - q_ref [deg]
     /C/torque/{command, applied} shoulder torque [N m]
     /C/sliding/{s, phi_plus, phi_minus}  sliding variable and the layer [rad/s]
-    /C/brake/{engaged, torque}   brake state (0/1) and holding torque [N m]
+    /C/brake/{engaged, slipping, torque}  brake state and slip (0/1), its torque [N m]
     /C/phase/{trajectory, path, target, layer}   phase portrait (2D)
     /C/arm/...                   the arm in 3D: links, brake mass, payload, end-effector trail
-    /C/events                    brake engage/release, limit hits, saturation (text log)
+    /C/events                    brake engage/release/slip/hold, limit hits, saturation
 
 The layout (``twin.viz.recording``) is built once per file; a comparison overlays their
 errors, torques and sliding variables and shows the arms side by side.
@@ -126,10 +126,19 @@ def log_sliding(
 
 
 def log_brake(rec: rr.RecordingStream, prefix: str, log: Any, color: Sequence[int]) -> None:
-    """Brake engaged (0/1) and its holding torque [N m]."""
+    """Brake engaged (0/1), slipping (0/1, when logged) and its torque [N m]."""
     _series(
         rec, f"{prefix}/brake/engaged", log.t, log.brake.astype(float), f"{prefix} brake on", color
     )
+    if "brake_slip" in log.arrays:
+        _series(
+            rec,
+            f"{prefix}/brake/slipping",
+            log.t,
+            log.brake_slip.astype(float),
+            f"{prefix} brake slipping",
+            _shade(color, 0.75),
+        )
     _series(
         rec,
         f"{prefix}/brake/torque",
@@ -280,7 +289,9 @@ def log_events(rec: rr.RecordingStream, prefix: str, events: Sequence[Event]) ->
     t = np.array([e.t for e in events])
     text = [f"{prefix}: {e.kind} {e.detail}" for e in events]
     level = [
-        "WARN" if e.kind in ("limit_hit", "dac_saturation", "tach_saturation") else "INFO"
+        "WARN"
+        if e.kind in ("limit_hit", "brake_slip", "dac_saturation", "tach_saturation")
+        else "INFO"
         for e in events
     ]
     rec.send_columns(
