@@ -120,6 +120,7 @@ def test_list_one_line_each(capsys):
         "pd",
         "none",
         "coupling",
+        "brake-catch",
         "pulse",
     ):
         assert sum(line.split()[0] == name for line in out.splitlines() if line.strip()) == 1

@@ -111,6 +111,18 @@ def test_env_brake_is_bit_identical_to_simulate():
     assert r.log.brake.any()
 
 
+def test_env_brake_slip_is_bit_identical_to_simulate():
+    """Full torque square wave on the locked elbow: breakaways repeat periods in both."""
+    from .conftest import square
+
+    cfg = twin.PlantConfig()
+    states, obs, r = env_and_simulate("position", cfg, square(229.58517, 0.1), 0.4, brake_at=0.05)
+    true = np.column_stack([r.log.z, r.log.q, r.log.zd, r.log.qd])[1:]
+    np.testing.assert_array_equal(states[:-1], true)
+    np.testing.assert_array_equal(obs[:-1, 4], r.log.brake[1:])
+    assert len(r.events_of("brake_slip")) > 2 and r.log.brake_slip.any()
+
+
 def test_env_monitor_ends_a_diverged_episode():
     env = twin_env.load("tracking", config=twin.ideal_config(), time_limit=0.5)
     env.reset()

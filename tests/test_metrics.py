@@ -81,3 +81,27 @@ def test_tracking_metrics_block():
     m = metrics.tracking_metrics(no_ref)  # an open-loop run: no error metrics, never NaN
     assert m["rms_error_deg"] is None and m["max_error_deg"] is None
     assert m["rms_torque_nm"] == pytest.approx(1.0)
+
+
+def test_catch_metrics():
+    """Engage at sample 1 slipping, hold from sample 4 on: times and angles from the log."""
+    t = np.arange(7) * 0.01
+    kw = dict(
+        t=t,
+        q=np.radians([0.0, 1.0, 2.5, 3.5, 4.0, 4.0, 4.01]),
+        qd=np.array([2.0, 2.0, 1.5, 1.0, 0.0, 0.0, 0.0]),
+        brake=np.array([0, 1, 1, 1, 1, 1, 1], bool),
+        brake_slip=np.array([0, 1, 1, 1, 0, 0, 0], bool),
+        brake_torque=np.array([0.0, -12.0, -12.0, -12.0, 3.0, 0.5, 0.1]),
+    )
+    m = metrics.catch_metrics(FakeLog(**kw))
+    assert m["engage_rate_rad_s"] == 2.0
+    assert m["stop_time_s"] == pytest.approx(0.03)  # t[4] - t[1]
+    assert m["slip_angle_deg"] == pytest.approx(3.0)  # q[4] - q[1]
+    assert m["peak_brake_torque_nm"] == 12.0
+    assert m["holds"] and m["hold_drift_deg"] == pytest.approx(0.01)
+    slips_again = FakeLog(**{**kw, "brake_slip": np.array([0, 1, 1, 1, 0, 1, 0], bool)})
+    assert not metrics.catch_metrics(slips_again)["holds"]
+    never = FakeLog(**{**kw, "brake": np.zeros(7, bool), "brake_slip": np.zeros(7, bool)})
+    m = metrics.catch_metrics(never)
+    assert m["stop_time_s"] is None and m["engage_rate_rad_s"] is None and not m["holds"]

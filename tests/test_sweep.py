@@ -252,3 +252,15 @@ def test_failed_variant_is_recorded_and_the_sweep_goes_on(tmp_path):
     assert [r["failed"] for r in rows] == [False, True, False]
     assert rows[1]["reason"] == "controller NanSecond returned a non-finite torque"
     assert "rms_error_deg" in rows[0] and "rms_error_deg" not in rows[1]
+
+
+def test_brake_catch_sweep_variant_equals_twin_run():
+    """The scenario's initial state (elbow at 10 rad/s) reaches sweep variants too."""
+    spec = SweepSpec(scenario="brake-catch", grid={"brake_holding_torque": (8.0, 16.0)}, chunk=2)
+    rows = run_chunk(spec, 0, 2)
+    for row in rows:
+        values = {"brake_holding_torque": row["brake_holding_torque"], "seed": row["variant"]}
+        single = run_scenario("brake-catch", values=values).runs["none"].metrics
+        for key, value in single.items():
+            assert row[key] == value, key  # bit-identical: same engine, B = 1 vs B = 2
+    assert rows[0]["stop_time_s"] > 1.8 * rows[1]["stop_time_s"]  # half the torque: ~2x

@@ -124,3 +124,14 @@ def test_recording_ids_are_unique_per_run_and_deterministic(tmp_path):
     a, b, again = rid(0, "a.rrd"), rid(1, "b.rrd"), rid(0, "c.rrd")
     assert a != b
     assert a == again
+
+
+def test_brake_catch_recording_shows_the_slip(tmp_path):
+    runs = run_scenario("brake-catch")
+    path = tmp_path / "catch.rrd"
+    write_rrd(path, runs)
+    rows, _ = rows_by_entity(path)
+    n = runs.runs["none"].result.log.length
+    for s in ("brake/engaged", "brake/slipping", "brake/torque"):
+        assert rows.get(f"/none/{s}") == n, s
+    assert rows.get("/none/events") == len(runs.runs["none"].result.events)  # engage, slip, hold

@@ -118,12 +118,13 @@ def _list(_: argparse.Namespace) -> int:
     from twin.scenarios.controllers import BUILTINS
     from twin.scenarios.registry import SCENARIOS
 
+    width = max(len(name) for name in (*SCENARIOS, *BUILTINS))
     print("scenarios:")
     for s in SCENARIOS.values():
-        print(f"  {s.name:10s} {s.summary} ({s.paper}; default: {', '.join(s.controllers)})")
+        print(f"  {s.name:{width}s} {s.summary} ({s.paper}; default: {', '.join(s.controllers)})")
     print("controllers (or your own: --controller module:Class / file.py:Class):")
     for name, b in BUILTINS.items():
-        print(f"  {name:10s} {b.summary} [{', '.join(b.factories)}]")
+        print(f"  {name:{width}s} {b.summary} [{', '.join(b.factories)}]")
     return 0
 
 

@@ -20,7 +20,8 @@ Transitions, per variant:
   stepped again from its start with the brake slipping (the owner's :class:`Stepper`
   restores the state), so the brake never holds more than its rating;
 * slipping -> locked: after a period that ends with the slip rate below the re-lock rate
-  and not rising; the lock angle is the elbow angle then;
+  and either not rising or held by the friction (below T_k: the surfaces stick); the lock
+  angle is the elbow angle then;
 * a release command (after latency) frees the elbow from either state.
 
 The ideal configuration has an infinite holding torque and re-lock rate: it never slips.
@@ -55,6 +56,9 @@ class Stepper(Protocol):
         """Restores the saved state of variants ``ids`` and steps period ``t`` [s] again."""
 
 
+#: A slipping brake's friction below this fraction of the kinetic torque is sticking (the
+#: solver returns exactly the kinetic torque while sliding; seen to the last bit).
+STUCK = 1.0 - 1e-6
 #: Called with (time [s], variant, event kind, detail) for slips and re-locks.
 EventSink = Callable[[float, int, str, str], None]
 
@@ -182,7 +186,7 @@ class Brake:
             np.copyto(self.slipped, self.slipping)
             self._any_slipped = self.any_slipping
         if self.any_slipping:
-            self._check_slip(t)
+            self._check_slip(t, torque)
         if self.any_locked:
             self._save()
 
@@ -265,16 +269,22 @@ class Brake:
             detail = f"lock torque {torque[i]:.3f} N m > holding {self.holding[i]:.3f} N m"
             self._event(t, int(i), "brake_slip", detail)
         self._slip(t, over)
-        self._prev[over] = 0.0  # locked: the slip starts from rest
+        self._prev[over] = -np.inf  # from rest: it must slow down (or stick) to re-lock
         if self.stepper is not None:
             self.stepper.redo(ids, t)
             torque[ids] = self._torque[ids]
 
-    def _check_slip(self, t: float) -> None:
-        """Slipping variants whose slip rate fell below the re-lock rate lock again."""
+    def _check_slip(self, t: float, torque: np.ndarray) -> None:
+        """Slipping variants whose slip rate fell below the re-lock rate lock again.
+
+        Below the rate, a slip re-locks if it is not speeding up, or if the friction is
+        below the kinetic torque (MuJoCo's friction constraint is holding: the surfaces
+        stick, and a creep that a slowly rising load speeds up must not keep it slipping).
+        """
         rate = np.abs(self._qd, out=self._rate)
         ok = np.less(rate, self.relock, out=self._ok)
-        ok &= rate <= self._prev
+        stuck = np.abs(torque) < STUCK * self.ratio * self.holding
+        ok &= (rate <= self._prev) | stuck
         ok &= self.slipping
         np.copyto(self._prev, rate)
         if not ok.any():

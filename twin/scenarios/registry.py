@@ -183,7 +183,7 @@ SCENARIOS: dict[str, Scenario] = {
             name="brake-catch",
             summary=f"the brake catches the elbow coasting at {CATCH_RATE:g} rad/s: it slips "
             "at its kinetic torque, stops, then holds",
-            paper="none (the brake's rating is an assumption)",
+            paper="not in the paper: the brake's rating is assumed",
             kind="catch",
             duration=0.5,
             controllers=("none",),
