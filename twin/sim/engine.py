@@ -10,7 +10,7 @@ once (numpy over the batch axis; no Python loop over variants inside a period):
    D/A and computes the Sec IV disturbance torque (if on), both held over the period;
 4. ``Batch.step`` advances every live variant ``substeps`` RK4 steps on both cores;
 5. ``rig.after_step`` reads the brake torque and checks the brake's rating (a variant
-   whose lock broke away steps the period again, slipping: :class:`Restep`); the log
+   whose lock broke away steps the period again, slipping: ``twin.sim.restep``); the log
    records the frame, the monitor checks divergence and stop hits; a failed variant is
    frozen with its reason.
 
@@ -34,12 +34,12 @@ from mujoco import batch as mjbatch
 from twin.controllers.base import Observation
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model
-from twin.rig.brake import STEPPED_STATE
 from twin.rig.io import RigIO, StateViews
 from twin.sim.contract import Bound, ControllerError, bind, output_problem, telemetry_problem
 from twin.sim.goal import Goal
 from twin.sim.log import CHANNELS, FLAGS, Event, Failure, Frame, Log, SimResult
 from twin.sim.monitor import RunMonitor
+from twin.sim.restep import BatchRestep
 
 TIME_EPS = 1e-12  # s; a scheduled brake command is due at the first sample >= its time
 
@@ -78,71 +78,6 @@ def models_for(configs: Sequence[PlantConfig]) -> list[mujoco.MjModel]:
             built[c] = build_model(c)
         out.append(copy.copy(built[c]))
     return out
-
-
-class Restep:
-    """Saves the state each period starts from; steps a period again for some variants.
-
-    The brake's :class:`twin.rig.brake.Stepper` on ``mujoco.batch``: ``save`` copies the
-    state rows (one copy, only while a brake is locked); ``redo`` restores what a step
-    advances (time, qpos, qvel, warm start, ...; the period's inputs stay) for the given
-    variants and steps them again.  A step is a function of the row and the model, so a
-    redone variant is bit-identical alone and in a batch.
-
-    Args:
-        batch: The batch.
-        substeps: Physics steps per period.
-        monitor: Fails a variant whose repeated step raises.
-        rate: Sample rate [Hz].
-    """
-
-    def __init__(self, batch: Any, substeps: int, monitor: RunMonitor, rate: float) -> None:
-        self.batch, self.substeps, self.monitor, self.rate = batch, substeps, monitor, rate
-        state = batch.state
-        self.saved = state.copy()
-        cols: list[int] = []
-        for bit, name in _STATE_NAMES.items():
-            if not bit & STEPPED_STATE:
-                continue
-            view = batch.bind(name)
-            width = view[0].size if view.ndim > 1 else 1
-            if width:
-                start = (view.ctypes.data - state.ctypes.data) // state.itemsize
-                cols.extend(range(start, start + width))
-        self.cols = np.array(cols, dtype=np.intp)
-
-    def save(self) -> None:
-        """Copies the state rows (the state the next period starts from)."""
-        np.copyto(self.saved, self.batch.state)
-
-    def redo(self, ids: np.ndarray, t: float) -> None:
-        """Restores variants ``ids`` to the saved state and steps period ``t`` [s] again."""
-        ids = ids[self.monitor.alive[ids]]
-        if not ids.size:
-            return
-        rows = np.ix_(ids, self.cols)
-        self.batch.state[rows] = self.saved[rows]
-        try:
-            self.batch.step(ids=ids, nstep=self.substeps)
-        except mjbatch.SimulationError as err:
-            bad = np.zeros(len(self.monitor.alive), dtype=bool)
-            bad[err.ids] = True
-            k = round(t * self.rate) + 1
-            message = f"MuJoCo error: {self.batch.error(int(err.ids[0]))}"
-            self.monitor.fail(bad, k / self.rate, message, k)
-
-
-#: MjData field of each state component (those a step advances are restored by Restep).
-_STATE_NAMES = {
-    int(mujoco.mjtState.mjSTATE_TIME): "time",
-    int(mujoco.mjtState.mjSTATE_QPOS): "qpos",
-    int(mujoco.mjtState.mjSTATE_QVEL): "qvel",
-    int(mujoco.mjtState.mjSTATE_ACT): "act",
-    int(mujoco.mjtState.mjSTATE_HISTORY): "history",
-    int(mujoco.mjtState.mjSTATE_WARMSTART): "qacc_warmstart",
-    int(mujoco.mjtState.mjSTATE_PLUGIN): "plugin_state",
-    int(mujoco.mjtState.mjSTATE_PLASTIC): "plastic",
-}
 
 
 @dataclasses.dataclass
@@ -196,7 +131,7 @@ def _wire(
         batch.warning,
         rig.state,
     )
-    rig.brake.stepper = Restep(batch, configs[0].substeps, monitor, rig.rate)
+    rig.brake.stepper = BatchRestep(batch, configs[0].substeps, monitor, rig.rate)
     rig.brake.on_event = monitor.brake_event
     log = Log(n, size, channels)
     telemetry = [(log.add_channel(name), name) for name in ctrl.telemetry_names]

@@ -30,7 +30,6 @@ import os
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "disable"
 
-import mujoco
 import numpy as np
 from dm_control import mujoco as dm_mujoco
 from dm_control.rl import control
@@ -40,12 +39,12 @@ from dm_env import specs
 
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model, resolve
-from twin.rig.brake import STEPPED_STATE
 from twin.rig.io import RigIO, StateViews
 from twin.scenarios.registry import SCENARIOS
 from twin.sim.goal import Goal
 from twin.sim.log import Frame
 from twin.sim.monitor import BAD_QACC, RunMonitor
+from twin.sim.restep import DataRestep
 
 TASKS = ("tracking", "position")
 _TOL = math.radians(0.5)
@@ -54,28 +53,6 @@ _MARGIN = math.radians(5.0)
 
 class Physics(dm_mujoco.Physics):
     """The arm's physics; named access works: ``physics.named.data.qpos['elbow']``."""
-
-
-class _Restep:
-    """The brake's ``Stepper`` on one MjData (as ``twin.sim.engine.Restep`` on the batch).
-
-    ``mj_getState`` / ``mj_setState`` of what a step advances, then the period's physics
-    steps again.
-    """
-
-    def __init__(self, physics: Physics, substeps: int) -> None:
-        self.physics, self.substeps = physics, substeps
-        self.m, self.d = physics.model.ptr, physics.data.ptr
-        self.saved = np.zeros(mujoco.mj_stateSize(self.m, STEPPED_STATE))
-
-    def save(self) -> None:
-        """Saves the state the next period starts from."""
-        mujoco.mj_getState(self.m, self.d, self.saved, STEPPED_STATE)
-
-    def redo(self, ids: np.ndarray, t: float) -> None:
-        """Restores the saved state and steps the period again (``ids`` is [0])."""
-        mujoco.mj_setState(self.m, self.d, self.saved, STEPPED_STATE)
-        self.physics.step(self.substeps)
 
 
 class ArmTask(base.Task):
@@ -122,7 +99,7 @@ class ArmTask(base.Task):
             self._warnings,
             self.rig.state,
         )
-        self.rig.brake.stepper = _Restep(physics, self.config.substeps)
+        self.rig.brake.stepper = DataRestep(physics, self.config.substeps)
         self.rig.brake.on_event = self.monitor.brake_event
         self.rig.reset(np.zeros((1, 4)), np.zeros(1, dtype=bool))
         self._ref = np.zeros((3, 1))
