@@ -133,16 +133,17 @@ def _list(_: argparse.Namespace) -> int:
     from twin.scenarios.controllers import BUILTINS
     from twin.scenarios.registry import SCENARIOS
 
+    width = max(len(name) for name in (*SCENARIOS, *BUILTINS))
     print("scenarios:")
     for s in SCENARIOS.values():
         valid = "any length" if s.validated_s == math.inf else f"up to {s.validated_s:g} s"
         print(
-            f"  {s.name:10s} {s.summary} ({s.paper}; default: {', '.join(s.controllers)}; "
+            f"  {s.name:{width}s} {s.summary} ({s.paper}; default: {', '.join(s.controllers)}; "
             f"{s.duration:g} s, validated {valid})"
         )
     print("controllers (or your own: --controller module:Class / file.py:Class):")
     for name, b in BUILTINS.items():
-        print(f"  {name:10s} {b.summary} [{', '.join(b.factories)}]")
+        print(f"  {name:{width}s} {b.summary} [{', '.join(b.factories)}]")
     print(
         f"faults (--fault {SYNTAX}, times in seconds, on for START <= t < START + DURATION, "
         "no DURATION: to the end; JOINT: shoulder or elbow; repeatable):"

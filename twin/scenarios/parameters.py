@@ -49,6 +49,9 @@ PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
     "overrun_probability": ("plant", 0.0, 1.0, "chance per sample of a missed D/A update"),
     "fault": ("fault", 0.0, None, f"one more fault {SYNTAX} (text), or none"),
     "fault_start": ("fault", 0.0, None, "start [s] of every fault of the run (for @START)"),
+    "brake_holding_torque": ("plant", 0.0, None, "brake static holding torque [N m]"),
+    "brake_kinetic_ratio": ("plant", 0.0, 1.0, "brake kinetic (slip) / holding torque"),
+    "brake_relock_rate": ("plant", 0.0, None, "slip rate below which the brake locks [rad/s]"),
     "z0": ("state", -math.pi, math.pi, "initial shoulder angle [rad]"),
     "q0": ("state", -math.pi, math.pi, "initial elbow angle [rad]"),
     "zd0": ("state", -50.0, 50.0, "initial shoulder rate [rad/s]"),
@@ -183,7 +186,11 @@ def run_faults(faults: Sequence[Fault | str], values: Mapping[str, Any]) -> tupl
 
 
 def setup(
-    base: PlantConfig, values: Mapping[str, Any], seed: int, faults: Sequence[Fault | str] = ()
+    base: PlantConfig,
+    values: Mapping[str, Any],
+    seed: int,
+    faults: Sequence[Fault | str] = (),
+    initial_state: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
 ) -> RunSetup:
     """Applies parameter values (validated with :func:`check`) to a base config.
 
@@ -192,11 +199,13 @@ def setup(
         values: Parameter name -> value.
         seed: The seed used when ``values`` has none.
         faults: The faults of every run (``--fault``; the ``fault`` parameter adds one).
+        initial_state: The scenario's (z, q, zd, qd), where ``values`` has no
+            ``z0 q0 zd0 qd0``.
     """
     for name, value in values.items():
         check(name, value)
     plant = {k: v for k, v in values.items() if k in PARAMETERS and PARAMETERS[k][0] == "plant"}
-    state = tuple(float(values.get(k, 0.0)) for k in STATE)
+    state = tuple(float(values.get(k, x)) for k, x in zip(STATE, initial_state, strict=True))
     return RunSetup(
         config=base.replace(**plant) if plant else base,
         initial_state=state,  # type: ignore[arg-type]

@@ -23,7 +23,7 @@ from twin.sim.goal import Goal
 
 PAYLOAD_FACTOR = 1.08  # Sec V.D: "increased by 108 % on the mass of the second link"
 LONG_RUN_S = 5.0  # runs at least this long report progress once per simulated second
-KINDS = ("tracking", "step", "position", "open-loop")
+KINDS = ("tracking", "step", "position", "open-loop", "catch")
 
 #: Step and position defaults [rad] and the position tolerances.
 STEP_TARGET = math.pi / 3  # Sec V.B: the 60 deg step
@@ -31,6 +31,8 @@ POSITION_Q_TARGET = math.radians(45.0)
 POSITION_Z_TARGET = math.radians(20.0)
 POSITION_Q_TOL = math.radians(1.0)  # lock tolerance 0.5 deg + the brake's stopping travel
 POSITION_Z_TOL = math.radians(0.5)
+#: brake-catch: the elbow coasts at this rate [rad/s] when the brake is commanded.
+CATCH_RATE = 10.0
 
 #: Tracking scenarios (eq. 45) end their validated length at 5 s: holding q = q_d, the
 #: free shoulder follows eq. (38), the zero dynamics, which drifts -42 deg in the first
@@ -56,8 +58,9 @@ class Scenario:
         name: Registry key.
         summary: One line for ``twin list``.
         paper: Where in the paper.
-        kind: ``tracking`` (eq. 45), ``step`` (60 deg), ``position`` (Sec II) or
-            ``open-loop`` (no reference: the coupling demonstration).
+        kind: ``tracking`` (eq. 45), ``step`` (60 deg), ``position`` (Sec II),
+            ``open-loop`` (no reference: the coupling demonstration) or ``catch`` (no
+            reference, no torque: the brake stops a coasting elbow).
         duration: Default simulated time [s].
         controllers: Controllers run by default (compared in ``reproduce``).
         ideal: Ideal sensors, exact torque, no friction.
@@ -67,6 +70,8 @@ class Scenario:
         validated_s: The longest run [s] that still means what the scenario says, measured
             at the default settings (inf: any length); longer runs are warned about.
         validated_why: What ends the validated length, one clause for the warning.
+        initial_state: (z, q, zd, qd) at t = 0 [rad, rad, rad/s, rad/s]; the parameters
+            ``z0 q0 zd0 qd0`` override each entry.
     """
 
     name: str
@@ -90,6 +95,8 @@ class Scenario:
             f"{duration:g} s is past {self.name}'s validated {self.validated_s:g} s: "
             f"{self.validated_why}"
         )
+
+    initial_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
     def targets(
         self, q_target: float | None = None, z_target: float | None = None
@@ -215,6 +222,17 @@ SCENARIOS: dict[str, Scenario] = {
             duration=2.0,
             controllers=("pulse",),
             brake_schedule=((1.0, True),),
+        ),
+        Scenario(
+            name="brake-catch",
+            summary=f"the brake catches the elbow coasting at {CATCH_RATE:g} rad/s: it slips "
+            "at its kinetic torque, stops, then holds",
+            paper="not in the paper: the brake's rating is assumed",
+            kind="catch",
+            duration=0.5,
+            controllers=("none",),
+            brake_schedule=((0.1, True),),
+            initial_state=(0.0, 0.0, 0.0, CATCH_RATE),
         ),
     )
 }

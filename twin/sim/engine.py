@@ -11,8 +11,10 @@ once (numpy over the batch axis; no Python loop over variants inside a period):
    or held on a missed sample, when the loop timing says so) through the D/A and computes
    the Sec IV disturbance torque (if on), both held over the period;
 4. ``Batch.step`` advances every live variant ``substeps`` RK4 steps on both cores;
-5. ``rig.after_step`` reads the brake torque, the log records the frame, the monitor
-   checks divergence and stop hits; a failed variant is frozen with its reason.
+5. ``rig.after_step`` reads the brake torque and checks the brake's rating (a variant
+   whose lock broke away steps the period again, slipping: ``twin.sim.restep``); the log
+   records the frame, the monitor checks divergence and stop hits; a failed variant is
+   frozen with its reason.
 
 ``mujoco.batch`` is bit-identical to a loop over one MjData per simulation at any thread
 count, and everything else is element-wise, so a variant gives the same log in a batch as
@@ -40,6 +42,7 @@ from twin.sim.contract import Bound, ControllerError, bind, output_problem, tele
 from twin.sim.goal import Goal
 from twin.sim.log import CHANNELS, FLAGS, Event, Failure, Frame, Log, SimResult, StopHit
 from twin.sim.monitor import RunMonitor
+from twin.sim.restep import BatchRestep
 
 TIME_EPS = 1e-12  # s; a scheduled brake command is due at the first sample >= its time
 
@@ -153,6 +156,8 @@ def _wire(
         rig.state,
         frame.true[2],
     )
+    rig.brake.stepper = BatchRestep(batch, configs[0].substeps, monitor, rig.rate)
+    rig.brake.on_event = monitor.brake_event
     log = Log(n, size, channels)
     telemetry = [(log.add_channel(name), name) for name in ctrl.telemetry_names]
     m = frame.meas
@@ -222,7 +227,10 @@ def run_batch(
     p.rig.reset(initial_states, np.asarray(brake_engaged, bool) | p.ctrl.elbow_locked_at_start)
     controller.reset()
     schedule = sorted((float(t), bool(e)) for t, e in brake_schedule)
-    _loop(p, n, configs[0].substeps, schedule, progress)
+    try:
+        _loop(p, n, configs[0].substeps, schedule, progress)
+    finally:  # the brake's hooks close a reference cycle around the batch: open it
+        p.rig.brake.stepper = p.rig.brake.on_event = None
     return _result(p, n, configs, faults)
 
 
@@ -307,7 +315,7 @@ def _loop(
             bad = np.zeros(len(mon.alive), dtype=bool)
             bad[err.ids] = True
             mon.fail(bad, t + 1 / rate, f"MuJoCo error: {batch.error(int(err.ids[0]))}", k + 1)
-        rig.after_step()
+        rig.after_step(t)
         p.log.record(k, frame)
         mon.check(k, t + 1 / rate)
         if not mon.alive.any():

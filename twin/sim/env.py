@@ -48,6 +48,7 @@ from twin.scenarios.registry import SCENARIOS
 from twin.sim.goal import Goal
 from twin.sim.log import Frame
 from twin.sim.monitor import BAD_QACC, RunMonitor
+from twin.sim.restep import DataRestep
 
 TASKS = ("tracking", "position")
 _TOL = math.radians(0.5)
@@ -117,6 +118,9 @@ class ArmTask(base.Task):
             self.rig.state,
             self.frame.true[2],
         )
+        self.rig.brake.stepper = DataRestep(physics, self.config.substeps)
+        self.rig.brake.on_event = self.monitor.brake_event
+        self.rig.reset(np.zeros((1, 4)), np.zeros(1, dtype=bool))
         self._ref = np.zeros((3, 1))
         self._t = np.zeros(1)
         self._k = 0
@@ -153,7 +157,7 @@ class ArmTask(base.Task):
         The order within the sample is the simulation's: the rig's sample (faults due
         start or end) before the brake's due switch.
         """
-        self.rig.after_step()
+        self.rig.after_step(self._time())
         self._warnings[0, BAD_QACC, 1] = physics.data.ptr.warning[BAD_QACC].number
         self.monitor.check(self._k, (self._k + 1) / self.config.sample_rate_hz)
         self._k += 1
