@@ -149,6 +149,28 @@ def test_brake_no_engage_loses_a_pending_engage_and_keeps_an_engaged_brake():
     assert held.log.brake.all()
 
 
+def test_brake_slip_lowers_the_holding_torque_in_its_window_only():
+    """Elbow locked, +-100 N m at the shoulder: the lock needs about 9 N m (rating 16 N m).
+    With the rating at 0.25 x (4 N m) the brake slips against 0.75 x 4 = 3 N m."""
+
+    def square(t):
+        return 100.0 * float(np.sign(np.cos(2.0 * np.pi * t / 0.1)))
+
+    clean, hit = pair(["brake_slip@0.1+0.1"], fn=square, brake_engaged=True)
+    on = window(hit.log, 0.1, 0.2)
+    before = hit.log.t < 0.1 - 1e-12
+    assert not clean.log.brake_slip.any() and np.abs(clean.log.brake_torque).max() > 8.0
+    np.testing.assert_array_equal(hit.log.q[before], clean.log.q[before])
+    assert hit.log.brake_slip[on].any()
+    # the channel never exceeds the reduced rating inside the window (0.25 x 16 N m)
+    assert np.abs(hit.log.brake_torque[on]).max() <= 0.25 * 16.0 + 1e-9
+    late = window(hit.log, 0.25)  # the rating is back: no slip once re-locked
+    assert not hit.log.brake_slip[late].any()
+    assert np.abs(hit.log.brake_torque[late]).max() > 4.0
+    kinds = [e.kind for e in hit.events]
+    assert kinds.count("fault_start") == 1 and "brake_slip" in kinds
+
+
 def test_loop_overrun_holds_the_previous_command_on_every_other_sample():
     clean, hit = pair(["loop_overrun@0.1+0.05"], fn=alternating)
     on = window(hit.log, 0.1, 0.15)

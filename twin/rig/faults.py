@@ -35,7 +35,7 @@ import numpy as np
 from twin.sim.log import Event
 
 JOINTS = ("shoulder", "elbow")
-STAGES = ("encoder", "tach", "loop", "output", "brake")
+STAGES = ("encoder", "tach", "loop", "output", "brake", "holding")
 SYNTAX = "NAME[:JOINT][=VALUE]@START[+DURATION]"
 TIME_EPS = 1e-12  # s; a fault starts (ends) at the first sample >= its time, as brake commands
 
@@ -106,6 +106,11 @@ def _flag(slot: Slot, x: np.ndarray, on: np.ndarray, k: int) -> None:
     np.logical_or(x, on, out=x)
 
 
+def _scale(slot: Slot, x: np.ndarray, on: np.ndarray, k: int) -> None:
+    """Multiplies x by VALUE where on (the holding torque of a worn or oily brake lining)."""
+    np.multiply(x, np.where(on, slot.value, 1.0), out=x)
+
+
 @dataclasses.dataclass(frozen=True)
 class FaultKind:
     """One entry of the catalogue.
@@ -162,6 +167,13 @@ FAULTS: dict[str, FaultKind] = {
     ),
     "brake_no_engage": FaultKind(
         "brake engage commands have no effect (an engaged brake stays engaged)", "brake", _flag
+    ),
+    "brake_slip": FaultKind(
+        "the brake holds only VALUE x its rating (and slips at VALUE x its kinetic torque)",
+        "holding",
+        _scale,
+        unit="x",
+        default=0.25,
     ),
     "loop_overrun": FaultKind(
         "every other sample overruns: the D/A holds the previous command", "loop", _every_other

@@ -120,6 +120,7 @@ class RigIO:
         self.events: list[tuple[int, Event]] = []
         self._next_fault: float = math.inf
         self._output_faults = False
+        self._rated_holding = self.brake.holding.copy()  # brake_slip scales it in its window
         if faults is not None and any(faults):
             units = {"counts": self.sensors.encoder_res}
             self.faults = schedule = FaultSchedule(faults, self.rate, units)
@@ -193,6 +194,10 @@ class RigIO:
         if k >= self._next_fault:
             self._next_fault = self.faults.advance(k)  # type: ignore[union-attr]
             self.brake.blocked = self.faults.brake_blocked  # type: ignore[union-attr]
+            if self.faults.has("holding"):  # type: ignore[union-attr]
+                held = self._rated_holding.copy()  # a brake_slip window starts or ends
+                self.faults.apply("holding", held, k)  # type: ignore[union-attr]
+                self.brake.set_holding(held)
         true = self.frame.true
         if self._ordered:  # z, q and zd, qd are adjacent: (B, 2) at once
             np.copyto(true[0:2], self.v.qpos.T)
