@@ -123,6 +123,7 @@ class Brake:
         self.pending_at = np.full(size, np.inf)
         self.next_due = np.inf  # earliest pending time: the common no-op case is one compare
         self.any_locked = self.any_slipping = self._any_slipped = False
+        self._torque_live = True  # the torque output may be nonzero: write it (once more)
         self._rows = np.arange(size)
         self.blocked: Bools | None = None  # where True engaging has no effect (a fault)
         self._qd, self._torque = qvel[:, handles.q_dof], constraint[:, handles.q_dof]
@@ -184,7 +185,9 @@ class Brake:
             torque: (B,) output: the brake torque on the elbow at the period's last
                 substep [N m] (0 where released).
         """
-        np.multiply(self._torque, self.engaged, out=torque)
+        if self.any_locked or self.any_slipping or self._torque_live:
+            np.multiply(self._torque, self.engaged, out=torque)  # else it is 0 already
+            self._torque_live = self.any_locked or self.any_slipping
         if self._deferred:
             self._flush()
         if self.any_locked:

@@ -111,6 +111,8 @@ class RigIO:
         self._zd, self._qd = views.qvel[:, h.z_dof], views.qvel[:, h.q_dof]
         self._ctrl, self._qfrc = views.ctrl[:, h.motor], views.qfrc_applied[:, h.z_dof]
         self._ordered = (h.z_qpos, h.q_qpos, h.z_dof, h.q_dof) == (0, 1, 0, 1)
+        self._true_pos, self._true_vel = frame.true[0:2], frame.true[2:4]
+        self._qpos_t, self._qvel_t = views.qpos.T, views.qvel.T
         self._faults(faults)
         self._timing(configs, loop_rngs)
 
@@ -172,6 +174,7 @@ class RigIO:
                     for c, m in zip(configs, models, strict=True)
                 ]
             )
+            self._cap_min = float(self.cap.min())  # one compare per sample in the common case
 
     def reset(self, initial_states: np.ndarray, brake_engaged: np.ndarray) -> None:
         """Puts (B, 4) states (z, q, zd, qd) into the simulation; sets the brakes, no latency."""
@@ -199,9 +202,9 @@ class RigIO:
                 self.faults.apply("holding", held, k)  # type: ignore[union-attr]
                 self.brake.set_holding(held)
         true = self.frame.true
-        if self._ordered:  # z, q and zd, qd are adjacent: (B, 2) at once
-            np.copyto(true[0:2], self.v.qpos.T)
-            np.copyto(true[2:4], self.v.qvel.T)
+        if self._ordered:  # z, q and zd, qd are adjacent: (B, 2) at once (views made once)
+            np.copyto(self._true_pos, self._qpos_t)
+            np.copyto(self._true_vel, self._qvel_t)
         else:
             true[0], true[1], true[2], true[3] = self._z, self._q, self._zd, self._qd
         self.sensors.read(k, true, self.frame.meas)
@@ -234,9 +237,13 @@ class RigIO:
                 self.amp_f,
                 self.amp_b,
                 self.freq,
+                finite=False,  # checked below, with the cap, in one reduction
             )
-            fr.tau_dist[self.brake.engaged] = 0.0
-            cap_torque(fr.tau_dist, self.cap, self.disturbance_capped)
+            if self.brake.any_locked or self.brake.any_slipping:
+                fr.tau_dist[self.brake.engaged] = 0.0
+            if not np.abs(fr.tau_dist).max() <= self._cap_min:  # NaN or beyond the cap
+                fr.tau_dist[~np.isfinite(fr.tau_dist)] = 0.0  # only at H21 = 0 exactly
+                cap_torque(fr.tau_dist, self.cap, self.disturbance_capped)
             self._qfrc[:] = fr.tau_dist
 
     def _loop_timing(self, u_cmd: np.ndarray) -> None:

@@ -108,6 +108,7 @@ class Sensors:
         self.tach_saturated = np.zeros(size, dtype=np.int64)
         self._sat = np.zeros(size, dtype=bool) if saturated is None else saturated
         self._off = ~self.enabled
+        self._views: tuple = (None, None)  # the frame's rows, cached by :meth:`read`
         self._where = None if self.all_on else self.enabled
         self.faults: FaultSchedule | None = None  # sensor faults (twin.rig.faults), if any
 
@@ -138,8 +139,10 @@ class Sensors:
                 faults.apply("encoder", meas, k)
                 faults.apply("tach", meas[2], k)
             return self._sat
-        zd, zd_m, qd_m, q_m = true[2], meas[2], meas[3], meas[1]
-        quantize_floor(true[0:2], self.encoder_res, meas[0:2])  # both encoders at once
+        if true is not self._views[0] or meas is not self._views[1]:  # rows made once
+            self._views = (true, meas, true[2], meas[2], meas[3], meas[1], true[0:2], meas[0:2])
+        _, _, zd, zd_m, qd_m, q_m, true_angles, meas_angles = self._views
+        quantize_floor(true_angles, self.encoder_res, meas_angles)  # both encoders at once
         if faults is not None:  # encoder faults, before the elbow rate is differentiated
             faults.apply("encoder", meas, k, self._where)
         # Tachometer: noise, 12-bit A/D (round to nearest count), clip, count saturation.

@@ -41,6 +41,8 @@ def uncertainty_torque(
     amp_f: ArrayLike,
     amp_b: ArrayLike,
     freq_hz: ArrayLike,
+    *,
+    finite: bool = True,
 ) -> np.ndarray:
     """tau_d [N m] that turns the true plant into eqs. (41)-(42) at time ``t`` [s].
 
@@ -58,10 +60,12 @@ def uncertainty_torque(
         amp_f: Amplitude on f.
         amp_b: Amplitude on b.
         freq_hz: Frequency of the sine [Hz].
+        finite: Replace a non-finite tau_d by 0 here (False: the caller does, as
+            ``twin.rig.io`` does together with the cap).
     """
     s = np.sin((2.0 * np.pi) * freq_hz * t)
     tau = s * (amp_b * u + amp_f * torque_per_b(p, q, zd, qd))
-    if not math.isfinite(float(tau.sum())):  # only at H21 = 0 exactly
+    if finite and not math.isfinite(float(tau.sum())):  # only at H21 = 0 exactly
         tau = np.where(np.isfinite(tau), tau, 0.0)
     return tau
 

@@ -285,15 +285,22 @@ def _loop(
     """The samples: sense, command, step, record, check (see the module docstring)."""
     rig, mon, obs, batch, frame = p.rig, p.monitor, p.obs, p.batch, p.frame
     rate, reference, next_cmd, per_second = rig.rate, p.goal.reference, 0, round(rig.rate)
+    ref_t, ref_rows = obs.t, (obs.q_ref, obs.qd_ref, obs.qdd_ref)
+    dac_sat, tach_sat, count, record = (
+        frame.dac_saturated,
+        frame.tach_saturated,
+        np.count_nonzero,
+        p.log.record,
+    )
     for k in range(n):
         t = k / rate
         rig.sample(k)
         if rig.events:  # a fault started or ended
             mon.record(rig.events)
             rig.events.clear()
-        obs.t[:] = t
+        ref_t[:] = t
         if reference is not None:
-            reference(obs.t, obs.q_ref, obs.qd_ref, obs.qdd_ref)
+            reference(ref_t, *ref_rows)
         while next_cmd < len(schedule) and schedule[next_cmd][0] <= t + TIME_EPS:
             rig.brake.command(t, schedule[next_cmd][1])
             next_cmd += 1
@@ -305,10 +312,10 @@ def _loop(
                 ~np.isfinite(u), t, f"controller {p.ctrl.name} returned a non-finite torque", k
             )
         rig.command(t, u, mon.stopped)
-        if frame.dac_saturated.any():
-            mon.saturation(k, t, "dac", frame.dac_saturated, rig.dac_in)
-        if frame.tach_saturated.any():
-            mon.saturation(k, t, "tach", frame.tach_saturated, frame.true[2])
+        if count(dac_sat):  # np.count_nonzero: a third of ndarray.any()'s cost
+            mon.saturation(k, t, "dac", dac_sat, rig.dac_in)
+        if count(tach_sat):
+            mon.saturation(k, t, "tach", tach_sat, frame.true[2])
         try:
             batch.step(ids=mon.ids, nstep=substeps)
         except mjbatch.SimulationError as err:
@@ -316,9 +323,9 @@ def _loop(
             bad[err.ids] = True
             mon.fail(bad, t + 1 / rate, f"MuJoCo error: {batch.error(int(err.ids[0]))}", k + 1)
         rig.after_step(t)
-        p.log.record(k, frame)
+        record(k, frame)
         mon.check(k, t + 1 / rate)
-        if not mon.alive.any():
+        if not mon.any_alive:
             break
         if progress is not None and (k + 1) % per_second == 0:
             progress((k + 1) / rate, n / rate)

@@ -66,6 +66,7 @@ class RunMonitor:
         self.events: list[list[Event]] = [[] for _ in range(size)]
         self.failures: list[Failure | None] = [None] * size
         self.alive = np.ones(size, dtype=bool)
+        self.any_alive = size > 0  # kept with alive: the loop tests it every sample
         self.stopped: np.ndarray | None = None  # ~alive once something failed
         self.ids: np.ndarray | None = None  # None: step all
         self.done = np.zeros(size, dtype=np.int64)  # valid samples of a failed variant
@@ -100,6 +101,7 @@ class RunMonitor:
         self.alive[mask] = False
         self.stopped = ~self.alive
         self.ids = np.flatnonzero(self.alive)
+        self.any_alive = bool(self.ids.size)
 
     def brake_switched(self, t: float, switched: np.ndarray, engaged: np.ndarray) -> None:
         """Brake events for the variants that switched at sample time ``t``."""
