@@ -16,7 +16,7 @@ import numpy as np
 
 from twin.controllers.base import Controller, Observation
 from twin.controllers.references import Reference
-from twin.plant.config import PlantConfig
+from twin.plant.config import SAMPLE_RATE_HZ, PlantConfig
 from twin.plant.dynamics import accelerations
 from twin.plant.params import ArmParams
 from twin.rig.uncertainty import uncertainty_torque
@@ -28,7 +28,7 @@ def simulate_rk4(
     *,
     reference: Reference,
     duration: float,
-    rate: float = 2900.0,
+    rate: float = SAMPLE_RATE_HZ,
     substeps: int = 4,
     uncertainty: bool = True,
     torque_max: float = np.inf,

@@ -236,3 +236,17 @@ def test_builtin_gains_are_ctrl_parameters_in_run_and_sweep():
     smc, ctc = "smc", "ctc"
     assert tuned.runs[smc].metrics != base.runs[smc].metrics
     assert tuned.runs[ctc].metrics == base.runs[ctc].metrics
+
+
+def test_public_names_match_the_code_and_the_docs():
+    """The observation fields and the log channels are listed once in code; the docs table
+    names each of them (docs/controllers.md)."""
+    import dataclasses
+
+    from twin.controllers.base import OBSERVATION_FIELDS, Observation
+    from twin.sim.log import CHANNELS, FLAGS
+
+    assert [f.name for f in dataclasses.fields(Observation)] == list(OBSERVATION_FIELDS)
+    doc = (ROOT / "docs" / "controllers.md").read_text()
+    for name in (*OBSERVATION_FIELDS, *CHANNELS, *FLAGS):
+        assert f"`{name}`" in doc, name

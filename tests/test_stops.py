@@ -193,7 +193,8 @@ def test_capped_disturbance_keeps_10s_ideal_paper_sim_finite(paper_sim_10s):
     for name in ("smc", "ctc"):
         run = paper_sim_10s.runs[name]
         tau = run.result.log.tau_dist
-        assert np.isfinite(tau).all() and np.abs(tau).max() <= 229.585172
+        rated = twin.resolve(twin.build_model()).torque_max  # the motor's joint rating
+        assert np.isfinite(tau).all() and np.abs(tau).max() <= rated
         capped = run.metrics["disturbance_capped_samples"]
         assert capped == int((np.abs(tau) == np.abs(tau).max()).sum()) > 0
         # inside the envelope (4 s) the cap never binds: abs(tau_d) <= 1.98 N m there

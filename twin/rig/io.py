@@ -168,6 +168,7 @@ class RigIO:
             self.amp_f = np.array([c.uncertainty_f for c in configs]) * on
             self.amp_b = np.array([c.uncertainty_b for c in configs]) * on
             self.freq = np.array([c.uncertainty_hz for c in configs])
+            self.omega = (2.0 * np.pi) * self.freq  # once, not per sample
             self.cap = np.array(
                 [
                     resolve(m).torque_max if c.uncertainty_cap is None else c.uncertainty_cap
@@ -238,6 +239,7 @@ class RigIO:
                 self.amp_b,
                 self.freq,
                 finite=False,  # checked below, with the cap, in one reduction
+                omega=self.omega,
             )
             if self.brake.any_locked or self.brake.any_slipping:
                 fr.tau_dist[self.brake.engaged] = 0.0

@@ -43,6 +43,7 @@ def uncertainty_torque(
     freq_hz: ArrayLike,
     *,
     finite: bool = True,
+    omega: ArrayLike | None = None,
 ) -> np.ndarray:
     """tau_d [N m] that turns the true plant into eqs. (41)-(42) at time ``t`` [s].
 
@@ -62,8 +63,11 @@ def uncertainty_torque(
         freq_hz: Frequency of the sine [Hz].
         finite: Replace a non-finite tau_d by 0 here (False: the caller does, as
             ``twin.rig.io`` does together with the cap).
+        omega: w = 2 pi ``freq_hz`` [rad/s], computed once by a caller in a loop (the
+            same number: it is the expression's first product).
     """
-    s = np.sin((2.0 * np.pi) * freq_hz * t)
+    w = (2.0 * np.pi) * freq_hz if omega is None else omega
+    s = np.sin(w * t)
     tau = s * (amp_b * u + amp_f * torque_per_b(p, q, zd, qd))
     if finite and not math.isfinite(float(tau.sum())):  # only at H21 = 0 exactly
         tau = np.where(np.isfinite(tau), tau, 0.0)

@@ -23,8 +23,9 @@ from twin.plant.nominal import NOMINAL
 from twin.rig.faults import SYNTAX, Fault, as_faults, parse_fault
 
 CTRL_PREFIX = "ctrl."
-#: A payload beyond this is not a payload of this arm (10 x m2; Sec V.D used 1.08 x m2).
-PAYLOAD_MAX = 10.0 * NOMINAL.m2
+#: A payload beyond this many times m2 is not a payload of this arm (Sec V.D used 1.08).
+PAYLOAD_MAX_FACTOR = 10.0
+PAYLOAD_MAX = PAYLOAD_MAX_FACTOR * NOMINAL.m2
 
 #: Parameters: name -> (group, lower bound, upper bound or None, meaning).  The bounds are
 #: the parameter's domain (a first check with a plain message); the exact rules (Nyquist,
@@ -131,7 +132,12 @@ def check(name: str, value: Any) -> None:
     if value < low or (high is not None and value > high):
         unit = _unit(PARAMETERS[name][3])
         bound = f">= {low:g}{unit}" if high is None else f"in [{low:g}, {high:g}]{unit}"
-        why = " (10 x m2 = 10 x 0.836 kg; a mass in grams?)" if name == "payload_mass" else ""
+        why = (
+            f" ({PAYLOAD_MAX_FACTOR:g} x m2 = {PAYLOAD_MAX_FACTOR:g} x {NOMINAL.m2:g} kg; "
+            "a mass in grams?)"
+            if name == "payload_mass"
+            else ""
+        )
         raise ValueError(f"parameter {name} must be {bound}, got {value!r}{why}")
     if group == "seed" and value != int(value):
         raise ValueError(f"parameter seed must be a whole number, got {value!r}")

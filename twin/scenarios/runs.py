@@ -68,6 +68,11 @@ class ScenarioRuns:
     failure: RunFailure | None = None
 
 
+def brake_events(result: SimResult) -> int:
+    """How many times the brake was engaged or released in a run."""
+    return len(result.events_of("brake_engage")) + len(result.events_of("brake_release"))
+
+
 def position_metrics(result: SimResult, q_target: float, z_target: float) -> dict[str, Any]:
     """Success, final errors and time to finish of a position run."""
     log = result.log
@@ -86,8 +91,7 @@ def position_metrics(result: SimResult, q_target: float, z_target: float) -> dic
             "final_elbow_error_deg": math.degrees(float(eq[-1])),
             "final_shoulder_error_deg": math.degrees(float(ez[-1])),
             "time_s": done if success else None,
-            "brake_events": len(result.events_of("brake_engage"))
-            + len(result.events_of("brake_release")),
+            "brake_events": brake_events(result),
         }
     )
     return metrics
@@ -136,9 +140,7 @@ def scenario_metrics(
     if scenario.kind == "open-loop":  # no reference: how far the coupling swung the elbow
         q = log.q
         metrics["elbow_range_deg"] = [math.degrees(float(q.min())), math.degrees(float(q.max()))]
-        metrics["brake_events"] = len(result.events_of("brake_engage")) + len(
-            result.events_of("brake_release")
-        )
+        metrics["brake_events"] = brake_events(result)
     if scenario.kind == "catch":
         metrics.update(brake_catch_metrics(result))
     metrics["limit_hits"] = result.limit_hits  # the old name of stop_hits, kept (docs/changes.md)

@@ -109,7 +109,7 @@ def _step_figures(plt: Any, runs: dict[str, dict[str, Run]], out: Path) -> list[
     ax.plot([q_star], [0.0], "go", label="target (pi/3, 0)")
     reach = runs["step"]["smc"].metrics["reach_time_s"]
     if reach is not None:
-        k = round(reach * 2900)
+        k = int(np.searchsorted(step.t, reach))  # reach is one of the log's sample times
         ax.plot(step.q[k], step.qd[k], "ks", ms=4, label=f"enters layer at {reach:.3f} s")
     ylim = (min(step.qd.min(), -PHI) - 0.5, max(step.qd.max(), PHI) + 0.5)
     paths.append(
