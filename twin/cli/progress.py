@@ -1,0 +1,73 @@
+"""Progress bars of the ``twin`` command (tqdm), on stderr and only when it is a terminal.
+
+One bar per long job (``sweep``, ``score``, ``reproduce``, long ``run``s): a bar counts
+work units (variants, runs, simulated seconds) and shows the rate and the time left.  When
+stderr is not a terminal (CI, a pipe, a log file) the bar is silent and writes nothing, so
+captured output holds only results and one-line errors.
+"""
+
+from __future__ import annotations
+
+import sys
+from types import TracebackType
+
+from tqdm import tqdm
+
+
+def interactive() -> bool:
+    """Whether stderr is a terminal (a person watching)."""
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):  # closed or replaced stream
+        return False
+
+
+class Bar:
+    """A progress bar over ``total`` units, silent when stderr is not a terminal.
+
+    Use as a context manager; :meth:`update` adds done units, :meth:`note` sets the text
+    after the bar (e.g. the failures so far).
+
+    Args:
+        total: Units of the whole job (variants, runs, simulated seconds).
+        desc: What is running, shown before the bar.
+        unit: The unit's name (``variant``, ``run``, ``s``).
+        enabled: Force the bar on or off (None: on when stderr is a terminal).
+    """
+
+    def __init__(
+        self, total: float, desc: str, unit: str = "it", *, enabled: bool | None = None
+    ) -> None:
+        on = interactive() if enabled is None else enabled
+        self._bar = tqdm(
+            total=total,
+            desc=desc,
+            unit=unit,
+            disable=not on,
+            file=sys.stderr,
+            dynamic_ncols=True,
+            leave=True,
+        )
+
+    def update(self, done: float) -> None:
+        """Adds ``done`` units."""
+        self._bar.update(done)
+
+    def note(self, text: str) -> None:
+        """The text after the bar (replaces the previous one)."""
+        self._bar.set_postfix_str(text, refresh=False)
+
+    def close(self) -> None:
+        """Ends the bar (a terminal keeps its last state on its own line)."""
+        self._bar.close()
+
+    def __enter__(self) -> Bar:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
