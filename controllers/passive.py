@@ -169,3 +169,33 @@ class ComputedTorque(_PassiveLaw):
         tm = self.telemetry
         np.divide(qdd_ref - tm["f_hat"] - self.kd * ed - self.kp * e, tm["b_hat"], out=self.out)
         return self.out
+
+
+class CouplingPD(ControllerBase):
+    """Model-free baseline: PD on the elbow error through the constant coupling gain b(0).
+
+    u = ( q_d'' - Kd e' - Kp e ) / b(q = 0): computed torque without the model's terms
+    (f = 0 and b frozen at the arm's straight pose), the law a designer writes who knows
+    only the coupling's sign and size.  What it loses against ``ComputedTorque`` is what the
+    model terms buy; same gains (both poles at -lambda when the model is exact at q = 0).
+
+    Args:
+        params: The model for b(0) (default: the nominal Table 1).
+        kp: Position gain [1/s^2].
+        kd: Rate gain [1/s].
+    """
+
+    batched_params = True
+
+    def __init__(
+        self, params: ArmParams | None = None, *, kp: ArrayLike = KP, kd: ArrayLike = KD
+    ) -> None:
+        super().__init__()
+        p = NOMINAL if params is None else params
+        self.b0 = float(reduced(p, 0.0, 0.0, 0.0)[1])
+        self.kp, self.kd = gain("kp", kp), gain("kd", kd)
+
+    def __call__(self, obs: Observation) -> Array:
+        """Shoulder torque [N m], shape (B,)."""
+        e, ed = obs.q - obs.q_ref, obs.qd - obs.qd_ref
+        return (obs.qdd_ref - self.kd * ed - self.kp * e) / self.b0

@@ -42,6 +42,11 @@ def mass(text: str) -> float:
     return number(text, positive=False, what="a finite mass in kg >= 0")
 
 
+def tolerance(text: str) -> float:
+    """Degrees, finite and > 0 (kept in degrees)."""
+    return number(text, positive=True, what="a finite angle in degrees > 0")
+
+
 def angle(text: str) -> float:
     """Degrees in, radians out; finite."""
     try:

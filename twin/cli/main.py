@@ -88,6 +88,31 @@ def build_parser() -> argparse.ArgumentParser:
         help="folder for variants.csv/.jsonl, summary.json, summary.rrd",
     )
 
+    score = sub.add_parser("score", help="robustness scorecard of controllers (batched)")
+    _controller_option(score, default="smc, ctc, pd")
+    score.add_argument(
+        "--scenario",
+        choices=["tracking", "step", "position"],
+        default="tracking",
+        help="the scenario judged (default tracking)",
+    )
+    score.add_argument(
+        "--quick", action="store_true", help="fewer levels and repeats, same criteria (CI)"
+    )
+    score.add_argument("--seed", type=args_t.seed, default=0, help="base seed (default 0)")
+    score.add_argument(
+        "--tolerance",
+        type=args_t.tolerance,
+        default=1.0,
+        help="success tolerance of tracking and step [deg] (default 1)",
+    )
+    score.add_argument(
+        "--out",
+        type=args_t.out_dir,
+        required=True,
+        help="folder for scorecard.json/.md/.png and variants.csv/.jsonl",
+    )
+
     report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
     report.add_argument("--out", type=args_t.out_dir, required=True, help="folder for the PNGs")
     report.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
@@ -98,13 +123,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _controller_option(parser: argparse.ArgumentParser) -> None:
+def _controller_option(
+    parser: argparse.ArgumentParser, default: str = "the scenario's set"
+) -> None:
     parser.add_argument(
         "--controller",
         action="append",
         metavar="SPEC",
         help="a built-in name (smc, ctc, pd, none, pulse), package.module:Class or "
-        "path/to/file.py:Class (repeat for several; default: the scenario's set)",
+        f"path/to/file.py:Class (repeat for several; default: {default})",
     )
 
 
@@ -307,6 +334,40 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _score(args: argparse.Namespace) -> int:
+    from twin.cli.progress import Bar
+    from twin.scenarios.registry import get_scenario
+    from twin.score.battery import success_rule
+    from twin.score.card import markdown, write_card
+    from twin.score.run import SCORE_CONTROLLERS, jobs, run_battery
+    from twin.sim.contract import ControllerError
+
+    controllers = args.controller or list(SCORE_CONTROLLERS)
+    kind = get_scenario(args.scenario).kind
+    total = len(jobs(kind, quick=args.quick, seed=args.seed)) * len(controllers)
+    print(f"success ({args.scenario}): {success_rule(kind, args.tolerance).text}")
+    start = time.perf_counter()
+    try:
+        with Bar(total, f"score {args.scenario}", "run") as bar:
+            card, rows = run_battery(
+                controllers,
+                args.scenario,
+                quick=args.quick,
+                seed=args.seed,
+                tolerance=args.tolerance,
+                progress=lambda done, _total: bar.update(done - bar.n),
+            )
+    except (ValueError, ControllerError) as err:
+        return _fail_usage("score", str(err))
+    paths = write_card(args.out, card, rows)
+    print(markdown(card), end="")
+    print(
+        f"wrote {', '.join(p.name for p in paths)} in {args.out} "
+        f"({len(rows)} runs, {time.perf_counter() - start:.1f} s)"
+    )
+    return 0
+
+
 def _report(args: argparse.Namespace) -> int:
     try:
         from twin.viz.report import write_report
@@ -350,6 +411,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "reproduce": _reproduce,
         "report": _report,
         "sweep": _sweep,
+        "score": _score,
         "view": _view,
     }
     return handlers[args.command](args)

@@ -49,6 +49,11 @@ class Bar:
             leave=True,
         )
 
+    @property
+    def n(self) -> float:
+        """Units done so far."""
+        return self._bar.n
+
     def update(self, done: float) -> None:
         """Adds ``done`` units."""
         self._bar.update(done)

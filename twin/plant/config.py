@@ -32,6 +32,13 @@ BRAKE_KINETIC_RATIO = 0.75  # kinetic / static torque
 #: Re-lock slip rate [rad/s]: about one control period of kinetic deceleration of the
 #: elbow (T_k / I_eff / 2900 Hz = 0.17-0.22 rad/s), below which a slip cannot be resolved.
 BRAKE_RELOCK_RATE = 0.25
+#: Factors on the MJCF's link inertials (model inaccuracies; 1: Table 1).
+SCALES = ("m1_scale", "m2_scale", "I1_scale", "I2_scale", "lc1_scale", "lc2_scale")
+#: Torque pulses (off by default): one per second per joint on average, Gaussian in time
+#: with a 20 ms standard deviation - a push by hand lasts some 50-100 ms (an assumption,
+#: docs/assumptions.md), in the manner of the double_pendulum benchmark's perturbations.
+PERTURBATION_RATE = 1.0
+PERTURBATION_WIDTH = 0.02
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -79,9 +86,27 @@ class PlantConfig:
         overrun_probability: Chance per sample that the loop overruns: the sample's D/A
             update is missed and the previous command is held (drawn from a generator of
             its own, seeded from the run's seed).
+        m1_scale, m2_scale: Factors on the MJCF masses of link 1 and link 2 (a model
+            inaccuracy the controller, which keeps the nominal model, does not know).
+        I1_scale, I2_scale: Factors on the links' inertias about their centres of mass.
+        lc1_scale, lc2_scale: Factors on the distances of the links' centres of mass from
+            their joints.
+        torque_response: The motor's response k per sample to the D/A output,
+            tau_k = tau_{k-1} + k (tau_DA - tau_{k-1}), in (0, 2]: 1 is immediate, below 1
+            a lag, above 1 an overshoot (clipped to the rated torque).
+        torque_noise_std: Gaussian noise on the applied joint torque [N m rms], per
+            sample, after the D/A and the response (clipped to the rated torque).
+        elbow_rate_noise_std: Gaussian noise on the elbow-rate estimate [rad/s rms], per
+            sample, after the filter (the tachometer has ``tach_noise_std``).
+        perturbation_torque: Peak of random Gaussian torque pulses on both joints [N m]:
+            pulses arrive as a Poisson process on each joint, with a random sign.
+        perturbation_rate: Mean pulses per second on each joint [1/s].
+        perturbation_width: Standard deviation of a pulse's Gaussian shape in time [s].
 
-    The delays and the overrun model are off by default (0) and act also with
-    ``ideal=True`` (the ideal switch turns off what is on by default).
+    The delays, the overrun model, the factors, the torque response, the noises and the
+    pulses are off by default (0 or 1) and act also with ``ideal=True`` (the ideal switch
+    turns off what is on by default).  Each random effect draws from a generator of its
+    own, seeded from the run's seed (turning one on leaves the others' numbers alone).
     """
 
     ideal: bool = False
@@ -113,6 +138,18 @@ class PlantConfig:
     elbow_encoder_delay: int = 0
     tach_delay: int = 0
     overrun_probability: float = 0.0
+    m1_scale: float = 1.0
+    m2_scale: float = 1.0
+    I1_scale: float = 1.0
+    I2_scale: float = 1.0
+    lc1_scale: float = 1.0
+    lc2_scale: float = 1.0
+    torque_response: float = 1.0
+    torque_noise_std: float = 0.0
+    elbow_rate_noise_std: float = 0.0
+    perturbation_torque: float = 0.0
+    perturbation_rate: float = PERTURBATION_RATE
+    perturbation_width: float = PERTURBATION_WIDTH
 
     def __post_init__(self) -> None:
         for name in ("substeps", "encoder_counts", "converter_bits"):
@@ -145,6 +182,10 @@ class PlantConfig:
             "brake_holding_torque",
             "brake_kinetic_ratio",
             "brake_relock_rate",
+            *SCALES,
+            "torque_response",
+            "perturbation_rate",
+            "perturbation_width",
         )
         nonneg = (
             "payload_mass",
@@ -154,6 +195,9 @@ class PlantConfig:
             "uncertainty_f",
             "uncertainty_b",
             "overrun_probability",
+            "torque_noise_std",
+            "elbow_rate_noise_std",
+            "perturbation_torque",
         )
         optional_nonneg = ("payload_distance", "friction_viscous", "friction_coulomb")
         may_be_none = (*optional_nonneg, "uncertainty_cap")
@@ -178,6 +222,11 @@ class PlantConfig:
             raise ValueError(
                 "PlantConfig.brake_kinetic_ratio must be <= 1 (a brake slips at no more than "
                 f"its holding torque), got {self.brake_kinetic_ratio!r}"
+            )
+        if self.torque_response > 2.0:
+            raise ValueError(
+                "PlantConfig.torque_response must be in (0, 2] (above 2 the motor's response "
+                f"diverges), got {self.torque_response!r}"
             )
         if self.uncertainty_b >= 1.0:
             raise ValueError(f"PlantConfig.uncertainty_b must be < 1, got {self.uncertainty_b!r}")

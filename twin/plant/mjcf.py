@@ -119,8 +119,9 @@ def build_model(
 ) -> mujoco.MjModel:
     """Compiles the arm for ``config``.
 
-    Applies: timestep = 1 / (sample_rate * substeps); payload mass and distance; the
-    shoulder's friction (MJCF values, overridden, or zero when friction is off).
+    Applies: timestep = 1 / (sample_rate * substeps); the factors on the links' masses,
+    inertias and centre-of-mass distances; payload mass and distance; the shoulder's
+    friction (MJCF values, overridden, or zero when friction is off).
 
     Args:
         config: Plant options (default: realistic ``PlantConfig()``).
@@ -152,6 +153,7 @@ def build_model(
             active.damping = [config.friction_viscous, 0.0, 0.0]
         if config.friction_coulomb is not None:
             active.frictionloss = config.friction_coulomb
+    _scale_links(spec, config)
     payload = spec.body("payload")
     if payload is None:
         raise ValueError(f"model file {str(path)!r} has no body named 'payload'")
@@ -176,6 +178,20 @@ def build_model(
         )
     resolve(model)  # fail early on missing names
     return model
+
+
+def _scale_links(spec: mujoco.MjSpec, config: PlantConfig) -> None:
+    """Applies the config's factors on link 1's and link 2's mass, inertia and lc."""
+    for n, name in ((1, "link1"), (2, "link2")):
+        m, i, lc = (getattr(config, f"{p}{n}_scale") for p in ("m", "I", "lc"))
+        if (m, i, lc) == (1.0, 1.0, 1.0):
+            continue
+        body = spec.body(name)
+        if body is None:
+            raise ValueError(f"model has no body named {name!r}")
+        body.mass = body.mass * m
+        body.inertia = [x * i for x in body.inertia]
+        body.ipos = [body.ipos[0] * lc, body.ipos[1], body.ipos[2]]
 
 
 def _planar_izz(model: mujoco.MjModel, body_id: int) -> float:

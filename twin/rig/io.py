@@ -34,6 +34,7 @@ from twin.plant.mjcf import Handles, arm_params, resolve
 from twin.plant.params import stack_params
 from twin.rig.actuator import CommandPath
 from twin.rig.brake import Brake
+from twin.rig.disturbances import Generators, MotorResponse, RateNoise, TorquePulses
 from twin.rig.faults import Fault, FaultSchedule
 from twin.rig.sensors import Sensors
 from twin.rig.timing import DelayLine, Overruns
@@ -66,6 +67,8 @@ class RigIO:
         faults: The scheduled faults of each variant (None: none).
         loop_rngs: B generators for the overruns (needed when a config has
             ``overrun_probability > 0``; not the tachometer-noise generators).
+        effect_rngs: B variants' generators of the robustness effects
+            (``twin.rig.disturbances.effect_generators``; needed when a config has one on).
 
     Attributes:
         events: (variant, event) of faults started or ended at the last sample; the loop
@@ -85,6 +88,7 @@ class RigIO:
         *,
         faults: Sequence[Sequence[Fault]] | None = None,
         loop_rngs: Sequence[np.random.Generator] | None = None,
+        effect_rngs: Sequence[Generators] | None = None,
     ) -> None:
         self.h: Handles = resolve(models[0])
         self.v, self.frame = views, frame
@@ -115,6 +119,24 @@ class RigIO:
         self._qpos_t, self._qvel_t = views.qpos.T, views.qvel.T
         self._faults(faults)
         self._timing(configs, loop_rngs)
+        self._effects(configs, torque_max, effect_rngs)
+
+    def _effects(
+        self,
+        configs: Sequence[PlantConfig],
+        torque_max: np.ndarray,
+        rngs: Sequence[Generators] | None,
+    ) -> None:
+        """The robustness effects some variant has on (each None when none has it)."""
+        kinds = (MotorResponse, RateNoise, TorquePulses)
+        if rngs is None and any(kind.needed(configs) for kind in kinds):
+            raise ValueError("RigIO: a response, noise or pulse option needs effect_rngs")
+        self.motor = (
+            MotorResponse(configs, torque_max, rngs) if MotorResponse.needed(configs) else None
+        )
+        self.rate_noise = RateNoise(configs, rngs) if RateNoise.needed(configs) else None
+        self.pulses = TorquePulses(configs, rngs) if TorquePulses.needed(configs) else None
+        self._qfrc_q = self.v.qfrc_applied[:, self.h.q_dof]
 
     def _faults(self, faults: Sequence[Sequence[Fault]] | None) -> None:
         self.k = 0
@@ -209,6 +231,8 @@ class RigIO:
         else:
             true[0], true[1], true[2], true[3] = self._z, self._q, self._zd, self._qd
         self.sensors.read(k, true, self.frame.meas)
+        if self.rate_noise is not None:
+            self.rate_noise.apply(k, self.frame.meas[3])
         if self.sensor_delay is not None:
             self.sensor_delay(k, self.frame.meas, self.frame.meas)
 
@@ -224,6 +248,8 @@ class RigIO:
         if not self._plain:
             self._loop_timing(fr.u_cmd)
         self.dac.apply(self.dac_in, fr.u_applied)
+        if self.motor is not None:
+            self.motor.apply(self.k, fr.u_applied)
         if self._output_faults:
             self.faults.apply("output", fr.u_applied, self.k)  # type: ignore[union-attr]
         np.divide(fr.u_applied, self.gear, out=self._ctrl)
@@ -247,6 +273,13 @@ class RigIO:
                 fr.tau_dist[~np.isfinite(fr.tau_dist)] = 0.0  # only at H21 = 0 exactly
                 cap_torque(fr.tau_dist, self.cap, self.disturbance_capped)
             self._qfrc[:] = fr.tau_dist
+        if self.pulses is not None:
+            pulse = self.pulses.torques(self.k)
+            if self.any_uncertain:
+                np.add(fr.tau_dist, pulse[0], out=self._qfrc)
+            else:
+                self._qfrc[:] = pulse[0]
+            self._qfrc_q[:] = pulse[1]
 
     def _loop_timing(self, u_cmd: np.ndarray) -> None:
         """The D/A's input: the command of sample k - d, the previous one where missed."""

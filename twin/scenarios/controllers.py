@@ -28,7 +28,16 @@ from typing import Any
 from twin.controllers.active import JointPD
 from twin.controllers.base import NoControl
 from twin.controllers.open_loop import CosinePulse
-from twin.controllers.passive import ETA, KD, KP, LAMBDA, PHI, ComputedTorque, SlidingMode
+from twin.controllers.passive import (
+    ETA,
+    KD,
+    KP,
+    LAMBDA,
+    PHI,
+    ComputedTorque,
+    CouplingPD,
+    SlidingMode,
+)
 from twin.controllers.position import TwoStepPosition
 
 _STEER = ("tracking", "step")
@@ -59,8 +68,9 @@ BUILTINS: dict[str, Builtin] = {
         },
     ),
     "pd": Builtin(
-        "shoulder PD scaled by H11 with the elbow locked from the start (position only)",
-        {"position": JointPD},
+        "PD without model terms: tracking/step, the elbow error through the constant coupling "
+        "gain b(0); position, a shoulder PD scaled by H11 with the elbow locked from the start",
+        {**dict.fromkeys(_STEER, CouplingPD), "position": JointPD},
     ),
     "none": Builtin("zero torque", dict.fromkeys((*_STEER, "catch"), NoControl)),
     "pulse": Builtin("open-loop 1.5 N m cosine torque pulse of 1 s", {"open-loop": CosinePulse}),

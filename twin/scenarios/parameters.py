@@ -53,6 +53,20 @@ PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
     "brake_holding_torque": ("plant", 0.0, None, "brake static holding torque [N m]"),
     "brake_kinetic_ratio": ("plant", 0.0, 1.0, "brake kinetic (slip) / holding torque"),
     "brake_relock_rate": ("plant", 0.0, None, "slip rate below which the brake locks [rad/s]"),
+    "converter_bits": ("plant", 1, 24, "bits of the D/A and the tachometer A/D"),
+    "encoder_counts": ("plant", 1, None, "encoder counts per revolution (both joints)"),
+    "m1_scale": ("plant", 0.0, None, "factor on link 1's mass (the controller keeps m1)"),
+    "m2_scale": ("plant", 0.0, None, "factor on link 2's mass"),
+    "I1_scale": ("plant", 0.0, None, "factor on link 1's inertia about its centre of mass"),
+    "I2_scale": ("plant", 0.0, None, "factor on link 2's inertia about its centre of mass"),
+    "lc1_scale": ("plant", 0.0, None, "factor on link 1's centre-of-mass distance lc1"),
+    "lc2_scale": ("plant", 0.0, None, "factor on link 2's centre-of-mass distance lc2"),
+    "torque_response": ("plant", 0.0, 2.0, "motor response k per sample, 1 immediate"),
+    "torque_noise_std": ("plant", 0.0, None, "noise on the applied joint torque [N m]"),
+    "elbow_rate_noise_std": ("plant", 0.0, None, "noise on the elbow-rate estimate [rad/s]"),
+    "perturbation_torque": ("plant", 0.0, None, "peak of random torque pulses [N m]"),
+    "perturbation_rate": ("plant", 0.0, None, "torque pulses per second per joint [1/s]"),
+    "perturbation_width": ("plant", 0.0, None, "a torque pulse's width (std) [s]"),
     "z0": ("state", -math.pi, math.pi, "initial shoulder angle [rad]"),
     "q0": ("state", -math.pi, math.pi, "initial elbow angle [rad]"),
     "zd0": ("state", -50.0, 50.0, "initial shoulder rate [rad/s]"),
@@ -60,7 +74,8 @@ PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
     "seed": ("seed", 0.0, None, "seed of the run's generator (tachometer noise)"),
 }
 STATE = ("z0", "q0", "zd0", "qd0")
-INTEGER = ("seed", *DELAYS)  # whole numbers: a grid, not a Monte Carlo range
+#: Whole numbers: a grid, not a Monte Carlo range.
+INTEGER = ("seed", "converter_bits", "encoder_counts", *DELAYS)
 TEXT = ("fault",)  # text values
 
 Value = float | int | bool | str

@@ -31,6 +31,10 @@ POSITION_Q_TARGET = math.radians(45.0)
 POSITION_Z_TARGET = math.radians(20.0)
 POSITION_Q_TOL = math.radians(1.0)  # lock tolerance 0.5 deg + the brake's stopping travel
 POSITION_Z_TOL = math.radians(0.5)
+#: The step's holding window starts here [s]: ``hold_error_deg`` is the largest elbow error
+#: from then on (the scorecard's step rule, within 1 deg from 1.5 s on; Fig. 9's step is
+#: over in about 1 s).
+STEP_HOLD_FROM = 1.5
 #: brake-catch: the elbow coasts at this rate [rad/s] when the brake is commanded.
 CATCH_RATE = 10.0
 

@@ -23,6 +23,7 @@ from twin.scenarios.controllers import ControllerSpec, parse_controller, signatu
 from twin.scenarios.metrics import (
     catch_metrics,
     error_change,
+    max_abs,
     settle_time,
     stop_metrics,
     tracking_metrics,
@@ -32,6 +33,7 @@ from twin.scenarios.registry import (
     LONG_RUN_S,
     POSITION_Q_TOL,
     POSITION_Z_TOL,
+    STEP_HOLD_FROM,
     Scenario,
     get_scenario,
 )
@@ -97,6 +99,15 @@ def position_metrics(result: SimResult, q_target: float, z_target: float) -> dic
     return metrics
 
 
+def hold_error(log: Any, q_target: float) -> float | None:
+    """Largest abs elbow error [deg] from ``STEP_HOLD_FROM`` on (None: shorter run or NaN)."""
+    late = log.t >= STEP_HOLD_FROM - 1e-12
+    if not late.any() or not math.isfinite(q_target):
+        return None
+    value = math.degrees(max_abs(log.q[late] - q_target))
+    return value if math.isfinite(value) else None
+
+
 def brake_catch_metrics(result: SimResult) -> dict[str, Any]:
     """:func:`catch_metrics`, the slip and re-lock counts, and the stopping-time estimate.
 
@@ -137,6 +148,8 @@ def scenario_metrics(
         metrics = position_metrics(result, *targets)
     else:
         metrics = tracking_metrics(log)
+    if scenario.kind == "step":
+        metrics["hold_error_deg"] = hold_error(log, targets[0])
     if scenario.kind == "open-loop":  # no reference: how far the coupling swung the elbow
         q = log.q
         metrics["elbow_range_deg"] = [math.degrees(float(q.min())), math.degrees(float(q.max()))]

@@ -36,6 +36,7 @@ from mujoco import batch as mjbatch
 from twin.controllers.base import Observation
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model
+from twin.rig.disturbances import MotorResponse, RateNoise, TorquePulses, effect_generators
 from twin.rig.faults import Fault
 from twin.rig.io import RigIO, StateViews
 from twin.sim.contract import Bound, ControllerError, bind, output_problem, telemetry_problem
@@ -134,6 +135,7 @@ def _wire(
     loop_rngs = None  # a second stream per variant: the tachometer noise stays the same
     if any(c.overrun_probability > 0 for c in configs):
         loop_rngs = [np.random.default_rng([s, 1]) for s in seeds]
+    effects = any(k.needed(configs) for k in (MotorResponse, RateNoise, TorquePulses))
     rig = RigIO(
         configs,
         models,
@@ -143,6 +145,7 @@ def _wire(
         lambda: batch.set_models(models),
         faults=faults,
         loop_rngs=loop_rngs,
+        effect_rngs=[effect_generators(s) for s in seeds] if effects else None,
     )
     h = rig.h
     monitor = RunMonitor(

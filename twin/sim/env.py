@@ -42,6 +42,7 @@ from dm_env import specs
 
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model, resolve
+from twin.rig.disturbances import effect_generators
 from twin.rig.faults import Fault, as_faults
 from twin.rig.io import RigIO, StateViews
 from twin.scenarios.registry import SCENARIOS
@@ -66,7 +67,8 @@ class ArmTask(base.Task):
         config: Plant options.
         goal: The scenario's goal (reference and targets).
         seed: Seed of the task's ``numpy.random.Generator`` (tachometer noise); overruns
-            draw from ``numpy.random.default_rng([seed, 1])``, as in the simulation.
+            draw from ``numpy.random.default_rng([seed, 1])`` and the robustness effects from
+            ``twin.rig.disturbances.effect_generators(seed)``, as in the simulation.
         faults: Scheduled faults of every episode (times from the episode's start).
     """
 
@@ -79,6 +81,7 @@ class ArmTask(base.Task):
         self.config, self.goal, self.faults = config, goal, faults
         self.rng = np.random.default_rng(seed)
         self.loop_rng = np.random.default_rng(None if seed is None else [seed, 1])
+        self.effect_rngs = effect_generators(seed)
         self._k = 0
 
     def initialize_episode(self, physics: Physics) -> None:
@@ -103,6 +106,7 @@ class ArmTask(base.Task):
             self.frame,
             faults=[self.faults],
             loop_rngs=[self.loop_rng],
+            effect_rngs=[self.effect_rngs],
         )
         self.rig.reset(np.zeros((1, 4)), np.zeros(1, dtype=bool))
         self._warnings = np.zeros((1, len(data.warning), 2))

@@ -55,7 +55,7 @@ def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
         done: dict[int, dict[str, Any]] = {}
         for group in groups:
             done.update(
-                _run_group(
+                run_group(
                     spec, scenario, cspec, [mine[j] for j in group], [start + j for j in group]
                 )
             )
@@ -64,7 +64,7 @@ def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
     return rows
 
 
-def _run_group(
+def run_group(
     spec: SweepSpec,
     scenario: Scenario,
     cspec: ControllerSpec,

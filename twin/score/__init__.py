@@ -1,0 +1,1 @@
+"""The robustness scorecard (``twin score``): a battery of criteria, run batched, scored."""

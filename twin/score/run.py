@@ -1,0 +1,201 @@
+"""Running the battery: every criterion's levels, parts and repeats as batched sweep variants.
+
+Each run of the scorecard is one sweep variant (``twin.sweeps.run.run_group``: the batched
+engine, the nominal controller, the scenario's metrics), so it equals ``twin run SCENARIO
+--controller C --set NAME=VALUE ...`` with the same values, bit for bit.  Runs of all
+criteria are batched together ``chunk`` at a time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from twin.scenarios.controllers import parse_controller
+from twin.scenarios.registry import get_scenario
+from twin.score.battery import (
+    CRITERIA,
+    QUICK_REPEATS,
+    TOLERANCE_DEG,
+    Criterion,
+    success_rule,
+    wilson,
+)
+from twin.sweeps.run import run_group
+from twin.sweeps.spec import SweepSpec
+
+SCORED = ("tracking", "step", "position")  # the scenarios a scorecard judges
+SCORE_CONTROLLERS = ("smc", "ctc", "pd")  # compared by default
+CHUNK = 64  # runs per batch (a sweep's default)
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One run of the battery: which criterion, part, level and repeat, and its values."""
+
+    criterion: str
+    part: str
+    level: float
+    repeat: int
+    values: dict[str, Any]
+
+
+def criteria_for(kind: str) -> list[Criterion]:
+    """The criteria that apply to a scenario kind."""
+    return [c for c in CRITERIA if kind in c.kinds]
+
+
+def jobs(kind: str, *, quick: bool, seed: int) -> list[Job]:
+    """Every run of the battery for a scenario kind, in a fixed order."""
+    out = []
+    for c in criteria_for(kind):
+        repeats = QUICK_REPEATS if quick else c.repeats
+        for level in c.quick if quick else c.levels:
+            for part, values in c.values(level).items():
+                for r in range(repeats):
+                    out.append(Job(c.name, part, level, r, {**values, "seed": seed + r}))
+    return out
+
+
+def run_battery(
+    controllers: Sequence[str],
+    scenario: str = "tracking",
+    *,
+    quick: bool = False,
+    seed: int = 0,
+    tolerance: float = TOLERANCE_DEG,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Runs the battery for each controller SPEC; returns the scorecard and the rows.
+
+    Args:
+        controllers: Controller SPECs (built-in, ``module:Class``, ``file.py:Class``).
+        scenario: ``tracking``, ``step`` or ``position``.
+        quick: Fewer levels and repeats (same criteria).
+        seed: Base seed; repeat r of a level runs with seed + r.
+        tolerance: Success tolerance [deg] of tracking and step.
+        progress: Called as ``progress(done, total)`` runs after every batch.
+
+    Raises:
+        ValueError: Unknown scenario or controller, or one that does not apply.
+    """
+    if scenario not in SCORED:
+        raise ValueError(f"twin score judges {', '.join(SCORED)}, not {scenario!r}")
+    if not (math.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"tolerance must be a finite angle > 0 deg, got {tolerance!r}")
+    sc = get_scenario(scenario)
+    specs = [parse_controller(c) for c in controllers]
+    names = [s.name for s in specs]
+    if len(set(names)) < len(names):
+        raise ValueError(f"a controller is given twice: {', '.join(names)}")
+    sweep = SweepSpec(scenario=scenario, controllers=tuple(controllers), grid={"seed": (seed,)})
+    todo = jobs(sc.kind, quick=quick, seed=seed)
+    rule = success_rule(sc.kind, tolerance)
+    rows: list[dict[str, Any]] = []
+    total, done = len(todo) * len(specs), 0
+    for cspec in specs:
+        for start in range(0, len(todo), CHUNK):
+            part = todo[start : start + CHUNK]
+            index = list(range(start, start + len(part)))
+            out = run_group(sweep, sc, cspec, [j.values for j in part], index)
+            for i, j in zip(index, part, strict=True):
+                rows.append(_row(i, cspec.name, j, out[i], rule.judge(out[i])))
+            done += len(part)
+            if progress is not None:
+                progress(done, total)
+    card = scorecard(rows, names, scenario, rule.text, rule, quick=quick)
+    return card, rows
+
+
+def _row(i: int, name: str, job: Job, result: dict[str, Any], ok: bool) -> dict[str, Any]:
+    return {
+        "variant": i,
+        "controller": name,
+        "criterion": job.criterion,
+        "part": job.part,
+        "level": job.level,
+        "repeat": job.repeat,
+        **job.values,
+        **result,
+        "success": ok,  # the scenario's rule (position: its two-step success and no stop hit)
+    }
+
+
+def scorecard(
+    rows: Sequence[dict[str, Any]],
+    controllers: Sequence[str],
+    scenario: str,
+    text: str,
+    rule: Any,
+    *,
+    quick: bool,
+) -> dict[str, Any]:
+    """The scorecard (the JSON contract of ``twin score``) from the result rows.
+
+    Per controller and criterion: score = successes / runs, its 95 % Wilson interval, the
+    levels and per level the metric (median over repeats; for the model criterion the
+    worst part, each part also under ``parts``).  Overall = mean of the criteria's scores.
+    """
+    kind = get_scenario(scenario).kind
+    out: dict[str, Any] = {
+        "scenario": scenario,
+        "success": text,
+        "metric": rule.metric,
+        "threshold": rule.threshold,
+        "quick": quick,
+        "controllers": {},
+    }
+    for name in controllers:
+        mine = [r for r in rows if r["controller"] == name]
+        crit = {
+            c.name: _criterion(c, [r for r in mine if r["criterion"] == c.name], rule)
+            for c in criteria_for(kind)
+        }
+        overall = float(np.mean([v["score"] for v in crit.values()]))
+        out["controllers"][name] = {"overall": overall, "criteria": crit}
+    return out
+
+
+def _criterion(c: Criterion, rows: list[dict[str, Any]], rule: Any) -> dict[str, Any]:
+    wins = sum(bool(r["success"]) for r in rows)
+    levels = sorted({r["level"] for r in rows})
+    parts = list(dict.fromkeys(r["part"] for r in rows))
+
+    def curve(part_rows: list[dict[str, Any]]) -> list[float | None]:
+        values = []
+        for lv in levels:
+            vals = [rule.value(r) for r in part_rows if r["level"] == lv]
+            med = float(np.median(vals)) if vals else math.nan
+            values.append(med)
+        return values
+
+    per_part = {p: curve([r for r in rows if r["part"] == p]) for p in parts}
+    stacked = np.array(list(per_part.values()), dtype=float)
+    # the worst part per level (NaN = a failed run: worst of all)
+    worst = np.where(np.isnan(stacked).any(axis=0), np.nan, np.nanmax(stacked, axis=0))
+    block: dict[str, Any] = {
+        "title": c.title,
+        "unit": c.unit,
+        "score": wins / len(rows) if rows else 0.0,
+        "ci": list(wilson(wins, len(rows))),
+        "runs": len(rows),
+        "successes": wins,
+        "levels": levels,
+        "metric": [None if not math.isfinite(v) else float(v) for v in worst],
+        "success_by_level": [
+            float(np.mean([bool(r["success"]) for r in rows if r["level"] == lv])) for lv in levels
+        ],
+    }
+    if len(parts) > 1:
+        block["parts"] = {
+            p: {
+                "score": float(np.mean([bool(r["success"]) for r in rows if r["part"] == p])),
+                "metric": [None if not math.isfinite(v) else v for v in per_part[p]],
+            }
+            for p in parts
+        }
+    return block
