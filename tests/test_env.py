@@ -123,6 +123,11 @@ def test_env_brake_is_bit_identical_to_simulate():
 TIMING = twin.PlantConfig(
     compute_delay=2, elbow_encoder_delay=3, tach_delay=1, overrun_probability=0.05
 )
+#: The scorecard's effects (twin.rig.disturbances), all on at once, with a link factor.
+EFFECTS = twin.PlantConfig(
+    torque_response=0.4, torque_noise_std=0.5, elbow_rate_noise_std=0.2,
+    perturbation_torque=0.3, perturbation_rate=20.0, m2_scale=1.1,
+)  # fmt: skip
 FAULTS = ("tach_bias@0.05+0.1", "encoder_glitch:elbow=2@0.1", "motor_loss@0.2+0.03",
           "loop_overrun@0.25+0.02", "encoder_stuck:shoulder@0.12+0.05")  # fmt: skip
 
@@ -134,8 +139,10 @@ FAULTS = ("tach_bias@0.05+0.1", "encoder_glitch:elbow=2@0.1", "motor_loss@0.2+0.
         (twin.PlantConfig(), FAULTS),
         (TIMING, FAULTS),
         (twin.ideal_config(uncertainty=True, compute_delay=1), FAULTS),
+        (EFFECTS, ()),
+        (EFFECTS.replace(uncertainty=True), FAULTS),
     ],
-    ids=["delays+overruns", "faults", "both", "paper-sim+both"],
+    ids=["delays+overruns", "faults", "both", "paper-sim+both", "effects", "effects+faults"],
 )
 def test_env_with_delays_and_faults_is_bit_identical_to_simulate(cfg, faults):
     """Delays, overruns and faults live in the rig: the env and the simulation agree exactly."""

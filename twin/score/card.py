@@ -92,8 +92,33 @@ def _cell(value: Any) -> Any:
     return value
 
 
-def figure(card: Mapping[str, Any]) -> bytes | None:
-    """``scorecard.png``: one panel per criterion; None without matplotlib."""
+def _panels(card: Mapping[str, Any], model: bool) -> list[dict[str, Any]]:
+    """Panels: (title, unit, {controller: (levels, metric, score)}) per criterion or part."""
+    names = list(card["controllers"])
+    first = card["controllers"][names[0]]["criteria"]
+    out = []
+    for crit, block in first.items():
+        if model and "parts" not in block:
+            continue
+        keys = list(block["parts"]) if model else [None]
+        for part in keys:
+            series = {}
+            for n in names:
+                c = card["controllers"][n]["criteria"][crit]
+                src = c if part is None else c["parts"][part]
+                series[n] = (c["levels"], src["metric"], src["score"])
+            title = crit if part is None else f"{crit}: {part}"
+            out.append({"title": title, "unit": block["unit"], "series": series,
+                        "log_x": crit == "encoder_counts"})  # fmt: skip
+    return out
+
+
+def figure(card: Mapping[str, Any], *, model: bool = False) -> bytes | None:
+    """The figure's PNG bytes; None without matplotlib.
+
+    ``scorecard.png``: one panel per criterion; with ``model``, ``scorecard_model.png``: one
+    panel per model parameter.
+    """
     try:
         import matplotlib
 
@@ -101,51 +126,59 @@ def figure(card: Mapping[str, Any]) -> bytes | None:
         import matplotlib.pyplot as plt
     except ImportError:
         return None
-    names = list(card["controllers"])
-    crits = list(card["controllers"][names[0]]["criteria"])
-    cols = 3
-    rows = math.ceil(len(crits) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(13, 3.1 * rows), squeeze=False)
-    for ax, crit in zip(axes.flat, crits, strict=False):
-        _panel(ax, card, names, crit)
-    for ax in list(axes.flat)[len(crits) :]:
+    panels = _panels(card, model)
+    cols = 3 if len(panels) != 8 else 4
+    rows = math.ceil(len(panels) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.4 * cols, 3.1 * rows), squeeze=False)
+    for ax, panel in zip(axes.flat, panels, strict=False):
+        _panel(ax, card, panel)
+    for ax in list(axes.flat)[len(panels) :]:
         ax.set_visible(False)
+    what = "per model parameter" if model else "per criterion"
     fig.suptitle(
-        f"twin score {card['scenario']}: {card['metric']} vs perturbation level "
-        f"(dashed: success threshold {card['threshold']:g} deg; x: failed run)",
+        f"twin score {card['scenario']}: {card['metric']} vs level {what}, median over seeds "
+        f"(dashed: the success threshold {card['threshold']:g} deg; x: a failed run; "
+        "title: the scores)",
         fontsize=11,
     )
-    fig.tight_layout()
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=len(labels), bbox_to_anchor=(0.5, 0.965),
+               frameon=False, fontsize=10)  # fmt: skip
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     return buf.getvalue()
 
 
-def _panel(ax: Any, card: Mapping[str, Any], names: Sequence[str], crit: str) -> None:
-    block0 = card["controllers"][names[0]]["criteria"][crit]
-    for i, n in enumerate(names):
-        c = card["controllers"][n]["criteria"][crit]
-        x = np.array(c["levels"], dtype=float)
-        y = np.array([np.nan if v is None else v for v in c["metric"]], dtype=float)
+def _panel(ax: Any, card: Mapping[str, Any], panel: Mapping[str, Any]) -> None:
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    scores = []
+    for i, (n, (levels, metric, score)) in enumerate(panel["series"].items()):
+        x = np.array(levels, dtype=float)
+        y = np.array([np.nan if v is None else v for v in metric], dtype=float)
         color = COLORS.get(n, CYCLE[i % len(CYCLE)])
-        ax.plot(x, y, "o-", ms=3, lw=1.4, color=color, label=f"{n} {c['score']:.2f}")
+        ax.plot(x, y, "o-", ms=3, lw=1.4, color=color, label=n)
+        scores.append(f"{n} {score:.2f}")
         bad = ~np.isfinite(y)
         if bad.any():  # a failed run has no metric: marked at the top of the panel
-            ax.plot(
-                x[bad],
-                np.full(bad.sum(), 1.0),
-                "x",
-                color=color,
-                transform=ax.get_xaxis_transform(),
-            )
+            top = np.full(bad.sum(), 0.97)
+            ax.plot(x[bad], top, "x", color=color, transform=ax.get_xaxis_transform())
     ax.axhline(card["threshold"], color="k", ls="--", lw=0.8)
     ax.set_yscale("log")
-    ax.set_title(f"{crit}", fontsize=10)
-    ax.set_xlabel(f"{block0['unit']}", fontsize=9)
-    ax.set_ylabel(f"{card['metric']}", fontsize=9)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, title="score", title_fontsize=8, loc="best")
+    ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    if panel["log_x"]:
+        ax.set_xscale("log")
+        ax.set_xticks(levels)
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_title(f"{panel['title']}: {', '.join(scores)}", fontsize=9.5)
+    ax.set_xlabel(panel["unit"], fontsize=9)
+    ax.set_ylabel(f"{card['metric']} [deg]".replace("_deg [deg]", " [deg]"), fontsize=9)
+    ax.grid(True, which="major", alpha=0.3)
 
 
 def write_card(out: Path, card: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> list[Path]:
@@ -159,6 +192,7 @@ def write_card(out: Path, card: Mapping[str, Any], rows: Sequence[Mapping[str, A
         ("variants.csv", rows_csv(rows)),
         ("variants.jsonl", "".join(json.dumps(_clean(r), allow_nan=False) + "\n" for r in rows)),
         ("scorecard.png", figure(card)),
+        ("scorecard_model.png", figure(card, model=True)),
     ):
         if data is None:
             continue

@@ -1,0 +1,118 @@
+"""``twin score``: the battery, the Wilson interval, the scorecard files and their contract.
+
+One quick scorecard (the zero-torque controller, SMC and the documented user controller) is
+computed once for the module: ~1 min of simulation on the CI machine.
+"""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from twin.scenarios.runs import run_scenario
+from twin.score.battery import CRITERIA, success_rule, wilson
+from twin.score.run import jobs
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from test_contract import doc_example  # noqa: E402
+
+
+def test_wilson_interval_matches_the_formula_at_known_points():
+    # Wilson (1927) 95 % intervals: 0/10 -> [0, 0.2775], 10/10 -> [0.7225, 1], 5/10 ->
+    # [0.2366, 0.7634] (tables quote 4 decimals, hence the tolerance)
+    assert wilson(0, 10) == pytest.approx((0.0, 0.2775), abs=5e-5)
+    assert wilson(10, 10) == pytest.approx((0.7225, 1.0), abs=5e-5)
+    assert wilson(5, 10) == pytest.approx((0.2366, 0.7634), abs=5e-5)
+    assert wilson(0, 0) == (0.0, 1.0)
+
+
+def test_battery_levels_include_the_rig_and_the_issue_ranges():
+    by = {c.name: c for c in CRITERIA}
+    assert by["model"].levels[0] == 0.75 and by["model"].levels[-1] == 1.25
+    assert len(by["model"].levels) == 21 and 1.0 in by["model"].levels
+    assert by["torque_response"].levels[0] == 0.1 and by["torque_response"].levels[-1] == 2.0
+    assert 1.0 in by["torque_response"].levels
+    assert by["delay"].levels[-1] == 40.0
+    assert by["payload"].levels[-1] == 2.08
+    assert 12 in by["converter_bits"].levels and 1000 in by["encoder_counts"].levels
+    assert len(jobs("tracking", quick=False, seed=0)) == 347
+    assert len(jobs("tracking", quick=True, seed=0)) == 48
+    assert {j.criterion for j in jobs("position", quick=True, seed=0)} >= {"brake_latency"}
+    assert "brake_latency" not in {j.criterion for j in jobs("tracking", quick=True, seed=0)}
+    parts = {j.part for j in jobs("tracking", quick=True, seed=0) if j.criterion == "model"}
+    assert parts == {"m1", "m2", "I1", "I2", "lc1", "lc2", "friction_viscous",
+                     "friction_coulomb"}  # fmt: skip
+
+
+def test_success_rules_are_declared_per_scenario():
+    assert "RMS elbow error <= 1 deg" in success_rule("tracking").text
+    assert "from 1.5 s on" in success_rule("step").text
+    assert "two-step" in success_rule("position").text
+    with pytest.raises(ValueError, match="judges tracking, step and position"):
+        success_rule("catch")
+
+
+@pytest.fixture(scope="module")
+def card(tmp_path_factory):
+    out = tmp_path_factory.mktemp("score")
+    law = out / "coupled_pd.py"
+    law.write_text(doc_example())
+    proc = subprocess.run(
+        [sys.executable, "-m", "twin", "score", "--quick", "--controller", "none",
+         "--controller", "smc", "--controller", f"{law}:CoupledPD", "--out", str(out / "card")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return out / "card", proc
+
+
+def test_zero_torque_scores_zero_and_smc_above(card):
+    out, proc = card
+    body = json.loads((out / "scorecard.json").read_text())
+    assert body["scenario"] == "tracking" and body["success"] == success_rule("tracking").text
+    none, smc = body["controllers"]["none"], body["controllers"]["smc"]
+    assert none["overall"] == 0.0
+    assert smc["overall"] > 0.5
+    assert "CoupledPD" in body["controllers"]  # a user controller, by its class name
+    for name, block in body["controllers"].items():
+        assert math.isclose(
+            block["overall"], sum(c["score"] for c in block["criteria"].values()) / 9
+        ), name
+        for crit, c in block["criteria"].items():
+            assert set(c) >= {"score", "ci", "runs", "levels", "metric"}, crit
+            assert c["ci"][0] <= c["score"] <= c["ci"][1]
+            assert len(c["levels"]) == len(c["metric"]) == 3
+            assert c["score"] == c["successes"] / c["runs"]
+    assert "| criterion | none | smc | CoupledPD |" in (out / "scorecard.md").read_text()
+    assert (out / "scorecard.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert proc.stderr == ""  # no progress text when stderr is not a terminal
+
+
+def test_a_scorecard_run_equals_twin_run_with_its_values(card):
+    out, _ = card
+    rows = [json.loads(line) for line in (out / "variants.jsonl").read_text().splitlines()]
+    assert len(rows) == 3 * 48
+    row = next(r for r in rows if r["controller"] == "smc" and r["criterion"] == "delay"
+               and r["level"] == 20.0)  # fmt: skip
+    values = {"compute_delay": row["compute_delay"], "seed": row["seed"]}
+    alone = run_scenario("tracking", ["smc"], values=values).runs["smc"].metrics
+    assert alone["rms_error_deg"] == row["rms_error_deg"]  # bit for bit: same engine, B = 1
+    assert row["success"] == (alone["rms_error_deg"] <= 1.0 and alone["stop_hits"] == 0)
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [(["--tolerance", "0"], "--tolerance"), (["--controller", "nosuch"], "nosuch"),
+     (["--scenario", "paper-sim"], "--scenario")],
+)  # fmt: skip
+def test_bad_usage_is_one_line_exit_2(tmp_path, argv, words):
+    proc = subprocess.run(
+        [sys.executable, "-m", "twin", "score", "--quick", *argv, "--out", str(tmp_path / "o")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert words in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
