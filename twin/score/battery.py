@@ -253,4 +253,6 @@ def wilson(successes: int, runs: int, z: float = 1.959964) -> tuple[float, float
     denom = 1.0 + z * z / runs
     centre = (p + z * z / (2 * runs)) / denom
     half = z * math.sqrt(p * (1 - p) / runs + z * z / (4 * runs * runs)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    low = 0.0 if successes == 0 else max(0.0, centre - half)  # exact ends (no rounding)
+    high = 1.0 if successes == runs else min(1.0, centre + half)
+    return low, high
