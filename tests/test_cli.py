@@ -51,7 +51,7 @@ def test_bad_usage_exits_2_with_one_line(argv):
         (["run", "position", "--target-elbow", "118"], "cannot be reached through the coupling"),
         (["run", "step", "--json", "/nonexistent-folder/x.json"], "does not exist"),
         (["reproduce", "--out", "/nonexistent-folder/sub"], "does not exist"),
-        (["run", "tracking", "--controller", "pd"], "built-ins that do: smc, ctc, none"),
+        (["run", "tracking", "--controller", "pulse"], "built-ins that do: smc, ctc, pd, none"),
         (["run", "step", "--set", "mass=1"], "unknown parameter 'mass'"),
         (["run", "step", "--set", "payload_mass=-1"], "payload_mass must be in [0, 8.36] kg"),
         (["run", "step", "--set", "ctrl.lam=0"], "lambda must be finite and > 0"),

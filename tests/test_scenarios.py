@@ -17,8 +17,8 @@ def test_unknown_scenario_lists_known():
 
 
 def test_controller_must_apply():
-    with pytest.raises(ValueError, match="controller 'pd' does not apply to tracking scenarios"):
-        run_scenario("tracking", ["pd"], duration=0.1)
+    with pytest.raises(ValueError, match="controller 'pulse' does not apply to tracking scenarios"):
+        run_scenario("tracking", ["pulse"], duration=0.1)
 
 
 def test_payload_is_108_percent_of_link2():

@@ -88,6 +88,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="folder for variants.csv/.jsonl, summary.json, summary.rrd",
     )
 
+    _score_parser(sub)
+
+    report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
+    report.add_argument("--out", type=args_t.out_dir, required=True, help="folder for the PNGs")
+    report.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
+
+    view = sub.add_parser("view", help="open a recording (native viewer, or how to serve it)")
+    view.add_argument("file", type=args_t.rrd_file, help="a .rrd file")
+
+    return parser
+
+
+def _score_parser(sub: argparse._SubParsersAction) -> None:
     score = sub.add_parser("score", help="robustness scorecard of controllers (batched)")
     _controller_option(score, default="smc, ctc, pd")
     score.add_argument(
@@ -112,15 +125,6 @@ def build_parser() -> argparse.ArgumentParser:
         required=True,
         help="folder for scorecard.json/.md/.png and variants.csv/.jsonl",
     )
-
-    report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
-    report.add_argument("--out", type=args_t.out_dir, required=True, help="folder for the PNGs")
-    report.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
-
-    view = sub.add_parser("view", help="open a recording (native viewer, or how to serve it)")
-    view.add_argument("file", type=args_t.rrd_file, help="a .rrd file")
-
-    return parser
 
 
 def _controller_option(
