@@ -140,11 +140,11 @@ def test_sweep_writes_as_it_goes_and_keeps_finished_chunks(tmp_path, monkeypatch
     real = sw.run_chunk
     calls = []
 
-    def interrupted(spec, start, stop):
+    def interrupted(spec, start, stop, progress=None):
         calls.append(start)
         if start == 2:
             raise KeyboardInterrupt
-        return real(spec, start, stop)
+        return real(spec, start, stop, progress)
 
     monkeypatch.setattr(sw, "run_chunk", interrupted)
     with pytest.raises(KeyboardInterrupt):

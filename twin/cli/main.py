@@ -119,10 +119,6 @@ def _fault_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _progress(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
-
-
 def _fail_usage(command: str, message: str) -> int:
     sys.stderr.write(f"twin {command}: error: {message}\n")
     return 2
@@ -179,27 +175,31 @@ def _values(args: argparse.Namespace) -> dict[str, object]:
 
 def _run(args: argparse.Namespace) -> int:
     from twin.cli import output
-    from twin.scenarios.registry import get_scenario
+    from twin.cli.progress import Progress
+    from twin.scenarios.registry import LONG_RUN_S, get_scenario
     from twin.scenarios.runs import run_scenario
     from twin.sim.contract import ControllerError
 
     start = time.perf_counter()
-    past = get_scenario(args.scenario).past_validated(args.duration)
+    scenario = get_scenario(args.scenario)
+    past = scenario.past_validated(args.duration)
     if past is not None:
         print(f"twin run: warning: --duration {past}", file=sys.stderr)
+    span = scenario.duration if args.duration is None else args.duration
     try:
-        done = run_scenario(
-            args.scenario,
-            args.controller,
-            duration=args.duration,
-            ideal=True if args.ideal else None,
-            seed=args.seed,
-            values=_values(args),
-            q_target=args.target_elbow,
-            z_target=args.target_shoulder,
-            progress=_progress,
-            faults=args.fault,
-        )
+        with Progress(f"twin run {args.scenario}", "s") as bar:
+            done = run_scenario(
+                args.scenario,
+                args.controller,
+                duration=args.duration,
+                ideal=True if args.ideal else None,
+                seed=args.seed,
+                values=_values(args),
+                q_target=args.target_elbow,
+                z_target=args.target_shoulder,
+                progress=bar if span >= LONG_RUN_S else None,
+                faults=args.fault,
+            )
     except (ValueError, ControllerError) as err:
         return _fail_usage("run", str(err))
     output.write_run(done, args.json, args.npz, rrd_path=args.rrd)
@@ -215,9 +215,11 @@ def _run(args: argparse.Namespace) -> int:
 
 def _reproduce(args: argparse.Namespace) -> int:
     from twin.cli import output
+    from twin.cli.progress import Progress
     from twin.scenarios.reproduce import format_claims, reproduce
 
-    rep = reproduce(seed=args.seed, progress=_progress)
+    with Progress("twin reproduce", "s") as bar:
+        rep = reproduce(seed=args.seed, progress=bar)
     if rep.failure is not None:
         print(f"twin reproduce: simulation failed: {rep.failure.error}", file=sys.stderr)
         return 1
@@ -271,6 +273,7 @@ def _sweep_spec(args: argparse.Namespace) -> object:
 def _sweep(args: argparse.Namespace) -> int:
     import json as _json
 
+    from twin.cli.progress import Progress
     from twin.scenarios.registry import get_scenario
     from twin.sim.contract import ControllerError
     from twin.sweeps.run import run_sweep
@@ -284,7 +287,8 @@ def _sweep(args: argparse.Namespace) -> int:
         print(f"twin sweep: warning: duration {past}", file=sys.stderr)
     start = time.perf_counter()
     try:
-        summary = run_sweep(spec, args.out, progress=_progress)
+        with Progress(f"twin sweep {spec.scenario}", "variant") as bar:
+            summary = run_sweep(spec, args.out, progress=bar)
     except (ControllerError, ValueError) as err:  # a controller or a model refused at run time
         return _fail_usage("sweep", str(err))
     for name, block in summary["controllers"].items():
@@ -298,10 +302,15 @@ def _sweep(args: argparse.Namespace) -> int:
             )
         )
         print(f"{name}: {block['variants']} variants, {block['failed']} failed;{text}")
-    print(
-        f"wrote {args.out}/variants.csv, variants.jsonl, summary.json, summary.rrd "
-        f"({time.perf_counter() - start:.1f} s)"
-    )
+    pictures = summary["pictures"]
+    files = ["variants.csv", "variants.jsonl", "summary.json", "summary.csv", "summary.rrd"]
+    files += [p.name for p in pictures or ()]
+    print(f"wrote {args.out}/{', '.join(files)} ({time.perf_counter() - start:.1f} s)")
+    if pictures is None:
+        print(
+            "twin sweep: note: no PNGs, they need matplotlib: pip install -e '.[report]'",
+            file=sys.stderr,
+        )
     if summary["failures"]:
         print(_json.dumps(summary["failures"][:5]))
     return 0
@@ -312,9 +321,11 @@ def _report(args: argparse.Namespace) -> int:
         from twin.viz.report import write_report
     except ImportError as err:
         return _fail_usage("report", str(err))
+    from twin.cli.progress import Progress
     from twin.scenarios.reproduce import reproduce
 
-    rep = reproduce(seed=args.seed, progress=_progress)
+    with Progress("twin report", "s") as bar:
+        rep = reproduce(seed=args.seed, progress=bar)
     if rep.failure is not None:
         print(f"twin report: simulation failed: {rep.failure.error}", file=sys.stderr)
         return 1

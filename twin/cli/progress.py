@@ -8,6 +8,7 @@ captured output holds only results and one-line errors.
 
 from __future__ import annotations
 
+import math
 import sys
 from types import TracebackType
 
@@ -62,6 +63,53 @@ class Bar:
         self._bar.close()
 
     def __enter__(self) -> Bar:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class Progress:
+    """A library progress callback ``progress(done, total, note)`` drawn as one :class:`Bar`.
+
+    The library (``run_scenario``, ``reproduce``, ``run_sweep``) reports cumulative work
+    and its total (``twin.scenarios.runs.Progress``); the bar is made at the first call,
+    advances in whole units (the last call reaches the total exactly) and shows the note.
+
+    Args:
+        desc: What is running, shown before the bar.
+        unit: The unit's name (``variant``, ``s``).
+        enabled: Force the bar on or off (None: on when stderr is a terminal).
+    """
+
+    def __init__(self, desc: str, unit: str, *, enabled: bool | None = None) -> None:
+        self._desc, self._unit, self._enabled = desc, unit, enabled
+        self._bar: Bar | None = None
+        self._shown, self._note = 0.0, ""
+
+    def __call__(self, done: float, total: float, note: str = "") -> None:
+        """Moves the bar to ``done`` of ``total`` units (never back) and sets the note."""
+        if self._bar is None:
+            self._bar = Bar(total, self._desc, self._unit, enabled=self._enabled)
+        if note != self._note:
+            self._note = note
+            self._bar.note(note)
+        shown = total if done >= total else math.floor(done)
+        if shown > self._shown:
+            self._bar.update(shown - self._shown)
+            self._shown = shown
+
+    def close(self) -> None:
+        """Ends the bar (if one was made)."""
+        if self._bar is not None:
+            self._bar.close()
+
+    def __enter__(self) -> Progress:
         return self
 
     def __exit__(

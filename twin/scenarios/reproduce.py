@@ -15,12 +15,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from typing import Any
 
 from twin.scenarios.metrics import reduction
 from twin.scenarios.registry import SCENARIOS
-from twin.scenarios.runs import Run, RunFailure, ScenarioRuns, run_scenario
+from twin.scenarios.runs import (
+    Progress,
+    Run,
+    RunFailure,
+    ScenarioRuns,
+    run_scenario,
+    simulated_seconds,
+)
 
 REACH_TOL_S = 0.1  # reading a reach time off Fig. 10 is good to about a tenth of a second
 FINAL_ERROR_DEG = 1.0
@@ -147,16 +153,26 @@ class Reproduction:
         return {n: d.runs for n, d in self.scenarios.items()}
 
 
-def reproduce(*, seed: int = 0, progress: Callable[[str], None] | None = None) -> Reproduction:
-    """Runs every paper scenario with its default controllers, then judges the claims."""
+def reproduce(*, seed: int = 0, progress: Progress | None = None) -> Reproduction:
+    """Runs every paper scenario with its default controllers, then judges the claims.
+
+    Args:
+        seed: Seed of every run.
+        progress: Called as ``progress(done, total, "NAME: CONTROLLER")`` [s]: simulated
+            time of all the scenarios' runs (``twin.scenarios.runs.Progress``).
+    """
     done: dict[str, ScenarioRuns] = {}
     names = [n for n in SCENARIOS if n in PAPER_SCENARIOS]
-    for i, name in enumerate(names, 1):
-        if progress:
-            progress(f"[{i}/{len(names)}] {name}")
-        done[name] = run_scenario(name, seed=seed, progress=progress)
+    spans = [simulated_seconds(n) for n in names]
+    total, base = sum(spans), 0.0
+    for name, span in zip(names, spans, strict=True):
+        tick = None
+        if progress is not None:
+            tick = lambda d, _, note, b=base: progress(b + d, total, note)  # noqa: E731
+        done[name] = run_scenario(name, seed=seed, progress=tick)
         if done[name].failure is not None:
             return Reproduction(done, {}, done[name].failure)
+        base += span
     runs = {n: d.runs for n, d in done.items()}
     body = {
         "scenarios": {

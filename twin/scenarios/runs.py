@@ -28,16 +28,16 @@ from twin.scenarios.metrics import (
     tracking_metrics,
 )
 from twin.scenarios.parameters import CTRL_PREFIX, is_ctrl, setup
-from twin.scenarios.registry import (
-    LONG_RUN_S,
-    POSITION_Q_TOL,
-    POSITION_Z_TOL,
-    Scenario,
-    get_scenario,
-)
+from twin.scenarios.registry import POSITION_Q_TOL, POSITION_Z_TOL, Scenario, get_scenario
 from twin.sim.contract import bind
 from twin.sim.log import PhysicsError, SimResult
 from twin.sim.simulate import simulate
+
+#: A progress callback of the library: ``progress(done, total, note)`` with the work done so
+#: far and the whole job's work (the caller's units: simulated seconds, variants) and what is
+#: running (e.g. ``"tracking: smc"``).  It only observes: results do not depend on it.  The
+#: command line turns it into a progress bar (``twin.cli.progress.Progress``).
+Progress = Callable[[float, float, str], None]
 
 
 @dataclasses.dataclass
@@ -174,6 +174,9 @@ def run_one(
 ) -> tuple[SimResult, SimResult | None, tuple[float, float]]:
     """One controller on one scenario (a payload scenario's nominal run has the same faults).
 
+    ``progress(done, total)`` [s] is called with the simulated time of this call's runs
+    (the nominal run's included, see :func:`simulated_seconds`) once per simulated second.
+
     Returns:
         The result, the nominal run (payload scenario, else None) and the run's resolved
         targets (q*, z*) [rad]: with the elbow locked from the start, q* is its lock angle.
@@ -190,6 +193,8 @@ def run_one(
     q0 = np.array([run.initial_state[1]])
     goal = scenario.goal(q0, *targets, elbow_locked=locked)
     resolved = (float(np.asarray(goal.q_target).ravel()[0]), targets[1])
+    paired = _paired(scenario, run.config.payload_mass)
+    whole = duration * (2 if paired else 1)
     kwargs: dict[str, Any] = dict(
         controller=controller,
         duration=duration,
@@ -197,18 +202,45 @@ def run_one(
         brake_schedule=scenario.brake_schedule,
         seed=run.seed,
         goal=goal,
-        progress=progress,
         faults=run.faults,
     )
-    result = simulate(config=run.config, **kwargs)
+    tick = None if progress is None else lambda done, _: progress(done, whole)
+    result = simulate(config=run.config, progress=tick, **kwargs)
     nominal = None
-    if scenario.payload and run.config.payload_mass > 0:
+    if paired:
         controller = spec.build(scenario.kind, run.ctrl)
+        tick = None if progress is None else lambda done, _: progress(duration + done, whole)
         nominal = simulate(
             config=run.config.replace(payload_mass=0.0),
-            **kwargs | {"controller": controller, "progress": None},
+            progress=tick,
+            **kwargs | {"controller": controller},
         )
     return result, nominal, resolved
+
+
+def _paired(scenario: Scenario, payload_mass: float) -> bool:
+    """Whether a run also runs its nominal twin (payload scenario with a payload [kg])."""
+    return scenario.payload and payload_mass > 0
+
+
+def simulated_seconds(
+    name: str,
+    controllers: Sequence[str] | None = None,
+    *,
+    duration: float | None = None,
+    ideal: bool | None = None,
+    values: Mapping[str, Any] | None = None,
+) -> float:
+    """The simulated time [s] :func:`run_scenario` runs: its progress total.
+
+    Each controller's run lasts the duration; a payload run with a payload adds its
+    nominal twin.
+    """
+    scenario = get_scenario(name)
+    span = scenario.duration if duration is None else duration
+    mass = (values or {}).get("payload_mass", scenario.plant_config(ideal=ideal).payload_mass)
+    runs = len(controllers or scenario.controllers)
+    return span * runs * (2 if _paired(scenario, mass) else 1)
 
 
 def run_scenario(
@@ -221,7 +253,7 @@ def run_scenario(
     values: Mapping[str, Any] | None = None,
     q_target: float | None = None,
     z_target: float | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
     faults: Sequence[Fault | str] = (),
 ) -> ScenarioRuns:
     """Runs a scenario for the given controller SPECs (default: its comparison set).
@@ -235,7 +267,9 @@ def run_scenario(
         values: Parameter values (``twin.scenarios.parameters``), ``ctrl.*`` included.
         q_target: Elbow target override [rad] (step and position).
         z_target: Shoulder target override [rad] (position).
-        progress: Called with one line per run (and per simulated second of long runs).
+        progress: Called as ``progress(done, total, "NAME: CONTROLLER")`` [s] with the
+            simulated time run so far of :func:`simulated_seconds`, once per simulated
+            second and at the end of each controller's run.
         faults: Scheduled faults of every run (``twin.rig.faults``: text or ``Fault``).
 
     Raises:
@@ -257,14 +291,13 @@ def run_scenario(
         run = setup(scenario.plant_config(ideal=ideal), mine, seed, faults)
         spec.build(scenario.kind, run.ctrl)
     span = scenario.duration if duration is None else duration
-    out = ScenarioRuns(name, {})
+    total = simulated_seconds(name, controllers, duration=duration, ideal=ideal, values=values)
+    out, base = ScenarioRuns(name, {}), 0.0
     for spec in specs:
+        note = f"{name}: {spec.name}"
         tick = None
-        if progress and span >= LONG_RUN_S:  # short runs print nothing but their result
-            progress(f"{name}: {spec.name}")
-            tick = lambda done, total, c=spec.name: progress(  # noqa: E731
-                f"{name}: {c} {done:.0f} / {total:g} s simulated"
-            )
+        if progress is not None:
+            tick = lambda done, _, b=base, n=note: progress(b + done, total, n)  # noqa: E731
         mine = values_for(spec, scenario, values)
         try:
             result, nominal, resolved = run_one(
@@ -281,6 +314,9 @@ def run_scenario(
         except PhysicsError as err:
             out.failure = RunFailure(spec.name, err)
             return out
+        base += span * (2 if nominal is not None else 1)
+        if progress is not None:
+            progress(base, total, note)
         metrics = scenario_metrics(scenario, result, nominal, targets=resolved)
         out.runs[spec.name] = Run(name, spec.name, result, metrics, nominal)
     return out

@@ -23,25 +23,35 @@ import numpy as np
 from twin.scenarios.controllers import ControllerSpec, parse_controller
 from twin.scenarios.parameters import PARAMETERS, is_ctrl, setup, stack
 from twin.scenarios.registry import Scenario, get_scenario
-from twin.scenarios.runs import scenario_metrics, values_for
+from twin.scenarios.runs import Progress, scenario_metrics, values_for
 from twin.sim.contract import bind
 from twin.sim.engine import run_batch, variant_result
 from twin.sweeps.spec import SUMMARY_METRICS, SweepSpec, variants
 
 
-def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
+def run_chunk(
+    spec: SweepSpec, start: int, stop: int, progress: Callable[[float], None] | None = None
+) -> list[dict[str, Any]]:
     """Runs variants ``start:stop`` of ``spec`` for every controller: one row each.
 
     A pure function of its arguments (the unit of work of a distributed sweep).  Each row
     has ``variant``, ``controller``, the parameters, ``failed`` / ``reason`` and the
     metrics of ``twin run``.
+
+    Args:
+        spec: The sweep.
+        start: First variant index.
+        stop: One past the last variant index.
+        progress: Called with the fraction (0 to 1) of the chunk's simulated time run so
+            far, once per simulated second of each batch and after each batch; it only
+            observes.
     """
     scenario = get_scenario(spec.scenario)
     todo = variants(spec)[start:stop]
     if not todo:
         return []
     rows = []
-    for text in spec.names:
+    for ci, text in enumerate(spec.names):
         cspec = parse_controller(text)
         mine = [values_for(cspec, scenario, v) for v in todo]
         ctrl = [{k: x for k, x in v.items() if is_ctrl(k)} for v in mine]
@@ -53,12 +63,24 @@ def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
                 keyed.setdefault(repr(sorted(c.items())), []).append(j)
             groups = list(keyed.values())
         done: dict[int, dict[str, Any]] = {}
-        for group in groups:
+        share = len(spec.names) * len(groups)  # of the chunk: one batch's part
+        for g, group in enumerate(groups):
+            first = (ci * len(groups) + g) / share
+            tick = None
+            if progress is not None:
+                tick = lambda t, n, a=first, s=share: progress(a + t / n / s)  # noqa: E731
             done.update(
                 _run_group(
-                    spec, scenario, cspec, [mine[j] for j in group], [start + j for j in group]
+                    spec,
+                    scenario,
+                    cspec,
+                    [mine[j] for j in group],
+                    [start + j for j in group],
+                    tick,
                 )
             )
+            if progress is not None:
+                progress(first + 1 / share)
         for j, v in enumerate(todo):
             rows.append({"variant": start + j, "controller": cspec.name, **v, **done[start + j]})
     return rows
@@ -70,8 +92,12 @@ def _run_group(
     cspec: ControllerSpec,
     values: list[dict[str, Any]],
     index: list[int],
+    progress: Callable[[float, float], None] | None = None,
 ) -> dict[int, dict[str, Any]]:
-    """One batch: variants with their parameter values -> {index: failed/reason/metrics}."""
+    """One batch: variants with their parameter values -> {index: failed/reason/metrics}.
+
+    ``progress(simulated, total)`` [s] is the engine's, once per simulated second.
+    """
     base = scenario.plant_config(ideal=spec.ideal)
     runs = [
         setup(base, v, spec.seed + i, spec.faults, scenario.initial_state)
@@ -103,6 +129,7 @@ def _run_group(
         goal=goal,
         channels=METRIC_CHANNELS,
         faults=faults,
+        progress=progress,
     )
     q_targets = goal.targets(len(configs))[0]
     out: dict[int, dict[str, Any]] = {}
@@ -186,17 +213,25 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
         ]
 
 
-def run_sweep(
-    spec: SweepSpec, out: Path, progress: Callable[[str], None] | None = None
-) -> dict[str, Any]:
+def run_sweep(spec: SweepSpec, out: Path, progress: Progress | None = None) -> dict[str, Any]:
     """Runs the whole sweep chunk by chunk and returns its summary (also summary.csv).
 
     Rows are appended to ``variants.jsonl`` and ``variants.csv`` after every chunk (memory
     holds one chunk; an interrupted sweep keeps the chunks it finished); at the end the
-    rows are read back for ``summary.json`` and the recording ``summary.rrd``.
+    rows are read back for ``summary.json``, the recording ``summary.rrd`` and the PNGs
+    (``twin.viz.sweep_png``).
+
+    Args:
+        spec: The sweep.
+        out: Output folder (made if missing).
+        progress: Called as ``progress(done, total, "N failed")`` in variants (fractions
+            inside a chunk), at least once per chunk (``twin.scenarios.runs.Progress``).
+
+    Returns:
+        The summary of ``summary.json``, plus ``pictures``: the PNG files written, or None
+        when matplotlib is not installed (the optional ``[report]`` extra).
     """
     from twin.cli.output import write_json
-    from twin.viz.sweep import write_sweep_recording
 
     out.mkdir(parents=True, exist_ok=True)
     total = len(variants(spec))
@@ -205,7 +240,14 @@ def run_sweep(
     writer, failed = None, 0
     with csv_path.open("w", newline="") as fh:
         for start in range(0, total, spec.chunk):
-            chunk = run_chunk(spec, start, min(start + spec.chunk, total))
+            stop = min(start + spec.chunk, total)
+            tick = None
+            if progress is not None:
+                progress(start, total, f"{failed} failed")
+                tick = lambda f, a=start, b=stop, n=failed: progress(  # noqa: E731
+                    a + f * (b - a), total, f"{n} failed"
+                )
+            chunk = run_chunk(spec, start, stop, tick)
             with jsonl.open("a") as jf:
                 for row in chunk:
                     jf.write(json.dumps(row, allow_nan=False) + "\n")
@@ -217,17 +259,18 @@ def run_sweep(
             writer.writerows(flat)
             fh.flush()
             failed += sum(r["failed"] for r in chunk)
-            if progress:
-                done = min(start + spec.chunk, total)
-                progress(
-                    f"sweep {spec.scenario}: {done}/{total} variants x "
-                    f"{len(spec.names)} controllers ({100 * done // total}%), "
-                    f"{failed} failed"
-                )
+            if progress is not None:
+                progress(stop, total, f"{failed} failed")
     rows = read_rows(jsonl)
     summary = {"scenario": spec.scenario, "variants": total, **summarize(rows)}
     write_json(out / "summary.json", summary)
-    with (out / "summary.csv").open("w", newline="") as fh:
+    _write_summary_csv(out / "summary.csv", summary)
+    return {**summary, "pictures": _write_pictures(spec, out, rows)}
+
+
+def _write_summary_csv(path: Path, summary: Mapping[str, Any]) -> None:
+    """One row per (controller, metric): mean, median, p95, max, n."""
+    with path.open("w", newline="") as fh:
         table = csv.writer(fh)
         table.writerow(["controller", "metric", "mean", "median", "p95", "max", "n"])
         for name, block in summary["controllers"].items():
@@ -235,7 +278,26 @@ def run_sweep(
                 table.writerow(
                     [name, metric, st["mean"], st["median"], st["p95"], st["max"], st["n"]]
                 )
-    write_sweep_recording(
-        out / "summary.rrd", rows, list(dict.fromkeys([*spec.grid, *spec.ranges]))
-    )
-    return summary
+
+
+def _write_pictures(
+    spec: SweepSpec, out: Path, rows: Sequence[Mapping[str, Any]]
+) -> list[Path] | None:
+    """``summary.rrd`` and the PNGs; None for the PNGs without matplotlib."""
+    from twin.viz.sweep import write_sweep_recording
+    from twin.viz.sweep_png import NoMatplotlibError, write_sweep_pngs
+
+    grid = {k: tuple(v) for k, v in spec.grid.items()}
+    kind = get_scenario(spec.scenario).kind
+    ignores = {}  # controller -> swept ctrl.* keywords it does not take
+    for text in spec.names:
+        cspec = parse_controller(text)
+        keys = [p for p in (*grid, *spec.ranges) if is_ctrl(p)]
+        ignores[cspec.name] = [p for p in keys if not cspec.accepts(kind, p[len("ctrl.") :])]
+    write_sweep_recording(out / "summary.rrd", rows, grid, list(spec.ranges), ignores)
+    try:
+        return write_sweep_pngs(
+            out, rows, grid, list(spec.ranges), title=spec.scenario, ignores=ignores
+        )
+    except NoMatplotlibError:
+        return None
