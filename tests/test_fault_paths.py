@@ -177,7 +177,8 @@ def test_sweep_file_with_faults_writes_every_file(tmp_path):
     assert summary["variants"] == 4
     csv = (tmp_path / "out" / "variants.csv").read_text()
     assert "motor_loss@0.05 tach_bias=0.1@0.05" in csv  # both moved to fault_start = 0.05
-    assert (tmp_path / "out" / "summary.rrd").stat().st_size > 0
+    # a text parameter (the fault) is a heatmap axis of its own, in the grid's order
+    assert (tmp_path / "out" / "sweep_rms_error_deg.png").stat().st_size > 0
 
 
 def test_sweep_command_with_fault(tmp_path, capsys):

@@ -157,8 +157,11 @@ def test_sweep_writes_as_it_goes_and_keeps_finished_chunks(tmp_path, monkeypatch
 def test_sweep_summary_files(tmp_path):
     spec = SweepSpec(scenario="tracking", grid={"payload_mass": (0.0, 0.5)}, duration=0.2)
     summary = run_sweep(spec, tmp_path)
-    for name in ("variants.csv", "variants.jsonl", "summary.json", "summary.csv", "summary.rrd"):
+    for name in ("variants.csv", "variants.jsonl", "summary.json", "summary.csv"):
         assert (tmp_path / name).is_file()
+    assert not (tmp_path / "summary.rrd").exists()  # dropped for the PNGs (docs/sweeps.md)
+    assert tmp_path / "sweep_rms_error_deg.png" in summary["pictures"]
+    assert (tmp_path / "sweep_rms_error_deg.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     block = summary["controllers"]["smc"]["metrics"]["rms_error_deg"]
     assert block["n"] == 2 and block["median"] <= block["p95"] <= block["max"]
     assert json.loads((tmp_path / "summary.json").read_text())["variants"] == 2
@@ -174,7 +177,7 @@ def test_memory_is_flat_in_the_number_of_chunks(tmp_path):
             controllers=("smc",),
         )
         tracemalloc.start()
-        run_sweep(spec, tmp_path / f"m{n}")
+        run_sweep(spec, tmp_path / f"m{n}", pictures=False)  # a figure's canvas is larger
         _, top = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         return top

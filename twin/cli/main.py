@@ -85,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--out",
         type=args_t.out_dir,
         required=True,
-        help="folder for variants.csv/.jsonl, summary.json, summary.rrd",
+        help="folder for variants.csv/.jsonl, summary.json/.csv, sweep_METRIC.png",
     )
 
     report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
@@ -175,7 +175,7 @@ def _values(args: argparse.Namespace) -> dict[str, object]:
 
 def _run(args: argparse.Namespace) -> int:
     from twin.cli import output
-    from twin.cli.progress import Progress
+    from twin.cli.progress import ProgressBar
     from twin.scenarios.registry import LONG_RUN_S, get_scenario
     from twin.scenarios.runs import run_scenario
     from twin.sim.contract import ControllerError
@@ -187,7 +187,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"twin run: warning: --duration {past}", file=sys.stderr)
     span = scenario.duration if args.duration is None else args.duration
     try:
-        with Progress(f"twin run {args.scenario}", "s") as bar:
+        with ProgressBar(f"twin run {args.scenario}", "s") as bar:
             done = run_scenario(
                 args.scenario,
                 args.controller,
@@ -215,10 +215,10 @@ def _run(args: argparse.Namespace) -> int:
 
 def _reproduce(args: argparse.Namespace) -> int:
     from twin.cli import output
-    from twin.cli.progress import Progress
+    from twin.cli.progress import ProgressBar
     from twin.scenarios.reproduce import format_claims, reproduce
 
-    with Progress("twin reproduce", "s") as bar:
+    with ProgressBar("twin reproduce", "s") as bar:
         rep = reproduce(seed=args.seed, progress=bar)
     if rep.failure is not None:
         print(f"twin reproduce: simulation failed: {rep.failure.error}", file=sys.stderr)
@@ -273,7 +273,7 @@ def _sweep_spec(args: argparse.Namespace) -> object:
 def _sweep(args: argparse.Namespace) -> int:
     import json as _json
 
-    from twin.cli.progress import Progress
+    from twin.cli.progress import ProgressBar
     from twin.scenarios.registry import get_scenario
     from twin.sim.contract import ControllerError
     from twin.sweeps.run import run_sweep
@@ -287,7 +287,7 @@ def _sweep(args: argparse.Namespace) -> int:
         print(f"twin sweep: warning: duration {past}", file=sys.stderr)
     start = time.perf_counter()
     try:
-        with Progress(f"twin sweep {spec.scenario}", "variant") as bar:
+        with ProgressBar(f"twin sweep {spec.scenario}", "variant") as bar:
             summary = run_sweep(spec, args.out, progress=bar)
     except (ControllerError, ValueError) as err:  # a controller or a model refused at run time
         return _fail_usage("sweep", str(err))
@@ -303,7 +303,7 @@ def _sweep(args: argparse.Namespace) -> int:
         )
         print(f"{name}: {block['variants']} variants, {block['failed']} failed;{text}")
     pictures = summary["pictures"]
-    files = ["variants.csv", "variants.jsonl", "summary.json", "summary.csv", "summary.rrd"]
+    files = ["variants.csv", "variants.jsonl", "summary.json", "summary.csv"]
     files += [p.name for p in pictures or ()]
     print(f"wrote {args.out}/{', '.join(files)} ({time.perf_counter() - start:.1f} s)")
     if pictures is None:
@@ -321,10 +321,10 @@ def _report(args: argparse.Namespace) -> int:
         from twin.viz.report import write_report
     except ImportError as err:
         return _fail_usage("report", str(err))
-    from twin.cli.progress import Progress
+    from twin.cli.progress import ProgressBar
     from twin.scenarios.reproduce import reproduce
 
-    with Progress("twin report", "s") as bar:
+    with ProgressBar("twin report", "s") as bar:
         rep = reproduce(seed=args.seed, progress=bar)
     if rep.failure is not None:
         print(f"twin report: simulation failed: {rep.failure.error}", file=sys.stderr)

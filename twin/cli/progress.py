@@ -74,7 +74,7 @@ class Bar:
         self.close()
 
 
-class Progress:
+class ProgressBar:
     """A library progress callback ``progress(done, total, note)`` drawn as one :class:`Bar`.
 
     The library (``run_scenario``, ``reproduce``, ``run_sweep``) reports cumulative work
@@ -90,10 +90,13 @@ class Progress:
     def __init__(self, desc: str, unit: str, *, enabled: bool | None = None) -> None:
         self._desc, self._unit, self._enabled = desc, unit, enabled
         self._bar: Bar | None = None
-        self._shown, self._note = 0.0, ""
+        self._shown: float = 0
+        self._note = ""
 
     def __call__(self, done: float, total: float, note: str = "") -> None:
         """Moves the bar to ``done`` of ``total`` units (never back) and sets the note."""
+        if float(total).is_integer():  # 10/10, not 10.0/10
+            total = int(total)
         if self._bar is None:
             self._bar = Bar(total, self._desc, self._unit, enabled=self._enabled)
         if note != self._note:
@@ -109,7 +112,7 @@ class Progress:
         if self._bar is not None:
             self._bar.close()
 
-    def __enter__(self) -> Progress:
+    def __enter__(self) -> ProgressBar:
         return self
 
     def __exit__(

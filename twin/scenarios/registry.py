@@ -22,7 +22,7 @@ from twin.plant.nominal import NOMINAL, SHOULDER_RANGE, nominal_params
 from twin.sim.goal import Goal
 
 PAYLOAD_FACTOR = 1.08  # Sec V.D: "increased by 108 % on the mass of the second link"
-LONG_RUN_S = 5.0  # runs at least this long report progress once per simulated second
+LONG_RUN_S = 5.0  # `twin run`s at least this long show a progress bar (on a terminal)
 KINDS = ("tracking", "step", "position", "open-loop", "catch")
 
 #: Step and position defaults [rad] and the position tolerances.

@@ -36,7 +36,7 @@ from twin.sim.simulate import simulate
 #: A progress callback of the library: ``progress(done, total, note)`` with the work done so
 #: far and the whole job's work (the caller's units: simulated seconds, variants) and what is
 #: running (e.g. ``"tracking: smc"``).  It only observes: results do not depend on it.  The
-#: command line turns it into a progress bar (``twin.cli.progress.Progress``).
+#: command line turns it into a progress bar (``twin.cli.progress.ProgressBar``).
 Progress = Callable[[float, float, str], None]
 
 

@@ -213,23 +213,25 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
         ]
 
 
-def run_sweep(spec: SweepSpec, out: Path, progress: Progress | None = None) -> dict[str, Any]:
+def run_sweep(
+    spec: SweepSpec, out: Path, progress: Progress | None = None, *, pictures: bool = True
+) -> dict[str, Any]:
     """Runs the whole sweep chunk by chunk and returns its summary (also summary.csv).
 
     Rows are appended to ``variants.jsonl`` and ``variants.csv`` after every chunk (memory
     holds one chunk; an interrupted sweep keeps the chunks it finished); at the end the
-    rows are read back for ``summary.json``, the recording ``summary.rrd`` and the PNGs
-    (``twin.viz.sweep_png``).
+    rows are read back for ``summary.json`` and the PNGs (``twin.viz.sweep_png``).
 
     Args:
         spec: The sweep.
         out: Output folder (made if missing).
         progress: Called as ``progress(done, total, "N failed")`` in variants (fractions
             inside a chunk), at least once per chunk (``twin.scenarios.runs.Progress``).
+        pictures: Draw the PNGs.
 
     Returns:
-        The summary of ``summary.json``, plus ``pictures``: the PNG files written, or None
-        when matplotlib is not installed (the optional ``[report]`` extra).
+        The summary of ``summary.json``, plus ``pictures``: the PNG files written ([] when
+        not asked for), or None when matplotlib is not installed (the ``[report]`` extra).
     """
     from twin.cli.output import write_json
 
@@ -265,7 +267,7 @@ def run_sweep(spec: SweepSpec, out: Path, progress: Progress | None = None) -> d
     summary = {"scenario": spec.scenario, "variants": total, **summarize(rows)}
     write_json(out / "summary.json", summary)
     _write_summary_csv(out / "summary.csv", summary)
-    return {**summary, "pictures": _write_pictures(spec, out, rows)}
+    return {**summary, "pictures": _write_pictures(spec, out, rows) if pictures else []}
 
 
 def _write_summary_csv(path: Path, summary: Mapping[str, Any]) -> None:
@@ -283,21 +285,23 @@ def _write_summary_csv(path: Path, summary: Mapping[str, Any]) -> None:
 def _write_pictures(
     spec: SweepSpec, out: Path, rows: Sequence[Mapping[str, Any]]
 ) -> list[Path] | None:
-    """``summary.rrd`` and the PNGs; None for the PNGs without matplotlib."""
-    from twin.viz.sweep import write_sweep_recording
+    """The PNGs (``twin.viz.sweep_png``); None without matplotlib."""
     from twin.viz.sweep_png import NoMatplotlibError, write_sweep_pngs
 
-    grid = {k: tuple(v) for k, v in spec.grid.items()}
     kind = get_scenario(spec.scenario).kind
     ignores = {}  # controller -> swept ctrl.* keywords it does not take
     for text in spec.names:
         cspec = parse_controller(text)
-        keys = [p for p in (*grid, *spec.ranges) if is_ctrl(p)]
+        keys = [p for p in (*spec.grid, *spec.ranges) if is_ctrl(p)]
         ignores[cspec.name] = [p for p in keys if not cspec.accepts(kind, p[len("ctrl.") :])]
-    write_sweep_recording(out / "summary.rrd", rows, grid, list(spec.ranges), ignores)
     try:
         return write_sweep_pngs(
-            out, rows, grid, list(spec.ranges), title=spec.scenario, ignores=ignores
+            out,
+            rows,
+            {k: tuple(v) for k, v in spec.grid.items()},
+            list(spec.ranges),
+            title=spec.scenario,
+            ignores=ignores,
         )
     except NoMatplotlibError:
         return None

@@ -1,6 +1,7 @@
 """Pictures.
 
-Rerun streams (``streams``, one ``log_*`` per stream), the run recording and
-its layout (``recording``), the sweep recording (``sweep``) and the paper's figures in
-matplotlib (``report``).  Visualization only receives data; it never runs a simulation.
+Rerun streams (``streams``, one ``log_*`` per stream), the run recording and its layout
+(``recording``), the paper's figures in matplotlib (``report``) and a sweep's PNGs
+(``sweep_png``, drawing what ``sweep_data`` selects).  Visualization only receives data; it
+never runs a simulation.
 """

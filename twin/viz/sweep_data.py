@@ -1,7 +1,6 @@
 """What a sweep's pictures show: the metrics, their units, the axes and the summary per cell.
 
-Shared by the PNGs (``twin.viz.sweep_png``, matplotlib) and the recording
-(``twin.viz.sweep``, Rerun); neither plotting library is imported here.
+The data side of ``twin.viz.sweep_png`` (no plotting library is imported here).
 
 A sweep is drawn by its *layout*:
 

@@ -38,7 +38,8 @@ from twin.viz.sweep_data import (
 )
 
 DPI = 120
-FAILED_GREY = "0.82"  # a failed heatmap cell
+FAILED_GREY = "0.82"  # a heatmap cell without a value
+MAX_LABELLED = 80  # heatmap cells up to which each cell's value is written in it
 PALETTE = ("tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 HINT = "pip install -e '.[report]'"
 
@@ -78,45 +79,80 @@ def write_sweep_pngs(
     Args:
         out: The sweep's folder; earlier ``sweep_<metric>.png`` of :data:`PLOTTED` there
             are removed first (a folder holds one sweep's pictures).
+        rows: The sweep's rows, see :func:`sweep_figures`.
+        grid: Grid parameter -> its values.
+        ranges: The Monte Carlo parameters.
+        title: What is swept (the scenario's name), first in every title.
+        ignores: Controller -> the swept ``ctrl.*`` parameters it does not take.
+
+    Returns:
+        The files written, in :data:`PLOTTED` order.
+
+    Raises:
+        NoMatplotlibError: matplotlib is not installed (nothing was written or removed).
+    """
+    figures = sweep_figures(rows, grid, ranges, title=title, ignores=ignores)
+    for metric in PLOTTED:
+        (out / f"sweep_{metric}.png").unlink(missing_ok=True)
+    paths = []
+    for metric, fig in figures.items():
+        path = out / f"sweep_{metric}.png"
+        fig.savefig(path)
+        paths.append(path)
+    return paths
+
+
+def sweep_figures(
+    rows: Sequence[Mapping[str, Any]],
+    grid: Mapping[str, Sequence[Any]],
+    ranges: Sequence[str],
+    *,
+    title: str = "",
+    ignores: Mapping[str, Sequence[str]] | None = None,
+) -> dict[str, Any]:
+    """One matplotlib ``Figure`` per plotted metric the rows have (see the module docstring).
+
+    Args:
         rows: The sweep's rows (``twin.sweeps.run.read_rows``): ``controller``,
             ``failed``, the parameters and the metrics.
         grid: Grid parameter -> its values.
         ranges: The Monte Carlo parameters.
         title: What is swept (the scenario's name), first in every title.
         ignores: Controller -> the swept ``ctrl.*`` parameters it does not take (its
-            values are constant along them; said in the title).
+            runs differ along them by their seeds only; said under the picture).
 
     Returns:
-        The files written, in :data:`PLOTTED` order.
+        Metric -> its figure, in :data:`PLOTTED` order.
 
     Raises:
         NoMatplotlibError: matplotlib is not installed.
     """
-    _figure(1, 1)  # fail before touching the folder
-    for metric in PLOTTED:
-        (out / f"sweep_{metric}.png").unlink(missing_ok=True)
+    _figure(1, 1)  # fails without matplotlib even for rows with no metric
     lay = layout(grid, ranges)
     draw = {"line": _line, "heatmap": _heatmap, "distribution": _distribution}[lay.kind]
     names = controllers(rows)
     colors = _colors(names)
-    paths = []
+    note = failure_note(rows)
+    figures = {}
     for metric in plotted_metrics(rows):
         skip = without(rows, metric)
         what = _What(rows, metric, lay, [n for n in names if n not in skip], skip, colors)
         fig = draw(what)
-        note = failure_note(rows)
         head = f"{title}: " if title else ""
-        fig.suptitle(f"{head}{metric_label(metric)}" + (f" ({note})" if note else ""))
+        tail = f" vs {' and '.join(lay.axes)}" if lay.axes else ""
+        if lay.kind == "distribution" and lay.ranges:
+            tail = f", Monte Carlo over {', '.join(lay.ranges)}"
+        tail += f" ({note})" if note else ""
+        fig.suptitle(f"{head}{metric_label(metric)}{tail}")
         lines = [f"not defined for {', '.join(skip)}"] if skip else []
         for name, params in (ignores or {}).items():
-            if name in what.names and any(p in lay.axes for p in params):
-                lines.append(f"{name} takes no {', '.join(params)}: constant along it")
+            unused = [p for p in params if p in lay.axes]
+            if name in what.names and unused:
+                lines.append(f"{name} takes no {', '.join(unused)}: along it only the seeds differ")
         if lines:
             fig.supxlabel("; ".join(lines), fontsize="small")
-        path = out / f"sweep_{metric}.png"
-        fig.savefig(path)
-        paths.append(path)
-    return paths
+        figures[metric] = fig
+    return figures
 
 
 @dataclasses.dataclass(frozen=True)
@@ -204,7 +240,7 @@ def _heatmap(w: _What) -> Any:
         for j, row in enumerate(grids[name]):
             for i, cell in enumerate(row):
                 if cell is not None:
-                    _cell(ax, i, j, cell, (low, high))
+                    _cell(ax, i, j, cell, (low, high), len(xs) * len(ys) <= MAX_LABELLED)
         ax.set_xticks(range(len(xs)), _ticks(xs))
         ax.set_yticks(range(len(ys)), _ticks(ys))
         ax.set_xlabel(parameter_label(xa, w.names))
@@ -219,20 +255,28 @@ def _heatmap(w: _What) -> Any:
     return fig
 
 
-def _cell(ax: Any, i: int, j: int, cell: Cell, scale: tuple[float, float]) -> None:
-    """A heatmap cell's text (median, failures), or a grey hatched box if all failed."""
+def _cell(ax: Any, i: int, j: int, cell: Cell, scale: tuple[float, float], text: bool) -> None:
+    """A heatmap cell: its median and failures as text, or a grey box without a value.
+
+    A cell where every variant failed is hatched; one whose runs finished without the
+    metric (e.g. ``time_s`` of a position run that did not succeed) is plain grey.
+    """
     from matplotlib.patches import Rectangle
 
     if not cell.values.size:
-        box = Rectangle((i - 0.5, j - 0.5), 1, 1, fc=FAILED_GREY, ec="0.4", hatch="///")
-        ax.add_patch(box)
-        ax.text(i, j, f"{cell.failed} failed", ha="center", va="center", fontsize="small",
-                bbox={"fc": "white", "ec": "none", "pad": 1})  # fmt: skip
+        hatch = "///" if cell.failed else None
+        ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, fc=FAILED_GREY, ec="0.4", hatch=hatch))
+        if text:
+            what = f"{cell.failed} failed" if cell.failed else "no value"
+            ax.text(i, j, what, ha="center", va="center", fontsize="small",
+                    bbox={"fc": "white", "ec": "none", "pad": 1})  # fmt: skip
+        return
+    if not text:
         return
     low, high = scale
-    text = f"{cell.median:.3g}" + (f"\n{cell.failed} failed" if cell.failed else "")
+    label = f"{cell.median:.3g}" + (f"\n{cell.failed} failed" if cell.failed else "")
     dark = high <= low or (cell.median - low) < 0.6 * (high - low)  # viridis: dark below
-    ax.text(i, j, text, ha="center", va="center", fontsize="small",
+    ax.text(i, j, label, ha="center", va="center", fontsize="small",
             color="white" if dark else "black")  # fmt: skip
 
 
