@@ -68,7 +68,7 @@ def run_battery(
     quick: bool = False,
     seed: int = 0,
     tolerance: float = TOLERANCE_DEG,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Callable[[float, float, str], None] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Runs the battery for each controller SPEC; returns the scorecard and the rows.
 
@@ -78,7 +78,8 @@ def run_battery(
         quick: Fewer levels and repeats (same criteria).
         seed: Base seed; repeat r of a level runs with seed + r.
         tolerance: Success tolerance [deg] of tracking and step.
-        progress: Called as ``progress(done, total)`` runs after every batch.
+        progress: Called as ``progress(done, total, note)`` [runs] during every batch
+            (``twin.scenarios.runs.Progress``; the note names the controller).
 
     Raises:
         ValueError: Unknown scenario or controller, or one that does not apply.
@@ -101,12 +102,16 @@ def run_battery(
         for start in range(0, len(todo), CHUNK):
             part = todo[start : start + CHUNK]
             index = list(range(start, start + len(part)))
-            out = run_group(sweep, sc, cspec, [j.values for j in part], index)
+            tick = None
+            if progress is not None:
+                note, base, size = cspec.name, done, len(part)
+                tick = lambda t, n, b=base, m=size, c=note: progress(b + m * t / n, total, c)  # noqa: E731
+            out = run_group(sweep, sc, cspec, [j.values for j in part], index, tick)
             for i, j in zip(index, part, strict=True):
                 rows.append(_row(i, cspec.name, j, out[i], rule.judge(out[i])))
             done += len(part)
             if progress is not None:
-                progress(done, total)
+                progress(done, total, cspec.name)
     card = scorecard(rows, names, scenario, rule.text, rule, quick=quick)
     return card, rows
 
