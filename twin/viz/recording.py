@@ -1,12 +1,26 @@
-"""One Rerun recording per scenario run: the default layout and the writer.
+"""One Rerun recording per scenario run: the writer and its default layout.
 
-The blueprint is built once per file: the animated arms and the phase portraits on the
-left, overlaid time series on the right, events below.  ``write_recording`` calls the
-``log_*`` functions of ``twin.viz.streams`` (one per stream) for every controller of the run.
+``write_recording`` calls the ``log_*`` functions of ``twin.viz.streams`` (one per stream)
+for every run, then builds the layout once from what they wrote: tabs of few, tall views,
+sized for a 1600 x 900 window (side panels and the time panel start collapsed).
+
+* ``tracking`` (``motion`` without a reference): the arm(s) in 3D and the events on the
+  left; on the right the elbow angle q against q_d, the tracking error q - q_d and the
+  shoulder torque (the position task adds the shoulder z against z_d; runs without a
+  reference show z, or, without torque, the elbow rate and the brake torque).
+* ``sensors``: angles and rates, true against measured (encoder, filter, tachometer), and
+  the commanded against the applied torque.
+* ``sliding mode`` (runs that log s): the phase portraits, framed to their trajectories,
+  and s with the layer +-Phi.
+* ``brake & events``: the brake's state and torque, the events (angles in degrees).
+
+Every plot's y range is fitted to its data and its legend is hidden: the view's title names
+each series and its colour.  In a comparison each controller has its colour family.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import uuid
 from collections.abc import Mapping, Sequence
@@ -21,8 +35,10 @@ from twin.controllers.passive import LAMBDA, PHI
 from twin.plant.params import ArmParams
 from twin.sim.log import Event
 from twin.viz.streams import (
-    COLORS,
+    SERIES,
     TIMELINE,
+    Palette,
+    PhaseFrame,
     log_arm,
     log_brake,
     log_error,
@@ -31,71 +47,264 @@ from twin.viz.streams import (
     log_phase_portrait,
     log_sliding,
     log_torque,
+    palettes,
 )
 
+Entry = tuple[str, str]  # (run, series key of twin.viz.streams.SERIES)
 
-def blueprint(controllers: Sequence[str]) -> rrb.Blueprint:
-    """The default layout: arms and phase portraits left, overlaid time series right."""
-    cs = list(controllers)
-    past = rrb.VisibleTimeRange(
-        TIMELINE,
-        start=rrb.TimeRangeBoundary.infinite(),
-        end=rrb.TimeRangeBoundary.cursor_relative(),
+
+@dataclasses.dataclass(frozen=True)
+class RunStreams:
+    """What was written for one run: its colours, its scalar streams, its phase portrait.
+
+    Attributes:
+        palette: The run's colours.
+        series: Plotted values per series key (``joints/q`` ...), each (N,).
+        phase: The phase portrait's frame (None: the run has no reference).
+        arm_box: The box the arm swept [m], ``[[x_lo, y_lo], [x_hi, y_hi]]``.
+    """
+
+    palette: Palette
+    series: dict[str, np.ndarray]
+    phase: PhaseFrame | None
+    arm_box: np.ndarray
+
+
+def _each(streams: Mapping[str, RunStreams], key: str, runs: Sequence[str] = ()) -> list[Entry]:
+    """(run, key) for every run (or those of ``runs``) that wrote ``key``."""
+    return [(r, key) for r in (runs or streams) if key in streams[r].series]
+
+
+def _shared(streams: Mapping[str, RunStreams], key: str) -> list[Entry]:
+    """A reference every run shares (q_d, +-Phi) once; all of them if they differ."""
+    entries = _each(streams, key)
+    if entries:
+        first = streams[entries[0][0]].series[key]
+        if all(np.array_equal(streams[r].series[key], first) for r, _ in entries):
+            return entries[:1]
+    return entries
+
+
+def _legend(streams: Mapping[str, RunStreams], entries: Sequence[Entry]) -> str:
+    """Which line is which, by colour: ``smc (red), ctc (blue), q_d (black)``.
+
+    Lines of the runs are named by the run when several are shown, and by the series
+    when a run shows several; references (q_d, +-Phi) by their name.  References of one
+    colour share one item.
+    """
+    kinds = {k for _, k in entries if SERIES[k].slot in ("main", "second")}
+    runs = {r for r, k in entries if SERIES[k].slot in ("main", "second")}
+    items: dict[str, list[str]] = {}  # colour -> names
+    for run, key in entries:
+        style = SERIES[key]
+        hue = streams[run].palette.hue(style.slot)
+        if style.slot in ("ref", "band"):
+            names = [style.label]
+        else:
+            names = [streams[run].palette.label] if len(runs) > 1 else []
+            names += [style.label] if len(kinds) > 1 or not names else []
+        items.setdefault(hue.name, []).append(" ".join(names))
+    return ", ".join(f"{' / '.join(dict.fromkeys(n))} ({hue})" for hue, n in items.items())
+
+
+def _fit(values: Sequence[np.ndarray], fixed: tuple[float, float] | None) -> tuple[float, float]:
+    """The y range of a plot: its data with 6 % margins (a flat line: +-1 around it)."""
+    if fixed is not None:
+        return fixed
+    data = np.concatenate([np.ravel(v) for v in values]) if values else np.zeros(1)
+    data = data[np.isfinite(data)]
+    lo, hi = (float(data.min()), float(data.max())) if data.size else (0.0, 0.0)
+    span = hi - lo
+    if span <= 1e-9 * max(1.0, abs(lo), abs(hi)):
+        return lo - 1.0, hi + 1.0
+    return lo - 0.06 * span, hi + 0.06 * span
+
+
+def _plot(
+    streams: Mapping[str, RunStreams],
+    quantity: str,
+    entries: Sequence[Entry],
+    fixed: tuple[float, float] | None = None,
+) -> rrb.TimeSeriesView:
+    """A time-series view of ``entries``: y fitted to them, no legend, colours in the title."""
+    lo, hi = _fit([streams[r].series[k] for r, k in entries], fixed)
+    return rrb.TimeSeriesView(
+        name=f"{quantity}: {_legend(streams, entries)}",
+        origin="/",
+        contents=[f"/{r}/{k}" for r, k in entries],
+        axis_y=rrb.ScalarAxis(range=(lo, hi), zoom_lock=False),
+        plot_legend=rrb.PlotLegend(visible=False),
     )
+
+
+def _events_view() -> rrb.TextLogView:
+    """The events of every run (the text names the run: no entity-path column)."""
+    return rrb.TextLogView(
+        name="events",
+        origin="/",
+        columns=rrb.TextLogColumns(
+            text_log_columns=[
+                rrb.encodings.TextLogColumn(kind, visible=kind.name != "EntityPath")
+                for kind in rrb.encodings.TextLogColumnKind
+            ]
+        ),
+    )
+
+
+def _main_runs(streams: Mapping[str, RunStreams]) -> list[str]:
+    """The runs shown as arms and phase portraits: the payload scenario's nominal runs not."""
+    main = [r for r in streams if not r.endswith("_nominal")]
+    return main or list(streams)
+
+
+def _eye(box: np.ndarray) -> rrb.EyeControls3D:
+    """A camera above the swept box, tilted 30 deg towards -y, far enough to see all of it."""
+    centre = box.mean(axis=0)
+    reach = max(float(np.max(box[1] - box[0])) / 2, 0.2)  # [m]; a still arm: its links
+    distance = 2.8 * reach  # fits the box into the ~55 deg view cone, with a margin
+    tilt = np.radians(30.0)
+    return rrb.EyeControls3D(
+        position=(
+            float(centre[0]),
+            float(centre[1] - distance * np.sin(tilt)),
+            float(distance * np.cos(tilt)),
+        ),
+        look_target=(float(centre[0]), float(centre[1]), 0.0),
+        eye_up=(0.0, 0.0, 1.0),
+    )
+
+
+def _first_tab(streams: Mapping[str, RunStreams]) -> rrb.Container:
+    """The tab a run opens on: arms and events left, 3 or 4 tall plots right."""
+    single = len(streams) == 1
+    has_ref = bool(_each(streams, "error"))
+    torque = any(np.any(s.series["torque/applied"] != 0.0) for s in streams.values())
+    plots = [
+        _plot(
+            streams,
+            "elbow angle q [deg]",
+            _each(streams, "joints/q") + _shared(streams, "joints/q_ref"),
+        )
+    ]
+    if has_ref:
+        plots.append(_plot(streams, "tracking error q - q_d [deg]", _each(streams, "error")))
+    if _each(streams, "joints/z_ref") or (torque and not has_ref):
+        z = _each(streams, "joints/z") + _shared(streams, "joints/z_ref")
+        plots.append(_plot(streams, "shoulder angle z [deg]", z))
+    if torque:
+        applied = _each(streams, "torque/applied")
+        plots.append(_plot(streams, "shoulder torque, applied [N m]", applied))
+    else:
+        plots.append(_plot(streams, "elbow rate q' [deg/s]", _each(streams, "rates/qd")))
+        plots.append(_plot(streams, "brake torque [N m]", _each(streams, "brake/torque")))
     trail = rrb.VisibleTimeRange(
         TIMELINE,
         start=rrb.TimeRangeBoundary.cursor_relative(seconds=-1.0),
         end=rrb.TimeRangeBoundary.cursor_relative(),
     )
-    eye = rrb.EyeControls3D(
-        position=(0.0, -0.8, 1.5), look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0)
-    )
     arms = [
         rrb.Spatial3DView(
-            name=f"arm ({c})", origin=f"/{c}/arm", time_ranges=[trail], eye_controls=eye
+            name=f"arm, {r} (tip trail: last 1 s)" if not single else "arm (tip trail: last 1 s)",
+            origin=f"/{r}/arm",
+            time_ranges=[trail],
+            eye_controls=_eye(streams[r].arm_box),
         )
-        for c in cs
+        for r in _main_runs(streams)
     ]
-    phases = [
-        rrb.Spatial2DView(name=f"phase portrait ({c})", origin=f"/{c}/phase", time_ranges=[past])
-        for c in cs
+    left = rrb.Vertical(*arms, _events_view(), row_shares=[3] * len(arms) + [2])
+    if len(plots) == 4:  # the position task: angles above, error and torque below
+        right: rrb.Container = rrb.Grid(plots[0], plots[2], plots[1], plots[3], grid_columns=2)
+    else:
+        right = rrb.Vertical(*plots)
+    return rrb.Horizontal(
+        left,
+        right,
+        column_shares=[1, 2],
+        name="tracking" if has_ref else "motion",
+    )
+
+
+def _sensor_tab(streams: Mapping[str, RunStreams]) -> rrb.Container:
+    """True against measured angles and rates, commanded against applied torque."""
+
+    def pair(quantity: str, true: str, measured: str) -> rrb.TimeSeriesView:
+        entries = [e for r in streams for k in (true, measured) for e in _each(streams, k, [r])]
+        return _plot(streams, quantity, entries)
+
+    return rrb.Vertical(
+        rrb.Horizontal(
+            pair("elbow q [deg]", "joints/q", "joints/q_meas"),
+            pair("shoulder z [deg]", "joints/z", "joints/z_meas"),
+        ),
+        rrb.Horizontal(
+            pair("elbow rate q' [deg/s]", "rates/qd", "rates/qd_meas"),
+            pair("shoulder rate z' [deg/s]", "rates/zd", "rates/zd_meas"),
+        ),
+        pair("shoulder torque [N m]", "torque/command", "torque/applied"),
+        name="sensors",
+    )
+
+
+def _phase_view(streams: Mapping[str, RunStreams], run: str) -> rrb.Spatial2DView:
+    """Phase portrait of ``run``, framed to its trajectory; the whole past up to the cursor."""
+    frame = streams[run].phase
+    assert frame is not None
+    past = rrb.VisibleTimeRange(
+        TIMELINE,
+        start=rrb.TimeRangeBoundary.infinite(),
+        end=rrb.TimeRangeBoundary.cursor_relative(),
+    )
+    who = f" {run}" if len(streams) > 1 else ""
+    layer = "all inside the layer |s| < Phi" if frame.in_layer else "s = +-Phi (gray)"
+    return rrb.Spatial2DView(
+        name=f"phase portrait{who} {frame.plane} [rad]: trajectory "
+        f"({streams[run].palette.main.name}), target (black), {layer}",
+        origin=f"/{run}/phase",
+        time_ranges=[past],
+        visual_bounds=rrb.VisualBounds2D(x_range=frame.x_range, y_range=frame.y_range),
+    )
+
+
+def _sliding_tab(streams: Mapping[str, RunStreams]) -> rrb.Container | None:
+    """Phase portraits above, s with its layer below (None: no run logs s or has a target)."""
+    portraits = [_phase_view(streams, r) for r in _main_runs(streams) if streams[r].phase]
+    s = _each(streams, "sliding/s")
+    parts: list[rrb.Container | rrb.View] = []
+    if portraits:
+        parts.append(rrb.Horizontal(*portraits))
+    if s:
+        band = _shared(streams, "sliding/phi_plus") + _shared(streams, "sliding/phi_minus")
+        parts.append(_plot(streams, "sliding variable s [rad/s]", s + band))
+    if not parts:
+        return None
+    return rrb.Vertical(*parts, row_shares=[3, 2][: len(parts)], name="sliding mode")
+
+
+def _brake_tab(streams: Mapping[str, RunStreams]) -> rrb.Container:
+    """Brake engaged / slipping (0/1) and its torque, and the events."""
+    state = [
+        e
+        for r in streams
+        for k in ("brake/engaged", "brake/slipping")
+        for e in _each(streams, k, [r])
     ]
-
-    def overlay(name: str, sub: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(
-            name=name,
-            origin="/",
-            contents=[f"/{c}/{sub}/**" for c in cs] + [f"/{c}/{sub}" for c in cs],
-        )
-
-    right = rrb.Vertical(
-        rrb.TimeSeriesView(
-            name="elbow q, q_d [deg]",
-            origin="/",
-            contents=[f"/{c}/joints/{k}" for c in cs for k in ("q", "q_ref", "q_meas")],
-        ),
-        overlay("tracking error [deg]", "error"),
-        overlay("shoulder torque [N m]", "torque"),
-        overlay("sliding variable s [rad/s]", "sliding"),
-        rrb.TimeSeriesView(
-            name="shoulder z [deg]",
-            origin="/",
-            contents=[f"/{c}/joints/{k}" for c in cs for k in ("z", "z_meas")],
-        ),
-        rrb.TimeSeriesView(
-            name="rates [deg/s]", origin="/", contents=[f"/{c}/rates/**" for c in cs]
-        ),
-        overlay("brake (on, torque N m)", "brake"),
+    return rrb.Vertical(
+        _plot(streams, "brake state (1 = on)", state, fixed=(-0.1, 1.1)),
+        _plot(streams, "brake torque on the elbow [N m]", _each(streams, "brake/torque")),
+        _events_view(),
+        row_shares=[2, 2, 1],
+        name="brake & events",
     )
-    left = rrb.Vertical(
-        rrb.Horizontal(*arms),
-        rrb.Horizontal(*phases),
-        rrb.TextLogView(name="events", origin="/"),
-        row_shares=[3, 3, 1],
-    )
+
+
+def blueprint(streams: Mapping[str, RunStreams]) -> rrb.Blueprint:
+    """The default layout of a recording: tabs, the first one active, side panels collapsed."""
+    tabs = [_first_tab(streams), _sensor_tab(streams), _sliding_tab(streams), _brake_tab(streams)]
     return rrb.Blueprint(
-        rrb.Horizontal(left, right, column_shares=[2, 3]),
-        rrb.TimePanel(state="expanded"),
+        rrb.Tabs(*[t for t in tabs if t is not None], active_tab=0),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed"),
         collapse_panels=False,
     )
 
@@ -128,6 +337,8 @@ def write_recording(
 ) -> None:
     """Writes one .rrd with every run in ``runs`` (controller -> (log, events)).
 
+    The streams are written first; the layout, built once from what they hold, follows.
+
     Args:
         path: Output file.
         title: Recording name (the scenario).
@@ -140,16 +351,20 @@ def write_recording(
     rec = rr.RecordingStream(
         application_id="passive_arm_twin", recording_id=recording_id(title, runs)
     )
-    rec.save(str(path), default_blueprint=blueprint(list(runs)))
+    rec.save(str(path))
+    colours = palettes(list(runs))
+    streams: dict[str, RunStreams] = {}
     for name, (log, events) in runs.items():
-        color = COLORS.get(name, (128, 0, 128))
-        log_joint_motion(rec, name, log, color)
-        log_error(rec, name, log, color)
-        log_torque(rec, name, log, color)
-        log_sliding(rec, name, log, phi, color)
-        log_brake(rec, name, log, color)
-        log_phase_portrait(rec, name, log, lam, phi, color)
-        log_arm(rec, name, log, params, payload_mass, color)
+        palette = colours[name]
+        series = log_joint_motion(rec, name, log, palette)
+        series |= log_error(rec, name, log, palette)
+        series |= log_torque(rec, name, log, palette)
+        series |= log_sliding(rec, name, log, phi, palette)
+        series |= log_brake(rec, name, log, palette)
+        frame = log_phase_portrait(rec, name, log, lam, phi, palette)
+        box = log_arm(rec, name, log, params, payload_mass, palette)
         log_events(rec, name, events)
+        streams[name] = RunStreams(palette, series, frame, box)
+    rec.send_blueprint(blueprint(streams), make_active=True, make_default=True)
     rec.flush()
     rec.disconnect()

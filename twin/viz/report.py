@@ -39,10 +39,16 @@ def _error(run: Run) -> tuple[np.ndarray, np.ndarray]:
     return log.t, (log.q - log.q_ref) * DEG
 
 
-def _save(fig: Any, ax: Any, out: Path, name: str, **labels: Any) -> Path:
-    """Sets the axes' title/labels/limits, adds the legend, writes ``name``.png."""
+def _save(
+    fig: Any, ax: Any, out: Path, name: str, legend: dict[str, Any] | None = None, **labels: Any
+) -> Path:
+    """Sets the axes' title/labels/limits, adds the legend, writes ``name``.png.
+
+    ``legend`` holds the legend's placement (matplotlib ``legend`` keywords); by default
+    matplotlib's best spot inside the axes.
+    """
     ax.set(**labels)
-    ax.legend()
+    ax.legend(**(legend or {}))
     path = out / f"{name}.png"
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -130,7 +136,7 @@ def _payload_figures(plt: Any, runs: dict[str, dict[str, Run]], out: Path) -> li
     paths = [
         _save(fig, ax, out, "fig15_payload_error_smc",
               title="Fig. 15 (twin): tracking error with increased payload, sliding mode",
-              xlabel="time [s]", ylabel="tracking error [deg]")
+              xlabel="time [s]", ylabel="tracking error q - q_d [deg]")
     ]  # fmt: skip
     fig, ax = _figure(plt)
     for c in ("smc", "ctc"):
@@ -139,10 +145,12 @@ def _payload_figures(plt: Any, runs: dict[str, dict[str, Run]], out: Path) -> li
         change = _error(run)[1][:n] - (run.nominal.log.q - run.nominal.log.q_ref)[:n] * DEG
         label = f"{STYLE[c]['label']} (RMS {run.metrics['error_change_deg']:.3f} deg)"
         ax.plot(run.result.log.t[:n], change, lw=1.0, **{**STYLE[c], "label": label})
-    paths.append(
-        _save(fig, ax, out, "fig16_payload_error_change",
+    below = dict(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
+    y_label = r"$(q - q_d)_{\rm payload} - (q - q_d)_{\rm nominal}$ [deg]"
+    paths.append(  # the curves fill the axes: the legend goes below them
+        _save(fig, ax, out, "fig16_payload_error_change", legend=below,
               title="Fig. 16 (twin): error change with increased payload",
-              xlabel="time [s]", ylabel="error(payload) - error(nominal) [deg]")
+              xlabel="time [s]", ylabel=y_label)
     )  # fmt: skip
     return paths
 
