@@ -107,7 +107,9 @@ def test_a_scorecard_run_equals_twin_run_with_its_values(card):
 @pytest.mark.parametrize(
     ("argv", "words"),
     [(["--tolerance", "0"], "--tolerance"), (["--controller", "nosuch"], "nosuch"),
-     (["--scenario", "paper-sim"], "--scenario")],
+     (["--scenario", "paper-sim"], "--scenario"),
+     (["--controller", "smc", "--controller", "smc"], "given twice"),
+     (["--controller", "pulse"], "does not apply")],
 )  # fmt: skip
 def test_bad_usage_is_one_line_exit_2(tmp_path, argv, words):
     proc = subprocess.run(

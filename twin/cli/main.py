@@ -352,11 +352,15 @@ def _score(args: argparse.Namespace) -> int:
     from twin.scenarios.registry import get_scenario
     from twin.score.battery import success_rule
     from twin.score.card import markdown, write_card
-    from twin.score.run import SCORE_CONTROLLERS, run_battery
+    from twin.score.run import SCORE_CONTROLLERS, check_battery, run_battery
     from twin.sim.contract import ControllerError
 
     controllers = args.controller or list(SCORE_CONTROLLERS)
     kind = get_scenario(args.scenario).kind
+    try:
+        check_battery(controllers, args.scenario, args.tolerance)
+    except ValueError as err:
+        return _fail_usage("score", str(err))
     print(f"success ({args.scenario}): {success_rule(kind, args.tolerance).text}", flush=True)
     start = time.perf_counter()
     try:

@@ -61,6 +61,29 @@ def jobs(kind: str, *, quick: bool, seed: int) -> list[Job]:
     return out
 
 
+def check_battery(
+    controllers: Sequence[str], scenario: str, tolerance: float = TOLERANCE_DEG
+) -> list[Any]:
+    """The controllers' specs, after checking the scenario, the tolerance and the names.
+
+    Raises:
+        ValueError: A scenario the card does not judge, a bad tolerance, an unknown or
+            inapplicable controller, or one given twice (one line each).
+    """
+    if scenario not in SCORED:
+        raise ValueError(f"twin score judges {', '.join(SCORED)}, not {scenario!r}")
+    if not (math.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"tolerance must be a finite angle > 0 deg, got {tolerance!r}")
+    kind = get_scenario(scenario).kind
+    specs = [parse_controller(c) for c in controllers]
+    names = [s.name for s in specs]
+    if len(set(names)) < len(names):
+        raise ValueError(f"a controller is given twice: {', '.join(names)}")
+    for spec in specs:
+        spec.factory(kind)  # a built-in that does not apply: refused here
+    return specs
+
+
 def run_battery(
     controllers: Sequence[str],
     scenario: str = "tracking",
@@ -84,15 +107,9 @@ def run_battery(
     Raises:
         ValueError: Unknown scenario or controller, or one that does not apply.
     """
-    if scenario not in SCORED:
-        raise ValueError(f"twin score judges {', '.join(SCORED)}, not {scenario!r}")
-    if not (math.isfinite(tolerance) and tolerance > 0):
-        raise ValueError(f"tolerance must be a finite angle > 0 deg, got {tolerance!r}")
+    specs = check_battery(controllers, scenario, tolerance)
     sc = get_scenario(scenario)
-    specs = [parse_controller(c) for c in controllers]
     names = [s.name for s in specs]
-    if len(set(names)) < len(names):
-        raise ValueError(f"a controller is given twice: {', '.join(names)}")
     sweep = SweepSpec(scenario=scenario, controllers=tuple(controllers), grid={"seed": (seed,)})
     todo = jobs(sc.kind, quick=quick, seed=seed)
     rule = success_rule(sc.kind, tolerance)
