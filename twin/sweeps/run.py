@@ -26,6 +26,7 @@ from twin.scenarios.registry import Scenario, get_scenario
 from twin.scenarios.runs import Progress, scenario_metrics, values_for
 from twin.sim.contract import bind
 from twin.sim.engine import run_batch, variant_result
+from twin.sweeps.engines import Engine, LocalEngine
 from twin.sweeps.spec import SUMMARY_METRICS, SweepSpec, variants
 
 
@@ -214,7 +215,12 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
 
 
 def run_sweep(
-    spec: SweepSpec, out: Path, progress: Progress | None = None, *, pictures: bool = True
+    spec: SweepSpec,
+    out: Path,
+    progress: Progress | None = None,
+    *,
+    pictures: bool = True,
+    engine: Engine | None = None,
 ) -> dict[str, Any]:
     """Runs the whole sweep chunk by chunk and returns its summary (also summary.csv).
 
@@ -228,6 +234,7 @@ def run_sweep(
         progress: Called as ``progress(done, total, "N failed")`` in variants (fractions
             inside a chunk), at least once per chunk (``twin.scenarios.runs.Progress``).
         pictures: Draw the PNGs.
+        engine: Where the chunks run (default: ``LocalEngine``, this process).
 
     Returns:
         The summary of ``summary.json``, plus ``pictures``: the PNG files written ([] when
@@ -240,16 +247,16 @@ def run_sweep(
     jsonl, csv_path = out / "variants.jsonl", out / "variants.csv"
     jsonl.write_text("")
     writer, failed = None, 0
+    engine = engine or LocalEngine()
+    chunks = [(a, min(a + spec.chunk, total)) for a in range(0, total, spec.chunk)]
+    size = dict(chunks)
+    tick = None
+    if progress is not None:
+        progress(0, total, "0 failed")
+        tick = lambda a, f: progress(a + f * (size[a] - a), total, f"{failed} failed")  # noqa: E731
     with csv_path.open("w", newline="") as fh:
-        for start in range(0, total, spec.chunk):
-            stop = min(start + spec.chunk, total)
-            tick = None
-            if progress is not None:
-                progress(start, total, f"{failed} failed")
-                tick = lambda f, a=start, b=stop, n=failed: progress(  # noqa: E731
-                    a + f * (b - a), total, f"{n} failed"
-                )
-            chunk = run_chunk(spec, start, stop, tick)
+        for start, chunk in engine.map(spec, chunks, tick):
+            stop = size[start]
             with jsonl.open("a") as jf:
                 for row in chunk:
                     jf.write(json.dumps(row, allow_nan=False) + "\n")

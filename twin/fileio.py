@@ -1,0 +1,83 @@
+"""Durable output files: every file is written to a temporary name in its folder and renamed.
+
+An interrupted or failed write leaves either the previous file or none, never a file that
+looks complete but is not.  Operating-system errors become :class:`OutputError`, one line
+naming the file and the reason (``cannot write 'x.npz': No space left on device``), which
+the command line reports with its own exit status (``twin.cli.main.EXIT_OUTPUT``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+
+class OutputError(Exception):
+    """An output file cannot be written (the message is one line)."""
+
+
+def describe(path: Path | str, err: OSError, verb: str = "write") -> OutputError:
+    """``cannot write 'PATH': REASON`` from an operating-system error."""
+    reason = err.strerror or type(err).__name__
+    return OutputError(f"cannot {verb} {str(path)!r}: {reason}")
+
+
+def _tmp_name(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path | str) -> Iterator[Path]:
+    """A temporary path beside ``path``; renamed onto it when the block ends without error.
+
+    The caller writes the temporary file (by name: e.g. ``numpy.savez`` or a Rerun
+    recording); it is flushed to disk and renamed into place.  On any error, or an
+    interruption, the temporary file is removed and ``path`` keeps its previous content.
+
+    Raises:
+        OutputError: The write, flush or rename failed (one line).
+    """
+    path = Path(path)
+    tmp = _tmp_name(path)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as err:
+        raise describe(path, err) from None
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def atomic_write(path: Path | str, data: str | bytes) -> None:
+    """Writes ``data`` (text as UTF-8) to ``path`` atomically.
+
+    Raises:
+        OutputError: The file cannot be written (one line).
+    """
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        fh.write(data.encode() if isinstance(data, str) else data)
+        fh.flush()
+
+
+def check_writable(folder: Path | str) -> None:
+    """Checks before any work that a file can be created in ``folder`` (created if missing).
+
+    Raises:
+        OutputError: The folder cannot be created or written (read-only, no space, ...).
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".twin-write-check.{os.getpid()}"
+        with open(probe, "wb") as fh:
+            fh.write(b"0")
+            fh.flush()
+            os.fsync(fh.fileno())
+        probe.unlink()
+    except OSError as err:
+        raise describe(folder, err, "write into") from None
