@@ -85,7 +85,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--out",
         type=args_t.out_dir,
         required=True,
-        help="folder for variants.csv/.jsonl, summary.json/.csv, sweep_METRIC.png",
+        help="folder for variants.csv/.jsonl, summary.json/.csv, manifest.json, sweep_METRIC.png "
+        "(must be empty unless --resume or --overwrite)",
+    )
+    again = sweep.add_mutually_exclusive_group()
+    again.add_argument(
+        "--resume", action="store_true", help="continue the sweep in --out (same spec)"
+    )
+    again.add_argument(
+        "--overwrite", action="store_true", help="remove the sweep files in --out first"
+    )
+    sweep.add_argument(
+        "--force", action="store_true", help="run past the size cap (docs/sweeps.md)"
+    )
+    sweep.add_argument(
+        "--dry-run", action="store_true", help="print the size and estimated time; write nothing"
     )
 
     _score_parser(sub)
@@ -302,26 +316,60 @@ def _sweep_spec(args: argparse.Namespace) -> object:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    import json as _json
-
     from twin.cli.progress import ProgressBar
+    from twin.fileio import OutputError
     from twin.scenarios.registry import get_scenario
     from twin.sim.contract import ControllerError
-    from twin.sweeps.run import run_sweep
+    from twin.sweeps.run import SweepInterrupted, check_size, run_sweep
 
     try:
         spec = _sweep_spec(args)
+        size = check_size(spec, force=args.force)
     except ValueError as err:
         return _fail_usage("sweep", str(err))
+    if args.dry_run:
+        _print_plan(size)
+        return 0
     past = get_scenario(spec.scenario).past_validated(spec.duration)
     if past is not None:
         print(f"twin sweep: warning: duration {past}", file=sys.stderr)
     start = time.perf_counter()
     try:
         with ProgressBar(f"twin sweep {spec.scenario}", "variant") as bar:
-            summary = run_sweep(spec, args.out, progress=bar)
-    except (ControllerError, ValueError) as err:  # a controller or a model refused at run time
+            summary = run_sweep(
+                spec, args.out, progress=bar, resume=args.resume, overwrite=args.overwrite
+            )
+    except (ControllerError, ValueError) as err:  # refused folder, controller or model
         return _fail_usage("sweep", str(err))
+    except OutputError as err:
+        print(f"twin sweep: {err}", file=sys.stderr)
+        return 3
+    except SweepInterrupted as stop:
+        print(f"twin sweep: {stop}", file=sys.stderr)
+        return 128 + stop.signum
+    _print_sweep(summary, args.out, time.perf_counter() - start)
+    return 0
+
+
+def _print_plan(size: dict) -> None:
+    from twin.sweeps.run import BYTES_PER_ROW, WALL_PER_RUN_S
+
+    print(
+        f"{size['variants']:,} variants x {len(size['controllers'])} controllers "
+        f"({', '.join(size['controllers'])}) = {size['runs']:,} runs "
+        f"({size['variants']:,} per controller)"
+    )
+    print(
+        f"estimated time {size['seconds']:.0f} s ({size['seconds'] / 3600:.2f} h) at "
+        f"{WALL_PER_RUN_S} s per simulated second of a run (measured here, local engine); "
+        f"estimated rows {size['bytes'] / 1e6:.1f} MB at {BYTES_PER_ROW} B per row; "
+        "nothing written"
+    )
+
+
+def _print_sweep(summary: dict, out: object, seconds: float) -> None:
+    import json as _json
+
     for name, block in summary["controllers"].items():
         m = block["metrics"].get("rms_error_deg")
         text = (
@@ -334,9 +382,9 @@ def _sweep(args: argparse.Namespace) -> int:
         )
         print(f"{name}: {block['variants']} variants, {block['failed']} failed;{text}")
     pictures = summary["pictures"]
-    files = ["variants.csv", "variants.jsonl", "summary.json", "summary.csv"]
+    files = ["variants.csv", "variants.jsonl", "summary.json", "summary.csv", "manifest.json"]
     files += [p.name for p in pictures or ()]
-    print(f"wrote {args.out}/{', '.join(files)} ({time.perf_counter() - start:.1f} s)")
+    print(f"wrote {out}/{', '.join(files)} ({seconds:.1f} s)")
     if pictures is None:
         print(
             "twin sweep: note: no PNGs, they need matplotlib: pip install -e '.[report]'",
@@ -344,7 +392,6 @@ def _sweep(args: argparse.Namespace) -> int:
         )
     if summary["failures"]:
         print(_json.dumps(summary["failures"][:5]))
-    return 0
 
 
 def _score(args: argparse.Namespace) -> int:

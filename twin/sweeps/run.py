@@ -12,14 +12,21 @@ metrics of the same run made alone with ``twin run`` (same engine, B = 1).
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import dataclasses
+import io
 import json
-from collections.abc import Callable, Mapping, Sequence
+import math
+import signal
+import threading
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from twin.fileio import atomic_write, describe
 from twin.scenarios.controllers import ControllerSpec, parse_controller
 from twin.scenarios.parameters import PARAMETERS, is_ctrl, setup, stack
 from twin.scenarios.registry import Scenario, get_scenario
@@ -27,7 +34,8 @@ from twin.scenarios.runs import Progress, scenario_metrics, values_for
 from twin.sim.contract import bind
 from twin.sim.engine import run_batch, variant_result
 from twin.sweeps.engines import Engine, LocalEngine
-from twin.sweeps.spec import SUMMARY_METRICS, SweepSpec, variants
+from twin.sweeps.manifest import ChunkList, SweepFolder, opened
+from twin.sweeps.spec import SUMMARY_METRICS, SweepSpec, count, variant, variant_range
 
 
 def run_chunk(
@@ -48,7 +56,7 @@ def run_chunk(
             observes.
     """
     scenario = get_scenario(spec.scenario)
-    todo = variants(spec)[start:stop]
+    todo = variant_range(spec, start, stop)
     if not todo:
         return []
     rows = []
@@ -167,6 +175,107 @@ METRIC_CHANNELS = (
 )
 
 
+#: Log metrics a run has only in some conditions (uncertainty on, faults, missed samples):
+#: always CSV columns, empty where a run has none.
+CONDITIONAL_METRICS = ("disturbance_capped_samples", "faults", "missed_samples")
+#: Simulated time [s] of the dry run that names the metrics (a few control samples).
+DRY_RUN_S = 0.01
+
+
+def metric_names(spec: SweepSpec) -> list[str]:
+    """The metric names of the spec's rows, from a dry run (not from any chunk's rows).
+
+    Each controller runs the scenario's nominal plant for ``DRY_RUN_S`` with variant 0's
+    ``ctrl.*`` values through :func:`run_group`, the code the sweep runs, so the names are
+    those the real rows have; :data:`CONDITIONAL_METRICS` are added after them.
+    """
+    scenario = get_scenario(spec.scenario)
+    dry = dataclasses.replace(spec, duration=DRY_RUN_S, faults=spec.faults)
+    first = variant(spec, 0)
+    names: dict[str, None] = {}
+    for text in spec.names:
+        cspec = parse_controller(text)
+        ctrl = {k: v for k, v in values_for(cspec, scenario, first).items() if is_ctrl(k)}
+        row = run_group(dry, scenario, cspec, [ctrl], [0])[0]
+        names.update(dict.fromkeys(k for k in row if k not in ("failed", "reason")))
+    names.update(dict.fromkeys(CONDITIONAL_METRICS))
+    return list(names)
+
+
+def csv_fields(spec: SweepSpec) -> list[str]:
+    """The ``variants.csv`` header, fixed by the spec before the first chunk.
+
+    ``variant``, ``controller``, the swept parameters, ``failed``, ``reason``, then every
+    metric (:func:`metric_names`; ``shoulder_range_deg`` as ``shoulder_min_deg`` and
+    ``shoulder_max_deg``).
+    """
+    params = dict.fromkeys([*spec.grid, *spec.ranges])
+    row = {"variant": 0, "controller": "", **params, "failed": False, "reason": ""}
+    row.update(dict.fromkeys(metric_names(spec)))
+    if "shoulder_range_deg" in row:
+        row["shoulder_range_deg"] = [0.0, 0.0]
+    row["faults"] = []
+    return list(_flat(row))
+
+
+#: Wall time [s] per simulated second of one run on this machine (2 cores, local engine):
+#: measured, a 64-variant tracking chunk of 4 s runs in about 16 s (0.0625 s).
+WALL_PER_RUN_S = 0.0625
+#: Output bytes per row (variants.jsonl + variants.csv): measured 603 + 209 B on tracking.
+BYTES_PER_ROW = 1000
+#: Variant runs (variants x controllers) a sweep may have without ``force``.
+MAX_RUNS = 10**6
+#: Estimated row files [bytes] a sweep may write without ``force``.
+MAX_BYTES = 2 * 10**9
+#: Variant runs refused even with ``force`` (about 70 days of this machine at 4 s a run).
+HARD_MAX_RUNS = 10**8
+
+
+def plan(spec: SweepSpec) -> dict[str, Any]:
+    """What a sweep would do: variants, runs, estimated wall time and output size.
+
+    Returns:
+        ``variants``, ``controllers``, ``runs`` (variants x controllers; a payload scenario
+        runs each with its nominal twin too, counted in the time), ``seconds`` (estimated
+        wall time [s] at :data:`WALL_PER_RUN_S`) and ``bytes`` (the row files, at
+        :data:`BYTES_PER_ROW`).
+    """
+    scenario = get_scenario(spec.scenario)
+    n = count(spec)
+    runs = n * len(spec.names)
+    duration = scenario.duration if spec.duration is None else spec.duration
+    sims = runs * (2 if scenario.payload else 1)
+    return {
+        "variants": n,
+        "controllers": list(spec.names),
+        "runs": runs,
+        "seconds": sims * duration * WALL_PER_RUN_S,
+        "bytes": runs * BYTES_PER_ROW,
+    }
+
+
+def check_size(spec: SweepSpec, force: bool = False) -> dict[str, Any]:
+    """:func:`plan`, refused past the cap (:data:`MAX_RUNS`, :data:`MAX_BYTES`).
+
+    Raises:
+        ValueError: Too large (``force`` lifts the cap, not :data:`HARD_MAX_RUNS`).
+    """
+    size = plan(spec)
+    if size["runs"] > HARD_MAX_RUNS:
+        raise ValueError(
+            f"the sweep has {size['runs']:,} variant runs, more than {HARD_MAX_RUNS:,} "
+            "(even with --force): split it"
+        )
+    big = size["runs"] > MAX_RUNS or size["bytes"] > MAX_BYTES
+    if big and not force:
+        raise ValueError(
+            f"the sweep has {size['runs']:,} variant runs (~{size['bytes'] / 1e9:.1f} GB, "
+            f"~{size['seconds'] / 3600:.1f} h here), past the cap of {MAX_RUNS:,} runs or "
+            f"{MAX_BYTES / 1e9:g} GB: give --force to run it anyway"
+        )
+    return size
+
+
 def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """Mean, median, 95th percentile and max of each metric per controller; failures."""
     out: dict[str, Any] = {"controllers": {}, "failures": []}
@@ -214,6 +323,57 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
         ]
 
 
+class SweepInterrupted(Exception):  # noqa: N818 (a stop, not an error)
+    """A signal stopped the sweep at a chunk boundary (its files are consistent).
+
+    Attributes:
+        signum: The signal (``signal.SIGINT``, ``signal.SIGTERM``).
+        done: Variants whose rows are written.
+        total: Variants of the sweep.
+        out: The sweep folder.
+    """
+
+    def __init__(self, signum: int, done: int, total: int, out: Path) -> None:
+        super().__init__(
+            f"interrupted: {done} of {total} variants written in {out}; resume with --resume"
+        )
+        self.signum, self.done, self.total, self.out = signum, done, total, out
+
+
+class _Abandon(Exception):  # noqa: N818
+    """Raised inside a chunk (from its progress callback) when a signal asks to stop."""
+
+
+@contextlib.contextmanager
+def _stop_flag() -> Iterator[dict[str, int | None]]:
+    """SIGINT / SIGTERM set ``flag["signum"]`` instead of raising (main thread only)."""
+    flag: dict[str, int | None] = {"signum": None}
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum: int, _frame: Any) -> None:
+        flag["signum"] = signum
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield flag
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _chunk_texts(rows: Sequence[Mapping[str, Any]], fields: list[str], header: bool) -> dict:
+    """One chunk's lines for ``variants.jsonl`` and ``variants.csv``."""
+    lines = "".join(json.dumps(row, allow_nan=False) + "\n" for row in rows)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore")
+    if header:
+        writer.writeheader()
+    writer.writerows(_flat(r) for r in rows)
+    return {"variants.jsonl": lines, "variants.csv": buf.getvalue()}
+
+
 def run_sweep(
     spec: SweepSpec,
     out: Path,
@@ -221,72 +381,124 @@ def run_sweep(
     *,
     pictures: bool = True,
     engine: Engine | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    argv: Sequence[str] | None = None,
 ) -> dict[str, Any]:
-    """Runs the whole sweep chunk by chunk and returns its summary (also summary.csv).
+    """Runs the sweep chunk by chunk into the folder ``out`` and returns its summary.
 
-    Rows are appended to ``variants.jsonl`` and ``variants.csv`` after every chunk (memory
-    holds one chunk; an interrupted sweep keeps the chunks it finished); at the end the
-    rows are read back for ``summary.json`` and the PNGs (``twin.viz.sweep_png``).
+    The folder is locked for the sweep's life and keeps ``manifest.json``
+    (``twin.sweeps.manifest``); each chunk's rows are appended whole to ``variants.jsonl``
+    and ``variants.csv`` (header fixed by :func:`csv_fields`); at the end the rows are
+    read back for ``summary.json``, ``summary.csv`` and the PNGs.  SIGINT / SIGTERM abandon
+    the running chunk (its rows are not written), write the summary marked
+    ``interrupted`` and raise :class:`SweepInterrupted`.
 
     Args:
         spec: The sweep.
-        out: Output folder (made if missing).
+        out: Output folder (made if missing; must be empty unless ``resume``/``overwrite``).
         progress: Called as ``progress(done, total, "N failed")`` in variants (fractions
             inside a chunk), at least once per chunk (``twin.scenarios.runs.Progress``).
         pictures: Draw the PNGs.
         engine: Where the chunks run (default: ``LocalEngine``, this process).
+        resume: Continue the folder's sweep (same spec), skipping its finished chunks.
+        overwrite: Remove the folder's sweep files first.
+        argv: The command line recorded in the manifest (default ``sys.argv``).
 
     Returns:
         The summary of ``summary.json``, plus ``pictures``: the PNG files written ([] when
         not asked for), or None when matplotlib is not installed (the ``[report]`` extra).
-    """
-    from twin.cli.output import write_json
 
-    out.mkdir(parents=True, exist_ok=True)
-    total = len(variants(spec))
-    jsonl, csv_path = out / "variants.jsonl", out / "variants.csv"
-    jsonl.write_text("")
-    writer, failed = None, 0
+    Raises:
+        SweepError: The folder is locked, not empty, or holds another sweep.
+        OutputError: A file cannot be written (the row files keep whole chunks).
+        SweepInterrupted: A signal stopped the sweep.
+    """
+    fields = csv_fields(spec)
+    total = count(spec)
     engine = engine or LocalEngine()
-    chunks = [(a, min(a + spec.chunk, total)) for a in range(0, total, spec.chunk)]
-    size = dict(chunks)
-    tick = None
+    with opened(out, spec, resume=resume, overwrite=overwrite, argv=argv) as folder:
+        with _stop_flag() as flag:
+            _run_chunks(spec, folder, engine, fields, flag, progress)
+        rows = read_rows(out / "variants.jsonl") if folder.variants_done else []
+        status = "complete" if flag["signum"] is None else "interrupted"
+        summary = {"scenario": spec.scenario, "variants": total, "status": status}
+        summary.update(variants_written=folder.variants_done, **summarize(rows))
+        _write_summaries(out, summary)
+        if flag["signum"] is not None:
+            folder.close("interrupted", signal.Signals(flag["signum"]).name)
+            raise SweepInterrupted(flag["signum"], folder.variants_done, total, out)
+        drawn = _write_pictures(spec, out, rows) if pictures else []
+        folder.close("complete")
+    return {**summary, "pictures": drawn}
+
+
+def _run_chunks(
+    spec: SweepSpec,
+    folder: SweepFolder,
+    engine: Engine,
+    fields: list[str],
+    flag: dict[str, int | None],
+    progress: Progress | None,
+) -> None:
+    """Feeds the chunks not yet written to the engine and appends their rows in order."""
+    total = count(spec)
+    todo = ChunkList(total, spec.chunk, folder.chunks_done)
+    failed = 0
+    if folder.variants_done:
+        failed = sum(r["failed"] for r in read_rows(folder.out / "variants.jsonl"))
+
+    def tick(start: int, fraction: float) -> None:
+        if flag["signum"] is not None:
+            raise _Abandon
+        if progress is not None:
+            stop = min(start + spec.chunk, total)
+            progress(start + fraction * (stop - start), total, f"{failed} failed")
+
     if progress is not None:
-        progress(0, total, "0 failed")
-        tick = lambda a, f: progress(a + f * (size[a] - a), total, f"{failed} failed")  # noqa: E731
-    with csv_path.open("w", newline="") as fh:
-        for start, chunk in engine.map(spec, chunks, tick):
-            stop = size[start]
-            with jsonl.open("a") as jf:
-                for row in chunk:
-                    jf.write(json.dumps(row, allow_nan=False) + "\n")
-            flat = [_flat(r) for r in chunk]
-            if writer is None:
-                fields = list(dict.fromkeys(k for r in flat for k in r))
-                writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
-                writer.writeheader()
-            writer.writerows(flat)
-            fh.flush()
-            failed += sum(r["failed"] for r in chunk)
+        progress(folder.variants_done, total, f"{failed} failed")
+    if flag["signum"] is not None or not todo:
+        return
+    results = engine.map(spec, todo, tick)
+    try:
+        for start, rows in results:
+            stop = min(start + spec.chunk, total)
+            header = folder.manifest["bytes"]["variants.csv"] == 0
+            folder.append(_chunk_texts(rows, fields, header), stop)
+            failed += sum(r["failed"] for r in rows)
             if progress is not None:
                 progress(stop, total, f"{failed} failed")
-    rows = read_rows(jsonl)
-    summary = {"scenario": spec.scenario, "variants": total, **summarize(rows)}
-    write_json(out / "summary.json", summary)
-    _write_summary_csv(out / "summary.csv", summary)
-    return {**summary, "pictures": _write_pictures(spec, out, rows) if pictures else []}
+            if flag["signum"] is not None:
+                break
+    except _Abandon:
+        pass
+    finally:
+        close = getattr(results, "close", None)
+        if close is not None:
+            close()
 
 
-def _write_summary_csv(path: Path, summary: Mapping[str, Any]) -> None:
-    """One row per (controller, metric): mean, median, p95, max, n."""
-    with path.open("w", newline="") as fh:
-        table = csv.writer(fh)
-        table.writerow(["controller", "metric", "mean", "median", "p95", "max", "n"])
-        for name, block in summary["controllers"].items():
-            for metric, st in block["metrics"].items():
-                table.writerow(
-                    [name, metric, st["mean"], st["median"], st["p95"], st["max"], st["n"]]
-                )
+def _clean(value: Any) -> Any:
+    """Non-finite floats as None (strict JSON)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    return value
+
+
+def _write_summaries(out: Path, summary: Mapping[str, Any]) -> None:
+    """``summary.json`` and ``summary.csv`` (one row per controller and metric), atomically."""
+    atomic_write(out / "summary.json", json.dumps(_clean(summary), indent=2) + "\n")
+    buf = io.StringIO()
+    table = csv.writer(buf)
+    table.writerow(["controller", "metric", "mean", "median", "p95", "max", "n"])
+    for name, block in summary["controllers"].items():
+        for metric, st in block["metrics"].items():
+            table.writerow([name, metric, st["mean"], st["median"], st["p95"], st["max"], st["n"]])
+    atomic_write(out / "summary.csv", buf.getvalue())
 
 
 def _write_pictures(
@@ -312,3 +524,5 @@ def _write_pictures(
         )
     except NoMatplotlibError:
         return None
+    except OSError as err:  # e.g. the disk filled up after the rows were written
+        raise describe(out, err, "write into") from None

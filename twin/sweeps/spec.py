@@ -7,7 +7,6 @@ the same rules; ``ctrl.NAME`` varies a controller's constructor keyword.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 import tomllib
 from collections.abc import Mapping
@@ -58,6 +57,7 @@ class SweepSpec:
     faults: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        self._check_types()
         scenario = get_scenario(self.scenario)
         specs = [parse_controller(c) for c in self.names]
         keys = [c.name for c in specs]
@@ -96,15 +96,54 @@ class SweepSpec:
         self._check_ctrl_values(specs, scenario.kind)
         self._check_faults()
 
+    def _check_types(self) -> None:
+        """Types of every field (a TOML file or a library call may give anything)."""
+        if not isinstance(self.scenario, str):
+            raise ValueError(f"sweep scenario must be a name, got {self.scenario!r}")
+        if isinstance(self.controllers, str) or not all(
+            isinstance(c, str) for c in self.controllers
+        ):
+            raise ValueError(f"sweep controllers must be a list of SPECs, got {self.controllers!r}")
+        if self.duration is not None and not _is_number(self.duration):
+            raise ValueError(f"sweep duration must be a number of seconds, got {self.duration!r}")
+        if self.ideal is not None and not isinstance(self.ideal, bool):
+            raise ValueError(f"sweep ideal must be true or false, got {self.ideal!r}")
+        for name, values in self.grid.items():
+            if isinstance(values, str | bytes) or not isinstance(values, tuple | list):
+                raise ValueError(
+                    f"grid parameter {name!r} must be a list of values, got {values!r}"
+                )
+            for v in values:
+                if not (_is_number(v) or isinstance(v, str)):
+                    raise ValueError(f"grid parameter {name!r}: {v!r} is not a number or a text")
+                if list(values).count(v) > 1:
+                    raise ValueError(
+                        f"grid parameter {name!r} gives {v!r} twice (rows would repeat)"
+                    )
+        for name, bounds in self.ranges.items():
+            if not isinstance(bounds, tuple | list) or not all(_is_number(b) for b in bounds):
+                raise ValueError(
+                    f"range of {name!r} must be [low, high] with numbers, got {bounds!r}"
+                )
+
     def _check_faults(self) -> None:
         """The common faults, and every variant's faults when the sweep varies them."""
         if isinstance(self.faults, str) or not all(isinstance(f, str) for f in self.faults):
             raise ValueError(f"sweep faults must be a list of fault texts, got {self.faults!r}")
         as_faults(self.faults)
-        varied = {"fault", "fault_start"} & {*self.grid, *self.ranges}
-        if varied:  # e.g. fault_start without a fault, or two faults moved onto each other
-            for v in variants(self):
-                run_faults(self.faults, v)
+        # The faults of a variant depend on its fault and fault_start only: every pair of
+        # their grid values (and a fault_start range's ends) is checked, not each variant.
+        extra = self.grid.get("fault", ("none",))
+        starts = self.grid.get("fault_start", self.ranges.get("fault_start"))
+        if "fault" in self.grid or starts is not None:
+            for fault in extra:
+                for start in starts if starts is not None else (None,):
+                    v = (
+                        {"fault": fault}
+                        if start is None
+                        else {"fault": fault, "fault_start": start}
+                    )
+                    run_faults(self.faults, v)
 
     def _check_ctrl_values(self, specs: list, kind: str) -> None:
         """Lets each controller judge its ``ctrl.*`` values (bad gains refused up front)."""
@@ -126,72 +165,181 @@ class SweepSpec:
         return self.controllers or get_scenario(self.scenario).controllers
 
 
-def variants(spec: SweepSpec) -> list[dict[str, float]]:
-    """The variants in a fixed order: the grid's product, then the Monte Carlo draws."""
-    names = list(spec.grid)
-    out = (
-        [
-            dict(zip(names, combo, strict=True))
-            for combo in itertools.product(*(spec.grid[n] for n in names))
-        ]
-        if names
-        else []
-    )
+#: How Monte Carlo values are drawn (recorded in a sweep's manifest).  Scheme 1: one
+#: ``numpy.random.default_rng(seed)`` (PCG64); range k (in the spec's order) takes the
+#: doubles ``k * samples`` to ``(k + 1) * samples - 1`` of its stream, sample s the
+#: ``k * samples + s``-th - the numbers ``rng.uniform(lo, hi, samples)`` drew range by
+#: range before variants were made by index; a chunk jumps there with ``advance``.
+DRAW_SCHEME = 1
+
+
+def grid_size(spec: SweepSpec) -> int:
+    """Points of the grid (the product of its value counts; 0 without a grid)."""
+    return math.prod(len(v) for v in spec.grid.values()) if spec.grid else 0
+
+
+def count(spec: SweepSpec) -> int:
+    """Variants of the sweep: grid points, times the Monte Carlo samples if any."""
+    points = grid_size(spec)
+    return spec.samples * (points or 1) if spec.samples else points
+
+
+def grid_point(spec: SweepSpec, b: int) -> dict[str, Any]:
+    """Grid point ``b`` in ``itertools.product`` order (mixed-radix, last name fastest)."""
+    out: dict[str, Any] = {}
+    for name in reversed(list(spec.grid)):
+        values = spec.grid[name]
+        b, r = divmod(b, len(values))
+        out[name] = values[r]
+    return {n: out[n] for n in spec.grid}
+
+
+def variant_range(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
+    """Variants ``start:stop`` without building the others (memory: the range only).
+
+    Variant i is grid point ``i % P`` with Monte Carlo sample ``i // P`` (P grid points,
+    1 without a grid); the draws follow :data:`DRAW_SCHEME`.
+    """
+    stop = min(stop, count(spec))
+    if start >= stop:
+        return []
+    base = grid_size(spec) or 1
+    first, last = start // base, (stop - 1) // base + 1
+    draws: dict[str, np.ndarray] = {}
     if spec.samples:
-        rng = np.random.default_rng(spec.seed)
-        draws = {n: rng.uniform(lo, hi, spec.samples) for n, (lo, hi) in spec.ranges.items()}
-        base = out or [{}]
-        out = [
-            {**b, **{n: float(d[i]) for n, d in draws.items()}}
-            for i in range(spec.samples)
-            for b in base
-        ]
+        for k, (name, (lo, hi)) in enumerate(spec.ranges.items()):
+            rng = np.random.default_rng(spec.seed)
+            rng.bit_generator.advance(k * spec.samples + first)
+            draws[name] = rng.uniform(lo, hi, last - first)
+    out = []
+    for i in range(start, stop):
+        s, b = divmod(i, base)
+        v = grid_point(spec, b) if spec.grid else {}
+        v.update({n: float(d[s - first]) for n, d in draws.items()})
+        out.append(v)
     return out
 
 
+def variant(spec: SweepSpec, i: int) -> dict[str, Any]:
+    """Variant ``i`` alone (see :func:`variant_range`)."""
+    if not 0 <= i < count(spec):
+        raise IndexError(f"variant {i} of a sweep of {count(spec)}")
+    return variant_range(spec, i, i + 1)[0]
+
+
+def variants(spec: SweepSpec) -> list[dict[str, Any]]:
+    """All variants in order (small sweeps and tests; a sweep itself goes by index)."""
+    return variant_range(spec, 0, count(spec))
+
+
+def canonical(spec: SweepSpec) -> dict[str, Any]:
+    """The spec as plain JSON data, in field order (the grid's order is the variants')."""
+    return {
+        "scenario": spec.scenario,
+        "controllers": list(spec.names),
+        "grid": {k: list(v) for k, v in spec.grid.items()},
+        "samples": spec.samples,
+        "ranges": {k: list(v) for k, v in spec.ranges.items()},
+        "seed": spec.seed,
+        "duration": spec.duration,
+        "ideal": spec.ideal,
+        "chunk": spec.chunk,
+        "faults": list(spec.faults),
+    }
+
+
+#: The TOML file's top-level keys and their types (docs/sweeps.md).
+TOML_KEYS: dict[str, tuple[type, ...]] = {
+    "scenario": (str,),
+    "controllers": (list,),
+    "grid": (dict,),
+    "monte_carlo": (dict,),
+    "duration": (int, float),
+    "ideal": (bool,),
+    "chunk": (int,),
+    "seed": (int,),
+    "faults": (list,),
+}
+#: Keys of the ``[monte_carlo]`` table.
+MONTE_CARLO_KEYS: dict[str, tuple[type, ...]] = {
+    "samples": (int,),
+    "seed": (int,),
+    "ranges": (dict,),
+}
+_TYPE_WORDS = {
+    str: "a text",
+    list: "a list",
+    dict: "a table",
+    int: "an integer",
+    bool: "true or false",
+}
+
+
+def _check_table(
+    table: Mapping[str, Any], schema: Mapping[str, tuple[type, ...]], where: str
+) -> None:
+    """Unknown keys and value types of one TOML table (``where``: its dotted name)."""
+    for key, value in table.items():
+        if key not in schema:
+            raise ValueError(f"unknown key {where + key!r}; allowed: {', '.join(sorted(schema))}")
+        types = schema[key]
+        ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in types)
+        if not ok:
+            want = "a number" if float in types else _TYPE_WORDS[types[0]]
+            raise ValueError(f"key {where + key!r} must be {want}, got {value!r}")
+
+
+def _check_values(table: Mapping[str, Any], where: str, pair: bool) -> None:
+    """Grid values (a list, or one value) or Monte Carlo ranges (``pair``: [low, high])."""
+    for key, value in table.items():
+        if isinstance(value, dict):
+            raise ValueError(f"key '{where}.{key}': a table where values were expected")
+        if pair and not (isinstance(value, list) and len(value) == 2):
+            raise ValueError(f"key '{where}.{key}' must be [low, high], got {value!r}")
+
+
 def read_sweep_file(path: Path) -> SweepSpec:
-    """Reads a sweep TOML file (see docs/sweeps.md).
+    """Reads a sweep TOML file, checked against its schema (see docs/sweeps.md).
 
     Raises:
-        ValueError: The file does not parse, or names an unknown key or parameter.
+        ValueError: The file does not parse, names an unknown key or parameter, or gives a
+            value of the wrong type (one line naming the key).
     """
     try:
         data = tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"sweep file {str(path)!r} does not parse: {exc}") from None
-    known = {
-        "scenario",
-        "controllers",
-        "grid",
-        "monte_carlo",
-        "duration",
-        "ideal",
-        "chunk",
-        "seed",
-        "faults",
-    }
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ValueError(
-            f"unknown key {unknown[0]!r} in {str(path)!r}; allowed: {', '.join(sorted(known))}"
+    try:
+        _check_table(data, TOML_KEYS, "")
+        if "scenario" not in data:
+            raise ValueError("no 'scenario'")
+        mc = data.get("monte_carlo", {})
+        _check_table(mc, MONTE_CARLO_KEYS, "monte_carlo.")
+        if "seed" in data and "seed" in mc:
+            raise ValueError("give 'seed' once (top level or [monte_carlo], not both)")
+        grid = _dotted(data.get("grid", {}))
+        ranges = _dotted(mc.get("ranges", {}))
+        _check_values(grid, "grid", pair=False)
+        _check_values(ranges, "monte_carlo.ranges", pair=True)
+        return SweepSpec(
+            scenario=data["scenario"],
+            controllers=tuple(data.get("controllers", ())),
+            grid={k: tuple(v) if isinstance(v, list) else (v,) for k, v in grid.items()},
+            samples=mc.get("samples", 0),
+            ranges={k: tuple(v) for k, v in ranges.items()},
+            seed=data.get("seed", mc.get("seed", 0)),
+            duration=data.get("duration"),
+            ideal=data.get("ideal"),
+            chunk=data.get("chunk", 64),
+            faults=tuple(data.get("faults", ())),
         )
-    if "scenario" not in data:
-        raise ValueError(f"sweep file {str(path)!r} has no 'scenario'")
-    mc = data.get("monte_carlo", {})
-    grid = _dotted(data.get("grid", {}))
-    faults = data.get("faults", [])
-    return SweepSpec(
-        scenario=data["scenario"],
-        controllers=tuple(data.get("controllers", ())),
-        grid={k: tuple(v) if isinstance(v, list) else (v,) for k, v in grid.items()},
-        samples=mc.get("samples", 0),
-        ranges={k: tuple(v) for k, v in _dotted(mc.get("ranges", {})).items()},
-        seed=data.get("seed", mc.get("seed", 0)),
-        duration=data.get("duration"),
-        ideal=data.get("ideal"),
-        chunk=data.get("chunk", 64),
-        faults=tuple(faults) if isinstance(faults, list) else faults,
-    )
+    except ValueError as err:
+        raise ValueError(f"sweep file {str(path)!r}: {err}") from None
+
+
+def _is_number(value: Any) -> bool:
+    """An int or float, not a bool (``True`` is an int in Python)."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _dotted(table: Mapping[str, Any]) -> dict[str, Any]:
