@@ -186,25 +186,25 @@ def test_full_disk_mid_sweep_exit_3_whole_rows(tmp_path):
 
 
 def test_first_chunk_failing_still_gives_metric_columns(tmp_path):
+    """The header comes from the spec: a first chunk whose variants all fail has no metrics."""
+    law = tmp_path / "nan_law.py"
+    law.write_text(
+        "import numpy as np\n"
+        "from twin.controllers.passive import SlidingMode\n"
+        "class NanLaw(SlidingMode):\n"
+        "    def __call__(self, obs):\n"
+        "        return np.full_like(super().__call__(obs), np.nan)\n"
+    )
     out = tmp_path / "s"
+    args = ["paper-sim", "--controller", f"{law}:NanLaw"]
     proc = _sweep(
-        "paper-sim",
-        "--controller",
-        "smc",
-        "--grid",
-        "q0=2.1,2.09,0",
-        "--duration",
-        "1",
-        "--chunk",
-        "1",
-        "--out",
-        str(out),
+        *args, "--grid", "q0=0,0.1", "--duration", "0.3", "--chunk", "1", "--out", str(out)
     )
     assert proc.returncode == 0, proc.stderr
     with (out / "variants.csv").open(newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert rows[0]["failed"] == "True" and rows[0]["rms_error_deg"] == ""
-    assert rows[2]["failed"] == "False" and float(rows[2]["rms_error_deg"]) > 0
+    assert rows[0]["controller"] == "NanLaw" and rows[0]["failed"] == "True"
+    assert all(r["failed"] == "True" and r["rms_error_deg"] == "" for r in rows)
     for column in ("rms_error_deg", "max_torque_nm", "shoulder_min_deg", "stop_hits"):
         assert column in rows[0]
 

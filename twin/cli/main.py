@@ -289,6 +289,8 @@ def _sweep_spec(args: argparse.Namespace) -> object:
     for item in args.grid:
         name, _, values = item.partition("=")
         name = name.strip()
+        if name in grid:
+            raise ValueError(f"--grid {name} is given twice")
         try:
             grid[name] = tuple(parse_param(name, v) for v in values.split(",") if v.strip())
         except ValueError:
@@ -297,6 +299,8 @@ def _sweep_spec(args: argparse.Namespace) -> object:
     for item in args.range:
         name, _, bounds = item.partition("=")
         low, sep, high = bounds.partition(":")
+        if name.strip() in ranges:
+            raise ValueError(f"--range {name.strip()} is given twice")
         try:
             ranges[name.strip()] = (float(low), float(high)) if sep else ()  # type: ignore
         except ValueError:

@@ -187,7 +187,9 @@ def metric_names(spec: SweepSpec) -> list[str]:
 
     Each controller runs the scenario's nominal plant for ``DRY_RUN_S`` with variant 0's
     ``ctrl.*`` values through :func:`run_group`, the code the sweep runs, so the names are
-    those the real rows have; :data:`CONDITIONAL_METRICS` are added after them.
+    those the real rows have (a controller that fails in the dry run is replaced by the
+    scenario's first default controller: the names depend on the scenario kind, not the
+    law); :data:`CONDITIONAL_METRICS` are added after them.
     """
     scenario = get_scenario(spec.scenario)
     dry = dataclasses.replace(spec, duration=DRY_RUN_S, faults=spec.faults)
@@ -197,6 +199,9 @@ def metric_names(spec: SweepSpec) -> list[str]:
         cspec = parse_controller(text)
         ctrl = {k: v for k, v in values_for(cspec, scenario, first).items() if is_ctrl(k)}
         row = run_group(dry, scenario, cspec, [ctrl], [0])[0]
+        if row["failed"]:  # e.g. a law that fails at once: the names are the scenario's
+            stock = parse_controller(scenario.controllers[0])
+            row = run_group(dry, scenario, stock, [{}], [0])[0]
         names.update(dict.fromkeys(k for k in row if k not in ("failed", "reason")))
     names.update(dict.fromkeys(CONDITIONAL_METRICS))
     return list(names)

@@ -258,7 +258,7 @@ TOML_KEYS: dict[str, tuple[type, ...]] = {
     "ideal": (bool,),
     "chunk": (int,),
     "seed": (int,),
-    "faults": (list,),
+    "faults": (list, str),  # a text is refused by SweepSpec, naming the fault syntax
 }
 #: Keys of the ``[monte_carlo]`` table.
 MONTE_CARLO_KEYS: dict[str, tuple[type, ...]] = {
@@ -331,7 +331,7 @@ def read_sweep_file(path: Path) -> SweepSpec:
             duration=data.get("duration"),
             ideal=data.get("ideal"),
             chunk=data.get("chunk", 64),
-            faults=tuple(data.get("faults", ())),
+            faults=tuple(faults) if isinstance(faults := data.get("faults", ()), list) else faults,
         )
     except ValueError as err:
         raise ValueError(f"sweep file {str(path)!r}: {err}") from None
