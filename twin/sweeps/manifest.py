@@ -51,7 +51,7 @@ def model_hash() -> str:
 
     The files as shipped; what a run changes in them (``PlantConfig``) is in the spec.
     """
-    from models import ROBOT_XML, SCENE_XML
+    from twin.models import ROBOT_XML, SCENE_XML
 
     digest = hashlib.sha256()
     for path in (SCENE_XML, ROBOT_XML):
