@@ -81,3 +81,23 @@ def check_writable(folder: Path | str) -> None:
         probe.unlink()
     except OSError as err:
         raise describe(folder, err, "write into") from None
+
+
+def check_file(path: Path | str) -> None:
+    """Checks before any work that ``path`` can be written atomically.
+
+    Its folder must be writable (:func:`check_writable`) and the temporary name beside it
+    creatable: a name too long for the file system is refused here, not after the work.
+
+    Raises:
+        OutputError: The file cannot be written (one line naming it and the reason).
+    """
+    path = Path(path)
+    check_writable(path.parent)
+    tmp = _tmp_name(path)
+    try:
+        with open(tmp, "wb"):
+            pass
+        tmp.unlink()
+    except OSError as err:
+        raise describe(path, err) from None

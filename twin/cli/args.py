@@ -70,21 +70,47 @@ def seed(text: str) -> int:
 
 
 def out_file(text: str) -> Path:
-    """A file to write, in a folder that exists."""
+    """A file to write, in a folder that exists.
+
+    A name the file system cannot even look up (too long, ...) is passed on: the check of
+    the outputs before any work (``twin.fileio.check_file``) reports it, exit status 3.
+    """
     path = Path(text)
-    if not path.parent.is_dir():
+    try:
+        parent, folder = path.parent.is_dir(), path.is_dir()
+    except OSError:
+        return path
+    if not parent:
         raise argparse.ArgumentTypeError(f"folder {str(path.parent)!r} does not exist")
-    if path.is_dir():
+    if folder:
         raise argparse.ArgumentTypeError(f"{text!r} is a folder, expected a file path")
     return path
 
 
+def out_file_named(suffix: str) -> Callable[[str], Path]:
+    """An argument type: :func:`out_file` whose name ends in ``suffix`` (any case).
+
+    ``--npz out.json`` is refused instead of writing ``out.json.npz`` or a zip named .json.
+    """
+
+    def check(text: str) -> Path:
+        if not text.lower().endswith(suffix) or len(Path(text).name) <= len(suffix):
+            raise argparse.ArgumentTypeError(f"needs a {suffix} file name, got {text!r}")
+        return out_file(text)
+
+    return check
+
+
 def out_dir(text: str) -> Path:
-    """A folder to write into (created if its parent exists)."""
+    """A folder to write into (created if its parent exists; checked before the work)."""
     path = Path(text)
-    if path.exists() and not path.is_dir():
+    try:
+        exists, folder, parent = path.exists(), path.is_dir(), path.parent.is_dir()
+    except OSError:
+        return path  # e.g. a name too long: the check before the work reports it
+    if exists and not folder:
         raise argparse.ArgumentTypeError(f"{text!r} exists and is not a folder")
-    if not path.exists() and not path.parent.is_dir():
+    if not exists and not parent:
         raise argparse.ArgumentTypeError(f"parent folder {str(path.parent)!r} does not exist")
     return path
 
@@ -94,7 +120,11 @@ def existing(kind: str) -> Callable[[str], Path]:
 
     def check(text: str) -> Path:
         path = Path(text)
-        if not path.is_file():
+        try:
+            found = path.is_file()
+        except OSError as err:  # a name too long, ...
+            raise argparse.ArgumentTypeError(f"cannot read {text!r}: {err.strerror}") from None
+        if not found:
             raise argparse.ArgumentTypeError(f"no such {kind} file {text!r}")
         return path
 
@@ -102,4 +132,5 @@ def existing(kind: str) -> Callable[[str], Path]:
 
 
 toml_file, rrd_file = existing("sweep"), existing("recording")
+json_out, npz_out, rrd_out = (out_file_named(s) for s in (".json", ".npz", ".rrd"))
 count = seed  # a non-negative integer

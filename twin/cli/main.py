@@ -1,19 +1,31 @@
 """The ``twin`` command line.
 
-Exit status: 0 done; 1 the simulation failed (what was computed is still written);
-2 bad usage, with one line on stderr naming the argument and the allowed values.
+Exit status: 0 done; 1 the simulation failed (what was computed is still written), or an
+internal error (one line asking for a report); 2 bad usage, with one line on stderr naming
+the argument and the allowed values; 3 (:data:`EXIT_OUTPUT`) an output could not be
+written: an operating-system error (full disk, read-only, permission, name too long, stdout
+on a full device; a closed stdout pipe exits 3 without a message); 130 interrupted.
+No exception ends in a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from twin.cli import args as args_t
 from twin.cli.args import Parser
+from twin.fileio import OutputError, check_file, check_writable
+
+#: Exit status of an output that could not be written (an operating-system error).
+EXIT_OUTPUT = 3
+#: Exit status of an unexpected exception (reported as an internal error, one line).
+EXIT_INTERNAL = 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,15 +56,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
     run.add_argument("--target-elbow", type=args_t.angle, help="step/position: elbow target [deg]")
     run.add_argument("--target-shoulder", type=args_t.angle, help="position: shoulder target [deg]")
-    run.add_argument("--json", type=args_t.out_file, help="write the metrics as JSON")
-    run.add_argument("--npz", type=args_t.out_file, help="write the full log as .npz")
-    run.add_argument("--rrd", type=args_t.out_file, help="write a Rerun recording (.rrd)")
+    run.add_argument("--json", type=args_t.json_out, help="write the metrics as JSON")
+    run.add_argument("--npz", type=args_t.npz_out, help="write the full log as .npz")
+    run.add_argument("--rrd", type=args_t.rrd_out, help="write a Rerun recording (.rrd)")
 
     rep = sub.add_parser("reproduce", help="run every paper scenario and judge the claims")
     rep.add_argument(
         "--out", type=args_t.out_dir, help="folder for logs (.npz), recordings (.rrd), claims"
     )
-    rep.add_argument("--json", type=args_t.out_file, help="write scenarios and claims as JSON")
+    rep.add_argument("--json", type=args_t.json_out, help="write scenarios and claims as JSON")
     rep.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
 
     sweep = sub.add_parser("sweep", help="grid / Monte Carlo robustness sweep (batched)")
@@ -403,10 +415,14 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _view(args: argparse.Namespace) -> int:
-    import os
     import shutil
     import subprocess
 
+    from twin.viz.recording import recording_problem
+
+    problem = recording_problem(args.file)
+    if problem is not None:
+        return _fail_usage("view", f"{str(args.file)!r} {problem}")
     display = sys.platform in ("darwin", "win32") or bool(
         os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     )
@@ -420,19 +436,128 @@ def _view(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``twin`` console script."""
+HANDLERS = {
+    "list": _list,
+    "run": _run,
+    "reproduce": _reproduce,
+    "report": _report,
+    "sweep": _sweep,
+    "score": _score,
+    "view": _view,
+}
+
+
+def _outputs(args: argparse.Namespace) -> tuple[list[tuple[str, Path]], list[Path]]:
+    """The files a command writes, as (option, path), and the folders it writes into."""
+    from twin.cli.output import reproduce_files
+
+    files = [(f"--{o}", getattr(args, o)) for o in ("json", "npz", "rrd") if getattr(args, o, None)]
+    out = getattr(args, "out", None)
+    folders = [] if out is None else [out]
+    if out is not None and args.command == "reproduce":
+        files += [("--out", p) for p in reproduce_files(out)]
+    return files, folders
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Before any work: no two outputs on one path, every output location writable.
+
+    Raises:
+        ValueError: Two options name the same file (bad usage, exit 2).
+        twin.fileio.OutputError: A location cannot be written (exit 3).
+    """
+    files, folders = _outputs(args)
+    seen: dict[str, str] = {}
+    for option, path in files:
+        key = os.path.realpath(path)
+        if key in seen:
+            raise ValueError(f"{seen[key]} and {option} would both write {str(path)!r}")
+        seen[key] = option
+    for folder in folders:
+        check_writable(folder)
+    for _, path in files:
+        check_file(path)
+
+
+def _silence_stdout() -> None:
+    """Points stdout at /dev/null, so that Python's final flush cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout closed or not a file: nothing left to flush
+        pass
+
+
+def _stdout_failed() -> bool:
+    """True if stdout cannot be written (its pending output fails to flush)."""
+    try:
+        sys.stdout.flush()
+    except (OSError, ValueError):
+        return True
+    return False
+
+
+def _failed(prog: str, err: BaseException) -> int:
+    """One line on stderr for an exception that ended ``prog`` (``twin run``); its status."""
+    if isinstance(err, BrokenPipeError) or (
+        isinstance(err, OSError) and err.filename is None and _stdout_failed()
+    ):
+        _silence_stdout()
+        if isinstance(err, BrokenPipeError):
+            return EXIT_OUTPUT  # a closed pipe (twin list | head -1): quietly, as cat does
+        line = f"cannot write '<stdout>': {err.strerror}"
+        status = EXIT_OUTPUT
+    elif isinstance(err, OutputError):
+        line, status = str(err), EXIT_OUTPUT
+    elif isinstance(err, OSError):
+        where = "" if err.filename is None else f" {str(err.filename)!r}"
+        line, status = f"operating-system error{where}: {err.strerror or err}", EXIT_OUTPUT
+    elif isinstance(err, KeyboardInterrupt):
+        line, status = "interrupted", 130
+    else:
+        text = " ".join(str(err).split())
+        line = f"internal error: {type(err).__name__}: {text} (please report)"
+        status = EXIT_INTERNAL
+    try:
+        sys.stderr.write(f"{prog}: {line}\n")
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+    return status
+
+
+def _prog(argv: Sequence[str] | None) -> str:
+    """``twin CMD`` for the subcommand named in ``argv`` (known before the parser runs)."""
+    words = sys.argv[1:] if argv is None else argv
+    command = next((w for w in words if w in HANDLERS), None)
+    return "twin" if command is None else f"twin {command}"
+
+
+def _dispatch(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
-    handlers = {
-        "list": _list,
-        "run": _run,
-        "reproduce": _reproduce,
-        "report": _report,
-        "sweep": _sweep,
-        "score": _score,
-        "view": _view,
-    }
-    return handlers[args.command](args)
+    try:
+        _check_outputs(args)
+    except ValueError as err:
+        return _fail_usage(args.command, str(err))
+    return HANDLERS[args.command](args)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``twin`` console script; its exit status (see the module).
+
+    Every exception ends as one line on stderr (:func:`_failed`), and stdout is flushed
+    here, so a full device or a closed pipe is reported before Python's exit.
+    """
+    prog = _prog(argv)
+    try:
+        try:
+            status = _dispatch(argv)
+        except SystemExit as stop:  # the parser: usage errors, --help
+            status = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
+        sys.stdout.flush()
+    except BaseException as err:  # the command line shows no traceback
+        return _failed(prog, err)
+    return status
 
 
 if __name__ == "__main__":

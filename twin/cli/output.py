@@ -1,4 +1,11 @@
-"""Writing results: metrics JSON, full logs as .npz, and the printed metrics table."""
+"""Writing results: metrics JSON, full logs as .npz, and the printed metrics table.
+
+Every file goes through :mod:`twin.fileio`: written to a temporary name in its folder,
+flushed to disk and renamed into place, so a failed write (full disk, ...) leaves the
+previous file or none, and raises :class:`twin.fileio.OutputError` (one line).  The files
+of one command are written smallest first (JSON, then the logs, then the recordings), and
+the first failure stops: the files written before it are complete and stay.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from twin.fileio import atomic_path, atomic_write
 from twin.scenarios.metrics import HEADLINE
 from twin.scenarios.reproduce import Reproduction
 from twin.scenarios.runs import ScenarioRuns
@@ -30,8 +38,26 @@ def _clean(value: Any) -> Any:
 
 
 def write_json(path: Path, body: dict[str, Any]) -> None:
-    """Writes ``body`` as strict JSON (no NaN)."""
-    path.write_text(json.dumps(_clean(body), indent=2, allow_nan=False) + "\n")
+    """Writes ``body`` as strict JSON (no NaN), atomically.
+
+    Raises:
+        twin.fileio.OutputError: The file cannot be written (one line).
+    """
+    atomic_write(path, json.dumps(_clean(body), indent=2, allow_nan=False) + "\n")
+
+
+def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Writes ``arrays`` as a compressed .npz, atomically (all of them or no file).
+
+    numpy writes to an open file object, so the name is used as given (``np.savez`` given
+    a name appends ``.npz`` to one without it).
+
+    Raises:
+        twin.fileio.OutputError: The file cannot be written (one line).
+    """
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+        fh.flush()
 
 
 def log_arrays(prefix: str, result: SimResult) -> dict[str, np.ndarray]:
@@ -56,7 +82,11 @@ def run_arrays(done: ScenarioRuns) -> dict[str, np.ndarray]:
 
 
 def write_rrd(path: Path, done: ScenarioRuns) -> None:
-    """A Rerun recording of the runs (payload scenario: the nominal runs too)."""
+    """A Rerun recording of the runs (payload scenario: the nominal runs too), atomically.
+
+    Raises:
+        twin.fileio.OutputError: The file cannot be written (one line).
+    """
     from twin.plant.nominal import NOMINAL
     from twin.viz.recording import write_recording
 
@@ -109,25 +139,44 @@ def write_run(
     npz_path: Path | None,
     rrd_path: Path | None = None,
 ) -> None:
-    """Writes a ``twin run``: the JSON, the logs (.npz) and the recording (.rrd)."""
+    """Writes a ``twin run``: the JSON, the logs (.npz) and the recording (.rrd), in order.
+
+    Raises:
+        twin.fileio.OutputError: A file cannot be written (those before it are written).
+    """
     if json_path is not None:
         write_json(json_path, run_body(done))
     if npz_path is not None:
-        np.savez_compressed(npz_path, **run_arrays(done))
+        write_npz(npz_path, run_arrays(done))
     if rrd_path is not None:
         write_rrd(rrd_path, done)
 
 
 def write_reproduce(rep: Reproduction, out_dir: Path | None, json_path: Path | None) -> None:
-    """Writes the reproduce JSON; in ``out_dir`` .npz/.rrd per scenario and reproduce.json."""
+    """Writes the reproduce JSON; in ``out_dir`` reproduce.json, then .npz, then .rrd files.
+
+    The files are those of :func:`reproduce_files`, smallest kind first.
+
+    Raises:
+        twin.fileio.OutputError: A file cannot be written (those before it are written).
+    """
     if json_path is not None:
         write_json(json_path, rep.body)
     if out_dir is not None:
         out_dir.mkdir(exist_ok=True)
-        for name, done in rep.scenarios.items():
-            np.savez_compressed(out_dir / f"{name}.npz", **run_arrays(done))
-            write_rrd(out_dir / f"{name}.rrd", done)
         write_json(out_dir / "reproduce.json", rep.body)
+        for name, done in rep.scenarios.items():
+            write_npz(out_dir / f"{name}.npz", run_arrays(done))
+        for name, done in rep.scenarios.items():
+            write_rrd(out_dir / f"{name}.rrd", done)
+
+
+def reproduce_files(out_dir: Path) -> list[Path]:
+    """The files ``twin reproduce --out OUT_DIR`` writes (reproduce.json, NAME.npz/.rrd)."""
+    from twin.scenarios.reproduce import PAPER_SCENARIOS
+
+    names = [f"{n}.{ext}" for ext in ("npz", "rrd") for n in PAPER_SCENARIOS]
+    return [out_dir / n for n in ("reproduce.json", *names)]
 
 
 def format_metrics(done: ScenarioRuns) -> str:

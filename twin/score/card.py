@@ -4,7 +4,7 @@
 criteria as rows, score with its 95 % Wilson interval); ``scorecard.png`` one panel per
 criterion, the metric against the level per controller with the success threshold drawn;
 ``variants.csv`` / ``variants.jsonl`` every run, as in a sweep.  Each file is written to a
-temporary name in its folder and renamed into place.
+temporary name in its folder and renamed into place (:func:`twin.fileio.atomic_write`).
 """
 
 from __future__ import annotations
@@ -13,12 +13,13 @@ import csv
 import io
 import json
 import math
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from twin.fileio import atomic_write
 
 #: Distinct colours per controller (built-ins fixed; others from the cycle).
 COLORS = {"smc": "#d9541e", "ctc": "#1f6fd1", "pd": "#2e9e4f", "none": "#808080"}
@@ -35,21 +36,6 @@ def _clean(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
-
-
-def write_atomic(path: Path, data: str | bytes) -> None:
-    """Writes ``data`` to ``path`` through a temporary file in the same folder."""
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    mode = "wb" if isinstance(data, bytes) else "w"
-    try:
-        with open(tmp, mode) as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def markdown(card: Mapping[str, Any]) -> str:
@@ -196,6 +182,6 @@ def write_card(out: Path, card: Mapping[str, Any], rows: Sequence[Mapping[str, A
     ):
         if data is None:
             continue
-        write_atomic(out / name, data)
+        atomic_write(out / name, data)
         written.append(out / name)
     return written

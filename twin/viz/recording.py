@@ -32,6 +32,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from twin.controllers.passive import LAMBDA, PHI
+from twin.fileio import atomic_write
 from twin.plant.params import ArmParams
 from twin.sim.log import Event
 from twin.viz.streams import (
@@ -347,11 +348,19 @@ def write_recording(
         payload_mass: Payload mass shown at the tip [kg].
         lam: lambda of the sliding surface (phase-portrait lines).
         phi: Boundary layer Phi [rad/s].
+
+    The stream is kept in memory and written with :func:`twin.fileio.atomic_write`:
+    ``RecordingStream.save`` writes from a background thread, which on a full disk logs
+    several lines on stderr and raises a ``RuntimeError`` without the reason, leaving a cut
+    file in place.
+
+    Raises:
+        twin.fileio.OutputError: The file cannot be written (one line).
     """
     rec = rr.RecordingStream(
         application_id="passive_arm_twin", recording_id=recording_id(title, runs)
     )
-    rec.save(str(path))
+    memory = rec.memory_recording()
     colours = palettes(list(runs))
     streams: dict[str, RunStreams] = {}
     for name, (log, events) in runs.items():
@@ -367,4 +376,57 @@ def write_recording(
         streams[name] = RunStreams(palette, series, frame, box)
     rec.send_blueprint(blueprint(streams), make_active=True, make_default=True)
     rec.flush()
+    data = memory.drain_as_bytes()  # the whole stream, its footer included
     rec.disconnect()
+    atomic_write(path, data)
+
+
+#: How an .rrd file starts and ends (rerun 0.41: a FourCC header, a footer marker and
+#: its 4-byte version at the very end).
+RRD_HEADER, RRD_FOOTER = b"RRF2", b"RRF2FOOT"
+
+
+def recording_problem(path: str | Path) -> str | None:
+    """What is wrong with a recording file, or None if rerun reads it whole.
+
+    Checks the header and the footer (a cut file has none: an interrupted write), then
+    decodes every chunk with ``rerun.chunk.RrdReader`` (about 10 ms per MB).
+
+    Args:
+        path: The file.
+
+    Returns:
+        One line naming the problem (``not a Rerun recording ...``, ``truncated ...``,
+        ``cannot be decoded: ...``), or None.
+    """
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(len(RRD_HEADER))
+            fh.seek(0, 2)
+            size = fh.tell()
+            fh.seek(max(0, size - len(RRD_FOOTER) - 4))
+            tail = fh.read()
+    except OSError as err:
+        return f"cannot be read: {err.strerror}"
+    if head != RRD_HEADER:
+        kind = " (a zip file: an .npz?)" if head.startswith(b"PK") else ""
+        return f"is not a Rerun recording{kind}: it starts with {head!r}, not {RRD_HEADER!r}"
+    if not tail.startswith(RRD_FOOTER):
+        return f"is truncated ({size} bytes, no end-of-recording footer): an interrupted write?"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            reader = RrdReader(str(path))
+            kinds = [e.kind for e in reader.recordings()]
+            for _ in reader.store().stream():
+                pass
+    except Exception as err:  # rerun raises RuntimeError (and ValueError) on bad data
+        first = str(err).splitlines()[0] if str(err) else type(err).__name__
+        return f"cannot be decoded: {first}"
+    if "recording" not in kinds:
+        return "holds no recording (a blueprint only?)"
+    return None

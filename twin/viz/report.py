@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from twin.controllers.passive import LAMBDA, PHI
+from twin.fileio import atomic_path
 from twin.scenarios.runs import Run
 
 DEG = 180.0 / math.pi
@@ -51,7 +52,8 @@ def _save(
     ax.legend(**(legend or {}))
     path = out / f"{name}.png"
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:  # a temporary name: the format is given
+        fig.savefig(tmp, dpi=110, format="png")
     fig.clf()
     return path
 

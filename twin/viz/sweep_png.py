@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from twin.fileio import atomic_path, describe
 from twin.viz.streams import COLORS
 from twin.viz.sweep_data import (
     BAND,
@@ -88,16 +89,24 @@ def write_sweep_pngs(
     Returns:
         The files written, in :data:`PLOTTED` order.
 
+    Each file is written to a temporary name and renamed (:mod:`twin.fileio`).
+
     Raises:
         NoMatplotlibError: matplotlib is not installed (nothing was written or removed).
+        twin.fileio.OutputError: A file cannot be written or removed (one line).
     """
     figures = sweep_figures(rows, grid, ranges, title=title, ignores=ignores)
     for metric in PLOTTED:
-        (out / f"sweep_{metric}.png").unlink(missing_ok=True)
+        stale = out / f"sweep_{metric}.png"
+        try:
+            stale.unlink(missing_ok=True)
+        except OSError as err:
+            raise describe(stale, err, "remove") from None
     paths = []
     for metric, fig in figures.items():
         path = out / f"sweep_{metric}.png"
-        fig.savefig(path)
+        with atomic_path(path) as tmp:  # a temporary name: the format is given
+            fig.savefig(tmp, format="png")
         paths.append(path)
     return paths
 
