@@ -71,16 +71,18 @@ def check_writable(folder: Path | str) -> None:
         OutputError: The folder cannot be created or written (read-only, no space, ...).
     """
     folder = Path(folder)
+    probe = folder / f".twin-write-check.{os.getpid()}"
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / f".twin-write-check.{os.getpid()}"
         with open(probe, "wb") as fh:
             fh.write(b"0")
             fh.flush()
             os.fsync(fh.fileno())
-        probe.unlink()
     except OSError as err:
         raise describe(folder, err, "write into") from None
+    finally:  # a full disk lets the probe be created, then refuses its byte
+        with contextlib.suppress(OSError):
+            probe.unlink()
 
 
 def check_file(path: Path | str) -> None:

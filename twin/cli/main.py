@@ -479,6 +479,36 @@ def _check_outputs(args: argparse.Namespace) -> None:
         check_file(path)
 
 
+#: The name of stdout in messages (``cannot write '<stdout>': No space left on device``).
+STDOUT = "<stdout>"
+
+
+class _NamedStdout:
+    """sys.stdout whose operating-system errors name it (``filename`` ``<stdout>``)."""
+
+    def __init__(self, stream: object) -> None:
+        self.stream = stream
+
+    def write(self, text: str) -> int:
+        """Writes ``text`` to the stream; an OSError gets the filename ``<stdout>``."""
+        try:
+            return self.stream.write(text)
+        except OSError as err:
+            err.filename = err.filename or STDOUT
+            raise
+
+    def flush(self) -> None:
+        """Flushes the stream; an OSError gets the filename ``<stdout>``."""
+        try:
+            self.stream.flush()
+        except OSError as err:
+            err.filename = err.filename or STDOUT
+            raise
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.stream, name)
+
+
 def _silence_stdout() -> None:
     """Points stdout at /dev/null, so that Python's final flush cannot fail again."""
     try:
@@ -488,25 +518,13 @@ def _silence_stdout() -> None:
         pass
 
 
-def _stdout_failed() -> bool:
-    """True if stdout cannot be written (its pending output fails to flush)."""
-    try:
-        sys.stdout.flush()
-    except (OSError, ValueError):
-        return True
-    return False
-
-
 def _failed(prog: str, err: BaseException) -> int:
     """One line on stderr for an exception that ended ``prog`` (``twin run``); its status."""
-    if isinstance(err, BrokenPipeError) or (
-        isinstance(err, OSError) and err.filename is None and _stdout_failed()
-    ):
+    if isinstance(err, OSError) and err.filename == STDOUT:
         _silence_stdout()
         if isinstance(err, BrokenPipeError):
             return EXIT_OUTPUT  # a closed pipe (twin list | head -1): quietly, as cat does
-        line = f"cannot write '<stdout>': {err.strerror}"
-        status = EXIT_OUTPUT
+        line, status = f"cannot write {STDOUT!r}: {err.strerror}", EXIT_OUTPUT
     elif isinstance(err, OutputError):
         line, status = str(err), EXIT_OUTPUT
     elif isinstance(err, OSError):
@@ -548,7 +566,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     Every exception ends as one line on stderr (:func:`_failed`), and stdout is flushed
     here, so a full device or a closed pipe is reported before Python's exit.
     """
-    prog = _prog(argv)
+    prog, stdout = _prog(argv), sys.stdout
+    sys.stdout = _NamedStdout(stdout)  # type: ignore[assignment]
     try:
         try:
             status = _dispatch(argv)
@@ -557,6 +576,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()
     except BaseException as err:  # the command line shows no traceback
         return _failed(prog, err)
+    finally:
+        sys.stdout = stdout
     return status
 
 
