@@ -133,7 +133,7 @@ def test_list_one_line_each(capsys):
 
 def test_view_without_display_prints_web_viewer_command(tmp_path, monkeypatch, capsys):
     rrd = tmp_path / "x.rrd"
-    rrd.write_bytes(b"")
+    assert main(["run", "step", "--duration", "0.2", "--rrd", str(rrd)]) == 0  # a valid one
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.setattr("sys.platform", "linux")

@@ -309,7 +309,7 @@ def test_view_accepts_a_valid_recording(recording):
         (lambda b: b[:-1], "is truncated"),
         (lambda b: np.random.default_rng(0).bytes(20_000), "is not a Rerun recording"),
         (lambda b: b[:300_000] + bytes(100_000) + b[400_000:], "cannot be decoded"),
-        (lambda b: b"", "is not a Rerun recording"),
+        (lambda b: b"", "is empty"),
     ],
     ids=["half", "last-byte", "random", "zeroed-middle", "empty"],
 )

@@ -412,6 +412,8 @@ def recording_problem(path: str | Path) -> str | None:
             tail = fh.read()
     except OSError as err:
         return f"cannot be read: {err.strerror}"
+    if size == 0:
+        return "is empty"
     if head != RRD_HEADER:
         kind = " (a zip file: an .npz?)" if head.startswith(b"PK") else ""
         return f"is not a Rerun recording{kind}: it starts with {head!r}, not {RRD_HEADER!r}"
