@@ -133,8 +133,8 @@ def test_a_full_disk_is_refused_before_the_work(tmp_path, argv):
     "snippet",
     [
         "from twin.viz.report import _plt, _save; plt = _plt(); fig, ax = plt.subplots("
-        "figsize=(40, 40)); ax.plot(np.random.default_rng(0).random((400, 400)))\n"
-        "_save(fig, ax, Path(sys.argv[1]), 'fig', title='x')",
+        "figsize=(6, 6)); ax.imshow(np.random.default_rng(0).random((300, 300)), label='x')\n"
+        "_save(fig, ax, Path(sys.argv[1]), 'fig', title='x')",  # noise: a PNG > 20 KB
         "from twin.viz import sweep_png\n"
         "rows = [dict(variant=i, controller='smc', payload_mass=float(i), failed=False, "
         "reason='', rms_error_deg=float(i)) for i in range(3)]\n"
@@ -145,6 +145,31 @@ def test_a_full_disk_is_refused_before_the_work(tmp_path, argv):
 )
 def test_pngs_on_a_full_disk(tmp_path, snippet):
     """The PNG writers (twin report's figures, a sweep's pictures) through twin.fileio."""
+    assert full_disk_snippet(tmp_path, snippet) == {}  # no PNG, no temporary file
+
+
+@needs_mount
+def test_scorecard_files_on_a_full_disk(tmp_path):
+    """twin score's files: those that fit are whole, the CSV that does not is absent."""
+    snippet = (
+        "from twin.score import card as c; c.figure = lambda *a, **k: None  # no PNGs\n"
+        "crit = dict(ci=[0.1, 0.9], score=0.5, runs=2)\n"
+        "card = dict(scenario='tracking', quick=True, success='|e| < 1 deg', controllers="
+        "dict(smc=dict(criteria=dict(payload=crit), overall=0.5)))\n"
+        "rows = [dict(run=i, controller='smc', rms_error_deg=i / 7) for i in range(5000)]\n"
+        "c.write_card(Path(sys.argv[1]), card, rows)"
+    )
+    files = full_disk_snippet(tmp_path, snippet)
+    assert sorted(files) == ["scorecard.json", "scorecard.md"]  # written before the CSV
+    assert json.loads(files["scorecard.json"])["controllers"]["smc"]["overall"] == 0.5
+    assert files["scorecard.md"].decode().endswith("| **overall** (mean) | **0.50** |\n")
+
+
+def full_disk_snippet(tmp_path: Path, snippet: str) -> dict[str, bytes]:
+    """Runs ``snippet`` (Python; ``sys.argv[1]`` = a full 20 KB tmpfs) in a mount namespace.
+
+    It must end in an OutputError naming ENOSPC, no traceback.  Returns what is left.
+    """
     code = (
         "import sys; from pathlib import Path; import numpy as np\n"
         "from twin.fileio import OutputError\ntry:\n"
@@ -161,7 +186,7 @@ def test_pngs_on_a_full_disk(tmp_path, snippet):
     proc = subprocess.run(["unshare", "-m", "sh", "-c", script], capture_output=True, text=True)
     assert "Traceback" not in proc.stderr, proc.stderr
     assert "No space left on device" in proc.stdout, proc.stdout
-    assert list(keep.iterdir()) == []  # no PNG, no temporary file
+    return {p.name: p.read_bytes() for p in keep.iterdir()}
 
 
 # -- a read-only folder: refused before any simulation ------------------------------------
