@@ -71,13 +71,35 @@ def check_writable(folder: Path | str) -> None:
         OutputError: The folder cannot be created or written (read-only, no space, ...).
     """
     folder = Path(folder)
+    probe = folder / f".twin-write-check.{os.getpid()}"
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / f".twin-write-check.{os.getpid()}"
         with open(probe, "wb") as fh:
             fh.write(b"0")
             fh.flush()
             os.fsync(fh.fileno())
-        probe.unlink()
     except OSError as err:
         raise describe(folder, err, "write into") from None
+    finally:  # a full disk lets the probe be created, then refuses its byte
+        with contextlib.suppress(OSError):
+            probe.unlink()
+
+
+def check_file(path: Path | str) -> None:
+    """Checks before any work that ``path`` can be written atomically.
+
+    Its folder must be writable (:func:`check_writable`) and the temporary name beside it
+    creatable: a name too long for the file system is refused here, not after the work.
+
+    Raises:
+        OutputError: The file cannot be written (one line naming it and the reason).
+    """
+    path = Path(path)
+    check_writable(path.parent)
+    tmp = _tmp_name(path)
+    try:
+        with open(tmp, "wb"):
+            pass
+        tmp.unlink()
+    except OSError as err:
+        raise describe(path, err) from None
