@@ -4,7 +4,8 @@ Exit status: 0 done; 1 the simulation failed (what was computed is still written
 internal error (one line asking for a report); 2 bad usage, with one line on stderr naming
 the argument and the allowed values; 3 (:data:`EXIT_OUTPUT`) an output could not be
 written: an operating-system error (full disk, read-only, permission, name too long, stdout
-on a full device; a closed stdout pipe exits 3 without a message); 130 interrupted.
+on a full device; a closed stdout pipe exits 3 without a message); 130 interrupted
+(SIGINT), 143 terminated (SIGTERM; a sweep stops at a chunk boundary).
 No exception ends in a traceback.
 """
 
@@ -359,7 +360,7 @@ def _sweep(args: argparse.Namespace) -> int:
         return _fail_usage("sweep", str(err))
     except OutputError as err:
         print(f"twin sweep: {err}", file=sys.stderr)
-        return 3
+        return EXIT_OUTPUT
     except SweepInterrupted as stop:
         print(f"twin sweep: {stop}", file=sys.stderr)
         return 128 + stop.signum
