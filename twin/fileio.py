@@ -65,15 +65,22 @@ def atomic_write(path: Path | str, data: str | bytes) -> None:
 
 
 def check_writable(folder: Path | str) -> None:
-    """Checks before any work that a file can be created in ``folder`` (created if missing).
+    """Checks before any work that a file can be created in ``folder``.
+
+    A missing folder is not created here (a command refused later leaves nothing behind):
+    its nearest existing ancestor, where it would be made, is probed instead.
 
     Raises:
         OutputError: The folder cannot be created or written (read-only, no space, ...).
     """
     folder = Path(folder)
-    probe = folder / f".twin-write-check.{os.getpid()}"
+    target = folder
+    while not target.exists() and target != target.parent:
+        target = target.parent
+    probe = target / f".twin-write-check.{os.getpid()}"
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        if not target.is_dir():
+            raise NotADirectoryError(20, "Not a directory", str(target))
         with open(probe, "wb") as fh:
             fh.write(b"0")
             fh.flush()
@@ -98,8 +105,15 @@ def check_file(path: Path | str) -> None:
     check_writable(path.parent)
     tmp = _tmp_name(path)
     try:
-        with open(tmp, "wb"):
-            pass
-        tmp.unlink()
+        if path.parent.is_dir():
+            with open(tmp, "wb"):
+                pass
+            tmp.unlink()
+            return
+        ancestor = path.parent  # the folder is made later: judge the name by its length
+        while not ancestor.exists():
+            ancestor = ancestor.parent
+        if len(tmp.name.encode()) > os.pathconf(ancestor, "PC_NAME_MAX"):
+            raise OSError(36, "File name too long", str(path))
     except OSError as err:
         raise describe(path, err) from None
