@@ -87,6 +87,17 @@ def build_parser() -> argparse.ArgumentParser:
         required=True,
         help="folder for variants.csv/.jsonl, summary.json/.csv, sweep_METRIC.png",
     )
+    sweep.add_argument(
+        "--engine",
+        choices=["local", "ray"],
+        default="local",
+        help="where chunks run: this process (local) or Ray tasks (ray; needs [ray])",
+    )
+    sweep.add_argument(
+        "--address",
+        metavar="HOST:PORT",
+        help="--engine ray: join the cluster whose head is here (default: an embedded Ray)",
+    )
 
     _score_parser(sub)
 
@@ -301,12 +312,34 @@ def _sweep_spec(args: argparse.Namespace) -> object:
     )
 
 
+def _sweep_engine(args: argparse.Namespace) -> object | None:
+    """The sweep's engine: None (local) or a started/joined ``RayEngine``.
+
+    Raises:
+        ValueError: ``--address`` without ``--engine ray``, a malformed address, Ray not
+            installed, or a cluster that cannot be reached or joined (one line each).
+    """
+    if args.engine != "ray":
+        if args.address is not None:
+            raise ValueError("--address needs --engine ray")
+        return None
+    from twin.sweeps.ray_engine import RayEngine, RayEngineError, parse_address
+
+    if args.address is not None:
+        parse_address(args.address)
+    try:
+        return RayEngine(args.address)
+    except RayEngineError as err:
+        raise ValueError(str(err)) from None
+
+
 def _sweep(args: argparse.Namespace) -> int:
     import json as _json
 
     from twin.cli.progress import ProgressBar
     from twin.scenarios.registry import get_scenario
     from twin.sim.contract import ControllerError
+    from twin.sweeps.ray_engine import RayEngineError
     from twin.sweeps.run import run_sweep
 
     try:
@@ -318,10 +351,20 @@ def _sweep(args: argparse.Namespace) -> int:
         print(f"twin sweep: warning: duration {past}", file=sys.stderr)
     start = time.perf_counter()
     try:
+        engine = _sweep_engine(args)
+    except ValueError as err:  # bad --address, Ray missing or out of reach
+        return _fail_usage("sweep", str(err))
+    try:
         with ProgressBar(f"twin sweep {spec.scenario}", "variant") as bar:
-            summary = run_sweep(spec, args.out, progress=bar)
+            summary = run_sweep(spec, args.out, progress=bar, engine=engine)
     except (ControllerError, ValueError) as err:  # a controller or a model refused at run time
         return _fail_usage("sweep", str(err))
+    except RayEngineError as err:  # Ray lost a chunk for good (worker/node deaths)
+        print(f"twin sweep: error: {err}", file=sys.stderr)
+        return 1
+    finally:
+        if engine is not None:
+            engine.close()
     for name, block in summary["controllers"].items():
         m = block["metrics"].get("rms_error_deg")
         text = (
