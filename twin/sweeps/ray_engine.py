@@ -90,7 +90,8 @@ class RayEngine:
 
     Args:
         address: ``HOST:PORT`` of a running cluster's head (the GCS port of ``ray start
-            --head --port``), or None for an embedded Ray stopped at :meth:`close`.
+            --head --port``), or None for an embedded Ray stopped at :meth:`close` (or the
+            Ray this process already initialised, e.g. with a ``runtime_env``: kept).
         threads: CPUs reserved per task (the batch's threads; 2).
         max_retries: Reruns of a chunk whose worker died.
 
@@ -106,11 +107,15 @@ class RayEngine:
         except ImportError:
             raise RayEngineError("--engine ray needs Ray: pip install -e '.[ray]'") from None
         self._ray = ray
-        self._owned = address is None
+        #: Ray already initialised by the caller (e.g. with a runtime_env): used, not closed.
+        self._external = ray.is_initialized()
         self._tmp: str | None = None
         self._env: dict[str, str | None] = {}
         try:
-            self._start() if self._owned else self._connect(address)  # type: ignore[arg-type]
+            if address is not None:
+                self._connect(address)
+            elif not self._external:
+                self._start()
         except BaseException:
             self.close()
             raise
@@ -135,6 +140,8 @@ class RayEngine:
     def _connect(self, address: str) -> None:
         """Joins the cluster whose head is at ``address`` (checked with a TCP connect first)."""
         host, port = parse_address(address)
+        if self._external:
+            raise RayEngineError("Ray is already initialised here: give no address")
         _reachable(host, port)
         self._init(address=f"{host}:{port}")
 
@@ -211,9 +218,13 @@ class RayEngine:
             raise RayEngineError(f"a sweep chunk was lost on Ray: {text}") from None
 
     def close(self) -> None:
-        """Shuts the embedded Ray down (a joined cluster is only disconnected from)."""
-        with contextlib.suppress(Exception):
-            self._ray.shutdown()
+        """Shuts the embedded Ray down (a joined cluster is only disconnected from).
+
+        A Ray the caller had initialised before is left as it is.
+        """
+        if not self._external:
+            with contextlib.suppress(Exception):
+                self._ray.shutdown()
         for key, old in self._env.items():
             if old is None:
                 os.environ.pop(key, None)
