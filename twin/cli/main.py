@@ -68,6 +68,22 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--json", type=args_t.json_out, help="write scenarios and claims as JSON")
     rep.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
 
+    _sweep_parser(sub)
+    _score_parser(sub)
+
+    report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
+    report.add_argument("--out", type=args_t.out_dir, required=True, help="folder for the PNGs")
+    report.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
+
+    view = sub.add_parser("view", help="open a recording (native viewer, or how to serve it)")
+    view.add_argument("file", type=args_t.rrd_file, help="a .rrd file")
+
+    return parser
+
+
+def _sweep_parser(sub: argparse._SubParsersAction) -> None:
+    from twin.scenarios.registry import SCENARIOS
+
     sweep = sub.add_parser("sweep", help="grid / Monte Carlo robustness sweep (batched)")
     sweep.add_argument(
         "scenario", nargs="?", choices=list(SCENARIOS), help="scenario (or give --file)"
@@ -125,17 +141,6 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="HOST:PORT",
         help="--engine ray: join the cluster whose head is here (default: an embedded Ray)",
     )
-
-    _score_parser(sub)
-
-    report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
-    report.add_argument("--out", type=args_t.out_dir, required=True, help="folder for the PNGs")
-    report.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
-
-    view = sub.add_parser("view", help="open a recording (native viewer, or how to serve it)")
-    view.add_argument("file", type=args_t.rrd_file, help="a .rrd file")
-
-    return parser
 
 
 def _score_parser(sub: argparse._SubParsersAction) -> None:
