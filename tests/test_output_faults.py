@@ -13,6 +13,7 @@ import json
 import os
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -365,3 +366,17 @@ def test_an_unexpected_exception_is_one_line_and_exit_1(monkeypatch, capsys):
     assert main(["list"]) == 1
     line = one_line(capsys.readouterr().err)
     assert line == "twin list: internal error: KeyError: 'boom\\nsecond line' (please report)"
+
+
+def test_sigterm_outside_a_sweep_is_one_line_143(tmp_path):
+    """A long command (reproduce) stopped by SIGTERM: one line, exit 143, no traceback."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "twin", "reproduce", "--json", str(tmp_path / "r.json")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(3.0)  # inside the simulation (reproduce takes ~11 s alone)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143
+    assert err.strip().splitlines() == ["twin reproduce: terminated (SIGTERM)"]
+    assert not (tmp_path / "r.json").exists()  # nothing half-written

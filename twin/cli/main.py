@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -623,6 +624,14 @@ def _silence_stdout() -> None:
         pass
 
 
+class Terminated(BaseException):
+    """SIGTERM outside a sweep (a sweep stops at its chunk boundary on its own)."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated
+
+
 def _failed(prog: str, err: BaseException) -> int:
     """One line on stderr for an exception that ended ``prog`` (``twin run``); its status."""
     if isinstance(err, OSError) and err.filename == STDOUT:
@@ -635,6 +644,8 @@ def _failed(prog: str, err: BaseException) -> int:
     elif isinstance(err, OSError):
         where = "" if err.filename is None else f" {str(err.filename)!r}"
         line, status = f"operating-system error{where}: {err.strerror or err}", EXIT_OUTPUT
+    elif isinstance(err, Terminated):
+        line, status = "terminated (SIGTERM)", 143
     elif isinstance(err, KeyboardInterrupt):
         line, status = "interrupted", 130
     else:
@@ -673,6 +684,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     prog, stdout = _prog(argv), sys.stdout
     sys.stdout = _NamedStdout(stdout)  # type: ignore[assignment]
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         try:
             status = _dispatch(argv)
@@ -683,6 +695,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _failed(prog, err)
     finally:
         sys.stdout = stdout
+        signal.signal(signal.SIGTERM, previous)
     return status
 
 
