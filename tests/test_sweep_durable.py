@@ -223,3 +223,9 @@ def test_cap_and_dry_run(tmp_path):
     assert "600,000 variants x 2 controllers (smc, ctc) = 1,200,000 runs" in dry.stdout
     assert "estimated time" in dry.stdout and "MB" in dry.stdout
     assert not out.exists()
+    # a chunk too large for memory: 20000 tracking variants x 11600 samples x 160 B = 37 GB
+    wide = ["tracking", "--samples", "20000", "--chunk", "20000", "--range", "q0=0:0.1"]
+    chunked = _sweep(*wide, "--out", str(out))
+    assert chunked.returncode == 2
+    _one_line(chunked, "lower --chunk")
+    assert not out.exists()

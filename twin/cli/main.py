@@ -434,7 +434,7 @@ def _print_plan(size: dict) -> None:
         f"estimated time {size['seconds']:.0f} s ({size['seconds'] / 3600:.2f} h) at "
         f"{WALL_PER_RUN_S} s per simulated second of a run (measured here, local engine); "
         f"estimated rows {size['bytes'] / 1e6:.1f} MB at {BYTES_PER_ROW} B per row; "
-        "nothing written"
+        f"one chunk's memory ~{size['chunk_bytes'] / 1e6:.0f} MB; nothing written"
     )
 
 

@@ -234,6 +234,12 @@ MAX_RUNS = 10**6
 MAX_BYTES = 2 * 10**9
 #: Variant runs refused even with ``force`` (about 70 days of this machine at 4 s a run).
 HARD_MAX_RUNS = 10**8
+#: Memory [bytes] one chunk's batch holds per variant and control sample (the metric
+#: channels, the controller's telemetry, the batch state): measured 125 B with smc on
+#: tracking (tracemalloc peak of a 32-variant chunk); 160 leaves room for other laws.
+BYTES_PER_VARIANT_SAMPLE = 160
+#: A chunk's estimated memory [bytes] allowed without ``force`` (this machine has 24 GiB).
+MAX_CHUNK_BYTES = 4 * 10**9
 
 
 def plan(spec: SweepSpec) -> dict[str, Any]:
@@ -242,25 +248,31 @@ def plan(spec: SweepSpec) -> dict[str, Any]:
     Returns:
         ``variants``, ``controllers``, ``runs`` (variants x controllers; a payload scenario
         runs each with its nominal twin too, counted in the time), ``seconds`` (estimated
-        wall time [s] at :data:`WALL_PER_RUN_S`) and ``bytes`` (the row files, at
-        :data:`BYTES_PER_ROW`).
+        wall time [s] at :data:`WALL_PER_RUN_S`), ``bytes`` (the row files, at
+        :data:`BYTES_PER_ROW`) and ``chunk_bytes`` (one chunk's memory, at
+        :data:`BYTES_PER_VARIANT_SAMPLE`).
     """
     scenario = get_scenario(spec.scenario)
     n = count(spec)
     runs = n * len(spec.names)
     duration = scenario.duration if spec.duration is None else spec.duration
     sims = runs * (2 if scenario.payload else 1)
+    batch = min(spec.chunk, n) * (2 if scenario.payload else 1)
+    samples = round(duration * scenario.plant_config().sample_rate_hz)
     return {
         "variants": n,
         "controllers": list(spec.names),
         "runs": runs,
         "seconds": sims * duration * WALL_PER_RUN_S,
         "bytes": runs * BYTES_PER_ROW,
+        "chunk_bytes": batch * samples * BYTES_PER_VARIANT_SAMPLE,
     }
 
 
 def check_size(spec: SweepSpec, force: bool = False) -> dict[str, Any]:
-    """:func:`plan`, refused past the cap (:data:`MAX_RUNS`, :data:`MAX_BYTES`).
+    """:func:`plan`, refused past the caps on runs, row bytes and a chunk's memory.
+
+    The caps: :data:`MAX_RUNS`, :data:`MAX_BYTES`, :data:`MAX_CHUNK_BYTES`.
 
     Raises:
         ValueError: Too large (``force`` lifts the cap, not :data:`HARD_MAX_RUNS`).
@@ -270,6 +282,13 @@ def check_size(spec: SweepSpec, force: bool = False) -> dict[str, Any]:
         raise ValueError(
             f"the sweep has {size['runs']:,} variant runs, more than {HARD_MAX_RUNS:,} "
             "(even with --force): split it"
+        )
+    if size["chunk_bytes"] > MAX_CHUNK_BYTES and not force:
+        raise ValueError(
+            f"a chunk of {min(spec.chunk, size['variants']):,} variants would hold "
+            f"~{size['chunk_bytes'] / 1e9:.1f} GB of logs in memory "
+            f"({BYTES_PER_VARIANT_SAMPLE} B per variant and sample), past the cap of "
+            f"{MAX_CHUNK_BYTES / 1e9:g} GB: lower --chunk (or give --force)"
         )
     big = size["runs"] > MAX_RUNS or size["bytes"] > MAX_BYTES
     if big and not force:
