@@ -133,4 +133,13 @@ def existing(kind: str) -> Callable[[str], Path]:
 
 toml_file, rrd_file = existing("sweep"), existing("recording")
 json_out, npz_out, rrd_out = (out_file_named(s) for s in (".json", ".npz", ".rrd"))
+
+
+def log_out(text: str) -> Path:
+    """A rig log to write: :func:`out_file` named ``.csv`` or ``.npz`` (docs/rig-logs.md)."""
+    if Path(text).suffix.lower() not in (".csv", ".npz") or len(Path(text).stem) == 0:
+        raise argparse.ArgumentTypeError(f"needs a .csv or .npz file name, got {text!r}")
+    return out_file(text)
+
+
 count = seed  # a non-negative integer

@@ -12,6 +12,7 @@ No exception ends in a traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import signal
@@ -71,6 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     _sweep_parser(sub)
     _score_parser(sub)
+    _export_log_parser(sub)
 
     report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
     report.add_argument("--out", type=args_t.out_dir, required=True, help="folder for the PNGs")
@@ -168,6 +170,29 @@ def _score_parser(sub: argparse._SubParsersAction) -> None:
         type=args_t.out_dir,
         required=True,
         help="folder for scorecard.json/.md/.png and variants.csv/.jsonl",
+    )
+
+
+def _export_log_parser(sub: argparse._SubParsersAction) -> None:
+    from twin.scenarios.registry import SCENARIOS
+
+    exp = sub.add_parser("export-log", help="run a scenario once, write its rig log (v1)")
+    exp.add_argument("scenario", choices=list(SCENARIOS), help="scenario name (see twin list)")
+    exp.add_argument(
+        "--controller", metavar="SPEC", help="one controller (default: the scenario's first)"
+    )
+    exp.add_argument(
+        "--set", action="append", default=[], metavar="NAME=VALUE", help="a parameter (repeat)"
+    )
+    exp.add_argument("--duration", type=args_t.duration, help="simulated seconds")
+    exp.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
+    exp.add_argument(
+        "--out",
+        dest="log_out",
+        type=args_t.log_out,
+        required=True,
+        metavar="FILE",
+        help="the log: .csv or .npz (docs/rig-logs.md)",
     )
 
 
@@ -520,6 +545,40 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_log(args: argparse.Namespace) -> int:
+    from twin.rig.logs import log_from_run, write_log
+    from twin.scenarios.registry import get_scenario
+    from twin.scenarios.runs import run_scenario
+    from twin.sim.contract import ControllerError
+
+    scenario = get_scenario(args.scenario)
+    past = scenario.past_validated(args.duration)
+    if past is not None:
+        print(f"twin export-log: warning: --duration {past}", file=sys.stderr)
+    controller = args.controller or scenario.controllers[0]
+    args.payload_mass = None  # _values reads it (twin run's --payload-mass)
+    try:
+        done = run_scenario(
+            args.scenario,
+            [controller],
+            duration=args.duration,
+            seed=args.seed,
+            values=_values(args),
+        )
+    except (ValueError, ControllerError) as err:
+        return _fail_usage("export-log", str(err))
+    failed = done.failure is not None
+    result = done.failure.error.result if failed else next(iter(done.runs.values())).result
+    log = log_from_run(result)
+    meta = {"scenario": args.scenario, "controller": controller, "seed": str(args.seed)}
+    write_log(args.log_out, dataclasses.replace(log, metadata=meta))
+    if failed:
+        print(f"twin export-log: simulation failed: {done.failure.error}", file=sys.stderr)
+        return 1
+    print(f"{args.log_out}: {len(log.t)} samples, {log.t[-1]:.6g} s")
+    return 0
+
+
 def _view(args: argparse.Namespace) -> int:
     import shutil
     import subprocess
@@ -550,6 +609,7 @@ HANDLERS = {
     "sweep": _sweep,
     "score": _score,
     "view": _view,
+    "export-log": _export_log,
 }
 
 
@@ -558,6 +618,8 @@ def _outputs(args: argparse.Namespace) -> tuple[list[tuple[str, Path]], list[Pat
     from twin.cli.output import reproduce_files
 
     files = [(f"--{o}", getattr(args, o)) for o in ("json", "npz", "rrd") if getattr(args, o, None)]
+    if getattr(args, "log_out", None):
+        files.append(("--out", args.log_out))
     out = getattr(args, "out", None)
     folders = [] if out is None else [out]
     if out is not None and args.command == "reproduce":
