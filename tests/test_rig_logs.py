@@ -39,6 +39,24 @@ def test_format_numbers_come_from_the_twin():
     assert c["encoder_resolution"] == RES and c["sample_rate_hz"] == 2900.0
 
 
+def test_the_doc_states_the_codes_numbers_and_its_example_is_an_export(tmp_path):
+    doc = (ROOT / "docs" / "rig-logs.md").read_text()
+    c = format_constants()
+    for number in (
+        f"{c['full_scale_torque']:.3f} / 2048",
+        f"{c['torque_per_code']:.4f}",
+        f"{c['tach_resolution']:g} rad/s",
+        f"(2 pi / {round(2 * math.pi / c['encoder_resolution'])})",
+        f"{c['code_min']:.0f}..{c['code_max']:.0f}",
+        f"+-{c['code_max'] * c['tach_resolution']:.3f} rad/s",
+    ):
+        assert number in doc, number
+    example = doc.split("```\n")[-2]
+    log = _export(tmp_path, "c.csv", "coupling")
+    head = (tmp_path / "c.csv").read_text().splitlines(keepends=True)[: len(example.splitlines())]
+    assert example == "".join(head) and log.metadata["controller"] == "pulse"
+
+
 def test_export_log_counts_equal_the_twins_own_readings(tmp_path):
     """A run from z = q = 0: the log's counts are the twin's encoder, D/A and A/D counts."""
     log = _export(tmp_path, "step.csv", "step", "--duration", "0.4")

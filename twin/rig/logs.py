@@ -339,7 +339,7 @@ def brake_commands(applied: NDArray[np.bool_], config: PlantConfig) -> NDArray[n
     A command at sample k_c takes effect at the first sample at or after k_c + L f
     (``twin.rig.brake``), so an applied change at sample k_a was commanded at
     k_a - ceil(L f) (L the engage or release latency, f the sample rate); a change less
-    than that after the start is put at row 1 (the earliest a command can be).
+    than that after the start is put at index 1 (data row 2, the earliest a command can be).
     """
     out = np.empty_like(applied)
     out[:] = applied[0]
