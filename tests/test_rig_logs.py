@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from twin.cli.main import main
+from twin.plant.config import PlantConfig
 from twin.rig.logs import COLUMNS, RigLog, format_constants, read_log, write_log
 from twin.scenarios.runs import run_scenario
 
@@ -49,6 +50,10 @@ def test_the_doc_states_the_codes_numbers_and_its_example_is_an_export(tmp_path)
         f"(2 pi / {round(2 * math.pi / c['encoder_resolution'])})",
         f"{c['code_min']:.0f}..{c['code_max']:.0f}",
         f"+-{c['code_max'] * c['tach_resolution']:.3f} rad/s",
+        f"engage {PlantConfig().brake_engage_latency:g} s, release "
+        f"{PlantConfig().brake_release_latency:g} s",
+        f"{round(PlantConfig().brake_engage_latency * 2900)} for engage, "
+        f"{round(PlantConfig().brake_release_latency * 2900)} for release",
     ):
         assert number in doc, number
     example = doc.split("```\n")[-2]
@@ -183,6 +188,33 @@ def test_npz_refusals_name_row_and_column(tmp_path):
     np.savez(path, sample_rate_hz=2900.0, **cols)
     with pytest.raises(ValueError, match=r"^header, column 'brake': missing column"):
         read_log(path)
+    path.write_text("t,dac\n")
+    with pytest.raises(ValueError, match=r"is not a readable \.npz log"):
+        read_log(path)
+
+
+def test_a_failed_run_exits_1_and_still_writes_its_log(tmp_path):
+    law = tmp_path / "nan_law.py"
+    law.write_text(
+        "import numpy as np\n"
+        "from twin.controllers.passive import SlidingMode\n"
+        "class NanLaw(SlidingMode):\n"
+        "    def __call__(self, obs):\n"
+        "        out = super().__call__(obs)\n"
+        "        return np.full_like(out, np.nan) if obs.t[0] > 0.1 else out\n"
+    )
+    out = tmp_path / "n.csv"
+    argv = ["-m", "twin", "export-log", "step", "--controller", f"{law}:NanLaw"]
+    proc = subprocess.run(
+        [sys.executable, *argv, "--duration", "0.3", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr.startswith("twin export-log: simulation failed: controller NanLaw")
+    log = read_log(out)
+    assert len(log.t) == 291 and log.t[-1] == 0.1  # the samples up to the failure at 0.1003 s
 
 
 @pytest.mark.parametrize(

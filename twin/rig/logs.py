@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import math
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -256,8 +257,11 @@ def _parse_csv(text: str) -> tuple[dict[str, NDArray[Any]], dict[str, str]]:
 
 def _parse_npz(path: Path) -> tuple[dict[str, NDArray[Any]], dict[str, str]]:
     """Columns and metadata (0-d entries) of an .npz log."""
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {k: np.asarray(data[k]) for k in data.files}
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: np.asarray(data[k]) for k in data.files}
+    except (ValueError, EOFError, zipfile.BadZipFile) as err:  # not an .npz, or pickled
+        raise ValueError(f"{str(path)!r} is not a readable .npz log: {err}") from None
     columns, meta = {}, {}
     for key, value in arrays.items():
         if key in COLUMNS:
@@ -284,12 +288,7 @@ def read_log(path: Path | str) -> RigLog:
     """
     path = Path(path)
     if path.suffix.lower() == ".npz":
-        try:
-            columns, meta = _parse_npz(path)
-        except (ValueError, OSError) as err:
-            if isinstance(err, ValueError) and str(err).startswith(("header", "columns")):
-                raise
-            raise ValueError(f"{str(path)!r} is not a readable .npz log: {err}") from None
+        columns, meta = _parse_npz(path)
     else:
         columns, meta = _parse_csv(path.read_text(encoding="utf-8", errors="replace"))
     return validate(columns, meta)
