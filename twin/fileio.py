@@ -9,9 +9,27 @@ the command line reports with its own exit status (``twin.cli.main.EXIT_OUTPUT``
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def json_safe(value: Any) -> Any:
+    """A strict-JSON copy: numpy scalars as Python numbers, non-finite floats as None."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 class OutputError(Exception):
@@ -62,6 +80,15 @@ def atomic_write(path: Path | str, data: str | bytes) -> None:
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         fh.write(data.encode() if isinstance(data, str) else data)
         fh.flush()
+
+
+def write_json(path: Path | str, body: Any) -> None:
+    """Writes ``body`` as strict JSON (no NaN: :func:`json_safe`), indented, atomically.
+
+    Raises:
+        OutputError: The file cannot be written (one line).
+    """
+    atomic_write(path, json.dumps(json_safe(body), indent=2, allow_nan=False) + "\n")
 
 
 def check_writable(folder: Path | str) -> None:

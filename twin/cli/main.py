@@ -147,6 +147,8 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _score_parser(sub: argparse._SubParsersAction) -> None:
+    from twin.score.battery import TOLERANCE_DEG
+
     score = sub.add_parser("score", help="robustness scorecard of controllers (batched)")
     _controller_option(score, default="smc, ctc, pd")
     score.add_argument(
@@ -162,8 +164,8 @@ def _score_parser(sub: argparse._SubParsersAction) -> None:
     score.add_argument(
         "--tolerance",
         type=args_t.tolerance,
-        default=1.0,
-        help="success tolerance of tracking and step [deg] (default 1)",
+        default=TOLERANCE_DEG,
+        help=f"success tolerance of tracking and step [deg] (default {TOLERANCE_DEG:g})",
     )
     score.add_argument(
         "--out",

@@ -10,40 +10,16 @@ the first failure stops: the files written before it are complete and stay.
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from twin.fileio import atomic_path, atomic_write
+from twin.fileio import atomic_path, write_json
 from twin.scenarios.metrics import HEADLINE
 from twin.scenarios.reproduce import Reproduction
 from twin.scenarios.runs import ScenarioRuns
 from twin.sim.log import SimResult
-
-
-def _clean(value: Any) -> Any:
-    """JSON-safe copy: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def write_json(path: Path, body: dict[str, Any]) -> None:
-    """Writes ``body`` as strict JSON (no NaN), atomically.
-
-    Raises:
-        twin.fileio.OutputError: The file cannot be written (one line).
-    """
-    atomic_write(path, json.dumps(_clean(body), indent=2, allow_nan=False) + "\n")
 
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import sys
 from types import TracebackType
+from typing import Self
 
 from tqdm import tqdm
 
@@ -23,7 +24,25 @@ def interactive() -> bool:
         return False
 
 
-class Bar:
+class _Closing:
+    """A context manager that calls ``self.close()`` when the block ends."""
+
+    def close(self) -> None:
+        """Ends what was started."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class Bar(_Closing):
     """A progress bar over ``total`` units, silent when stderr is not a terminal.
 
     Use as a context manager; :meth:`update` adds done units, :meth:`note` sets the text
@@ -67,19 +86,8 @@ class Bar:
         """Ends the bar (a terminal keeps its last state on its own line)."""
         self._bar.close()
 
-    def __enter__(self) -> Bar:
-        return self
 
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-
-class ProgressBar:
+class ProgressBar(_Closing):
     """A library progress callback ``progress(done, total, note)`` drawn as one :class:`Bar`.
 
     The library (``run_scenario``, ``reproduce``, ``run_sweep``) reports cumulative work
@@ -116,14 +124,3 @@ class ProgressBar:
         """Ends the bar (if one was made)."""
         if self._bar is not None:
             self._bar.close()
-
-    def __enter__(self) -> ProgressBar:
-        return self
-
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

@@ -46,18 +46,21 @@ def effect_generators(seed: int | None) -> Generators:
 
 
 class _Blocks:
-    """Standard normal numbers per variant, drawn one simulated second at a time."""
+    """Gaussian numbers of standard deviation ``std`` per variant, one simulated second at a time.
+
+    The scale is applied once per block when the numbers are drawn (not per sample).
+    """
 
     def __init__(
         self,
-        active: NDArray[np.intp],
+        std: Array,
         rngs: Sequence[np.random.Generator],
-        size: int,
         rate: float,
     ) -> None:
-        self.active, self.rngs = active, rngs
+        self.std, self.rngs = std, rngs
+        self.active = np.flatnonzero(std > 0)
         self.block = max(1, round(rate))
-        self.table = np.zeros((self.block, size))
+        self.table = np.zeros((self.block, std.size))
 
     def row(self, k: int) -> Array:
         """The (B,) numbers of sample k (zero for inactive variants)."""
@@ -65,6 +68,7 @@ class _Blocks:
         if j == 0:
             for i in self.active:  # once per simulated second
                 self.table[:, i] = self.rngs[i].standard_normal(self.block)
+                self.table[:, i] *= self.std[i]
         return self.table[j]
 
 
@@ -86,9 +90,9 @@ class MotorResponse:
         self.torque_max = torque_max
         self.prev = np.zeros(size)
         self.lagged = bool((self.k != 1.0).any())
-        noisy = np.flatnonzero(self.std > 0)
+        noisy = bool((self.std > 0).any())
         rate = configs[0].sample_rate_hz
-        self.noise = _Blocks(noisy, [g[0] for g in rngs], size, rate) if noisy.size else None
+        self.noise = _Blocks(self.std, [g[0] for g in rngs], rate) if noisy else None
 
     @staticmethod
     def needed(configs: Sequence[PlantConfig]) -> bool:
@@ -104,7 +108,7 @@ class MotorResponse:
             np.clip(u, -self.torque_max, self.torque_max, out=u)
             self.prev[:] = u
         if self.noise is not None:
-            u += self.noise.row(k) * self.std
+            u += self.noise.row(k)
             np.clip(u, -self.torque_max, self.torque_max, out=u)
 
 
@@ -112,9 +116,8 @@ class RateNoise:
     """Gaussian noise on the elbow-rate estimate [rad/s], for B variants."""
 
     def __init__(self, configs: Sequence[PlantConfig], rngs: Sequence[Generators]) -> None:
-        self.std = np.array([c.elbow_rate_noise_std for c in configs])
-        active = np.flatnonzero(self.std > 0)
-        self.noise = _Blocks(active, [g[1] for g in rngs], len(configs), configs[0].sample_rate_hz)
+        std = np.array([c.elbow_rate_noise_std for c in configs])
+        self.noise = _Blocks(std, [g[1] for g in rngs], configs[0].sample_rate_hz)
 
     @staticmethod
     def needed(configs: Sequence[PlantConfig]) -> bool:
@@ -123,7 +126,7 @@ class RateNoise:
 
     def apply(self, k: int, rate: Array) -> None:
         """Adds sample k's noise to the (B,) elbow-rate estimates, in place."""
-        rate += self.noise.row(k) * self.std
+        rate += self.noise.row(k)
 
 
 class TorquePulses:

@@ -23,9 +23,8 @@ import numpy as np
 
 from twin.plant.config import CONVERTER_BITS, SAMPLE_RATE_HZ, PlantConfig
 from twin.plant.config import TACH_RESOLUTION as TACH_RES
-from twin.plant.mjcf import build_model, resolve
 from twin.plant.nominal import NOMINAL
-from twin.scenarios.registry import POSITION_Q_TOL, STEP_HOLD_FROM
+from twin.scenarios.registry import POSITION_Q_TOL, POSITION_Z_TOL, STEP_HOLD_FROM
 
 MODEL_SPAN = 0.25  # +-25 % (the issue; RealAIGym varies its model parameters similarly)
 MODEL_SCALES = ("m1_scale", "m2_scale", "I1_scale", "I2_scale", "lc1_scale", "lc2_scale")
@@ -66,6 +65,8 @@ def _lin(low: float, high: float, n: int) -> tuple[float, ...]:
 
 def nominal_friction() -> tuple[float, float]:
     """The shoulder's (viscous [N m s/rad], Coulomb [N m]) friction of the MJCF."""
+    from twin.plant.mjcf import build_model, resolve  # MuJoCo only when the battery runs
+
     model = build_model(PlantConfig())
     dof = resolve(model).z_dof
     return float(model.dof_damping[dof]), float(model.dof_frictionloss[dof])
@@ -234,7 +235,8 @@ def success_rule(kind: str, tolerance: float = TOLERANCE_DEG) -> Success:
     if kind == "position":
         return Success(
             "the two-step rule: brake engaged at the end, elbow within "
-            f"{math.degrees(POSITION_Q_TOL):g} deg, shoulder within 0.5 deg, no stop hit",
+            f"{math.degrees(POSITION_Q_TOL):g} deg, shoulder within "
+            f"{math.degrees(POSITION_Z_TOL):g} deg, no stop hit",
             "position_error_deg",
             math.degrees(POSITION_Q_TOL),
         )

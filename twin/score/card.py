@@ -19,23 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from twin.fileio import atomic_write
+from twin.fileio import atomic_write, json_safe
 
 #: Distinct colours per controller (built-ins fixed; others from the cycle).
 COLORS = {"smc": "#d9541e", "ctc": "#1f6fd1", "pd": "#2e9e4f", "none": "#808080"}
 CYCLE = ("#8e44ad", "#c0392b", "#16a085", "#d4ac0d", "#2c3e50")
-
-
-def _clean(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def markdown(card: Mapping[str, Any]) -> str:
@@ -74,7 +62,7 @@ def rows_csv(rows: Sequence[Mapping[str, Any]]) -> str:
 
 def _cell(value: Any) -> Any:
     if isinstance(value, list):
-        return " ".join(str(_clean(v)) for v in value)
+        return " ".join(str(json_safe(v)) for v in value)
     return value
 
 
@@ -171,12 +159,12 @@ def write_card(out: Path, card: Mapping[str, Any], rows: Sequence[Mapping[str, A
     """Writes the scorecard's files into ``out`` (created); returns their paths."""
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    body = json.dumps(_clean(card), indent=2, allow_nan=False) + "\n"
+    body = json.dumps(json_safe(card), indent=2, allow_nan=False) + "\n"  # as write_json
     for name, data in (
         ("scorecard.json", body),
         ("scorecard.md", markdown(card)),
         ("variants.csv", rows_csv(rows)),
-        ("variants.jsonl", "".join(json.dumps(_clean(r), allow_nan=False) + "\n" for r in rows)),
+        ("variants.jsonl", "".join(json.dumps(json_safe(r), allow_nan=False) + "\n" for r in rows)),
         ("scorecard.png", figure(card)),
         ("scorecard_model.png", figure(card, model=True)),
     ):

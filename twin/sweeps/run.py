@@ -17,7 +17,6 @@ import csv
 import dataclasses
 import io
 import json
-import math
 import signal
 import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -26,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.fileio import atomic_write, describe
+from twin.fileio import atomic_write, describe, write_json
 from twin.scenarios.controllers import ControllerSpec, parse_controller
 from twin.scenarios.parameters import PARAMETERS, is_ctrl, setup, stack
 from twin.scenarios.registry import Scenario, get_scenario
@@ -502,20 +501,9 @@ def _run_chunks(
             close()
 
 
-def _clean(value: Any) -> Any:
-    """Non-finite floats as None (strict JSON)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    return value
-
-
 def _write_summaries(out: Path, summary: Mapping[str, Any]) -> None:
     """``summary.json`` and ``summary.csv`` (one row per controller and metric), atomically."""
-    atomic_write(out / "summary.json", json.dumps(_clean(summary), indent=2) + "\n")
+    write_json(out / "summary.json", summary)
     buf = io.StringIO()
     table = csv.writer(buf)
     table.writerow(["controller", "metric", "mean", "median", "p95", "max", "n"])
