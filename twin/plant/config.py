@@ -57,6 +57,9 @@ class PlantConfig:
         encoder_counts: Encoder counts per revolution on both joints.
         tach_resolution: Tachometer A/D resolution at the shoulder [rad/s per count].
         tach_noise_std: Gaussian noise on the tachometer voltage, in rad/s, before the A/D.
+        tach_scale: Gain error of the tachometer: the A/D sees tach_scale * z' + tach_bias
+            (+ noise) [-]; 1 on the paper's rig (the twin's reading is the true rate).
+        tach_bias: Offset of the tachometer [rad/s], before the A/D (0 by default).
         converter_bits: Bits of the D/A and the A/D.
         dac_volts: D/A full scale [V]; +-dac_volts maps to +-rated joint torque.
         velocity_filter_hz: Cut-off of the 2nd-order Butterworth on the differentiated
@@ -120,6 +123,8 @@ class PlantConfig:
     encoder_counts: int = ENCODER_COUNTS_PER_REV
     tach_resolution: float = TACH_RESOLUTION
     tach_noise_std: float = TACH_RESOLUTION
+    tach_scale: float = 1.0
+    tach_bias: float = 0.0
     converter_bits: int = CONVERTER_BITS
     dac_volts: float = DAC_VOLTS
     velocity_filter_hz: float = 25.0
@@ -183,6 +188,7 @@ class PlantConfig:
             "brake_kinetic_ratio",
             "brake_relock_rate",
             *SCALES,
+            "tach_scale",
             "torque_response",
             "perturbation_rate",
             "perturbation_width",
@@ -210,6 +216,10 @@ class PlantConfig:
             if not math.isfinite(value) or value < 0 or (name in positive and value == 0):
                 bound = "> 0" if name in positive else ">= 0"
                 raise ValueError(f"PlantConfig.{name} must be finite and {bound}, got {value!r}")
+        if isinstance(self.tach_bias, bool) or not isinstance(self.tach_bias, int | float):
+            raise ValueError(f"PlantConfig.tach_bias must be a number, got {self.tach_bias!r}")
+        if not math.isfinite(self.tach_bias):
+            raise ValueError(f"PlantConfig.tach_bias must be finite, got {self.tach_bias!r}")
         if self.velocity_filter_hz >= self.sample_rate_hz / 2:
             raise ValueError(
                 f"PlantConfig.velocity_filter_hz must be below the Nyquist rate "

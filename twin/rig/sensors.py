@@ -3,7 +3,8 @@
 * Encoders on both joints: 1000 counts/rev at the joint (0.006283 rad).  The paper's stated
   resolution equals 2 pi / 1000, so no x4 quadrature decoding is applied.  An incremental
   encoder reports whole counts: the reading is floor(angle / resolution) * resolution.
-* Active-joint tachometer into the 12-bit A/D: resolution 0.0005411 rad/s per count, so
+* Active-joint tachometer into the 12-bit A/D (the signal tach_scale z' + tach_bias, 1 and 0
+  by default, calibration parameters): resolution 0.0005411 rad/s per count, so
   the A/D spans counts -2048 ... 2047, i.e. -1.108 ... +1.108 rad/s at the joint.  Readings
   outside are clipped and counted.  Gaussian noise (default one count rms, an assumption
   for an analog tachometer's ripple) is added before the A/D.
@@ -93,6 +94,10 @@ class Sensors:
         self.tach_lo, self.tach_hi = -half * self.tach_res, (half - 1) * self.tach_res
         self.tach_noise = np.array([c.tach_noise_std if c.use_sensors else 0.0 for c in configs])
         self.noisy = np.flatnonzero(self.tach_noise > 0)
+        # Tachometer gain and offset (calibration parameters; identity by default).
+        self.tach_scale = np.array([c.tach_scale if c.use_sensors else 1.0 for c in configs])
+        self.tach_bias = np.array([c.tach_bias if c.use_sensors else 0.0 for c in configs])
+        self.affine = bool((self.tach_scale != 1.0).any() or (self.tach_bias != 0.0).any())
         self.rngs = list(rngs)
         self.rate = configs[0].sample_rate_hz
         self.block = max(1, round(self.rate))  # noise samples drawn per variant at a time
@@ -147,6 +152,10 @@ class Sensors:
             faults.apply("encoder", meas, k, self._where)
         # Tachometer: noise, 12-bit A/D (round to nearest count), clip, count saturation.
         tmp = self.tmp
+        if self.affine:  # gain and offset: tach_scale z' + tach_bias
+            np.multiply(zd, self.tach_scale, out=tmp)
+            tmp += self.tach_bias
+            zd = tmp
         if self.noisy.size:
             row = k % self.block
             if row == 0:

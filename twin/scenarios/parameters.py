@@ -40,6 +40,8 @@ PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
     "friction_coulomb": ("plant", 0.0, None, "shoulder Coulomb friction [N m]"),
     "tach_noise_std": ("plant", 0.0, None, "tachometer noise [rad/s rms]"),
     "tach_resolution": ("plant", 0.0, None, "tachometer A/D resolution [rad/s]"),
+    "tach_scale": ("plant", 0.0, None, "tachometer gain: reads tach_scale x rate + bias [-]"),
+    "tach_bias": ("plant", -1.0, 1.0, "tachometer offset before the A/D [rad/s]"),
     "velocity_filter_hz": ("plant", 0.0, None, "elbow-rate filter cut-off [Hz]"),
     "brake_engage_latency": ("plant", 0.0, None, "brake engage latency [s]"),
     "brake_release_latency": ("plant", 0.0, None, "brake release latency [s]"),

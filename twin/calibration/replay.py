@@ -1,0 +1,147 @@
+"""Open-loop replay of rig logs (docs/rig-logs.md): :class:`LogPlayer`, :func:`replay_batch`.
+
+The logged D/A codes and brake commands drive the twin from the log's start state, at rest
+(the encoders' zero is that state); the twin's sensors are then written in the log's own
+format (``twin.rig.logs.log_from_run``) and compared channel by channel, in counts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twin.controllers.base import ControllerBase, Observation
+from twin.plant.config import PlantConfig
+from twin.rig.logs import RigLog, format_constants, log_from_run
+from twin.scenarios.parameters import RunSetup, setup
+from twin.sim.engine import BatchResult, run_batch, variant_result
+from twin.sim.log import SimResult
+
+#: The compared sensor channels (the rig's integer units).
+CHANNELS = ("enc_active", "enc_passive", "tach")
+
+
+class LogPlayer(ControllerBase):
+    """Open loop: sample k's torque is the log's D/A code k, its brake command the log's row k.
+
+    Args:
+        log: The rig log (its sample rate must be the twin's).
+    """
+
+    batched_params = True
+
+    def __init__(self, log: RigLog) -> None:
+        super().__init__()
+        self.rate = log.sample_rate_hz
+        self.torque = log.dac * format_constants()["torque_per_code"]  # (N,) [N m]
+        self.brake = np.asarray(log.brake, dtype=bool)  # (N,)
+        self._out = np.zeros(1)
+        self._cmd = np.zeros(1, dtype=bool)
+
+    def _index(self, obs: Observation) -> int:
+        return min(round(float(obs.t[0]) * self.rate), len(self.torque) - 1)
+
+    def __call__(self, obs: Observation) -> NDArray[np.float64]:
+        """The logged torque at the sample [N m], shape (B,)."""
+        if self._out.shape != obs.t.shape:
+            self._out = np.zeros(obs.t.shape)
+        self._out[:] = self.torque[self._index(obs)]
+        return self._out
+
+    def brake_command(self, obs: Observation) -> NDArray[np.bool_]:
+        """The logged brake command at the sample (True = engage), shape (B,)."""
+        if self._cmd.shape != obs.t.shape:
+            self._cmd = np.zeros(obs.t.shape, dtype=bool)
+        self._cmd[:] = self.brake[self._index(obs)]
+        return self._cmd
+
+
+def start_state(log: RigLog, values: Mapping[str, Any]) -> tuple[float, float, float, float]:
+    """(z0, q0, 0, 0): ``--set z0/q0`` first, then the log's metadata, else 0 (at rest).
+
+    A log starts at rest; the rates ``zd0``/``qd0`` may still be set.
+    """
+    z0 = values.get("z0", log.z0 if log.z0 is not None else 0.0)
+    q0 = values.get("q0", log.q0 if log.q0 is not None else 0.0)
+    return (float(z0), float(q0), float(values.get("zd0", 0.0)), float(values.get("qd0", 0.0)))
+
+
+def replay_setup(
+    log: RigLog, values: Mapping[str, Any], base: PlantConfig | None = None
+) -> RunSetup:
+    """The run of a replay: the default plant (or ``base``) with ``values`` applied.
+
+    Raises:
+        ValueError: A bad value, a ``ctrl.``/fault parameter (a replay has no controller and
+            replays the rig's faults as logged), or a log at another sample rate.
+    """
+    for name in values:
+        if name.startswith("ctrl.") or name in ("fault", "fault_start"):
+            raise ValueError(f"--set {name}: a replay has no controller and no scheduled fault")
+    run = setup(base or PlantConfig(), values, seed=0, initial_state=start_state(log, values))
+    if run.config.sample_rate_hz != log.sample_rate_hz:
+        raise ValueError(
+            f"the log's sample rate {log.sample_rate_hz:g} Hz is not the twin's "
+            f"{run.config.sample_rate_hz:g} Hz"
+        )
+    return run
+
+
+def replay_batch(
+    log: RigLog,
+    configs: Sequence[PlantConfig],
+    initial_state: Sequence[float],
+    seed: int = 0,
+    channels: Sequence[str] | None = None,
+) -> BatchResult:
+    """Replays one log on B plants at once (one batch of the engine).
+
+    Args:
+        log: The rig log (N samples).
+        configs: B plant configs.
+        initial_state: (z, q, zd, qd) at the first sample [rad, rad, rad/s, rad/s].
+        seed: Seed of every variant (the tachometer noise).
+        channels: Log channels to keep (None: all).
+    """
+    size = len(configs)
+    return run_batch(
+        controller=LogPlayer(log),
+        configs=configs,
+        duration=len(log.t) / log.sample_rate_hz,
+        initial_states=np.tile(np.asarray(initial_state, float), (size, 1)),
+        brake_engaged=np.full(size, bool(log.brake[0])),
+        seeds=[seed] * size,
+        channels=channels,
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Replay:
+    """One log replayed.
+
+    Attributes:
+        name: The log's name (its file stem).
+        rig: The rig's log.
+        twin: The twin's run in the log format (shorter than ``rig`` if the run failed).
+        result: The twin's run.
+        failure: Why the run failed (one line), or None.
+    """
+
+    name: str
+    rig: RigLog
+    twin: RigLog
+    result: SimResult
+    failure: str | None
+
+
+def replay(name: str, log: RigLog, run: RunSetup) -> Replay:
+    """Replays ``log`` open loop on the plant of ``run`` (its config, start state, seed)."""
+    batch = replay_batch(log, [run.config], run.initial_state, run.seed)
+    result = variant_result(batch, 0)
+    failure = batch.failures[0]
+    twin = log_from_run(result)
+    return Replay(name, log, twin, result, None if failure is None else failure.reason)
