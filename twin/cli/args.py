@@ -131,7 +131,7 @@ def existing(kind: str) -> Callable[[str], Path]:
     return check
 
 
-toml_file, rrd_file = existing("sweep"), existing("recording")
+toml_file, rrd_file, plant_file = existing("sweep"), existing("recording"), existing("plant")
 json_out, npz_out, rrd_out = (out_file_named(s) for s in (".json", ".npz", ".rrd"))
 
 

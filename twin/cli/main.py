@@ -51,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
         "ctrl.NAME, ...; repeat)",
     )
     _fault_option(run)
+    _plant_option(run)
     run.add_argument("--duration", type=args_t.duration, help="simulated seconds")
     run.add_argument("--payload-mass", type=args_t.mass, help="same as --set payload_mass=KG")
     run.add_argument(
@@ -109,6 +110,7 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
         help="uniform Monte Carlo range of a parameter (repeat)",
     )
     _fault_option(sweep)
+    _plant_option(sweep)
     sweep.add_argument("--seed", type=args_t.seed, default=0, help="Monte Carlo / base seed")
     sweep.add_argument("--duration", type=args_t.duration, help="simulated seconds per run")
     sweep.add_argument("--chunk", type=args_t.count, default=64, help="variants per batch (64)")
@@ -160,6 +162,7 @@ def _score_parser(sub: argparse._SubParsersAction) -> None:
     score.add_argument(
         "--quick", action="store_true", help="fewer levels and repeats, same criteria (CI)"
     )
+    _plant_option(score)
     score.add_argument("--seed", type=args_t.seed, default=0, help="base seed (default 0)")
     score.add_argument(
         "--tolerance",
@@ -186,6 +189,7 @@ def _export_log_parser(sub: argparse._SubParsersAction) -> None:
     exp.add_argument(
         "--set", action="append", default=[], metavar="NAME=VALUE", help="a parameter (repeat)"
     )
+    _plant_option(exp)
     exp.add_argument("--duration", type=args_t.duration, help="simulated seconds")
     exp.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
     exp.add_argument(
@@ -221,6 +225,17 @@ def _fault_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _plant_option(parser: argparse.ArgumentParser) -> None:
+    """``--plant FILE``: a plant file (docs/plant-file.md), the base of every run's values."""
+    parser.add_argument(
+        "--plant",
+        type=args_t.plant_file,
+        metavar="FILE",
+        help="a plant file (twin calibrate --out; docs/plant-file.md): its values are the "
+        "base of every run, --set and swept values override them",
+    )
+
+
 def _fail_usage(command: str, message: str) -> int:
     sys.stderr.write(f"twin {command}: error: {message}\n")
     return 2
@@ -251,8 +266,36 @@ def _list(_: argparse.Namespace) -> int:
     return 0
 
 
+def _plant_values(args: argparse.Namespace) -> dict[str, float | int] | None:
+    """The ``--plant`` file's values (read once, then kept on ``args``); None without one.
+
+    Raises:
+        ValueError: The file is not a plant file (one line naming it and the key).
+    """
+    path = getattr(args, "plant", None)
+    if path is None:
+        return None
+    if getattr(args, "plant_values", None) is None:
+        from twin.plant.plant_file import read_plant
+
+        args.plant_values = read_plant(path)
+    return args.plant_values
+
+
+def _plant_record(args: argparse.Namespace) -> dict[str, object] | None:
+    """``{"path", "values"}`` of the ``--plant`` file for a JSON output; None without one."""
+    values = _plant_values(args)
+    return None if values is None else {"path": str(args.plant), "values": dict(values)}
+
+
 def _values(args: argparse.Namespace) -> dict[str, object]:
-    """``--set NAME=VALUE`` (and ``--payload-mass``) as parameter values."""
+    """The run's parameter values: the ``--plant`` file's under ``--set NAME=VALUE``.
+
+    ``--set`` (and ``--payload-mass``) override a value of the plant file, silently.
+
+    Raises:
+        ValueError: A bad ``--set`` or plant file (one line).
+    """
     from twin.scenarios.parameters import check, parse_param
 
     values: dict[str, object] = {}
@@ -268,11 +311,12 @@ def _values(args: argparse.Namespace) -> dict[str, object]:
         except ValueError as err:
             raise ValueError(f"--set {name}: {err}") from None
         check(name, values[name])
-    if args.payload_mass is not None:
+    if getattr(args, "payload_mass", None) is not None:
         if "payload_mass" in values:
             raise ValueError("give the payload mass once (--payload-mass or --set payload_mass)")
         values["payload_mass"] = args.payload_mass
-    return values
+    plant = _plant_values(args)
+    return {**plant, **values} if plant else values
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -304,7 +348,7 @@ def _run(args: argparse.Namespace) -> int:
             )
     except (ValueError, ControllerError) as err:
         return _fail_usage("run", str(err))
-    output.write_run(done, args.json, args.npz, rrd_path=args.rrd)
+    output.write_run(done, args.json, args.npz, rrd_path=args.rrd, plant_file=_plant_record(args))
     if done.failure is not None:
         print(f"twin run: simulation failed: {done.failure.error}", file=sys.stderr)
         return 1
@@ -334,12 +378,16 @@ def _sweep_spec(args: argparse.Namespace) -> object:
     from twin.scenarios.parameters import parse_param
     from twin.sweeps.spec import SweepSpec, read_sweep_file
 
+    plant = _plant_values(args) or {}
     if args.file is not None:
         if args.scenario or args.grid or args.range or args.samples or args.fault:
             raise ValueError(
                 "give either --file or the scenario with --grid/--range/--samples/--fault"
             )
-        return read_sweep_file(args.file)
+        spec = read_sweep_file(args.file)
+        if plant and spec.plant:
+            raise ValueError("the sweep file names a plant file and so does --plant: give one")
+        return dataclasses.replace(spec, plant=plant) if plant else spec
     if args.scenario is None:
         raise ValueError("give a scenario (or --file)")
     grid: dict[str, tuple[float, ...]] = {}
@@ -373,6 +421,7 @@ def _sweep_spec(args: argparse.Namespace) -> object:
         ideal=True if args.ideal else None,
         chunk=args.chunk,
         faults=tuple(args.fault),
+        plant=plant,
     )
 
 
@@ -504,6 +553,7 @@ def _score(args: argparse.Namespace) -> int:
     kind = get_scenario(args.scenario).kind
     try:
         check_battery(controllers, args.scenario, args.tolerance)
+        plant = _plant_values(args)
     except ValueError as err:
         return _fail_usage("score", str(err))
     print(f"success ({args.scenario}): {success_rule(kind, args.tolerance).text}", flush=True)
@@ -517,6 +567,8 @@ def _score(args: argparse.Namespace) -> int:
                 seed=args.seed,
                 tolerance=args.tolerance,
                 progress=bar,
+                plant=plant,
+                plant_path=None if plant is None else str(args.plant),
             )
     except (ValueError, ControllerError) as err:
         return _fail_usage("score", str(err))
@@ -573,6 +625,8 @@ def _export_log(args: argparse.Namespace) -> int:
     result = done.failure.error.result if failed else next(iter(done.runs.values())).result
     log = log_from_run(result)
     meta = {"scenario": args.scenario, "controller": controller, "seed": str(args.seed)}
+    if args.plant is not None:
+        meta["plant"] = str(args.plant)
     write_log(args.log_out, dataclasses.replace(log, metadata=meta))
     if failed:
         print(f"twin export-log: simulation failed: {done.failure.error}", file=sys.stderr)

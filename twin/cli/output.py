@@ -10,6 +10,7 @@ the first failure stops: the files written before it are complete and stay.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -93,16 +94,20 @@ def plant_block(done: ScenarioRuns) -> dict[str, Any] | None:
     return None if config is None else dataclasses.asdict(config)
 
 
-def run_body(done: ScenarioRuns) -> dict[str, Any]:
-    """The ``twin run`` JSON: ``{"scenario", "results": {CTRL: METRICS}, "plant"[, "failed"]}``.
+def run_body(done: ScenarioRuns, plant_file: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The ``twin run`` JSON: ``{"scenario", "results": {CTRL: METRICS}, "plant"[, ...]}``.
 
-    ``plant`` holds every plant-config field the runs used (:func:`plant_block`).
+    ``plant`` holds every plant-config field the runs used (:func:`plant_block`);
+    ``plant_file`` (only with ``--plant``) the plant file's ``{"path", "values"}``;
+    ``failed`` a failed run.
     """
     body: dict[str, Any] = {
         "scenario": done.scenario,
         "results": {c: r.metrics for c, r in done.runs.items()},
         "plant": plant_block(done),
     }
+    if plant_file is not None:
+        body["plant_file"] = {"path": str(plant_file["path"]), "values": plant_file["values"]}
     if done.failure is not None:
         err = done.failure.error
         body["failed"] = {"controller": done.failure.controller, "error": str(err), "t": err.t}
@@ -114,14 +119,17 @@ def write_run(
     json_path: Path | None,
     npz_path: Path | None,
     rrd_path: Path | None = None,
+    plant_file: Mapping[str, Any] | None = None,
 ) -> None:
     """Writes a ``twin run``: the JSON, the logs (.npz) and the recording (.rrd), in order.
+
+    ``plant_file`` (``{"path", "values"}``, from ``--plant``) goes into the JSON.
 
     Raises:
         twin.fileio.OutputError: A file cannot be written (those before it are written).
     """
     if json_path is not None:
-        write_json(json_path, run_body(done))
+        write_json(json_path, run_body(done, plant_file))
     if npz_path is not None:
         write_npz(npz_path, run_arrays(done))
     if rrd_path is not None:

@@ -34,6 +34,7 @@ def markdown(card: Mapping[str, Any]) -> str:
         f"Scorecard: scenario `{card['scenario']}`{' (quick)' if card['quick'] else ''}; "
         f"success: {card['success']}. Score = successes / runs [95 % Wilson interval].",
         "",
+        *_plant_lines(card),
         "| criterion | " + " | ".join(names) + " |",
         "| --- | " + " | ".join("---" for _ in names) + " |",
     ]
@@ -47,6 +48,19 @@ def markdown(card: Mapping[str, Any]) -> str:
     overall = " | ".join(f"**{card['controllers'][n]['overall']:.2f}**" for n in names)
     lines.append(f"| **overall** (mean) | {overall} |")
     return "\n".join(lines) + "\n"
+
+
+def _plant_lines(card: Mapping[str, Any]) -> list[str]:
+    """The plant file a card's runs started from (none: no lines)."""
+    block = card.get("plant_file")
+    if not block:
+        return []
+    values = ", ".join(f"{k} = {v!r}" for k, v in block["values"].items())
+    return [
+        f"Plant file `{block['path']}`: {values} (under every run; a criterion's own values "
+        "override them).",
+        "",
+    ]
 
 
 def rows_csv(rows: Sequence[Mapping[str, Any]]) -> str:

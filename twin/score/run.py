@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -49,15 +49,25 @@ def criteria_for(kind: str) -> list[Criterion]:
     return [c for c in CRITERIA if kind in c.kinds]
 
 
-def jobs(kind: str, *, quick: bool, seed: int) -> list[Job]:
-    """Every run of the battery for a scenario kind, in a fixed order."""
+def jobs(kind: str, *, quick: bool, seed: int, plant: Mapping[str, Any] | None = None) -> list[Job]:
+    """Every run of the battery for a scenario kind, in a fixed order.
+
+    Args:
+        kind: The scenario kind.
+        quick: The quick levels and repeats.
+        seed: Base seed (repeat r runs with seed + r).
+        plant: Plant values under every job's (a plant file's): a criterion's own values
+            override them (the payload criterion sets ``payload_mass``).
+    """
+    base = dict(plant or {})
     out = []
     for c in criteria_for(kind):
         repeats = QUICK_REPEATS if quick else c.repeats
         for level in c.quick if quick else c.levels:
             for part, values in c.values(level).items():
                 for r in range(repeats):
-                    out.append(Job(c.name, part, level, r, {**values, "seed": seed + r}))
+                    v = {**base, **values, "seed": seed + r}
+                    out.append(Job(c.name, part, level, r, v))
     return out
 
 
@@ -92,6 +102,8 @@ def run_battery(
     seed: int = 0,
     tolerance: float = TOLERANCE_DEG,
     progress: Callable[[float, float, str], None] | None = None,
+    plant: Mapping[str, Any] | None = None,
+    plant_path: str | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Runs the battery for each controller SPEC; returns the scorecard and the rows.
 
@@ -103,6 +115,9 @@ def run_battery(
         tolerance: Success tolerance [deg] of tracking and step.
         progress: Called as ``progress(done, total, note)`` [runs] during every batch
             (``twin.scenarios.runs.Progress``; the note names the controller).
+        plant: Plant values (a plant file's) under every run's (:func:`jobs`); the card
+            then has ``plant_file``: ``{"path": plant_path, "values": plant}``.
+        plant_path: The plant file's path, for the card.
 
     Raises:
         ValueError: Unknown scenario or controller, or one that does not apply.
@@ -111,7 +126,7 @@ def run_battery(
     sc = get_scenario(scenario)
     names = [s.name for s in specs]
     sweep = SweepSpec(scenario=scenario, controllers=tuple(controllers), grid={"seed": (seed,)})
-    todo = jobs(sc.kind, quick=quick, seed=seed)
+    todo = jobs(sc.kind, quick=quick, seed=seed, plant=plant)
     rule = success_rule(sc.kind, tolerance)
     rows: list[dict[str, Any]] = []
     total, done = len(todo) * len(specs), 0
@@ -130,6 +145,8 @@ def run_battery(
             if progress is not None:
                 progress(done, total, cspec.name)
     card = scorecard(rows, names, scenario, rule.text, rule, quick=quick)
+    if plant:
+        card["plant_file"] = {"path": plant_path, "values": dict(plant)}
     return card, rows
 
 

@@ -249,12 +249,13 @@ class SweepFolder:
         except (OSError, ValueError, KeyError, TypeError):
             raise SweepError(f"--resume: {str(path)!r} is not a sweep manifest") from None
         new = canonical(self.spec)
-        differ = [k for k in new if recorded[0].get(k) != new[k]]
+        keys = [*new, *(k for k in recorded[0] if k not in new)]  # e.g. a plant then, none now
+        differ = [k for k in keys if recorded[0].get(k) != new.get(k)]
         if differ:
             k = differ[0]
             raise SweepError(
                 f"--resume: the sweep in {str(self.out)!r} has a different spec: {k} was "
-                f"{_short(recorded[0].get(k))}, now {_short(new[k])}"
+                f"{_short(recorded[0].get(k))}, now {_short(new.get(k))}"
                 + (f" (also {', '.join(differ[1:])})" if differ[1:] else "")
             )
         mine = versions()

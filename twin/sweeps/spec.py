@@ -15,10 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from twin.plant.plant_file import plant_value, read_plant
 from twin.rig.faults import as_faults
 from twin.scenarios.controllers import parse_controller
 from twin.scenarios.metrics import HEADLINE
-from twin.scenarios.parameters import INTEGER, TEXT, check, run_faults
+from twin.scenarios.parameters import INTEGER, TEXT, Value, check, run_faults
 from twin.scenarios.registry import get_scenario
 from twin.scenarios.runs import check_ctrl_keywords
 
@@ -43,6 +44,8 @@ class SweepSpec:
         chunk: Variants per batch.
         faults: Scheduled faults of every variant (texts ``NAME[:JOINT][=VALUE]@START
             [+DURATION]``); a ``fault`` grid adds one per variant, ``fault_start`` moves them.
+        plant: Plant parameter values of every variant (a plant file, ``--plant``), under
+            each variant's grid and range values (a swept parameter overrides its value).
     """
 
     scenario: str
@@ -55,9 +58,11 @@ class SweepSpec:
     ideal: bool | None = None
     chunk: int = 64
     faults: tuple[str, ...] = ()
+    plant: Mapping[str, Value] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._check_types()
+        self._check_plant()
         scenario = get_scenario(self.scenario)
         specs = [parse_controller(c) for c in self.names]
         keys = [c.name for c in specs]
@@ -125,6 +130,16 @@ class SweepSpec:
                 raise ValueError(
                     f"range of {name!r} must be [low, high] with numbers, got {bounds!r}"
                 )
+
+    def _check_plant(self) -> None:
+        """The plant values: plant parameters only, each as a plant file takes it."""
+        if not isinstance(self.plant, Mapping):
+            raise ValueError(f"sweep plant must be a table of plant values, got {self.plant!r}")
+        for name, value in self.plant.items():
+            try:
+                plant_value(name, value)
+            except ValueError as err:
+                raise ValueError(f"sweep plant value {name}: {err}") from None
 
     def _check_faults(self) -> None:
         """The common faults, and every variant's faults when the sweep varies them."""
@@ -198,7 +213,8 @@ def variant_range(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]
     """Variants ``start:stop`` without building the others (memory: the range only).
 
     Variant i is grid point ``i % P`` with Monte Carlo sample ``i // P`` (P grid points,
-    1 without a grid); the draws follow :data:`DRAW_SCHEME`.
+    1 without a grid); the draws follow :data:`DRAW_SCHEME`.  The spec's ``plant`` values
+    come first, overridden by the variant's grid and range values.
     """
     stop = min(stop, count(spec))
     if start >= stop:
@@ -214,7 +230,8 @@ def variant_range(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]
     out = []
     for i in range(start, stop):
         s, b = divmod(i, base)
-        v = grid_point(spec, b) if spec.grid else {}
+        v = dict(spec.plant)  # the plant file's values, under the variant's own
+        v.update(grid_point(spec, b) if spec.grid else {})
         v.update({n: float(d[s - first]) for n, d in draws.items()})
         out.append(v)
     return out
@@ -233,8 +250,12 @@ def variants(spec: SweepSpec) -> list[dict[str, Any]]:
 
 
 def canonical(spec: SweepSpec) -> dict[str, Any]:
-    """The spec as plain JSON data, in field order (the grid's order is the variants')."""
-    return {
+    """The spec as plain JSON data, in field order (the grid's order is the variants').
+
+    ``plant`` is there only when the spec has plant values, so a spec without them keeps
+    the data (and the hash) it had before plant files existed.
+    """
+    out = {
         "scenario": spec.scenario,
         "controllers": list(spec.names),
         "grid": {k: list(v) for k, v in spec.grid.items()},
@@ -246,6 +267,9 @@ def canonical(spec: SweepSpec) -> dict[str, Any]:
         "chunk": spec.chunk,
         "faults": list(spec.faults),
     }
+    if spec.plant:
+        out["plant"] = dict(spec.plant)
+    return out
 
 
 #: The TOML file's top-level keys and their types (docs/sweeps.md).
@@ -259,6 +283,7 @@ TOML_KEYS: dict[str, tuple[type, ...]] = {
     "chunk": (int,),
     "seed": (int,),
     "faults": (list, str),  # a text is refused by SweepSpec, naming the fault syntax
+    "plant": (str,),  # a plant file, relative to the sweep file's folder
 }
 #: Keys of the ``[monte_carlo]`` table.
 MONTE_CARLO_KEYS: dict[str, tuple[type, ...]] = {
@@ -332,6 +357,7 @@ def read_sweep_file(path: Path) -> SweepSpec:
             ideal=data.get("ideal"),
             chunk=data.get("chunk", 64),
             faults=tuple(faults) if isinstance(faults := data.get("faults", ()), list) else faults,
+            plant=read_plant(path.parent / data["plant"]) if "plant" in data else {},
         )
     except ValueError as err:
         raise ValueError(f"sweep file {str(path)!r}: {err}") from None
