@@ -44,12 +44,15 @@ class Fittable:
         step: Finite-difference step (and the optimizer's scale) [the parameter's unit].
         lower: Lower bound of the search.
         upper: Upper bound of the search.
+        typical: The size of a value that matters [unit]: a standard deviation above half
+            of max(|value|, typical) is "poorly determined".
         dynamics: Whether it changes the simulated motion (False: a sensor mapping only).
     """
 
     step: float
     lower: float
     upper: float
+    typical: float
     dynamics: bool = True
 
 
@@ -60,17 +63,17 @@ PERIOD = 1.0 / 2900.0
 #: brake acts at whole samples, so a smaller step sees no change).  Bounds: the physical
 #: domain, cut to what a rig of this size can have.
 FITTABLE: dict[str, Fittable] = {
-    "payload_mass": Fittable(0.01, 0.0, 5.0),
-    "friction_coulomb": Fittable(0.005, 0.0, 10.0),
-    "friction_viscous": Fittable(0.002, 0.0, 5.0),
-    "I1_scale": Fittable(0.01, 0.2, 5.0),
-    "I2_scale": Fittable(0.01, 0.2, 5.0),
-    "m2_scale": Fittable(0.01, 0.2, 5.0),
-    "lc2_scale": Fittable(0.01, 0.2, 2.0),
-    "brake_engage_latency": Fittable(PERIOD, 0.0, 0.3),
-    "brake_release_latency": Fittable(PERIOD, 0.0, 0.3),
-    "tach_scale": Fittable(0.002, 0.5, 2.0, dynamics=False),
-    "tach_bias": Fittable(0.0005411, -0.5, 0.5, dynamics=False),
+    "payload_mass": Fittable(0.01, 0.0, 5.0, 0.1),
+    "friction_coulomb": Fittable(0.005, 0.0, 10.0, 0.5),
+    "friction_viscous": Fittable(0.002, 0.0, 5.0, 0.1),
+    "I1_scale": Fittable(0.01, 0.2, 5.0, 1.0),
+    "I2_scale": Fittable(0.01, 0.2, 5.0, 1.0),
+    "m2_scale": Fittable(0.01, 0.2, 5.0, 1.0),
+    "lc2_scale": Fittable(0.01, 0.2, 2.0, 1.0),
+    "brake_engage_latency": Fittable(PERIOD, 0.0, 0.3, 0.01),
+    "brake_release_latency": Fittable(PERIOD, 0.0, 0.3, 0.01),
+    "tach_scale": Fittable(0.002, 0.5, 2.0, 1.0, dynamics=False),
+    "tach_bias": Fittable(0.0005411, -0.5, 0.5, 0.01, dynamics=False),
 }
 
 
@@ -246,7 +249,8 @@ class Problem:
         """Forward differences (m, n): the dynamic parameters' plants of a log in one batch.
 
         A step that would leave the bounds is taken backwards.  The tachometer's gain and
-        offset enter the residual linearly and are differentiated exactly.
+        offset enter the residual linearly and are differentiated exactly (from the rate of
+        the plant at x, simulated in the same batch).
         """
         x = np.asarray(x, dtype=float).reshape(-1)
         r = np.asarray(r, dtype=float).reshape(-1)
@@ -254,36 +258,202 @@ class Problem:
         upper = np.array([FITTABLE[n].upper for n in self.names])
         steps = np.where(x + steps > upper, -steps, steps)
         dyn = [i for i, n in enumerate(self.names) if FITTABLE[n].dynamics]
+        sensor = [n for n in ("tach_scale", "tach_bias") if n in self.names]
         jac = np.zeros((len(r), len(x)))
         row = 0
         for t in self.targets:
-            size = len(residual_of(t, _still(t), self.w, 1.0, 0.0))
+            size = 2 * len(t.log.t) + int(t.tach_ok.sum())
             base = r[row : row + size]
-            points = [x + steps[i] * np.eye(len(x))[i] for i in dyn]
-            motions = simulate(t, [self._config(t, p) for p in points]) if dyn else []
+            points = ([x] if sensor else []) + [x + steps[i] * np.eye(len(x))[i] for i in dyn]
+            motions = simulate(t, [self._config(t, p) for p in points])
             self.evaluations += len(motions)
+            if sensor:
+                self._sensor_columns(t, motions.pop(0), sensor, jac[row : row + size])
             for i, m in zip(dyn, motions, strict=True):
-                jac[row : row + size, i] = (residual_of(t, m, self.w, *self._sensor(t, x)) - base)
-                jac[row : row + size, i] /= steps[i]
-            self._sensor_columns(t, x, jac[row : row + size])
+                diff = residual_of(t, m, self.w, *self._sensor(t, x)) - base
+                jac[row : row + size, i] = diff / steps[i]
             row += size
         return jac
 
-    def _sensor_columns(self, t: Target, x: Array, jac: Array) -> None:
+    def _sensor_columns(self, t: Target, m: Motion, names: list[str], jac: Array) -> None:
         """The exact columns of tach_scale and tach_bias (tach block only)."""
-        wanted = [n for n in ("tach_scale", "tach_bias") if n in self.names]
-        if not wanted:
-            return
         tres = format_constants()["tach_resolution"]
-        zd = simulate(t, [self._config(t, x)])[0].zd[t.tach_ok]
-        self.evaluations += 1
+        zd = m.zd[t.tach_ok]
         start = 2 * len(t.log.t)
-        for name in wanted:
+        for name in names:
             d = zd if name == "tach_scale" else np.ones_like(zd)
             jac[start:, self.names.index(name)] = self.w.tach * d / tres
 
 
-def _still(t: Target) -> Motion:
-    """A motion of the right length (for sizes)."""
-    n = len(t.log.t)
-    return Motion(np.zeros(n), np.zeros(n), np.zeros(n))
+#: A parameter whose one step (FITTABLE) changes the residual's norm by less than this
+#: fraction is not in the logs (friction from a log where the shoulder never moves): 1e-3
+#: of the residual, where the residual at a good fit is sensor noise and quantization.
+NO_INFORMATION = 1e-3
+#: |correlation| above this: the logs tell the two parameters apart poorly.
+CORRELATED = 0.95
+#: Levenberg-Marquardt settings (mujoco.minimize.least_squares), in units of each
+#: parameter's step (x_scale; its 'jac' scaling divides by a column's norm, which a
+#: parameter without information at a short horizon has zero): a relative step of 1e-4
+#: ends a stage (0.1 g of payload, 0.05 mN m of friction); mu grows tenfold on a rejected
+#: step (its default 1.26 spends dozens of 6 s replays near the optimum, where the
+#: objective is flat to its rounding); at most 20 iterations a stage.
+XTOL, MU_FACTOR, MAX_ITER = 1e-4, 10.0, 20
+#: The first horizon [s]; each stage doubles it until the fit part of every log is in.
+FIRST_HORIZON = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Stage:
+    """One horizon of the fit: horizon [s], iterations, cost at its end, its x."""
+
+    horizon: float
+    iterations: int
+    cost: float
+    x: tuple[float, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class Fit:
+    """What :func:`fit` found.
+
+    Attributes:
+        names: Fitted parameters, in x order.
+        start: Their values before, (n,).
+        value: Their estimates, (n,).
+        std: Standard deviations from the Jacobian at the estimate, (n,) (NaN: none).
+        correlation: (n, n) correlations (NaN rows for a parameter without information).
+        warnings: One line per identifiability problem.
+        stages: The horizons of the fit.
+        evaluations: Log replays simulated.
+    """
+
+    names: tuple[str, ...]
+    start: Array
+    value: Array
+    std: Array
+    correlation: Array
+    warnings: tuple[str, ...]
+    stages: tuple[Stage, ...]
+    evaluations: int
+
+
+def horizons(lengths: Sequence[int], rate: float) -> list[float]:
+    """1 s, 2 s, 4 s, ... [s]: doubling while below half the longest fit part, then that part."""
+    longest = max(lengths) / rate
+    out, h = [], FIRST_HORIZON
+    while 2.0 * h < longest:
+        out.append(h)
+        h *= 2.0
+    return [*out, longest]
+
+
+def statistics(problem: Problem, x: Array, r: Array, jac: Array) -> tuple[Array, Array, list[str]]:
+    """Standard deviations, correlations and identifiability warnings at x.
+
+    The covariance is s^2 (J^T J)^-1 with s^2 = |r|^2 / (m - n), over the parameters the
+    logs carry information on (the others: NaN).  It takes the residuals as independent;
+    a simulation error is correlated over many samples, so the figures are a lower bound
+    (docs/calibration.md).
+    """
+    names, n = problem.names, len(problem.names)
+    steps = np.array([FITTABLE[k].step for k in names])
+    norm = float(np.linalg.norm(r)) or 1.0
+    sens = np.linalg.norm(jac, axis=0) * steps / norm
+    warnings = [
+        f"{k}: the logs carry no information on it (one step of {FITTABLE[k].step:.3g} changes "
+        f"the fit by {100 * s:.2g} %, under {100 * NO_INFORMATION:g} %); kept at its start value"
+        for k, s in zip(names, sens, strict=True)
+        if s < NO_INFORMATION
+    ]
+    ok = sens >= NO_INFORMATION
+    std, corr = np.full(n, np.nan), np.full((n, n), np.nan)
+    if ok.any():
+        j = jac[:, ok]
+        s2 = float(r @ r) / max(1, len(r) - int(ok.sum()))
+        cov = s2 * np.linalg.pinv(j.T @ j)
+        d = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        std[ok] = d
+        idx = np.flatnonzero(ok)
+        sub = cov / np.outer(d, d) if (d > 0).all() else np.full_like(cov, np.nan)
+        corr[np.ix_(idx, idx)] = sub
+    for i, k in enumerate(names):
+        if ok[i] and std[i] > 0.5 * max(abs(x[i]), FITTABLE[k].typical):
+            warnings.append(f"{k}: poorly determined (std {std[i]:.3g} for {x[i]:.4g})")
+        for j2 in range(i + 1, n):
+            if ok[i] and ok[j2] and abs(corr[i, j2]) > CORRELATED:
+                warnings.append(
+                    f"{k} and {names[j2]} are correlated (r = {corr[i, j2]:+.3f}): the logs "
+                    "tell them apart poorly"
+                )
+    return std, corr, warnings
+
+
+def fit(
+    logs: Sequence[RigLog],
+    config: PlantConfig,
+    states: Sequence[Sequence[float]],
+    names: Sequence[str],
+    *,
+    holdout: float = 0.25,
+    progress: Callable[[float, float, str], None] | None = None,
+) -> Fit:
+    """Fits ``names`` to the first 1 - ``holdout`` of every log together.
+
+    Args:
+        logs: The rig logs (one sample rate).
+        config: The plant before calibration (its values are the start).
+        states: Each log's start state (z, q, zd, qd).
+        names: Parameters to fit (keys of :data:`FITTABLE`).
+        holdout: Fraction of each log's end left out of the fit (for validation), [0, 1).
+        progress: Called as ``progress(done, total, note)`` per stage.
+
+    Returns:
+        The :class:`Fit` (parameters without information stay at their start values).
+    """
+    import mujoco.minimize as minimize
+
+    rate = logs[0].sample_rate_hz
+    lengths = [max(2, int((1.0 - holdout) * len(log.t))) for log in logs]
+    x0 = np.array([current_value(config, k) for k in names])
+
+    def problem(names_: Sequence[str], x: Array, horizon: float) -> Problem:
+        cfg = config.replace(**dict(zip(names, x.tolist(), strict=True)))
+        n = [min(k, round(horizon * rate)) for k in lengths]
+        targets = [target(g, cfg, s, k) for g, s, k in zip(logs, states, n, strict=True)]
+        return Problem(targets, names_)
+
+    full = problem(names, x0, max(lengths) / rate)
+    r0 = full.residual(x0)
+    _, _, first = statistics(full, x0, r0, full.jacobian(x0, r0))
+    quiet = {w.split(":")[0] for w in first if "no information" in w}
+    free = [k for k in names if k not in quiet]
+    x, stages, evaluations = x0.copy(), [], full.evaluations
+    plan = horizons(lengths, rate) if free else []
+    for done, h in enumerate(plan):
+        p = problem(free, x, h)
+        idx = [names.index(k) for k in free]
+        bounds = [
+            np.array([FITTABLE[k].lower for k in free]),
+            np.array([FITTABLE[k].upper for k in free]),
+        ]
+        xf, trace = minimize.least_squares(
+            x[idx],
+            p.residual,
+            bounds=bounds,
+            jacobian=p.jacobian,
+            x_scale=np.array([FITTABLE[k].step for k in free]),
+            mu_factor=MU_FACTOR,
+            xtol=XTOL,
+            max_iter=MAX_ITER,
+            verbose=0,
+        )
+        x[idx] = xf
+        evaluations += p.evaluations
+        stages.append(Stage(h, len(trace), float(trace[-1].objective), tuple(x.tolist())))
+        if progress is not None:
+            progress(done + 1, len(plan), f"horizon {h:g} s")
+    end = problem(names, x, max(lengths) / rate)
+    r = end.residual(x)
+    std, corr, warnings = statistics(end, x, r, end.jacobian(x, r))
+    evaluations += end.evaluations
+    return Fit(tuple(names), x0, x, std, corr, tuple(warnings), tuple(stages), evaluations)
