@@ -214,6 +214,7 @@ class Problem:
         self.targets, self.names = list(targets), tuple(names)
         self.w = weights(self.targets)
         self.evaluations = 0  # simulated log-runs, for the report
+        self.primed: tuple[Array, Array] | None = None  # (x, J) known before the first call
 
     def _values(self, x: Array) -> dict[str, float]:
         return {n: float(v) for n, v in zip(self.names, x, strict=True)}
@@ -254,6 +255,8 @@ class Problem:
         """
         x = np.asarray(x, dtype=float).reshape(-1)
         r = np.asarray(r, dtype=float).reshape(-1)
+        if self.primed is not None and np.array_equal(self.primed[0], x):
+            return self.primed[1].copy()
         steps = np.array([FITTABLE[n].step for n in self.names])
         upper = np.array([FITTABLE[n].upper for n in self.names])
         steps = np.where(x + steps > upper, -steps, steps)
@@ -291,9 +294,9 @@ class Problem:
 NO_INFORMATION = 1e-3
 #: |correlation| above this: the logs tell the two parameters apart poorly.
 CORRELATED = 0.95
-#: Levenberg-Marquardt settings (mujoco.minimize.least_squares), in units of each
-#: parameter's step (x_scale; its 'jac' scaling divides by a column's norm, which a
-#: parameter without information at a short horizon has zero): a relative step of 1e-4
+#: Levenberg-Marquardt settings (mujoco.minimize.least_squares, its column scaling
+#: x_scale='jac'; with fixed scales = the steps it crawled: 20 iterations where 'jac' took
+#: 4, on two 1 s logs and 7 parameters): a relative step of 1e-4
 #: ends a stage (0.1 g of payload, 0.05 mN m of friction); mu grows tenfold on a rejected
 #: step (its default 1.26 spends dozens of 6 s replays near the optimum, where the
 #: objective is flat to its rounding); at most 20 iterations a stage.
@@ -335,6 +338,11 @@ class Fit:
     warnings: tuple[str, ...]
     stages: tuple[Stage, ...]
     evaluations: int
+
+
+def fit_length(samples: int, holdout: float) -> int:
+    """Samples of a log the fit sees: the first (1 - holdout), at least 2."""
+    return max(2, int((1.0 - holdout) * samples))
 
 
 def horizons(lengths: Sequence[int], rate: float) -> list[float]:
@@ -410,10 +418,8 @@ def fit(
     Returns:
         The :class:`Fit` (parameters without information stay at their start values).
     """
-    import mujoco.minimize as minimize
-
     rate = logs[0].sample_rate_hz
-    lengths = [max(2, int((1.0 - holdout) * len(log.t))) for log in logs]
+    lengths = [fit_length(len(log.t), holdout) for log in logs]
     x0 = np.array([current_value(config, k) for k in names])
 
     def problem(names_: Sequence[str], x: Array, horizon: float) -> Problem:
@@ -422,34 +428,12 @@ def fit(
         targets = [target(g, cfg, s, k) for g, s, k in zip(logs, states, n, strict=True)]
         return Problem(targets, names_)
 
-    full = problem(names, x0, max(lengths) / rate)
-    r0 = full.residual(x0)
-    _, _, first = statistics(full, x0, r0, full.jacobian(x0, r0))
-    quiet = {w.split(":")[0] for w in first if "no information" in w}
-    free = [k for k in names if k not in quiet]
-    x, stages, evaluations = x0.copy(), [], full.evaluations
-    plan = horizons(lengths, rate) if free else []
+    x, stages, evaluations = x0.copy(), [], 0
+    plan = horizons(lengths, rate)
     for done, h in enumerate(plan):
-        p = problem(free, x, h)
-        idx = [names.index(k) for k in free]
-        bounds = [
-            np.array([FITTABLE[k].lower for k in free]),
-            np.array([FITTABLE[k].upper for k in free]),
-        ]
-        xf, trace = minimize.least_squares(
-            x[idx],
-            p.residual,
-            bounds=bounds,
-            jacobian=p.jacobian,
-            x_scale=np.array([FITTABLE[k].step for k in free]),
-            mu_factor=MU_FACTOR,
-            xtol=XTOL,
-            max_iter=MAX_ITER,
-            verbose=0,
-        )
-        x[idx] = xf
-        evaluations += p.evaluations
-        stages.append(Stage(h, len(trace), float(trace[-1].objective), tuple(x.tolist())))
+        stage, evaluations = _stage(problem, names, x, h, evaluations)
+        if stage is not None:
+            stages.append(stage)
         if progress is not None:
             progress(done + 1, len(plan), f"horizon {h:g} s")
     end = problem(names, x, max(lengths) / rate)
@@ -457,3 +441,49 @@ def fit(
     std, corr, warnings = statistics(end, x, r, end.jacobian(x, r))
     evaluations += end.evaluations
     return Fit(tuple(names), x0, x, std, corr, tuple(warnings), tuple(stages), evaluations)
+
+
+def _stage(
+    problem: Callable[[Sequence[str], Array, float], Problem],
+    names: Sequence[str],
+    x: Array,
+    horizon: float,
+    evaluations: int,
+) -> tuple[Stage | None, int]:
+    """One horizon: the parameters this horizon has information on, fitted (x updated).
+
+    A parameter without information here (the brake's engage latency before the first
+    engage) is left out of this stage: with a zero Jacobian column the optimizer's column
+    scaling is undefined.
+    """
+    import mujoco.minimize as minimize
+
+    check = problem(names, x, horizon)
+    r = check.residual(x)
+    jac = check.jacobian(x, r)
+    steps = np.array([FITTABLE[k].step for k in names])
+    sens = np.linalg.norm(jac, axis=0) * steps / (float(np.linalg.norm(r)) or 1.0)
+    idx = np.flatnonzero(sens >= NO_INFORMATION)
+    evaluations += check.evaluations
+    if idx.size == 0:
+        return None, evaluations
+    free = [names[i] for i in idx]
+    p = problem(free, x, horizon)
+    p.primed = (x[idx].copy(), jac[:, idx])
+    xf, trace = minimize.least_squares(
+        x[idx],
+        p.residual,
+        bounds=[
+            np.array([FITTABLE[k].lower for k in free]),
+            np.array([FITTABLE[k].upper for k in free]),
+        ],
+        jacobian=p.jacobian,
+        x_scale="jac",
+        mu_factor=MU_FACTOR,
+        xtol=XTOL,
+        max_iter=MAX_ITER,
+        verbose=0,
+    )
+    x[idx] = xf
+    cost = float(trace[-1].objective) if trace else float(0.5 * r @ r)
+    return Stage(horizon, len(trace), cost, tuple(x.tolist())), evaluations + p.evaluations

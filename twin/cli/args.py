@@ -132,7 +132,20 @@ def existing(kind: str) -> Callable[[str], Path]:
 
 
 toml_file, rrd_file, plant_file = existing("sweep"), existing("recording"), existing("plant")
+log_file = existing("log")
 json_out, npz_out, rrd_out = (out_file_named(s) for s in (".json", ".npz", ".rrd"))
+plant_out = out_file_named(".toml")
+
+
+def fraction(text: str) -> float:
+    """A fraction in [0, 1): ``twin calibrate --holdout``."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}") from None
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}")
+    return value
 
 
 def log_out(text: str) -> Path:

@@ -18,7 +18,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from twin.cli import args as args_t
@@ -74,6 +74,10 @@ def build_parser() -> argparse.ArgumentParser:
     _sweep_parser(sub)
     _score_parser(sub)
     _export_log_parser(sub)
+    from twin.cli.rig import calibrate_parser, replay_parser
+
+    replay_parser(sub)
+    calibrate_parser(sub)
 
     report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
     report.add_argument("--out", type=args_t.out_dir, required=True, help="folder for the PNGs")
@@ -657,6 +661,17 @@ def _view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _rig_handler(name: str) -> Callable[[argparse.Namespace], int]:
+    """``twin replay`` / ``twin calibrate`` (twin.cli.rig), imported when called."""
+
+    def handler(args: argparse.Namespace) -> int:
+        from twin.cli import rig
+
+        return rig._replay(args) if name == "replay" else rig._calibrate(args)
+
+    return handler
+
+
 HANDLERS = {
     "list": _list,
     "run": _run,
@@ -666,6 +681,8 @@ HANDLERS = {
     "score": _score,
     "view": _view,
     "export-log": _export_log,
+    "replay": _rig_handler("replay"),
+    "calibrate": _rig_handler("calibrate"),
 }
 
 
@@ -674,8 +691,9 @@ def _outputs(args: argparse.Namespace) -> tuple[list[tuple[str, Path]], list[Pat
     from twin.cli.output import reproduce_files
 
     files = [(f"--{o}", getattr(args, o)) for o in ("json", "npz", "rrd") if getattr(args, o, None)]
-    if getattr(args, "log_out", None):
-        files.append(("--out", args.log_out))
+    for dest in ("log_out", "plant_out"):
+        if getattr(args, dest, None):
+            files.append(("--out", getattr(args, dest)))
     out = getattr(args, "out", None)
     folders = [] if out is None else [out]
     if out is not None and args.command == "reproduce":

@@ -1,0 +1,350 @@
+"""``twin replay`` and ``twin calibrate``: the twin held against rig logs (docs/calibration.md).
+
+The parsers and handlers of the two commands; ``twin.cli.main`` registers them.  The work is
+in ``twin.calibration`` (replay, fit) and ``twin.rig.compare`` (the error measure); this
+module reads the logs, prints, and writes the outputs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from twin.cli import args as args_t
+
+#: The fraction of each log's end that ``twin calibrate`` leaves out of the fit by default.
+HOLDOUT = 0.25
+
+
+def _logs_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "logs", nargs="+", type=args_t.log_file, metavar="LOG", help="rig logs (.csv or .npz)"
+    )
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    from twin.cli.main import _plant_option
+
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="NAME=VALUE", help="a parameter (repeat)"
+    )
+    _plant_option(parser)
+    parser.add_argument(
+        "--seed", type=args_t.seed, default=0, help="seed of the twin's sensor noise (0)"
+    )
+    parser.add_argument("--json", type=args_t.json_out, help="write the comparison as JSON")
+    parser.add_argument(
+        "--rrd", type=args_t.rrd_out, help="write a Rerun recording: rig and twin overlaid"
+    )
+
+
+def replay_parser(sub: argparse._SubParsersAction) -> None:
+    """``twin replay LOG ... [--set] [--plant] [--seed] [--json] [--rrd]``."""
+    rep = sub.add_parser(
+        "replay", help="drive the twin open loop with rig logs, compare its sensors with the rig's"
+    )
+    _logs_argument(rep)
+    _common(rep)
+
+
+def calibrate_parser(sub: argparse._SubParsersAction) -> None:
+    """``twin calibrate LOG ... --fit NAME[,NAME] [--holdout F] [--out plant.toml] ...``."""
+    from twin.calibration.fit import FITTABLE
+
+    cal = sub.add_parser("calibrate", help="fit plant parameters to rig logs (simulation error)")
+    _logs_argument(cal)
+    cal.add_argument(
+        "--fit",
+        required=True,
+        metavar="NAME[,NAME...]",
+        help=f"parameters to fit: {', '.join(FITTABLE)}",
+    )
+    cal.add_argument(
+        "--holdout",
+        type=args_t.fraction,
+        default=HOLDOUT,
+        help=f"fraction of each log's end kept out of the fit for validation ({HOLDOUT:g})",
+    )
+    _common(cal)
+    cal.add_argument(
+        "--out",
+        dest="plant_out",
+        type=args_t.plant_out,
+        metavar="FILE",
+        help="write the calibrated plant (.toml) for --plant",
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Loaded:
+    """A log read from a file: its unique name, path, contents and start state's source."""
+
+    name: str
+    path: Path
+    log: Any
+    sha256: str
+
+
+def read_logs(paths: Sequence[Path]) -> list[Loaded]:
+    """Reads and validates every log (unique names: the file stems, numbered on clashes).
+
+    Raises:
+        ValueError: ``LOG: row N, column 'C': ...`` for a malformed log.
+        OSError: A log cannot be read.
+    """
+    from twin.rig.logs import read_log
+
+    out: list[Loaded] = []
+    names: set[str] = set()
+    for path in paths:
+        try:
+            log = read_log(path)
+        except ValueError as err:
+            raise ValueError(f"{str(path)!r}: {err}") from None
+        name, k = path.stem, 2
+        while name in names:
+            name, k = f"{path.stem}-{k}", k + 1
+        names.add(name)
+        out.append(Loaded(name, path, log, hashlib.sha256(path.read_bytes()).hexdigest()))
+    rates = {g.log.sample_rate_hz for g in out}
+    if len(rates) > 1:
+        raise ValueError(f"the logs have different sample rates: {sorted(rates)} Hz")
+    return out
+
+
+def _start_warnings(loaded: Sequence[Loaded], values: Mapping[str, Any]) -> list[str]:
+    """One warning per log whose start angles are neither in its metadata nor set."""
+    out = []
+    for g in loaded:
+        missing = [
+            k for k, v in (("z0", g.log.z0), ("q0", g.log.q0)) if v is None and k not in values
+        ]
+        if missing:
+            out.append(
+                f"{g.name}: no {'/'.join(m + '_rad' for m in missing)} metadata; the replay "
+                f"starts at {' = '.join(missing)} = 0 rad (give --set {missing[-1]}=RAD)"
+            )
+    return out
+
+
+def _log_record(g: Loaded, run: Any, replayed: Any, errors: dict) -> dict[str, Any]:
+    z, q, zd, qd = run.initial_state
+    return {
+        "name": g.name,
+        "path": str(g.path),
+        "sha256": g.sha256,
+        "samples": len(g.log.t),
+        "duration_s": len(g.log.t) / g.log.sample_rate_hz,
+        "initial_state": {"z0": z, "q0": q, "zd0": zd, "qd0": qd},
+        "failure": replayed.failure,
+        "channels": errors,
+    }
+
+
+def replay_all(
+    loaded: Sequence[Loaded], values: Mapping[str, Any], seed: int
+) -> tuple[list[Any], list[Any]]:
+    """Each log's replay setup and replay (the plant of ``values``, sensor noise ``seed``)."""
+    from twin.calibration.replay import replay, replay_setup
+
+    runs = [replay_setup(g.log, {**values, "seed": seed}) for g in loaded]
+    return runs, [replay(g.name, g.log, run) for g, run in zip(loaded, runs, strict=True)]
+
+
+def _print_errors(title: str, errors: Mapping[str, Mapping[str, Any]]) -> None:
+    def num(x: Any, fmt: str) -> str:
+        return "-" if x is None else format(x, fmt)
+
+    cells = [
+        f"{c} {num(e['nrmse'], '.4f')} (max {num(e['max_abs'], '.0f')})" for c, e in errors.items()
+    ]
+    print(f"{title:<22s} NRMSE " + "  ".join(cells))
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from twin.cli.main import _fail_usage, _plant_record, _values
+    from twin.rig.compare import channel_errors, pooled_errors
+
+    try:
+        values = _values(args)
+        loaded = read_logs(args.logs)
+        runs, replays = replay_all(loaded, values, args.seed)
+    except ValueError as err:
+        return _fail_usage("replay", str(err))
+    for line in _start_warnings(loaded, values):
+        print(f"twin replay: warning: {line}", file=sys.stderr)
+    pooled = pooled_errors([(r.rig, r.twin) for r in replays])
+    body = {
+        "logs": [
+            _log_record(g, run, r, channel_errors(r.rig, r.twin))
+            for g, run, r in zip(loaded, runs, replays, strict=True)
+        ],
+        "channels": pooled,
+        "values": dict(values),
+        "plant_file": _plant_record(args),
+        "seed": args.seed,
+    }
+    _write_outputs(args, body, [_pair(r, "") for r in replays], "twin replay")
+    for r in replays:
+        _print_errors(r.name, channel_errors(r.rig, r.twin))
+    if len(replays) > 1:
+        _print_errors("pooled", pooled)
+    failed = [r for r in replays if r.failure is not None]
+    for r in failed:
+        print(f"twin replay: {r.name}: simulation failed: {r.failure}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _pair(r: Any, note: str) -> Any:
+    from twin.viz.replay_recording import ReplayPair
+
+    return ReplayPair(r.name, r.rig, r.twin, note)
+
+
+def _write_outputs(args: argparse.Namespace, body: dict, pairs: list, title: str) -> None:
+    """The JSON (smallest first), then the recording; each atomically."""
+    from twin.fileio import write_json
+
+    if args.json is not None:
+        write_json(args.json, body)
+    if args.rrd is not None:
+        from twin.viz.replay_recording import write_replay_recording
+
+        write_replay_recording(args.rrd, pairs, title=title)
+
+
+def _fit_names(text: str) -> list[str]:
+    from twin.calibration.fit import FITTABLE
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise ValueError("--fit: give at least one parameter")
+    for n in names:
+        if n not in FITTABLE:
+            raise ValueError(f"--fit {n}: not a fitted parameter; allowed: {', '.join(FITTABLE)}")
+        if names.count(n) > 1:
+            raise ValueError(f"--fit {n} is given twice")
+    return names
+
+
+def _tails(replays: Sequence[Any], holdout: float) -> list[tuple[Any, Any]]:
+    """(rig, twin) channels of each log's held-out end (the samples the fit did not see)."""
+    from twin.calibration.fit import fit_length
+    from twin.rig.compare import COMPARED
+
+    out = []
+    for r in replays:
+        k = fit_length(len(r.rig.t), holdout)
+        out.append(tuple({c: getattr(g, c)[k:] for c in COMPARED} for g in (r.rig, r.twin)))
+    return out  # type: ignore[return-value]
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from twin.calibration.fit import fit
+    from twin.cli.main import _fail_usage, _plant_record, _values
+    from twin.cli.progress import ProgressBar
+
+    start = time.perf_counter()
+    try:
+        names = _fit_names(args.fit)
+        values = _values(args)
+        loaded = read_logs(args.logs)
+        runs, before = replay_all(loaded, values, args.seed)
+    except ValueError as err:
+        return _fail_usage("calibrate", str(err))
+    for line in _start_warnings(loaded, values):
+        print(f"twin calibrate: warning: {line}", file=sys.stderr)
+    with ProgressBar("twin calibrate", "stages") as bar:
+        found = fit(
+            [g.log for g in loaded],
+            runs[0].config,
+            [run.initial_state for run in runs],
+            names,
+            holdout=args.holdout,
+            progress=bar,
+        )
+    fitted = {**values, **dict(zip(names, found.value.tolist(), strict=True))}
+    _, after = replay_all(loaded, fitted, args.seed)
+    body = _calibration_body(found, before, after, args.holdout)
+    body.update(
+        logs=[_log_record(g, run, r, {}) for g, run, r in zip(loaded, runs, after, strict=True)],
+        values=dict(values),
+        plant_file=_plant_record(args),
+        seed=args.seed,
+        seconds=time.perf_counter() - start,
+    )
+    pairs = [_pair(r, "before calibration") for r in before]
+    pairs = [dataclasses.replace(p, name=f"{p.name} before") for p in pairs]
+    pairs += [_pair(r, "after calibration") for r in after]
+    if args.plant_out is not None:
+        _write_plant(args.plant_out, fitted, found, loaded)
+    _write_outputs(args, body, pairs, "twin calibrate")
+    _print_calibration(found, body)
+    failed = [r for r in after if r.failure is not None]
+    for r in failed:
+        print(f"twin calibrate: {r.name}: simulation failed: {r.failure}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _calibration_body(found: Any, before: list, after: list, holdout: float) -> dict[str, Any]:
+    """The JSON contract: parameters, correlation, before, after, validation (+ details)."""
+    import numpy as np
+
+    from twin.rig.compare import pooled_errors
+
+    corr = [[None if not np.isfinite(v) else float(v) for v in row] for row in found.correlation]
+    return {
+        "parameters": {
+            k: {
+                "value": float(v),
+                "std": None if not np.isfinite(s) else float(s),
+                "start": float(a),
+            }
+            for k, v, s, a in zip(found.names, found.value, found.std, found.start, strict=True)
+        },
+        "correlation": corr,
+        "before": pooled_errors([(r.rig, r.twin) for r in before]),
+        "after": pooled_errors([(r.rig, r.twin) for r in after]),
+        "validation": pooled_errors(_tails(after, holdout)),
+        "validation_before": pooled_errors(_tails(before, holdout)),
+        "warnings": list(found.warnings),
+        "holdout": holdout,
+        "stages": [dataclasses.asdict(s) for s in found.stages],
+        "evaluations": found.evaluations,
+    }
+
+
+def _write_plant(path: Path, values: Mapping[str, Any], found: Any, loaded: list) -> None:
+    from twin.plant.plant_file import write_plant
+    from twin.scenarios.parameters import PARAMETERS
+    from twin.sweeps.manifest import versions
+
+    plant = {k: v for k, v in values.items() if k in PARAMETERS and PARAMETERS[k][0] == "plant"}
+    v = versions()
+    lines = [
+        f"twin calibrate (twin {v['twin']}, mujoco {v['mujoco']}): fitted "
+        f"{', '.join(found.names)} to"
+    ]
+    lines += [f"  {g.path} (sha256 {g.sha256[:16]}...)" for g in loaded]
+    std = {k: {"std": float(s)} for k, s in zip(found.names, found.std, strict=True)}
+    write_plant(path, plant, comment_lines=lines, calibration=std)
+
+
+def _print_calibration(found: Any, body: dict) -> None:
+    for k, a, v, s in zip(found.names, found.start, found.value, found.std, strict=True):
+        spread = "not identifiable" if s != s else f"+- {s:.3g}"
+        print(f"{k:<22s} {a:.6g} -> {v:.6g} {spread}")
+    for key in ("before", "after", "validation_before", "validation"):
+        _print_errors(key.replace("_", " "), body[key])
+    for w in found.warnings:
+        print(f"twin calibrate: warning: {w}", file=sys.stderr)
+    print(
+        f"{found.evaluations} log replays in {body['seconds']:.1f} s (this machine)",
+        file=sys.stderr,
+    )
