@@ -59,7 +59,7 @@ def two_logs(logs, tmp_path_factory):
     rig2, twin2 = logs["brake-catch"]
     pairs = [
         ReplayPair("tracking", rig, twin, note="before calibration"),
-        ReplayPair("catch log.v1", rig2, _head(twin2, 500)),
+        ReplayPair("catch log.v1", rig2, _head(twin2, 500), note="before calibration"),
     ]
     path = tmp_path_factory.mktemp("replay") / "replay.rrd"
     write_replay_recording(path, pairs)
@@ -366,3 +366,20 @@ def test_pooled_errors_by_hand():
     assert channel_errors(a_rig, a_twin)["enc_active"]["nrmse"] == pytest.approx(1 / 3)
     assert channel_errors(b_rig, b_twin)["enc_active"] == {"nrmse": None, "max_abs": 1.0}
     assert channel_errors(a_rig, a_twin) == pooled_errors([(a_rig, a_twin)])
+
+
+def test_pooled_per_note(logs, tmp_path):
+    """Before and after calibration are pooled apart: a note's logs only with each other."""
+    rig, twin = logs["tracking"]
+    path = tmp_path / "cal.rrd"
+    pairs = [
+        ReplayPair("a before", rig, twin, "before calibration"),
+        ReplayPair("b before", rig, rig, "before calibration"),
+        ReplayPair("a after", rig, rig, "after calibration"),
+    ]
+    write_replay_recording(path, pairs)
+    _, static = streams(path)
+    before = static["/a\\ before/summary"]["TextDocument:text"][0][0]
+    after = static["/a\\ after/summary"]["TextDocument:text"][0][0]
+    assert "All 2 logs pooled (before calibration)" in before
+    assert "pooled" not in after  # one log after: nothing to pool

@@ -201,10 +201,10 @@ def _replay(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def _pair(r: Any, note: str) -> Any:
+def _pair(r: Any, note: str, suffix: str = "") -> Any:
     from twin.viz.replay_recording import ReplayPair
 
-    return ReplayPair(r.name, r.rig, r.twin, note)
+    return ReplayPair(r.name + suffix, r.rig, r.twin, note)
 
 
 def _write_outputs(args: argparse.Namespace, body: dict, pairs: list, title: str) -> None:
@@ -279,9 +279,8 @@ def _calibrate(args: argparse.Namespace) -> int:
         seed=args.seed,
         seconds=time.perf_counter() - start,
     )
-    pairs = [_pair(r, "before calibration") for r in before]
-    pairs = [dataclasses.replace(p, name=f"{p.name} before") for p in pairs]
-    pairs += [_pair(r, "after calibration") for r in after]
+    pairs = [_pair(r, "before calibration", " before") for r in before]
+    pairs += [_pair(r, "after calibration", " after") for r in after]
     if args.plant_out is not None:
         _write_plant(args.plant_out, fitted, found, loaded)
     _write_outputs(args, body, pairs, "twin calibrate")

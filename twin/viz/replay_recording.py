@@ -198,7 +198,8 @@ def _summary(pair: ReplayPair, units: dict[str, float], pooled: tuple[int, Error
     lines += _table(channel_errors(pair.rig, pair.twin), units)
     if pooled is not None:
         count, errors = pooled
-        lines += ["", f"All {count} logs pooled:", "", *_table(errors, units)]
+        which = f" ({pair.note})" if pair.note else ""
+        lines += ["", f"All {count} logs pooled{which}:", "", *_table(errors, units)]
     lines += [
         "",
         "NRMSE = RMS(twin - rig) / (max(rig) - min(rig)), over the common samples "
@@ -320,9 +321,14 @@ def write_replay_recording(
     if len(set(names)) < len(names):
         raise ValueError(f"log names must be unique, got {names}")
     units = _units()
-    pooled = None
-    if len(pairs) > 1:
-        pooled = (len(pairs), pooled_errors([(p.rig, p.twin) for p in pairs]))
+    groups: dict[str, list[ReplayPair]] = {}
+    for pair in pairs:  # pooled over the logs of one note ("before" / "after" calibration)
+        groups.setdefault(pair.note, []).append(pair)
+    pooled = {
+        note: (len(group), pooled_errors([(p.rig, p.twin) for p in group]))
+        for note, group in groups.items()
+        if len(group) > 1
+    }
     rec = rr.RecordingStream(
         application_id=application_id, recording_id=replay_recording_id(title, pairs)
     )
@@ -331,11 +337,11 @@ def write_replay_recording(
     for pair in pairs:
         base = "/" + rr.escape_entity_path_part(pair.name)
         _log_pair(rec, base, pair)
-        summary = _summary(pair, units, pooled)
+        summary = _summary(pair, units, pooled.get(pair.note))
         rec.log(
             f"{base}/summary", rr.TextDocument(summary, media_type="text/markdown"), static=True
         )
-        tabs.append(_tab(base, pair, units, pooled is not None))
+        tabs.append(_tab(base, pair, units, pair.note in pooled))
     layout = rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=0),
         rrb.BlueprintPanel(state="collapsed"),
