@@ -150,10 +150,13 @@ def _log_record(g: Loaded, run: Any, replayed: Any, errors: dict) -> dict[str, A
 def replay_all(
     loaded: Sequence[Loaded], values: Mapping[str, Any], seed: int
 ) -> tuple[list[Any], list[Any]]:
-    """Each log's replay setup and replay (the plant of ``values``, sensor noise ``seed``)."""
+    """Each log's replay setup and replay, on the plant of ``values``.
+
+    The twin's sensor noise is seeded with ``seed`` unless ``values`` has one (``--set seed=``).
+    """
     from twin.calibration.replay import replay, replay_setup
 
-    runs = [replay_setup(g.log, {**values, "seed": seed}) for g in loaded]
+    runs = [replay_setup(g.log, {"seed": seed, **values}) for g in loaded]
     return runs, [replay(g.name, g.log, run) for g, run in zip(loaded, runs, strict=True)]
 
 
