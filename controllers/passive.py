@@ -67,7 +67,7 @@ class _PassiveLaw(ControllerBase):
         np.subtract(obs.q, obs.q_ref, out=self.e)
         np.subtract(obs.qd, obs.qd_ref, out=self.ed)
         f, b = reduced(self.params, obs.q, obs.zd, obs.qd)
-        if np.abs(b).min() < self.b_floor:
+        if np.minimum.reduce(np.abs(b)) < self.b_floor:  # ufunc: no ndarray.min wrapper
             small = np.abs(b) < self.b_floor
             b = np.where(small, np.copysign(self.b_floor, np.where(b == 0, -1.0, b)), b)
             self.singular_samples += small

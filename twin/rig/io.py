@@ -269,7 +269,7 @@ class RigIO:
             )
             if self.brake.any_locked or self.brake.any_slipping:
                 fr.tau_dist[self.brake.engaged] = 0.0
-            if not np.abs(fr.tau_dist).max() <= self._cap_min:  # NaN or beyond the cap
+            if not np.maximum.reduce(np.abs(fr.tau_dist)) <= self._cap_min:  # NaN or beyond the cap
                 fr.tau_dist[~np.isfinite(fr.tau_dist)] = 0.0  # only at H21 = 0 exactly
                 cap_torque(fr.tau_dist, self.cap, self.disturbance_capped)
             self._qfrc[:] = fr.tau_dist

@@ -310,7 +310,7 @@ def _loop(
         u = _control(p, k, t)
         if u is None:
             break
-        if not math.isfinite(u.sum()):  # a NaN or inf anywhere makes the sum non-finite
+        if not math.isfinite(np.add.reduce(u)):  # a NaN or inf anywhere: a non-finite sum
             mon.fail(
                 ~np.isfinite(u), t, f"controller {p.ctrl.name} returned a non-finite torque", k
             )

@@ -25,6 +25,8 @@ import numpy as np
 
 from twin.sim.log import Event, Failure, StopHit
 
+_MAX, _SUM = np.maximum.reduce, np.add.reduce  # ndarray.max()/sum() without the wrapper
+
 MAX_RATE = 1.0e3  # rad/s; a joint faster than this is taken as diverged
 EPISODE_GAP = 29  # samples (10 ms) without saturation that end a saturation episode
 BAD_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
@@ -135,8 +137,10 @@ class RunMonitor:
 
     def check(self, k: int, t_next: float) -> None:
         """After the step of sample k: divergence (fails variants) and shoulder stop hits."""
-        fastest = np.abs(self._qvel, out=self._vbuf).max()
-        if not fastest < MAX_RATE or self._warn.sum() != self._warn_sum:
+        # ufunc reductions, not ndarray.max()/sum(): those add a Python wrapper per call
+        # (three per sample here, some 3 % of a single run's time).
+        fastest = _MAX(np.abs(self._qvel, out=self._vbuf), axis=None)
+        if not fastest < MAX_RATE or _SUM(self._warn, axis=None) != self._warn_sum:
             np.less(self._vbuf, MAX_RATE, out=self._okv)
             np.logical_and.reduce(self._okv, axis=1, out=self._ok)
             self._ok &= self._warn == self._warn0
@@ -145,7 +149,7 @@ class RunMonitor:
             self._warn0[:] = self._warn
             self._warn_sum = self._warn.sum()
         lbuf = self._lbuf
-        if np.abs(np.subtract(self._z, self._mid, out=lbuf), out=lbuf).max() > self._half or (
+        if _MAX(np.abs(np.subtract(self._z, self._mid, out=lbuf), out=lbuf)) > self._half or (
             self._any_at_limit
         ):
             self._stops(t_next)
