@@ -14,9 +14,12 @@ import sys
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from twin.cli import args as args_t
+
+if TYPE_CHECKING:
+    from twin.rig.logs import RigLog
 
 #: The fraction of each log's end that ``twin calibrate`` leaves out of the fit by default.
 HOLDOUT = 0.25
@@ -83,11 +86,11 @@ def calibrate_parser(sub: argparse._SubParsersAction) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class Loaded:
-    """A log read from a file: its unique name, path, contents and start state's source."""
+    """A log read from a file: its unique name, path, contents and the file's sha256."""
 
     name: str
     path: Path
-    log: Any
+    log: RigLog
     sha256: str
 
 
