@@ -179,3 +179,18 @@ def test_calibrate_bad_usage_is_one_line_exit_2(logs, argv, message):
     proc = _twin("calibrate", str(logs["brake"]), *argv)
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr and proc.stderr.count("\n") == 1
+
+
+def test_a_fit_that_makes_the_replay_worse_says_so(tmp_path):
+    """The nominal twin's own log already replays to the count; the fit's smooth residual
+    (true angle against the middle of a count) still moves the friction a little and the
+    count error rises from 0: one warning per channel, not silence."""
+    done = run_scenario("coupling", None, duration=2.0)
+    path, out = tmp_path / "coupling.csv", tmp_path / "cal.json"
+    write_log(path, log_from_run(next(iter(done.runs.values())).result))
+    code = main(["calibrate", str(path), "--fit", "friction_coulomb", "--json", str(out)])
+    assert code == 0
+    body = json.loads(out.read_text())
+    assert body["before"]["enc_active"]["nrmse"] == 0.0
+    rose = [w for w in body["warnings"] if "the replay error rose" in w]
+    assert rose and all(body["after"][w.split(":")[0]]["nrmse"] > 0 for w in rose)

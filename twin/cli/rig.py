@@ -318,11 +318,26 @@ def _calibration_body(found: Any, before: list, after: list, holdout: float) -> 
         "after": pooled_errors([(r.rig, r.twin) for r in after]),
         "validation": pooled_errors(_tails(after, holdout)),
         "validation_before": pooled_errors(_tails(before, holdout)),
-        "warnings": list(found.warnings),
+        "warnings": list(found.warnings) + _worse(before, after),
         "holdout": holdout,
         "stages": [dataclasses.asdict(s) for s in found.stages],
         "evaluations": found.evaluations,
     }
+
+
+def _worse(before: list, after: list) -> list[str]:
+    """A warning per channel whose pooled replay error rose with the calibration."""
+    from twin.rig.compare import pooled_errors
+
+    b = pooled_errors([(r.rig, r.twin) for r in before])
+    a = pooled_errors([(r.rig, r.twin) for r in after])
+    return [
+        f"{c}: the replay error rose from NRMSE {b[c]['nrmse']:.3g} to {a[c]['nrmse']:.3g} "
+        "(the fit's smooth residual is not the counts': a start that matched to the count "
+        "cannot improve; else a local minimum)"
+        for c in b
+        if b[c]["nrmse"] is not None and a[c]["nrmse"] is not None and a[c]["nrmse"] > b[c]["nrmse"]
+    ]
 
 
 def _write_plant(path: Path, values: Mapping[str, Any], found: Any, loaded: list) -> None:
@@ -347,7 +362,7 @@ def _print_calibration(found: Any, body: dict) -> None:
         print(f"{k:<22s} {a:.6g} -> {v:.6g} {spread}")
     for key in ("before", "after", "validation_before", "validation"):
         _print_errors(key.replace("_", " "), body[key])
-    for w in found.warnings:
+    for w in body["warnings"]:
         print(f"twin calibrate: warning: {w}", file=sys.stderr)
     print(
         f"{found.evaluations} log replays in {body['seconds']:.1f} s (this machine)",
