@@ -19,7 +19,7 @@ from twin.controllers.base import NoControl
 from twin.plant.config import PlantConfig
 from twin.plant.plant_file import read_plant
 from twin.rig.compare import COMPARED
-from twin.rig.logs import log_from_run, write_log
+from twin.rig.logs import log_from_run, read_log, write_log
 from twin.scenarios.runs import run_scenario
 from twin.sim.simulate import simulate
 
@@ -159,11 +159,13 @@ def test_no_information_is_warned_and_the_parameter_kept(tmp_path):
     assert np.isnan(found.std[0])
 
 
-def test_the_fit_sees_only_the_first_part_of_each_log():
+def test_the_fit_sees_only_the_first_part_of_each_log(logs):
     assert fit_length(17400, 0.25) == 13050
     assert fit_length(3, 0.9) == 2  # at least two samples
     assert set(TRUE) <= set(FITTABLE)
-    assert DURATION == 6.0
+    for path in logs.values():  # the 6 s logs, at the rig's rate
+        log = read_log(path)
+        assert len(log.t) == round(DURATION * log.sample_rate_hz) == 17400
 
 
 @pytest.mark.parametrize(

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twin.calibration.replay import replay_batch
-from twin.plant.config import PlantConfig
+from twin.plant.config import SAMPLE_RATE_HZ, TACH_RESOLUTION, PlantConfig
 from twin.rig.logs import RigLog, format_constants
 from twin.sim.engine import variant_result
 
@@ -56,7 +56,7 @@ class Fittable:
     dynamics: bool = True
 
 
-PERIOD = 1.0 / 2900.0
+PERIOD = 1.0 / SAMPLE_RATE_HZ  # s, one control period of the rig (Sec V.A)
 #: The parameters ``--fit`` accepts.  Steps: about 1 % of the nominal value or of the
 #: quantity it adds to (forward differences on a smooth replay need steps well above the
 #: replay's rounding and well below its curvature); latencies step one control period (the
@@ -73,7 +73,7 @@ FITTABLE: dict[str, Fittable] = {
     "brake_engage_latency": Fittable(PERIOD, 0.0, 0.3, 0.01),
     "brake_release_latency": Fittable(PERIOD, 0.0, 0.3, 0.01),
     "tach_scale": Fittable(0.002, 0.5, 2.0, 1.0, dynamics=False),
-    "tach_bias": Fittable(0.0005411, -0.5, 0.5, 0.01, dynamics=False),
+    "tach_bias": Fittable(TACH_RESOLUTION, -0.5, 0.5, 0.01, dynamics=False),
 }
 
 
@@ -81,10 +81,11 @@ def current_value(config: PlantConfig, name: str) -> float:
     """A parameter's value in ``config`` (friction None: the MJCF's)."""
     value = getattr(config, name)
     if value is None:  # friction_viscous / friction_coulomb: the MJCF's damping, frictionloss
-        from twin.plant.mjcf import build_model
+        from twin.plant.mjcf import build_model, resolve
 
         model = build_model(config)
-        value = model.dof_damping[0] if name == "friction_viscous" else model.dof_frictionloss[0]
+        dof = resolve(model).z_dof
+        value = (model.dof_damping if name == "friction_viscous" else model.dof_frictionloss)[dof]
     return float(value)
 
 
@@ -140,7 +141,7 @@ class Motion:
     zd: Array
 
 
-def simulate(t: Target, configs: Sequence[PlantConfig]) -> list[Motion]:
+def replay_motions(t: Target, configs: Sequence[PlantConfig]) -> list[Motion]:
     """Replays ``t.log`` on each config (one batch); a failed run holds its last value."""
     batch = replay_batch(t.log, configs, t.state, channels=("z", "q", "zd"))
     out = []
@@ -232,7 +233,7 @@ class Problem:
         points = x.reshape(len(self.names), -1)
         blocks = []
         for t in self.targets:
-            motions = simulate(t, [self._config(t, p) for p in points.T])
+            motions = replay_motions(t, [self._config(t, p) for p in points.T])
             self.evaluations += len(motions)
             blocks.append(
                 np.stack(
@@ -268,7 +269,7 @@ class Problem:
             size = 2 * len(t.log.t) + int(t.tach_ok.sum())
             base = r[row : row + size]
             points = ([x] if sensor else []) + [x + steps[i] * np.eye(len(x))[i] for i in dyn]
-            motions = simulate(t, [self._config(t, p) for p in points])
+            motions = replay_motions(t, [self._config(t, p) for p in points])
             self.evaluations += len(motions)
             if sensor:
                 self._sensor_columns(t, motions.pop(0), sensor, jac[row : row + size])

@@ -21,9 +21,6 @@ from twin.scenarios.parameters import RunSetup, setup
 from twin.sim.engine import BatchResult, run_batch, variant_result
 from twin.sim.log import SimResult
 
-#: The compared sensor channels (the rig's integer units).
-CHANNELS = ("enc_active", "enc_passive", "tach")
-
 
 class LogPlayer(ControllerBase):
     """Open loop: sample k's torque is the log's D/A code k, its brake command the log's row k.

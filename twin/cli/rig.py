@@ -163,6 +163,32 @@ def replay_all(
     return runs, [replay(g.name, g.log, run) for g, run in zip(loaded, runs, strict=True)]
 
 
+@dataclasses.dataclass(frozen=True)
+class Prepared:
+    """What both commands start from: the values, the logs, their setups and replays."""
+
+    values: dict[str, Any]
+    loaded: list[Loaded]
+    runs: list[Any]
+    replays: list[Any]
+
+
+def _prepare(args: argparse.Namespace, command: str) -> Prepared:
+    """Reads ``--plant``/``--set`` and the logs, replays each on that plant, warns once.
+
+    Raises:
+        ValueError: A bad value or a malformed log (one line).
+    """
+    from twin.cli.main import _values
+
+    values = _values(args)
+    loaded = read_logs(args.logs)
+    runs, replays = replay_all(loaded, values, args.seed)
+    for line in _start_warnings(loaded, values):
+        print(f"twin {command}: warning: {line}", file=sys.stderr)
+    return Prepared(values, loaded, runs, replays)
+
+
 def _print_errors(title: str, errors: Mapping[str, Mapping[str, Any]]) -> None:
     def num(x: Any, fmt: str) -> str:
         return "-" if x is None else format(x, fmt)
@@ -174,17 +200,14 @@ def _print_errors(title: str, errors: Mapping[str, Mapping[str, Any]]) -> None:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from twin.cli.main import _fail_usage, _plant_record, _values
+    from twin.cli.main import _fail_usage, _plant_record
     from twin.rig.compare import channel_errors, pooled_errors
 
     try:
-        values = _values(args)
-        loaded = read_logs(args.logs)
-        runs, replays = replay_all(loaded, values, args.seed)
+        prep = _prepare(args, "replay")
     except ValueError as err:
         return _fail_usage("replay", str(err))
-    for line in _start_warnings(loaded, values):
-        print(f"twin replay: warning: {line}", file=sys.stderr)
+    values, loaded, runs, replays = prep.values, prep.loaded, prep.runs, prep.replays
     pooled = pooled_errors([(r.rig, r.twin) for r in replays])
     body = {
         "logs": [
@@ -253,19 +276,16 @@ def _tails(replays: Sequence[Any], holdout: float) -> list[tuple[Any, Any]]:
 
 def _calibrate(args: argparse.Namespace) -> int:
     from twin.calibration.fit import fit
-    from twin.cli.main import _fail_usage, _plant_record, _values
+    from twin.cli.main import _fail_usage, _plant_record
     from twin.cli.progress import ProgressBar
 
     start = time.perf_counter()
     try:
         names = _fit_names(args.fit)
-        values = _values(args)
-        loaded = read_logs(args.logs)
-        runs, before = replay_all(loaded, values, args.seed)
+        prep = _prepare(args, "calibrate")
     except ValueError as err:
         return _fail_usage("calibrate", str(err))
-    for line in _start_warnings(loaded, values):
-        print(f"twin calibrate: warning: {line}", file=sys.stderr)
+    values, loaded, runs, before = prep.values, prep.loaded, prep.runs, prep.replays
     with ProgressBar("twin calibrate", "stages") as bar:
         found = fit(
             [g.log for g in loaded],
@@ -304,6 +324,9 @@ def _calibration_body(found: Any, before: list, after: list, holdout: float) -> 
     from twin.rig.compare import pooled_errors
 
     corr = [[None if not np.isfinite(v) else float(v) for v in row] for row in found.correlation]
+    errors = {
+        k: pooled_errors([(r.rig, r.twin) for r in g]) for k, g in (("b", before), ("a", after))
+    }
     return {
         "parameters": {
             k: {
@@ -314,29 +337,27 @@ def _calibration_body(found: Any, before: list, after: list, holdout: float) -> 
             for k, v, s, a in zip(found.names, found.value, found.std, found.start, strict=True)
         },
         "correlation": corr,
-        "before": pooled_errors([(r.rig, r.twin) for r in before]),
-        "after": pooled_errors([(r.rig, r.twin) for r in after]),
+        "before": errors["b"],
+        "after": errors["a"],
         "validation": pooled_errors(_tails(after, holdout)),
         "validation_before": pooled_errors(_tails(before, holdout)),
-        "warnings": list(found.warnings) + _worse(before, after),
+        "warnings": list(found.warnings) + _worse(errors["b"], errors["a"]),
         "holdout": holdout,
         "stages": [dataclasses.asdict(s) for s in found.stages],
         "evaluations": found.evaluations,
     }
 
 
-def _worse(before: list, after: list) -> list[str]:
-    """A warning per channel whose pooled replay error rose with the calibration."""
-    from twin.rig.compare import pooled_errors
-
-    b = pooled_errors([(r.rig, r.twin) for r in before])
-    a = pooled_errors([(r.rig, r.twin) for r in after])
+def _worse(before: Mapping[str, Any], after: Mapping[str, Any]) -> list[str]:
+    """A warning per channel whose pooled replay error (before, after) rose with the fit."""
     return [
-        f"{c}: the replay error rose from NRMSE {b[c]['nrmse']:.3g} to {a[c]['nrmse']:.3g} "
-        "(the fit's smooth residual is not the counts': a start that matched to the count "
-        "cannot improve; else a local minimum)"
-        for c in b
-        if b[c]["nrmse"] is not None and a[c]["nrmse"] is not None and a[c]["nrmse"] > b[c]["nrmse"]
+        f"{c}: the replay error rose from NRMSE {before[c]['nrmse']:.3g} to "
+        f"{after[c]['nrmse']:.3g} (the fit's smooth residual is not the counts': a start that "
+        "matched to the count cannot improve; else a local minimum)"
+        for c in before
+        if before[c]["nrmse"] is not None
+        and after[c]["nrmse"] is not None
+        and after[c]["nrmse"] > before[c]["nrmse"]
     ]
 
 

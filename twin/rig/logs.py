@@ -10,6 +10,7 @@ export-log``).  Every number of the format comes from the twin's own defaults
 from __future__ import annotations
 
 import dataclasses
+import functools
 import io
 import math
 import zipfile
@@ -95,11 +96,20 @@ def format_constants(config: PlantConfig | None = None) -> dict[str, float]:
         ``sample_rate_hz`` [Hz], ``code_min``/``code_max`` (D/A and A/D codes),
         ``torque_per_code`` [N m at the joint], ``full_scale_torque`` [N m] (the MJCF motor
         rating times its gear), ``encoder_resolution`` [rad per count],
-        ``tach_resolution`` [rad/s per count].
+        ``tach_resolution`` [rad/s per count].  A copy: the caller may change it.
+    """
+    return dict(_constants(PlantConfig() if config is None else config))
+
+
+@functools.lru_cache(maxsize=8)
+def _constants(config: PlantConfig) -> dict[str, float]:
+    """:func:`format_constants` of one config, compiled once.
+
+    A model build costs ~1.3 ms and the calibration's residual reads the constants at
+    every evaluation.
     """
     from twin.plant.mjcf import build_model, resolve
 
-    config = PlantConfig() if config is None else config
     half = 2.0 ** (config.converter_bits - 1)
     full = resolve(build_model(config)).torque_max
     return {
