@@ -9,13 +9,18 @@ no partial file: no file, or the previous complete one.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
+import pty
+import select
 import shlex
 import shutil
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import time
 from pathlib import Path
 
@@ -230,12 +235,21 @@ def test_a_read_only_folder_is_refused_at_once(tmp_path, argv):
         ["report", "--out", LONG],
     ],
 )
-def test_a_name_too_long_is_one_line_before_the_work(tmp_path, argv):
-    start = time.perf_counter()
-    proc = twin(*argv, cwd=tmp_path)
-    assert proc.returncode == EXIT_OUTPUT
-    assert one_line(proc.stderr).endswith("File name too long")
-    assert time.perf_counter() - start < 3.0  # refused before simulating (start-up ~0.5 s)
+def test_a_name_too_long_is_one_line_before_the_work(tmp_path, argv, monkeypatch, capsys):
+    """Refused before simulating: the engine's ``mujoco.batch.Batch`` must never be made.
+
+    (Checked by what runs, not by the wall time: a simulation started would end as an
+    internal error, exit 1, not as the refusal, exit 3.)
+    """
+    import mujoco.batch
+
+    def no_simulation(*_args, **_kwargs):
+        raise AssertionError("a simulation started before the output was checked")
+
+    monkeypatch.setattr(mujoco.batch, "Batch", no_simulation)
+    monkeypatch.chdir(tmp_path)
+    assert main(list(argv)) == EXIT_OUTPUT
+    assert one_line(capsys.readouterr().err).endswith("File name too long")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -369,14 +383,51 @@ def test_an_unexpected_exception_is_one_line_and_exit_1(monkeypatch, capsys):
 
 
 def test_sigterm_outside_a_sweep_is_one_line_143(tmp_path):
-    """A long command (reproduce) stopped by SIGTERM: one line, exit 143, no traceback."""
+    """A long command (reproduce) stopped by SIGTERM: one line, exit 143, no traceback.
+
+    The signal is sent once the simulation is seen running (its progress bar, drawn on a
+    terminal at the first simulated second), not after a guessed sleep: on a loaded
+    machine the start-up alone can take longer than any fixed wait.
+    """
+    primary, secondary = pty.openpty()  # stderr a terminal: the bar shows the run started
+    fcntl.ioctl(secondary, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # 0 cols: no bar
     proc = subprocess.Popen(
         [sys.executable, "-m", "twin", "reproduce", "--json", str(tmp_path / "r.json")],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=secondary, text=True,
     )  # fmt: skip
-    time.sleep(3.0)  # inside the simulation (reproduce takes ~11 s alone)
+    os.close(secondary)
+    seen = _read_until(primary, proc, b"twin reproduce")
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    proc.communicate(timeout=120)  # a hang guard, not a speed check
+    seen += _read_until(primary, proc, None)
+    os.close(primary)
     assert proc.returncode == 143
-    assert err.strip().splitlines() == ["twin reproduce: terminated (SIGTERM)"]
+    text = seen.decode(errors="replace").replace("\r", "\n")
+    assert "Traceback" not in text
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    assert lines[-1] == "twin reproduce: terminated (SIGTERM)", text
+    assert all("terminated" not in line for line in lines[:-1])  # said once
     assert not (tmp_path / "r.json").exists()  # nothing half-written
+
+
+def _read_until(fd: int, proc: subprocess.Popen, needle: bytes | None) -> bytes:
+    """Reads the terminal ``fd`` until ``needle`` is seen (None: until it closes).
+
+    A 300 s deadline guards against a hang only (reproduce takes ~11 s alone).
+    """
+    seen, end = b"", time.monotonic() + 300
+    while needle is None or needle not in seen:
+        assert time.monotonic() < end, seen
+        if needle is not None:
+            assert proc.poll() is None, seen  # the command must still be running
+        ready, _, _ = select.select([fd], [], [], 1.0)
+        if not ready:
+            continue
+        try:
+            chunk = os.read(fd, 4096)
+        except OSError:  # EIO: the command closed its terminal
+            break
+        if not chunk:
+            break
+        seen += chunk
+    return seen

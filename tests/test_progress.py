@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -28,14 +29,50 @@ def _climbs_to_its_total(calls):
     assert calls[-1][0] == calls[-1][1]  # ends exactly on it
 
 
-def test_bar_advances_to_its_total(capsys):
+def test_bar_advances_to_its_total(monkeypatch):
+    """Whole units, never back, ends on the total: read from what the bar is given."""
+    made = []
+
+    class Recorder:  # stands in for the tqdm-backed Bar: what ProgressBar hands it
+        def __init__(self, total, desc, unit, *, enabled=None):
+            self.total, self.updates, self.notes = total, [], []
+            made.append(self)
+
+        def update(self, done):
+            self.updates.append(done)
+
+        def note(self, text):
+            self.notes.append(text)
+
+        def close(self):
+            self.closed = True
+
+    monkeypatch.setattr(progress_mod, "Bar", Recorder)
+    bar = ProgressBar("twin sweep tracking", "variant", enabled=True)
+    for done in (0, 0.4, 3.7, 3.2, 9.99, 10):
+        bar(done, 10.0, "1 failed")
+    bar.close()
+    (rec,) = made  # one bar, made at the first call
+    assert rec.total == 10 and isinstance(rec.total, int)  # 10/10, not 10.0/10
+    assert rec.updates == [3, 6, 1]  # 3.7 -> 3, 3.2 never back, 9.99 -> 9, 10 the total
+    assert all(isinstance(u, int) for u in rec.updates)  # whole units only
+    assert rec.notes == ["1 failed"] and rec.closed  # the note once, as it did not change
+
+
+def _counters(err: str) -> list[str]:
+    """The ``n/total`` counters of a rendered tqdm bar (its rate and times left out)."""
+    return re.findall(r"(\S+)/10\b", err)
+
+
+def test_the_rendered_bar_shows_whole_counts_and_the_note(capsys):
     bar = ProgressBar("twin sweep tracking", "variant", enabled=True)
     for done in (0, 0.4, 3.7, 3.2, 9.99, 10):
         bar(done, 10, "1 failed")
     bar.close()
     err = capsys.readouterr().err
-    assert "10/10" in err and "100%" in err and "1 failed" in err
-    assert "3.7" not in err and "9.99" not in err  # whole units only
+    counters = _counters(err)  # only the counter field: rates and elapsed times vary
+    assert counters and counters[-1] == "10" and "100%" in err and "1 failed" in err
+    assert all(c.isdigit() for c in counters), counters  # whole units only
 
 
 def test_bar_is_silent_when_stderr_is_not_a_terminal(capsys):

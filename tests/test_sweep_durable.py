@@ -48,6 +48,17 @@ def _wait_chunks(out: Path, k: int, proc: subprocess.Popen, timeout: float = 60)
     raise AssertionError("the sweep did not get there")
 
 
+def _stop_then(proc: subprocess.Popen, sig: int) -> None:
+    """Pauses the sweep (SIGSTOP), queues ``sig``, and lets it go on (SIGCONT).
+
+    The signal is then handled before the sweep can finish another chunk after the one it
+    is in, however fast or slow this machine is at the moment (no race with its speed).
+    """
+    proc.send_signal(signal.SIGSTOP)
+    proc.send_signal(sig)
+    proc.send_signal(signal.SIGCONT)
+
+
 def _one_line(proc: subprocess.CompletedProcess | tuple, needle: str) -> None:
     err = proc[1] if isinstance(proc, tuple) else proc.stderr
     lines = err.strip().splitlines()
@@ -74,7 +85,7 @@ def test_sigint_between_chunks_then_resume_equals_a_clean_run(tmp_path):
     out, clean = tmp_path / "s", tmp_path / "clean"
     proc = _start(*SLOW, "--out", str(out))
     _wait_chunks(out, 2, proc)
-    proc.send_signal(signal.SIGINT)
+    _stop_then(proc, signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
     _one_line((stdout, stderr), "twin sweep: interrupted: ")
@@ -99,7 +110,7 @@ def test_sigterm_exits_143_and_resume_cuts_a_torn_line(tmp_path):
     out = tmp_path / "s"
     proc = _start(*SLOW, "--out", str(out))
     _wait_chunks(out, 1, proc)
-    proc.send_signal(signal.SIGTERM)
+    _stop_then(proc, signal.SIGTERM)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 143, stderr
     _one_line(("", stderr), "interrupted")
@@ -132,10 +143,11 @@ def test_second_sweep_into_a_locked_folder_is_refused(tmp_path):
     out = tmp_path / "s"
     proc = _start(*SLOW, "--out", str(out))
     _wait_chunks(out, 1, proc)
+    proc.send_signal(signal.SIGSTOP)  # it holds the lock, paused: it cannot finish meanwhile
     second = _sweep(*SLOW, "--out", str(out), "--resume")
     _one_line(second, f"is being written by another sweep (pid {proc.pid})")
     assert second.returncode == 2
-    proc.send_signal(signal.SIGINT)
+    _stop_then(proc, signal.SIGINT)
     proc.communicate(timeout=60)
 
 
