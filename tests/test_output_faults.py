@@ -49,28 +49,46 @@ def twin(*argv: str, cwd: Path = ROOT, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([*TWIN, *argv], capture_output=True, text=True, cwd=cwd, **kw)
 
 
-def in_tmpfs(tmp_path: Path, options: str, argv: list[str], before: str = "") -> tuple:
+#: ``twin`` whose engine may not start: making a ``mujoco.batch.Batch`` ends the process
+#: with :data:`SIMULATED` at once (uncatchable), so "refused before the work" is shown by
+#: what ran, not by a wall-time bound that a loaded machine breaks.
+NO_SIMULATION = [
+    sys.executable,
+    "-c",
+    "import os, sys, mujoco.batch\n"
+    "mujoco.batch.Batch = lambda *a, **k: os._exit(97)\n"
+    "from twin.cli.main import main\n"
+    "sys.exit(main(sys.argv[1:]))",
+]
+SIMULATED = 97
+
+
+def in_tmpfs(
+    tmp_path: Path, options: str, argv: list[str], before: str = "", *, simulate: bool = True
+) -> tuple:
     """Runs ``twin ARGV`` with a tmpfs (``-o OPTIONS``) at MNT in a private mount namespace.
 
-    ``MNT`` in ``argv`` and ``before`` (shell run first, inside) names the mount point.
-    Returns (exit status, stdout, stderr, seconds, {name: bytes} left on the tmpfs).
+    ``MNT`` in ``argv`` and ``before`` (shell run first, inside) names the mount point;
+    ``simulate=False`` runs :data:`NO_SIMULATION` instead of ``twin``.
+    Returns (exit status, stdout, stderr, {name: bytes} left on the tmpfs).
     """
     mnt, keep = tmp_path / "mnt", tmp_path / "keep"
     mnt.mkdir()
     keep.mkdir()
     out, err, info = tmp_path / "stdout", tmp_path / "stderr", tmp_path / "info"
-    cmd = shlex.join([*TWIN, *(a.replace("MNT", str(mnt)) for a in argv)])
+    cmd = shlex.join(
+        [*(TWIN if simulate else NO_SIMULATION), *(a.replace("MNT", str(mnt)) for a in argv)]
+    )
     script = (
         f"mount -t tmpfs -o {options} tmpfs {mnt} || exit 99\n"
         f"cd {ROOT}\n{before.replace('MNT', str(mnt))}\n"
-        f"start=$(date +%s.%N); {cmd} >{out} 2>{err}; rc=$?; end=$(date +%s.%N)\n"
-        f"echo $rc $start $end >{info}\ncp -a {mnt}/. {keep}/\n"
+        f"{cmd} >{out} 2>{err}; echo $? >{info}\ncp -a {mnt}/. {keep}/\n"
     )
     proc = subprocess.run(["unshare", "-m", "sh", "-c", script], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    rc, start, end = info.read_text().split()
+    rc = info.read_text().strip()
     files = {p.relative_to(keep).as_posix(): p.read_bytes() for p in keep.rglob("*") if p.is_file()}
-    return int(rc), out.read_text(), err.read_text(), float(end) - float(start), files
+    return int(rc), out.read_text(), err.read_text(), files
 
 
 # -- a full disk: 200 KB of tmpfs --------------------------------------------------------
@@ -81,7 +99,7 @@ def in_tmpfs(tmp_path: Path, options: str, argv: list[str], before: str = "") ->
 def test_full_disk_leaves_no_file(tmp_path, option):
     """A 1 s step log (~240 KB .npz, ~1.4 MB .rrd) does not fit: exit 3, nothing left."""
     name = f"MNT/m.{option[2:]}"
-    rc, _, err, _, files = in_tmpfs(
+    rc, _, err, files = in_tmpfs(
         tmp_path, "size=200k", ["run", "step", "--duration", "1", option, name]
     )
     assert rc == EXIT_OUTPUT
@@ -94,7 +112,7 @@ def test_full_disk_leaves_no_file(tmp_path, option):
 def test_full_disk_keeps_the_small_outputs_and_the_previous_log(tmp_path):
     """JSON first (written), then the .npz: its previous complete version stays."""
     before = f"{shlex.join([*TWIN, 'run', 'step', '--duration', '0.2', '--npz', 'MNT/m.npz'])}"
-    rc, _, err, _, files = in_tmpfs(
+    rc, _, err, files = in_tmpfs(
         tmp_path,
         "size=200k",
         ["run", "step", "--duration", "1", "--json", "MNT/m.json", "--npz", "MNT/m.npz"],
@@ -127,10 +145,10 @@ FILL = "head -c 300k /dev/zero > MNT/fill 2>/dev/null"  # fills the 200 KB: the 
 )
 def test_a_full_disk_is_refused_before_the_work(tmp_path, argv):
     """A disk already full: refused at once (reproduce alone simulates ~14 s)."""
-    rc, out, err, seconds, files = in_tmpfs(tmp_path, "size=200k", argv, before=FILL)
+    rc, out, err, files = in_tmpfs(tmp_path, "size=200k", argv, before=FILL, simulate=False)
+    assert rc != SIMULATED, "a simulation started before the output was checked"
     assert rc == EXIT_OUTPUT
     assert "No space left on device" in one_line(err)
-    assert seconds < 2.0  # no simulation ran: interpreter start and imports only
     assert set(files) <= {"fill"} and out == ""
 
 
@@ -214,11 +232,11 @@ def full_disk_snippet(tmp_path: Path, snippet: str) -> dict[str, bytes]:
     ],
 )
 def test_a_read_only_folder_is_refused_at_once(tmp_path, argv):
-    rc, out, err, seconds, files = in_tmpfs(tmp_path, "ro", argv)
+    rc, out, err, files = in_tmpfs(tmp_path, "ro", argv, simulate=False)
+    assert rc != SIMULATED, "a simulation started before the output was checked"
     assert rc == EXIT_OUTPUT
     line = one_line(err)
     assert line.startswith(f"twin {argv[0]}: cannot write") and "Read-only file system" in line
-    assert seconds < 2.0  # well before any simulation (reproduce: ~14 s of work)
     assert files == {} and out == ""
 
 
@@ -404,9 +422,9 @@ def test_sigterm_outside_a_sweep_is_one_line_143(tmp_path):
     assert proc.returncode == 143
     text = seen.decode(errors="replace").replace("\r", "\n")
     assert "Traceback" not in text
-    lines = [line.strip() for line in text.splitlines() if line.strip()]
-    assert lines[-1] == "twin reproduce: terminated (SIGTERM)", text
-    assert all("terminated" not in line for line in lines[:-1])  # said once
+    # the bar's last state, then the one line (the bar leaves no newline before it)
+    assert text.rstrip().endswith("twin reproduce: terminated (SIGTERM)"), text
+    assert text.count("terminated") == 1  # said once
     assert not (tmp_path / "r.json").exists()  # nothing half-written
 
 
