@@ -13,8 +13,9 @@ import numpy as np
 
 from twin.controllers.base import ControllerBase, Observation
 from twin.plant.config import TACH_RESOLUTION, PlantConfig
-from twin.rig.logs import RigLog, log_from_run
+from twin.rig.logs import RigLog
 from twin.scenarios.runs import run_scenario
+from twin.sim.export import log_from_run
 from twin.sim.simulate import simulate
 
 #: Three tachometer counts rms (the default is one): a ripple a real tachometer can have.

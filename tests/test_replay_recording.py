@@ -12,9 +12,10 @@ import pytest
 from rerun.chunk import RrdReader
 
 from twin.rig.compare import COMPARED, channel_errors, common_length, pooled_errors
-from twin.rig.logs import RigLog, log_from_run
+from twin.rig.logs import RigLog
 from twin.scenarios.registry import get_scenario
 from twin.scenarios.runs import run_scenario
+from twin.sim.export import log_from_run
 from twin.viz.recording import recording_problem
 from twin.viz.replay_recording import (
     ReplayPair,

@@ -2,7 +2,7 @@
 
 The logged D/A codes and brake commands drive the twin from the log's start state, at rest
 (the encoders' zero is that state); the twin's sensors are then written in the log's own
-format (``twin.rig.logs.log_from_run``) and compared channel by channel, in counts.
+format (``twin.sim.export.log_from_run``) and compared channel by channel, in counts.
 """
 
 from __future__ import annotations
@@ -16,9 +16,10 @@ from numpy.typing import NDArray
 
 from twin.controllers.base import ControllerBase, Observation
 from twin.plant.config import PlantConfig
-from twin.rig.logs import RigLog, format_constants, log_from_run
+from twin.rig.logs import RigLog, format_constants
 from twin.scenarios.parameters import RunSetup, setup
 from twin.sim.engine import BatchResult, run_batch, variant_result
+from twin.sim.export import log_from_run
 from twin.sim.log import SimResult
 
 

@@ -604,10 +604,11 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _export_log(args: argparse.Namespace) -> int:
-    from twin.rig.logs import log_from_run, write_log
+    from twin.rig.logs import write_log
     from twin.scenarios.registry import get_scenario
     from twin.scenarios.runs import run_scenario
     from twin.sim.contract import ControllerError
+    from twin.sim.export import log_from_run
 
     scenario = get_scenario(args.scenario)
     past = scenario.past_validated(args.duration)

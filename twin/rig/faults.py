@@ -32,7 +32,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from twin.sim.log import Event
+from twin.rig.frame import Event
 
 JOINTS = ("shoulder", "elbow")
 STAGES = ("encoder", "tach", "loop", "output", "brake", "holding")

@@ -36,10 +36,10 @@ from twin.rig.actuator import CommandPath
 from twin.rig.brake import Brake
 from twin.rig.disturbances import Generators, MotorResponse, RateNoise, TorquePulses
 from twin.rig.faults import Fault, FaultSchedule
+from twin.rig.frame import Event, Frame
 from twin.rig.sensors import Sensors
 from twin.rig.timing import DelayLine, Overruns
 from twin.rig.uncertainty import cap_torque, uncertainty_torque
-from twin.sim.log import Event, Frame
 
 
 @dataclasses.dataclass(frozen=True)

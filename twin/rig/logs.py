@@ -2,9 +2,10 @@
 
 A rig log holds what the rig's data acquisition sees, in its own integer units, one row per
 control sample: the D/A code sent to the amplifier, both encoder counts, the tachometer's
-A/D count and the brake.  :func:`log_from_run` turns a twin run into such a log (``twin
-export-log``).  Every number of the format comes from the twin's own defaults
-(:class:`twin.plant.config.PlantConfig`, the MJCF motor rating), see :func:`format_constants`.
+A/D count and the brake.  ``twin.sim.export.log_from_run`` turns a twin run into such a log
+(``twin export-log``; in the simulation's layer, above this one).  Every number of the format
+comes from the twin's own defaults (:class:`twin.plant.config.PlantConfig`, the MJCF motor
+rating), see :func:`format_constants`.
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ from numpy.typing import NDArray
 
 from twin.fileio import atomic_path, atomic_write
 from twin.plant.config import PlantConfig
-from twin.sim.log import SimResult
 
 #: The format's version, written as the ``format`` metadata line.
 FORMAT = "rig-log v1"
@@ -359,42 +359,3 @@ def brake_commands(applied: NDArray[np.bool_], config: PlantConfig) -> NDArray[n
         # 1e-6 samples: L f is a whole number up to rounding (0.02 s * 2900 Hz = 58).
         out[max(1, k - math.ceil(latency * rate - 1e-6)) :] = applied[k]
     return out
-
-
-def log_from_run(result: SimResult) -> RigLog:
-    """A twin run as a format v1 log.
-
-    ``dac`` = rint(u_applied / torque_per_code) clipped to the codes; encoders from the true
-    angles relative to the start, floor((z - z0) / res) (the twin's own encoder reads
-    floor(z / res) of the absolute angle: the two are equal for z0 = 0 and differ by at
-    most one count otherwise); ``tach`` = rint(z'_meas / tach_res), the twin's tachometer
-    A/D count (noise included; the true rate on an ideal plant), clipped; ``brake`` from
-    :func:`brake_commands`.  A failed run's log ends before its first non-finite sample.
-    The units are the format's (the default plant's, :func:`format_constants`): a run with
-    other converter, encoder or tachometer resolutions is logged in them, as a rig's data
-    acquisition would convert its readings.
-    """
-    log, config = result.log, result.config
-    c = format_constants()
-    lo, hi = c["code_min"], c["code_max"]
-    res = c["encoder_resolution"]
-    z, q, zd, u = log.z, log.q, log.zd_meas, log.u_applied
-    finite = np.isfinite(z) & np.isfinite(q) & np.isfinite(zd) & np.isfinite(u)
-    n = len(z) if finite.all() else int(np.argmin(finite))
-    if n == 0:
-        raise ValueError("the run has no finite sample to log")
-    z, q, zd, u = z[:n], q[:n], zd[:n], u[:n]
-    z0, q0 = float(z[0]), float(q[0])
-    dac = np.clip(np.rint(u / c["torque_per_code"]), lo, hi)
-    tach = np.clip(np.rint(zd / c["tach_resolution"]), lo, hi)
-    return RigLog(
-        t=np.array(log.t[:n], dtype=float),
-        dac=dac.astype(np.int64),
-        enc_active=np.floor((z - z0) / res).astype(np.int64),
-        enc_passive=np.floor((q - q0) / res).astype(np.int64),
-        tach=tach.astype(np.int64),
-        brake=brake_commands(np.asarray(log.brake[:n], dtype=bool), config),
-        sample_rate_hz=config.sample_rate_hz,
-        z0=z0,
-        q0=q0,
-    )

@@ -2,7 +2,7 @@
 
 ``twin replay`` (and ``twin calibrate``) hand :func:`write_replay_recording` one
 :class:`ReplayPair` per log: the rig's log as read and the twin's replay of it in the same
-format (``twin.rig.logs.log_from_run``).  Visualization only receives data: nothing here
+format (``twin.sim.export.log_from_run``).  Visualization only receives data: nothing here
 simulates or reads files.  One timeline, ``sim_time`` (the run recordings' name), in
 seconds of the rig log's own ``t``: sample k of the twin is drawn at the rig's ``t[k]``.
 Entity layout, per log ``L`` (its name, escaped as an entity-path part)::
