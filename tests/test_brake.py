@@ -151,7 +151,7 @@ def test_a_variant_with_slips_is_bit_identical_alone_and_in_a_batch():
 
 def test_holding_torque_can_change_at_run_time():
     """A lower holding torque written during a run (e.g. a fault) makes the lock slip."""
-    from twin.sim import env as twin_env
+    from twin.scenarios import env as twin_env
 
     env = twin_env.load("position", time_limit=0.3)
     env.reset()

@@ -10,7 +10,7 @@ from absl.testing import absltest
 from dm_env import test_utils
 
 import twin
-from twin.sim import env as twin_env
+from twin.scenarios import env as twin_env
 
 
 class TrackingEnvTest(test_utils.EnvironmentTestMixin, absltest.TestCase):
