@@ -17,9 +17,9 @@ from twin.calibration.replay import replay, replay_setup
 from twin.cli.main import main
 from twin.controllers.base import NoControl
 from twin.plant.config import PlantConfig
-from twin.plant.plant_file import read_plant
 from twin.rig.compare import COMPARED
 from twin.rig.logs import read_log, write_log
+from twin.scenarios.plant_file import read_plant
 from twin.scenarios.runs import run_scenario
 from twin.sim.export import log_from_run
 from twin.sim.simulate import simulate

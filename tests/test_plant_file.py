@@ -20,7 +20,9 @@ import pytest
 
 from twin.cli import main as cli
 from twin.cli.main import main
-from twin.plant.plant_file import (
+from twin.rig.logs import read_log
+from twin.scenarios.parameters import INTEGER, PARAMETERS
+from twin.scenarios.plant_file import (
     FORMAT,
     NOT_IDENTIFIABLE,
     plant_names,
@@ -29,8 +31,6 @@ from twin.plant.plant_file import (
     read_plant_file,
     write_plant,
 )
-from twin.rig.logs import read_log
-from twin.scenarios.parameters import INTEGER, PARAMETERS
 from twin.score import run as score_run
 from twin.sweeps.manifest import spec_hash
 from twin.sweeps.spec import SweepSpec, canonical, read_sweep_file, variants

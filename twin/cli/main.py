@@ -280,7 +280,7 @@ def _plant_values(args: argparse.Namespace) -> dict[str, float | int] | None:
     if path is None:
         return None
     if getattr(args, "plant_values", None) is None:
-        from twin.plant.plant_file import read_plant
+        from twin.scenarios.plant_file import read_plant
 
         args.plant_values = read_plant(path)
     return args.plant_values

@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from twin.plant.plant_file import plant_value, read_plant
 from twin.rig.faults import as_faults
 from twin.scenarios.controllers import parse_controller
 from twin.scenarios.metrics import HEADLINE
 from twin.scenarios.parameters import INTEGER, TEXT, Value, check, run_faults
+from twin.scenarios.plant_file import plant_value, read_plant
 from twin.scenarios.registry import get_scenario
 from twin.scenarios.runs import check_ctrl_keywords
 
