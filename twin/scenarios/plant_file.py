@@ -17,7 +17,9 @@ A plant file is TOML (docs/plant-file.md)::
 optional ``[calibration.NAME]`` tables carry each fitted parameter's standard deviation
 (``std``, a number, or the text ``"not identifiable"``) and are informational only.
 :func:`write_plant` writes floats with ``repr``, so :func:`read_plant` gives them back bit
-for bit.  No third-party TOML writer is needed: the text is written here.
+for bit.  No third-party TOML writer is needed: the text is written here.  The file's names
+and messages are the run parameters' (a ``q0`` in ``[plant]`` is "an initial state"), so it
+lives beside them in ``twin.scenarios`` (``twin.plant`` is the arm alone).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from __future__ import annotations
 import math
 import numbers
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -95,24 +97,42 @@ def plant_value(name: str, value: Any) -> float | int:
     return value if name in INTEGER else float(value)
 
 
-def _plant_table(table: Mapping[str, Any], where: str) -> dict[str, float | int]:
-    """The ``[plant]`` table's values, each checked, then all together by ``PlantConfig``."""
+def plant_values(
+    items: Iterable[tuple[str, Any]], prefix: str, together: str
+) -> dict[str, float | int]:
+    """Plant values checked one by one (:func:`plant_value`), then together by ``PlantConfig``.
+
+    The one validation of a plant file's values, read or written.
+
+    Args:
+        items: (name, value) pairs, in order (the first bad one is named).
+        prefix: The start of a bad value's message, ``PREFIX NAME: why``.
+        together: The start of the message when ``PlantConfig`` refuses the values together.
+
+    Raises:
+        ValueError: One line, as above.
+    """
     out: dict[str, float | int] = {}
-    for key, value in table.items():
-        name = key
-        if isinstance(value, dict):  # ctrl.kp = 1 is a sub-table in TOML
-            name = f"{key}.{next(iter(value), '')}"
-            if key != "ctrl":
-                raise ValueError(f"{where}: [plant] {key}: a table, expected a number")
+    for name, value in items:
         try:
-            out[key] = plant_value(name, value)
+            out[name] = plant_value(name, value)
         except ValueError as err:
-            raise ValueError(f"{where}: [plant] {name}: {err}") from None
+            raise ValueError(f"{prefix} {name}: {err}") from None
     try:
         PlantConfig(**out)
     except ValueError as err:
-        raise ValueError(f"{where}: [plant] the values together: {err}") from None
+        raise ValueError(f"{together}: {err}") from None
     return out
+
+
+def _plant_items(table: Mapping[str, Any], where: str) -> Iterator[tuple[str, Any]]:
+    """The ``[plant]`` table's (name, value) pairs; a sub-table is ``ctrl.NAME`` or refused."""
+    for key, value in table.items():
+        if isinstance(value, dict):  # ctrl.kp = 1 is a sub-table in TOML
+            if key != "ctrl":
+                raise ValueError(f"{where}: [plant] {key}: a table, expected a number")
+            key = f"{key}.{next(iter(value), '')}"
+        yield key, value
 
 
 def _calibration_table(
@@ -182,7 +202,8 @@ def read_plant_file(
         raise ValueError(f"{where}: format {data['format']!r}: this reader reads {FORMAT!r}")
     if not isinstance(data.get("plant"), dict):
         raise ValueError(f"{where}: no [plant] table of parameter values")
-    values = _plant_table(data["plant"], where)
+    plant = _plant_items(data["plant"], where)
+    values = plant_values(plant, f"{where}: [plant]", f"{where}: [plant] the values together")
     calibration = _calibration_table(data.get("calibration", {}), values, where)
     return values, calibration
 
@@ -232,16 +253,7 @@ def plant_text(
     Raises:
         ValueError: A bad value or calibration entry (one line naming it).
     """
-    checked: dict[str, float | int] = {}
-    for name, value in values.items():
-        try:
-            checked[name] = plant_value(name, value)
-        except ValueError as err:
-            raise ValueError(f"plant value {name}: {err}") from None
-    try:
-        PlantConfig(**checked)
-    except ValueError as err:
-        raise ValueError(f"plant values together: {err}") from None
+    checked = plant_values(values.items(), "plant value", "plant values together")
     unknown = set(calibration or {}) - set(checked)
     if unknown:
         raise ValueError(f"calibration of {sorted(unknown)[0]}: not a value of the plant")
