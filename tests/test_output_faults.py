@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 from twin.cli import main as cli
-from twin.cli.main import EXIT_OUTPUT, main
+from twin.cli.exits import EXIT_OUTPUT
+from twin.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 CAN_MOUNT = os.geteuid() == 0 and shutil.which("unshare") is not None

@@ -18,8 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin.cli import main as cli
+from twin.cli.common import run_values
 from twin.cli.main import main
+from twin.cli.parser import build_parser
+from twin.cli.sweep import sweep_spec
 from twin.rig.logs import read_log
 from twin.scenarios.parameters import INTEGER, PARAMETERS
 from twin.scenarios.plant_file import (
@@ -218,11 +220,11 @@ def test_read_refuses_a_file_that_is_not_text(tmp_path):
 
 
 def test_values_put_the_plant_under_set_for_any_parser(tmp_path):
-    """The merge the lead's replay/calibrate get by adding ``_plant_option`` (no other field)."""
+    """The merge the lead's replay/calibrate get by adding ``plant_option`` (no other field)."""
     args = argparse.Namespace(set=["payload_mass=0.5", "q0=0.1"], plant=_plant(tmp_path))
-    values = cli._values(args)
+    values = run_values(args)
     assert values == {**VALUES, "payload_mass": 0.5, "q0": 0.1}
-    assert cli._values(argparse.Namespace(set=["q0=0.1"])) == {"q0": 0.1}
+    assert run_values(argparse.Namespace(set=["q0=0.1"])) == {"q0": 0.1}
 
 
 @pytest.mark.parametrize(
@@ -365,10 +367,10 @@ def test_sweep_file_names_its_plant_file_relative_to_itself(tmp_path, capsys):
     with pytest.raises(ValueError, match="key 'plant' must be a text"):
         read_sweep_file(sweep)
     sweep.write_text('scenario = "step"\n[grid]\nq0 = [0.0]\n')  # no plant: --plant gives it
-    args = cli.build_parser().parse_args(
+    args = build_parser().parse_args(
         ["sweep", "--file", str(sweep), "--plant", str(folder / "cal.toml"), "--out", str(out)]
     )
-    assert cli._sweep_spec(args).plant == VALUES
+    assert sweep_spec(args).plant == VALUES
 
 
 def test_score_jobs_take_the_plant_under_each_criterion():

@@ -1,6 +1,6 @@
 """``twin replay`` and ``twin calibrate``: the twin held against rig logs (docs/calibration.md).
 
-The parsers and handlers of the two commands; ``twin.cli.main`` registers them.  The work is
+The handlers of the two commands (their arguments are in ``twin.cli.parser``).  The work is
 in ``twin.calibration`` (replay, fit) and ``twin.rig.compare`` (the error measure); this
 module reads the logs, prints, and writes the outputs.
 """
@@ -16,72 +16,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from twin.cli import args as args_t
+from twin.cli.common import plant_record, run_values
+from twin.cli.exits import fail_usage
 
 if TYPE_CHECKING:
     from twin.rig.logs import RigLog
-
-#: The fraction of each log's end that ``twin calibrate`` leaves out of the fit by default.
-HOLDOUT = 0.25
-
-
-def _logs_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "logs", nargs="+", type=args_t.log_file, metavar="LOG", help="rig logs (.csv or .npz)"
-    )
-
-
-def _common(parser: argparse.ArgumentParser) -> None:
-    from twin.cli.main import _plant_option
-
-    parser.add_argument(
-        "--set", action="append", default=[], metavar="NAME=VALUE", help="a parameter (repeat)"
-    )
-    _plant_option(parser)
-    parser.add_argument(
-        "--seed", type=args_t.seed, default=0, help="seed of the twin's sensor noise (0)"
-    )
-    parser.add_argument("--json", type=args_t.json_out, help="write the comparison as JSON")
-    parser.add_argument(
-        "--rrd", type=args_t.rrd_out, help="write a Rerun recording: rig and twin overlaid"
-    )
-
-
-def replay_parser(sub: argparse._SubParsersAction) -> None:
-    """``twin replay LOG ... [--set] [--plant] [--seed] [--json] [--rrd]``."""
-    rep = sub.add_parser(
-        "replay", help="drive the twin open loop with rig logs, compare its sensors with the rig's"
-    )
-    _logs_argument(rep)
-    _common(rep)
-
-
-def calibrate_parser(sub: argparse._SubParsersAction) -> None:
-    """``twin calibrate LOG ... --fit NAME[,NAME] [--holdout F] [--out plant.toml] ...``."""
-    from twin.calibration.fit import FITTABLE
-
-    cal = sub.add_parser("calibrate", help="fit plant parameters to rig logs (simulation error)")
-    _logs_argument(cal)
-    cal.add_argument(
-        "--fit",
-        required=True,
-        metavar="NAME[,NAME...]",
-        help=f"parameters to fit: {', '.join(FITTABLE)}",
-    )
-    cal.add_argument(
-        "--holdout",
-        type=args_t.fraction,
-        default=HOLDOUT,
-        help=f"fraction of each log's end kept out of the fit for validation ({HOLDOUT:g})",
-    )
-    _common(cal)
-    cal.add_argument(
-        "--out",
-        dest="plant_out",
-        type=args_t.plant_out,
-        metavar="FILE",
-        help="write the calibrated plant (.toml) for --plant",
-    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,9 +118,7 @@ def _prepare(args: argparse.Namespace, command: str) -> Prepared:
     Raises:
         ValueError: A bad value or a malformed log (one line).
     """
-    from twin.cli.main import _values
-
-    values = _values(args)
+    values = run_values(args)
     loaded = read_logs(args.logs)
     runs, replays = replay_all(loaded, values, args.seed)
     for line in _start_warnings(loaded, values):
@@ -199,14 +136,14 @@ def _print_errors(title: str, errors: Mapping[str, Mapping[str, Any]]) -> None:
     print(f"{title:<22s} NRMSE " + "  ".join(cells))
 
 
-def _replay(args: argparse.Namespace) -> int:
-    from twin.cli.main import _fail_usage, _plant_record
+def replay_command(args: argparse.Namespace) -> int:
+    """``twin replay LOG ...``: each log replayed open loop, compared in counts."""
     from twin.rig.compare import channel_errors, pooled_errors
 
     try:
         prep = _prepare(args, "replay")
     except ValueError as err:
-        return _fail_usage("replay", str(err))
+        return fail_usage("replay", str(err))
     values, loaded, runs, replays = prep.values, prep.loaded, prep.runs, prep.replays
     pooled = pooled_errors([(r.rig, r.twin) for r in replays])
     body = {
@@ -216,7 +153,7 @@ def _replay(args: argparse.Namespace) -> int:
         ],
         "channels": pooled,
         "values": dict(values),
-        "plant_file": _plant_record(args),
+        "plant_file": plant_record(args),
         "seed": args.seed,
     }
     _write_outputs(args, body, [_pair(r, "") for r in replays], "twin replay")
@@ -274,9 +211,9 @@ def _tails(replays: Sequence[Any], holdout: float) -> list[tuple[Any, Any]]:
     return out  # type: ignore[return-value]
 
 
-def _calibrate(args: argparse.Namespace) -> int:
+def calibrate_command(args: argparse.Namespace) -> int:
+    """``twin calibrate LOG ... --fit NAME``: the fit, before/after errors, the plant file."""
     from twin.calibration.fit import fit
-    from twin.cli.main import _fail_usage, _plant_record
     from twin.cli.progress import ProgressBar
 
     start = time.perf_counter()
@@ -284,7 +221,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         names = _fit_names(args.fit)
         prep = _prepare(args, "calibrate")
     except ValueError as err:
-        return _fail_usage("calibrate", str(err))
+        return fail_usage("calibrate", str(err))
     values, loaded, runs, before = prep.values, prep.loaded, prep.runs, prep.replays
     with ProgressBar("twin calibrate", "stages") as bar:
         found = fit(
@@ -301,7 +238,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     body.update(
         logs=[_log_record(g, run, r, {}) for g, run, r in zip(loaded, runs, after, strict=True)],
         values=dict(values),
-        plant_file=_plant_record(args),
+        plant_file=plant_record(args),
         seed=args.seed,
         seconds=time.perf_counter() - start,
     )

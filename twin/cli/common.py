@@ -1,0 +1,58 @@
+"""What several ``twin`` commands share: the run's values from ``--plant`` and ``--set``."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def plant_values(args: argparse.Namespace) -> dict[str, float | int] | None:
+    """The ``--plant`` file's values (read once, then kept on ``args``); None without one.
+
+    Raises:
+        ValueError: The file is not a plant file (one line naming it and the key).
+    """
+    path = getattr(args, "plant", None)
+    if path is None:
+        return None
+    if getattr(args, "plant_values", None) is None:
+        from twin.scenarios.plant_file import read_plant
+
+        args.plant_values = read_plant(path)
+    return args.plant_values
+
+
+def plant_record(args: argparse.Namespace) -> dict[str, object] | None:
+    """``{"path", "values"}`` of the ``--plant`` file for a JSON output; None without one."""
+    values = plant_values(args)
+    return None if values is None else {"path": str(args.plant), "values": dict(values)}
+
+
+def run_values(args: argparse.Namespace) -> dict[str, object]:
+    """The run's parameter values: the ``--plant`` file's under ``--set NAME=VALUE``.
+
+    ``--set`` (and ``twin run --payload-mass``) override a value of the plant file, silently.
+
+    Raises:
+        ValueError: A bad ``--set`` or plant file (one line).
+    """
+    from twin.scenarios.parameters import check, parse_param
+
+    values: dict[str, object] = {}
+    for item in args.set:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f"--set {item!r}: expected NAME=VALUE")
+        if name in values:
+            raise ValueError(f"--set {name} is given twice")
+        try:
+            values[name] = parse_param(name, text)
+        except ValueError as err:
+            raise ValueError(f"--set {name}: {err}") from None
+        check(name, values[name])
+    if getattr(args, "payload_mass", None) is not None:
+        if "payload_mass" in values:
+            raise ValueError("give the payload mass once (--payload-mass or --set payload_mass)")
+        values["payload_mass"] = args.payload_mass
+    plant = plant_values(args)
+    return {**plant, **values} if plant else values

@@ -1,0 +1,104 @@
+"""Exit statuses of the ``twin`` command and the one line that reports each failure.
+
+Exit status: 0 done; 1 the simulation failed (what was computed is still written), or an
+internal error (one line asking for a report); 2 (:data:`EXIT_USAGE`) bad usage, with one
+line on stderr naming the argument and the allowed values; 3 (:data:`EXIT_OUTPUT`) an output
+could not be written: an operating-system error (full disk, read-only, permission, name too
+long, stdout on a full device; a closed stdout pipe exits 3 without a message); 130
+interrupted (SIGINT), 143 terminated (SIGTERM; a sweep stops at a chunk boundary).
+No exception ends in a traceback.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from twin.fileio import OutputError
+
+#: Exit status of bad usage (one line naming the argument).
+EXIT_USAGE = 2
+#: Exit status of an output that could not be written (an operating-system error).
+EXIT_OUTPUT = 3
+#: Exit status of an unexpected exception (reported as an internal error, one line).
+EXIT_INTERNAL = 1
+#: The name of stdout in messages (``cannot write '<stdout>': No space left on device``).
+STDOUT = "<stdout>"
+
+
+def fail_usage(command: str, message: str) -> int:
+    """Writes ``twin COMMAND: error: MESSAGE`` on stderr; returns :data:`EXIT_USAGE`."""
+    sys.stderr.write(f"twin {command}: error: {message}\n")
+    return EXIT_USAGE
+
+
+class NamedStdout:
+    """sys.stdout whose operating-system errors name it (``filename`` ``<stdout>``)."""
+
+    def __init__(self, stream: object) -> None:
+        self.stream = stream
+
+    def write(self, text: str) -> int:
+        """Writes ``text`` to the stream; an OSError gets the filename ``<stdout>``."""
+        try:
+            return self.stream.write(text)
+        except OSError as err:
+            err.filename = err.filename or STDOUT
+            raise
+
+    def flush(self) -> None:
+        """Flushes the stream; an OSError gets the filename ``<stdout>``."""
+        try:
+            self.stream.flush()
+        except OSError as err:
+            err.filename = err.filename or STDOUT
+            raise
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.stream, name)
+
+
+def silence_stdout() -> None:
+    """Points stdout at /dev/null, so that Python's final flush cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout closed or not a file: nothing left to flush
+        pass
+
+
+class Terminated(BaseException):
+    """SIGTERM outside a sweep (a sweep stops at its chunk boundary on its own)."""
+
+
+def on_sigterm(signum: int, frame: object) -> None:
+    """The SIGTERM handler of a command: raises :class:`Terminated`."""
+    raise Terminated
+
+
+def failed(prog: str, err: BaseException) -> int:
+    """One line on stderr for an exception that ended ``prog`` (``twin run``); its status."""
+    if isinstance(err, OSError) and err.filename == STDOUT:
+        silence_stdout()
+        if isinstance(err, BrokenPipeError):
+            return EXIT_OUTPUT  # a closed pipe (twin list | head -1): quietly, as cat does
+        line, status = f"cannot write {STDOUT!r}: {err.strerror}", EXIT_OUTPUT
+    elif isinstance(err, OutputError):
+        line, status = str(err), EXIT_OUTPUT
+    elif isinstance(err, OSError):
+        where = "" if err.filename is None else f" {str(err.filename)!r}"
+        line, status = f"operating-system error{where}: {err.strerror or err}", EXIT_OUTPUT
+    elif isinstance(err, Terminated):
+        line, status = "terminated (SIGTERM)", 143
+    elif isinstance(err, KeyboardInterrupt):
+        line, status = "interrupted", 130
+    else:
+        text = " ".join(str(err).split())
+        line = f"internal error: {type(err).__name__}: {text} (please report)"
+        status = EXIT_INTERNAL
+    try:
+        sys.stderr.write(f"{prog}: {line}\n")
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+    return status

@@ -1,0 +1,59 @@
+"""``twin list`` and ``twin view``: what the twin has, and opening what it wrote."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+
+from twin.cli.exits import fail_usage
+
+
+def list_command(_: argparse.Namespace) -> int:
+    """``twin list``: scenarios, controllers and faults, one line each."""
+    from twin.rig.faults import SYNTAX, catalogue
+    from twin.scenarios.controllers import BUILTINS
+    from twin.scenarios.registry import SCENARIOS
+
+    width = max(len(name) for name in (*SCENARIOS, *BUILTINS))
+    print("scenarios:")
+    for s in SCENARIOS.values():
+        valid = "any length" if s.validated_s == math.inf else f"up to {s.validated_s:g} s"
+        print(
+            f"  {s.name:{width}s} {s.summary} ({s.paper}; default: {', '.join(s.controllers)}; "
+            f"{s.duration:g} s, validated {valid})"
+        )
+    print("controllers (or your own: --controller module:Class / file.py:Class):")
+    for name, b in BUILTINS.items():
+        print(f"  {name:{width}s} {b.summary} [{', '.join(b.factories)}]")
+    print(
+        f"faults (--fault {SYNTAX}, times in seconds, on for START <= t < START + DURATION, "
+        "no DURATION: to the end; JOINT: shoulder or elbow; repeatable):"
+    )
+    for line in catalogue():
+        print(f"  {line}")
+    return 0
+
+
+def view_command(args: argparse.Namespace) -> int:
+    """``twin view FILE``: the native viewer, or how to serve the web viewer."""
+    import shutil
+    import subprocess
+
+    from twin.viz.recording import recording_problem
+
+    problem = recording_problem(args.file)
+    if problem is not None:
+        return fail_usage("view", f"{str(args.file)!r} {problem}")
+    display = sys.platform in ("darwin", "win32") or bool(
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    )
+    viewer = shutil.which("rerun")
+    if display and viewer:
+        return subprocess.call([viewer, str(args.file)])
+    print(
+        f"no display here; serve the web viewer and open the URL it prints:\n"
+        f"  rerun --serve-web {args.file}"
+    )
+    return 0

@@ -1,0 +1,89 @@
+"""``twin run`` and ``twin export-log``: one scenario, its metrics or its rig log."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+
+from twin.cli.common import plant_record, run_values
+from twin.cli.exits import fail_usage
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """``twin run SCENARIO``: runs it, prints the metrics, writes the outputs."""
+    from twin.cli import output
+    from twin.cli.progress import ProgressBar
+    from twin.scenarios.registry import LONG_RUN_S, get_scenario
+    from twin.scenarios.runs import run_scenario
+    from twin.sim.contract import ControllerError
+
+    start = time.perf_counter()
+    scenario = get_scenario(args.scenario)
+    past = scenario.past_validated(args.duration)
+    if past is not None:
+        print(f"twin run: warning: --duration {past}", file=sys.stderr)
+    span = scenario.duration if args.duration is None else args.duration
+    try:
+        with ProgressBar(f"twin run {args.scenario}", "s") as bar:
+            done = run_scenario(
+                args.scenario,
+                args.controller,
+                duration=args.duration,
+                ideal=True if args.ideal else None,
+                seed=args.seed,
+                values=run_values(args),
+                q_target=args.target_elbow,
+                z_target=args.target_shoulder,
+                progress=bar if span >= LONG_RUN_S else None,
+                faults=args.fault,
+            )
+    except (ValueError, ControllerError) as err:
+        return fail_usage("run", str(err))
+    output.write_run(done, args.json, args.npz, rrd_path=args.rrd, plant_file=plant_record(args))
+    if done.failure is not None:
+        print(f"twin run: simulation failed: {done.failure.error}", file=sys.stderr)
+        return 1
+    print(output.format_metrics(done))
+    for line in output.stop_hit_lines(done):
+        print(f"twin run: {line}", file=sys.stderr)
+    print(f"wall time {time.perf_counter() - start:.2f} s (this machine)", file=sys.stderr)
+    return 0
+
+
+def export_log_command(args: argparse.Namespace) -> int:
+    """``twin export-log SCENARIO --out FILE``: one run as a rig log (v1)."""
+    from twin.rig.logs import write_log
+    from twin.scenarios.registry import get_scenario
+    from twin.scenarios.runs import run_scenario
+    from twin.sim.contract import ControllerError
+    from twin.sim.export import log_from_run
+
+    scenario = get_scenario(args.scenario)
+    past = scenario.past_validated(args.duration)
+    if past is not None:
+        print(f"twin export-log: warning: --duration {past}", file=sys.stderr)
+    controller = args.controller or scenario.controllers[0]
+    try:
+        done = run_scenario(
+            args.scenario,
+            [controller],
+            duration=args.duration,
+            seed=args.seed,
+            values=run_values(args),
+        )
+    except (ValueError, ControllerError) as err:
+        return fail_usage("export-log", str(err))
+    failed = done.failure is not None
+    result = done.failure.error.result if failed else next(iter(done.runs.values())).result
+    log = log_from_run(result)
+    meta = {"scenario": args.scenario, "controller": controller, "seed": str(args.seed)}
+    if args.plant is not None:
+        meta["plant"] = str(args.plant)
+    write_log(args.log_out, dataclasses.replace(log, metadata=meta))
+    if failed:
+        print(f"twin export-log: simulation failed: {done.failure.error}", file=sys.stderr)
+        return 1
+    print(f"{args.log_out}: {len(log.t)} samples, {log.t[-1]:.6g} s")
+    return 0

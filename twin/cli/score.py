@@ -1,0 +1,50 @@
+"""``twin score``: the robustness scorecard of controllers (docs/score.md)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from twin.cli.common import plant_values
+from twin.cli.exits import fail_usage
+
+
+def score_command(args: argparse.Namespace) -> int:
+    """``twin score``: runs the battery, prints and writes the scorecard."""
+    from twin.cli.progress import ProgressBar
+    from twin.scenarios.registry import get_scenario
+    from twin.score.battery import success_rule
+    from twin.score.card import markdown, write_card
+    from twin.score.run import SCORE_CONTROLLERS, check_battery, run_battery
+    from twin.sim.contract import ControllerError
+
+    controllers = args.controller or list(SCORE_CONTROLLERS)
+    kind = get_scenario(args.scenario).kind
+    try:
+        check_battery(controllers, args.scenario, args.tolerance)
+        plant = plant_values(args)
+    except ValueError as err:
+        return fail_usage("score", str(err))
+    print(f"success ({args.scenario}): {success_rule(kind, args.tolerance).text}", flush=True)
+    start = time.perf_counter()
+    try:
+        with ProgressBar(f"twin score {args.scenario}", "run") as bar:
+            card, rows = run_battery(
+                controllers,
+                args.scenario,
+                quick=args.quick,
+                seed=args.seed,
+                tolerance=args.tolerance,
+                progress=bar,
+                plant=plant,
+                plant_path=None if plant is None else str(args.plant),
+            )
+    except (ValueError, ControllerError) as err:
+        return fail_usage("score", str(err))
+    paths = write_card(args.out, card, rows)
+    print(markdown(card), end="")
+    print(
+        f"wrote {', '.join(p.name for p in paths)} in {args.out} "
+        f"({len(rows)} runs, {time.perf_counter() - start:.1f} s)"
+    )
+    return 0

@@ -1,0 +1,182 @@
+"""``twin sweep``: the spec from the options or a file, the engine, the printed summary."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+
+from twin.cli.common import plant_values
+from twin.cli.exits import EXIT_OUTPUT, fail_usage
+
+
+def sweep_spec(args: argparse.Namespace) -> object:
+    """The sweep's spec from ``--file`` or the options, over the ``--plant`` values."""
+    from twin.scenarios.parameters import parse_param
+    from twin.sweeps.spec import SweepSpec, read_sweep_file
+
+    plant = plant_values(args) or {}
+    if args.file is not None:
+        if args.scenario or args.grid or args.range or args.samples or args.fault:
+            raise ValueError(
+                "give either --file or the scenario with --grid/--range/--samples/--fault"
+            )
+        spec = read_sweep_file(args.file)
+        if plant and spec.plant:
+            raise ValueError("the sweep file names a plant file and so does --plant: give one")
+        return dataclasses.replace(spec, plant=plant) if plant else spec
+    if args.scenario is None:
+        raise ValueError("give a scenario (or --file)")
+    grid: dict[str, tuple[float, ...]] = {}
+    for item in args.grid:
+        name, _, values = item.partition("=")
+        name = name.strip()
+        if name in grid:
+            raise ValueError(f"--grid {name} is given twice")
+        try:
+            grid[name] = tuple(parse_param(name, v) for v in values.split(",") if v.strip())
+        except ValueError:
+            raise ValueError(f"--grid {item!r}: expected NAME=V1,V2,... with numbers") from None
+    ranges: dict[str, tuple[float, float]] = {}
+    for item in args.range:
+        name, _, bounds = item.partition("=")
+        low, sep, high = bounds.partition(":")
+        if name.strip() in ranges:
+            raise ValueError(f"--range {name.strip()} is given twice")
+        try:
+            ranges[name.strip()] = (float(low), float(high)) if sep else ()  # type: ignore
+        except ValueError:
+            raise ValueError(f"--range {item!r}: expected NAME=LOW:HIGH with numbers") from None
+    return SweepSpec(
+        scenario=args.scenario,
+        controllers=tuple(args.controller or ()),
+        grid=grid,
+        samples=args.samples,
+        ranges=ranges,
+        seed=args.seed,
+        duration=args.duration,
+        ideal=True if args.ideal else None,
+        chunk=args.chunk,
+        faults=tuple(args.fault),
+        plant=plant,
+    )
+
+
+def sweep_engine(args: argparse.Namespace) -> object | None:
+    """The sweep's engine: None (local) or a started/joined ``RayEngine``.
+
+    Raises:
+        ValueError: ``--address`` without ``--engine ray``, a malformed address, Ray not
+            installed, or a cluster that cannot be reached or joined (one line each).
+    """
+    if args.engine != "ray":
+        if args.address is not None:
+            raise ValueError("--address needs --engine ray")
+        return None
+    from twin.sweeps.ray_engine import RayEngine, RayEngineError, parse_address
+
+    if args.address is not None:
+        parse_address(args.address)
+    try:
+        return RayEngine(args.address)
+    except RayEngineError as err:
+        raise ValueError(str(err)) from None
+
+
+def sweep_command(args: argparse.Namespace) -> int:
+    """``twin sweep``: runs the sweep (or prints its size with ``--dry-run``)."""
+    from twin.cli.progress import ProgressBar
+    from twin.fileio import OutputError
+    from twin.scenarios.registry import get_scenario
+    from twin.sim.contract import ControllerError
+    from twin.sweeps.ray_engine import RayEngineError
+    from twin.sweeps.run import SweepInterrupted, check_size, run_sweep
+
+    try:
+        spec = sweep_spec(args)
+        size = check_size(spec, force=args.force)
+    except ValueError as err:
+        return fail_usage("sweep", str(err))
+    if args.dry_run:
+        print_plan(size)
+        return 0
+    past = get_scenario(spec.scenario).past_validated(spec.duration)
+    if past is not None:
+        print(f"twin sweep: warning: duration {past}", file=sys.stderr)
+    start = time.perf_counter()
+    try:
+        engine = sweep_engine(args)
+    except ValueError as err:  # bad --address, Ray missing or out of reach
+        return fail_usage("sweep", str(err))
+    try:
+        with ProgressBar(f"twin sweep {spec.scenario}", "variant") as bar:
+            summary = run_sweep(
+                spec,
+                args.out,
+                progress=bar,
+                resume=args.resume,
+                overwrite=args.overwrite,
+                engine=engine,
+            )
+    except (ControllerError, ValueError) as err:  # refused folder, controller or model
+        return fail_usage("sweep", str(err))
+    except OutputError as err:
+        print(f"twin sweep: {err}", file=sys.stderr)
+        return EXIT_OUTPUT
+    except SweepInterrupted as stop:
+        print(f"twin sweep: {stop}", file=sys.stderr)
+        return 128 + stop.signum
+    except RayEngineError as err:  # Ray lost a chunk for good (worker/node deaths)
+        print(f"twin sweep: error: {err}", file=sys.stderr)
+        return 1
+    finally:
+        if engine is not None:
+            engine.close()
+    print_sweep(summary, args.out, time.perf_counter() - start)
+    return 0
+
+
+def print_plan(size: dict) -> None:
+    """``--dry-run``'s lines: variants, runs, estimated time and size."""
+    from twin.sweeps.run import BYTES_PER_ROW, WALL_PER_RUN_S
+
+    print(
+        f"{size['variants']:,} variants x {len(size['controllers'])} controllers "
+        f"({', '.join(size['controllers'])}) = {size['runs']:,} runs "
+        f"({size['variants']:,} per controller)"
+    )
+    print(
+        f"estimated time {size['seconds']:.0f} s ({size['seconds'] / 3600:.2f} h) at "
+        f"{WALL_PER_RUN_S} s per simulated second of a run (measured here, local engine); "
+        f"estimated rows {size['bytes'] / 1e6:.1f} MB at {BYTES_PER_ROW} B per row; "
+        f"one chunk's memory ~{size['chunk_bytes'] / 1e6:.0f} MB; nothing written"
+    )
+
+
+def print_sweep(summary: dict, out: object, seconds: float) -> None:
+    """Each controller's summary line and the files written."""
+    import json as _json
+
+    for name, block in summary["controllers"].items():
+        m = block["metrics"].get("rms_error_deg")
+        text = (
+            ""
+            if m is None
+            else (
+                f" rms error deg: mean {m['mean']:.4f} median "
+                f"{m['median']:.4f} p95 {m['p95']:.4f} max {m['max']:.4f}"
+            )
+        )
+        print(f"{name}: {block['variants']} variants, {block['failed']} failed;{text}")
+    pictures = summary["pictures"]
+    files = ["variants.csv", "variants.jsonl", "summary.json", "summary.csv", "manifest.json"]
+    files += [p.name for p in pictures or ()]
+    print(f"wrote {out}/{', '.join(files)} ({seconds:.1f} s)")
+    if pictures is None:
+        print(
+            "twin sweep: note: no PNGs, they need matplotlib: pip install -e '.[report]'",
+            file=sys.stderr,
+        )
+    if summary["failures"]:
+        print(_json.dumps(summary["failures"][:5]))
