@@ -209,3 +209,55 @@ def test_an_upward_import_is_named(module, source, expected):
 )
 def test_a_downward_import_passes(module, source):
     assert upward({module: source}) == []
+
+
+# -- no module uses another module's private names -----------------------------------------
+
+
+def private_uses(module: str, tree: ast.AST, modules: Collection[str]) -> list[str]:
+    """``from twin.x import _name`` and ``x._name`` (x a ``twin`` module) in ``tree``."""
+    aliases: set[str] = set()
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("twin"):
+            for a in node.names:
+                if a.name.startswith("_") and not a.name.startswith("__"):
+                    out.append(f"{module} imports {node.module}.{a.name}")
+                if f"{node.module}.{a.name}" in modules:
+                    aliases.add(a.asname or a.name)
+        elif isinstance(node, ast.Import):
+            aliases.update(a.asname for a in node.names if a.asname and a.name in modules)
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in aliases
+            and node.attr.startswith("_")
+            and not node.attr.startswith("__")
+        ):
+            out.append(f"{module} uses {node.value.id}.{node.attr}")
+    return out
+
+
+def test_no_module_uses_another_modules_private_names():
+    files = source_files()
+    lines = []
+    for name, path in files.items():
+        lines += private_uses(name, ast.parse(path.read_text(encoding="utf-8")), files)
+    assert not lines, "\n".join(lines)
+
+
+@pytest.mark.parametrize(
+    ("source", "expected"),
+    [
+        ("from twin.cli.main import _values\n", "twin.cli.rig imports twin.cli.main._values"),
+        (
+            "def f(a):\n    from twin.cli import main\n    return main._fail_usage(a)\n",
+            "twin.cli.rig uses main._fail_usage",
+        ),
+        ("import twin.cli.main as m\nm._x\n", "twin.cli.rig uses m._x"),
+    ],
+)
+def test_a_private_use_is_named(source, expected):
+    modules = {"twin.cli.main", "twin.cli.rig"}
+    assert private_uses("twin.cli.rig", ast.parse(source), modules) == [expected]

@@ -1,11 +1,17 @@
 """Digital twin of the passive-jointed two-link arm (MuJoCo).
 
-Subpackages by concern: ``plant`` (the arm: parameters, analytic dynamics, options, MJCF),
-``rig`` (sensors, D/A, brake, disturbance), ``sim`` (the loop, monitor, log, ``simulate``,
-dm_control environment), ``scenarios`` (the paper's experiments, parameters, metrics,
-claims), ``sweeps``, ``viz`` (Rerun and matplotlib), ``cli``; ``controllers`` (numpy only)
-and ``models`` (the MJCF files).  The names below load lazily, so a controller can import
-the analytic model (``twin.plant.nominal``, ``twin.plant.dynamics``) without MuJoCo.
+Subpackages by layer, lowest first (each imports only its own and lower ones; README
+"Layers", tests/test_layers.py): ``models`` (the MJCF files) and ``fileio`` (atomic writes,
+JSON); ``plant`` (the arm: parameters, analytic dynamics, options, MJCF); ``rig`` (sensors,
+D/A, the brake's lock, slip and re-lock, faults, timing, disturbances, the per-sample frame,
+rig logs, comparison in counts) beside ``controllers`` (numpy control laws on the analytic
+model); ``sim`` (the batched loop, monitor, log, ``simulate``, a run as a rig log);
+``scenarios`` (the paper's experiments, run parameters, plant file, metrics, claims, the
+dm_control environment); the tools ``viz`` (Rerun and matplotlib), ``calibration`` (replay
+and fit against rig logs), ``sweeps`` (grid and Monte Carlo, local or Ray) and ``score``
+(the robustness scorecard); ``cli`` (the ``twin`` command).  The names below load lazily,
+so a controller can import the analytic model (``twin.plant.nominal``,
+``twin.plant.dynamics``) without MuJoCo.
 """
 
 from __future__ import annotations

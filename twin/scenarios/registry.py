@@ -23,7 +23,6 @@ from twin.sim.goal import Goal
 
 PAYLOAD_FACTOR = 1.08  # Sec V.D: "increased by 108 % on the mass of the second link"
 LONG_RUN_S = 5.0  # `twin run`s at least this long show a progress bar (on a terminal)
-KINDS = ("tracking", "step", "position", "open-loop", "catch")
 
 #: Step and position defaults [rad] and the position tolerances.
 STEP_TARGET = math.pi / 3  # Sec V.B: the 60 deg step

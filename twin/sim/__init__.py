@@ -2,7 +2,9 @@
 
 ``engine.run_batch`` advances B variants in lock step on ``mujoco.batch``; ``monitor``
 watches a run (divergence, stop hits, saturation episodes, failures); ``log`` holds the
-per-sample frame layout, the log, events and results; ``contract`` checks a controller
-against the controller contract once per run; ``simulate.simulate`` is one variant, the
-Python entry point; ``env`` is the dm_control environment on the same rig component.
+log and results (and re-exports the rig's frame and events, ``twin.rig.frame``);
+``contract`` checks a controller against the controller contract once per run;
+``simulate.simulate`` is one variant, the Python entry point; ``export.log_from_run`` turns
+a run into a rig log.  The dm_control environment on the same rig component reads the
+scenarios, so it is ``twin.scenarios.env``, a layer up.
 """

@@ -108,7 +108,9 @@ def _legend(streams: Mapping[str, RunStreams], entries: Sequence[Entry]) -> str:
     return ", ".join(f"{' / '.join(dict.fromkeys(n))} ({hue})" for hue, n in items.items())
 
 
-def _fit(values: Sequence[np.ndarray], fixed: tuple[float, float] | None) -> tuple[float, float]:
+def data_range(
+    values: Sequence[np.ndarray], fixed: tuple[float, float] | None
+) -> tuple[float, float]:
     """The y range of a plot: its data with 6 % margins (a flat line: +-1 around it)."""
     if fixed is not None:
         return fixed
@@ -128,7 +130,7 @@ def _plot(
     fixed: tuple[float, float] | None = None,
 ) -> rrb.TimeSeriesView:
     """A time-series view of ``entries``: y fitted to them, no legend, colours in the title."""
-    lo, hi = _fit([streams[r].series[k] for r, k in entries], fixed)
+    lo, hi = data_range([streams[r].series[k] for r, k in entries], fixed)
     return rrb.TimeSeriesView(
         name=f"{quantity}: {_legend(streams, entries)}",
         origin="/",

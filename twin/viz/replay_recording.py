@@ -45,7 +45,7 @@ from numpy.typing import ArrayLike
 from twin.fileio import atomic_write
 from twin.rig.compare import COMPARED, Errors, channel_errors, common_length, pooled_errors
 from twin.rig.logs import RigLog, format_constants
-from twin.viz.recording import _fit
+from twin.viz.recording import data_range
 from twin.viz.streams import BLUE, DEG, ORANGE, PURPLE, TIMELINE, Hue
 
 #: Series colours and line widths [UI points]: the same in every plot.
@@ -256,7 +256,7 @@ def _channel_views(base: str, pair: ReplayPair, units: dict[str, float]) -> list
         scale = f"[counts; 1 count = {units[channel]:.3g} {unit}]"
         overlay = f"{channel}, {who} {scale}: rig ({RIG.name}), twin ({TWIN.name}{ends})"
         paths = [f"{base}/{channel}/rig", f"{base}/{channel}/twin"]
-        out.append(_plot(overlay, paths, _fit([rig, twin], None), x_axis))
+        out.append(_plot(overlay, paths, data_range([rig, twin], None), x_axis))
         residual = twin.astype(np.float64) - rig[:n]
         largest = f", max |r| = {np.max(np.abs(residual)):.0f}" if n else ""
         title = f"{channel} residual r = twin - rig [counts{largest}] ({RESIDUAL.name})"
@@ -273,7 +273,7 @@ def _tab(base: str, pair: ReplayPair, units: dict[str, float], pooled: bool) -> 
     brake = f"brake command (1 = engage) ({RIG.name})"
     right = rrb.Vertical(
         rrb.TextDocumentView(name="twin against rig", origin=f"{base}/summary"),
-        _plot(dac, [f"{base}/inputs/dac"], _fit([pair.rig.dac], None), x_axis),
+        _plot(dac, [f"{base}/inputs/dac"], data_range([pair.rig.dac], None), x_axis),
         _plot(brake, [f"{base}/inputs/brake"], (-0.1, 1.1), x_axis),
         row_shares=[6, 2, 1] if pooled else [3, 2, 1],  # pooled: a second table
     )
