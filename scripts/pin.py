@@ -94,6 +94,9 @@ def run_chain(chain: Sequence[Sequence[str]], workdir: Path) -> None:
 def digests(workdir: Path) -> dict[str, dict[str, Any]]:
     """Runs :data:`CHAINS` in ``workdir`` (an empty folder) and digests every pinned file.
 
+    Raises:
+        RuntimeError: A command failed (:func:`run_chain`).
+
     Returns:
         ``{file: digest}``, file relative to ``workdir``: ``{"npz": ...}`` (:func:`npz_digest`),
         ``{"csv": ...}`` (:func:`csv_digest`) or ``{"json": ...}`` (:func:`json_digest`).
@@ -104,7 +107,8 @@ def digests(workdir: Path) -> dict[str, dict[str, Any]]:
     names = sorted(p.relative_to(workdir).as_posix() for p in workdir.glob("reproduce/*.npz"))
     out: dict[str, dict[str, Any]] = {}
     for name in [*names, *FILES]:
-        out[name] = digest_file(workdir / name, EXCLUDED.get(name, ()))
+        if (workdir / name).exists():  # one not written is named by :func:`compare`
+            out[name] = digest_file(workdir / name, EXCLUDED.get(name, ()))
     return out
 
 

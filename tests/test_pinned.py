@@ -134,3 +134,14 @@ def test_a_missing_or_new_output_is_named():
 def test_another_mujoco_fails_naming_it():
     problem = pin.version_problem({**PINNED["checked_on"], "mujoco": ["0.0.1"]})
     assert problem is not None and "checked on mujoco 0.0.1" in problem
+
+
+def test_repinning_keeps_the_mujoco_versions_only_of_equal_digests(tmp_path):
+    files = {"a.csv": {"csv": pin.csv_digest(b"t\n0.0\n")}}
+    old = tmp_path / "digests.json"
+    old.write_text(json.dumps({"checked_on": {"mujoco": ["4.0.0"]}, "files": files}))
+    here = pin.checked_on()["mujoco"]
+    assert pin._checked_on(old, files)["mujoco"] == ["4.0.0", *here]
+    moved = {"a.csv": {"csv": pin.csv_digest(b"t\n0.5\n")}}
+    assert pin._checked_on(old, moved)["mujoco"] == here
+    assert pin._checked_on(tmp_path / "none.json", files)["mujoco"] == here

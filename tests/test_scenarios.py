@@ -73,7 +73,8 @@ def test_position_two_step_succeeds(reproduced):
     assert (log.q[locked].max() - log.q[locked].min()) < 2 * math.pi / 1000
 
 
-# Regression values: the twin's figures as measured on MuJoCo 4.0.1 (see docs/claims.md).
+# Regression values: the twin's figures as measured on MuJoCo 4.0.1 (see docs/claims.md);
+# they hold on 4.1.0, where tests/test_pinned.py pins every bit of these runs.
 # They are not the paper's claims; they guard against unintended model changes.  Tolerance
 # 5 % relative: the runs are deterministic for one build; 5 % absorbs solver-level changes
 # between MuJoCo releases while still catching a changed gain, sensor or parameter.
