@@ -129,7 +129,7 @@ def sha256(data: bytes) -> str:
 def npz_digest(path: Path) -> dict[str, dict[str, Any]]:
     """``{array: {"dtype", "shape", "sha256"}}`` of each array (C-order bytes), sorted.
 
-    The .npz file's own bytes are not digested: its zip entries carry the time of writing.
+    The .npz file's own bytes are not digested: they are zlib's, not the twin's.
     """
     with np.load(path, allow_pickle=False) as npz:
         arrays = {name: npz[name] for name in sorted(npz.files)}
