@@ -23,6 +23,7 @@ from pathlib import Path
 
 from twin.cli import args as args_t
 from twin.cli.args import Parser
+from twin.cli.version import VersionAction
 from twin.fileio import OutputError, check_file, check_writable
 
 #: Exit status of an output that could not be written (an operating-system error).
@@ -36,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     from twin.scenarios.registry import SCENARIOS
 
     parser = Parser(prog="twin", description="Digital twin of the passive-jointed arm.")
+    parser.add_argument("--version", action=VersionAction)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     sub.add_parser("list", help="scenarios and controllers, one line each")
 
