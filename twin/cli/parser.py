@@ -11,6 +11,7 @@ import argparse
 
 from twin.cli import args as args_t
 from twin.cli.args import Parser
+from twin.cli.version import VersionAction
 
 #: The fraction of each log's end that ``twin calibrate`` leaves out of the fit by default.
 HOLDOUT = 0.25
@@ -19,6 +20,7 @@ HOLDOUT = 0.25
 def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` parser with its subcommands."""
     parser = Parser(prog="twin", description="Digital twin of the passive-jointed arm.")
+    parser.add_argument("--version", action=VersionAction)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     sub.add_parser("list", help="scenarios and controllers, one line each")
 
