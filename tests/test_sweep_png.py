@@ -157,7 +157,10 @@ def test_sweep_without_matplotlib_keeps_its_data(tmp_path, monkeypatch, capsys):
             "--duration", "0.1", "--out", str(tmp_path / "cli")]  # fmt: skip
     assert main(argv) == 0
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["twin sweep: note: no PNGs, they need matplotlib: pip install -e '.[report]'"]
+    assert err == [
+        "twin sweep: note: no PNGs, they need matplotlib: "
+        "pip install 'matplotlib>=3.8' (the [report] extra)"
+    ]
     rows = (tmp_path / "cli" / "variants.jsonl").read_text().splitlines()
     assert [json.loads(r)["payload_mass"] for r in rows] == [0.0, 0.5]
     assert not list((tmp_path / "cli").glob("*.png"))

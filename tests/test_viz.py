@@ -355,3 +355,23 @@ def test_position_first_tab_shows_the_shoulder_reference(tmp_path):
     assert grid["kind"] == "grid" and len(grid["children"]) == 4  # 2 x 2 plots
     z = [v for v in views(grid) if v["name"].startswith("shoulder angle z")]
     assert z[0]["contents"] == ["/smc/joints/z", "/smc/joints/z_ref"]
+
+
+def test_report_without_matplotlib_is_refused_before_the_work(tmp_path, monkeypatch, capsys):
+    """A wheel installed without [report]: one line, exit 2, and no simulation first."""
+    import mujoco.batch
+
+    from twin.cli.main import main
+
+    def no_simulation(*_args, **_kwargs):
+        raise AssertionError("the report simulated before finding matplotlib missing")
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib: ImportError
+    monkeypatch.setattr(mujoco.batch, "Batch", no_simulation)
+    assert main(["report", "--out", str(tmp_path / "png")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        "twin report: error: twin report needs matplotlib: "
+        "pip install 'matplotlib>=3.8' (the [report] extra)"
+    ], err
+    assert not (tmp_path / "png").exists()

@@ -27,7 +27,9 @@ def reproduce_command(args: argparse.Namespace) -> int:
 def report_command(args: argparse.Namespace) -> int:
     """``twin report --out DIR``: the paper's figures as PNGs."""
     try:
-        from twin.viz.report import write_report
+        from twin.viz.report import require_matplotlib, write_report
+
+        require_matplotlib()  # before the simulation, not after it
     except ImportError as err:
         return fail_usage("report", str(err))
     from twin.cli.progress import ProgressBar

@@ -174,8 +174,10 @@ def print_sweep(summary: dict, out: object, seconds: float) -> None:
     files += [p.name for p in pictures or ()]
     print(f"wrote {out}/{', '.join(files)} ({seconds:.1f} s)")
     if pictures is None:
+        from twin.viz.sweep_png import HINT
+
         print(
-            "twin sweep: note: no PNGs, they need matplotlib: pip install -e '.[report]'",
+            f"twin sweep: note: no PNGs, they need matplotlib: {HINT}",
             file=sys.stderr,
         )
     if summary["failures"]:

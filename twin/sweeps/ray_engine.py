@@ -16,7 +16,7 @@ chunk order (completions that arrive early are buffered).
   (``max_retries``); an exception raised by the chunk itself (a bad controller, a
   ``ValueError``) is not retried and reaches the caller as that exception.
 
-Ray is optional: ``pip install -e '.[ray]'``.  See docs/ray.md.
+Ray is optional (the ``[ray]`` extra: ``pip install 'ray[default]>=2.52,<3'``).  See docs/ray.md.
 """
 
 from __future__ import annotations
@@ -105,7 +105,9 @@ class RayEngine:
         try:
             import ray
         except ImportError:
-            raise RayEngineError("--engine ray needs Ray: pip install -e '.[ray]'") from None
+            raise RayEngineError(
+                "--engine ray needs Ray: pip install 'ray[default]>=2.52,<3' (the [ray] extra)"
+            ) from None
         self._ray = ray
         #: Ray already initialised by the caller (e.g. with a runtime_env): used, not closed.
         self._external = ray.is_initialized()

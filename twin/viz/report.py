@@ -16,6 +16,7 @@ import numpy as np
 from twin.controllers.passive import LAMBDA, PHI
 from twin.fileio import atomic_path
 from twin.scenarios.runs import Run
+from twin.viz.sweep_png import HINT
 
 DEG = 180.0 / math.pi
 STYLE = {
@@ -24,11 +25,22 @@ STYLE = {
 }
 
 
-def _plt() -> Any:
+def require_matplotlib() -> None:
+    """Checks that matplotlib can be imported (before any work is done for a report).
+
+    Raises:
+        ImportError: One line: matplotlib is missing, and how to install it.
+    """
     try:
-        import matplotlib
-    except ImportError as exc:  # pragma: no cover - depends on the install
-        raise ImportError("twin report needs matplotlib: pip install -e '.[report]'") from exc
+        import matplotlib  # noqa: F401
+    except ImportError as exc:
+        raise ImportError(f"twin report needs matplotlib: {HINT}") from exc
+
+
+def _plt() -> Any:
+    require_matplotlib()
+    import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -42,7 +42,8 @@ DPI = 120
 FAILED_GREY = "0.82"  # a heatmap cell without a value
 MAX_LABELLED = 80  # heatmap cells up to which each cell's value is written in it
 PALETTE = ("tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
-HINT = "pip install -e '.[report]'"
+#: How to get matplotlib, for a checkout or a wheel alike (it is the ``[report]`` extra).
+HINT = "pip install 'matplotlib>=3.8' (the [report] extra)"
 
 
 class NoMatplotlibError(ImportError):
