@@ -1,17 +1,21 @@
 """Running a scenario for any controllers: :func:`run_scenario` and each run's METRICS.
 
-Each controller SPEC (built-in or your own) is built with its ``ctrl.*`` keywords, the
-plant from the scenario's config and the parameter values, the goal from the scenario,
-and the run's metrics computed by the pure functions of ``twin.scenarios.metrics``; the
-payload scenario also runs the nominal arm for the error change.  A run that fails is
-returned as a :class:`RunFailure` beside the runs that finished (nothing is raised).
+One function assembles every run, :func:`run_variants`: B variants of one controller SPEC
+(built-in or your own, built with its ``ctrl.*`` keywords), the plant from the scenario's
+config and the parameter values, the goal from the scenario, one ``run_batch``, and the
+metrics computed by the pure functions of ``twin.scenarios.metrics``; the payload scenario
+runs every variant with its nominal twin for the error change.  ``twin run``
+(:func:`run_scenario`) is a batch of one through it and a sweep's batch
+(``twin.sweeps.run.run_group``) a batch of many, so a run equals its sweep variant.  A run
+that fails is returned as a :class:`RunFailure` beside the runs that finished (nothing is
+raised).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -28,7 +32,7 @@ from twin.scenarios.metrics import (
     stop_metrics,
     tracking_metrics,
 )
-from twin.scenarios.parameters import CTRL_PREFIX, is_ctrl, setup
+from twin.scenarios.parameters import CTRL_PREFIX, is_ctrl, setup, stack
 from twin.scenarios.registry import (
     POSITION_Q_TOL,
     POSITION_Z_TOL,
@@ -37,8 +41,9 @@ from twin.scenarios.registry import (
     get_scenario,
 )
 from twin.sim.contract import bind
-from twin.sim.log import PhysicsError, SimResult
-from twin.sim.simulate import simulate
+from twin.sim.engine import BatchResult, run_batch, variant_result
+from twin.sim.log import Failure, PhysicsError, SimResult
+from twin.sim.simulate import check_duration, check_seed
 
 #: A progress callback of the library: ``progress(done, total, note)`` with the work done so
 #: far and the whole job's work (the caller's units: simulated seconds, variants) and what is
@@ -174,91 +179,155 @@ def scenario_metrics(
         err, base = log.q - log.q_ref, nominal.log.q - nominal.log.q_ref
         metrics["error_change_deg"] = math.degrees(error_change(err, base))
         metrics["nominal_rms_error_deg"] = tracking_metrics(nominal.log)["rms_error_deg"]
-        metrics["payload_mass_kg"] = result.config.payload_mass
+        metrics["payload_mass_kg"] = float(result.config.payload_mass)
     return metrics
 
 
-def run_one(
+#: The log channels the metrics read (a sweep keeps only these; a ``twin run`` keeps all).
+METRIC_CHANNELS = (
+    "q",
+    "qd",
+    "z",
+    "q_ref",
+    "u_applied",
+    "brake",
+    "brake_slip",
+    "brake_torque",
+    "dac_saturated",
+    "tach_saturated",
+)
+
+
+@dataclasses.dataclass
+class Outcome:
+    """One variant of :func:`run_variants`: its runs, and its metrics or why it failed.
+
+    Attributes:
+        result: The run (the payload scenario: with its payload).
+        nominal: The payload scenario's nominal twin (same values, payload 0), else None.
+        metrics: :func:`scenario_metrics` of the run; empty if it failed.
+        failure: Why the run (or its nominal twin, if the run finished) failed, or None.
+        failed: The result that failed (its log up to the failure), or None.
+    """
+
+    result: SimResult
+    nominal: SimResult | None
+    metrics: dict[str, Any]
+    failure: Failure | None = None
+    failed: SimResult | None = None
+
+    @property
+    def error(self) -> PhysicsError | None:
+        """The failure as a :class:`PhysicsError` keeping the failed run's log, or None."""
+        if self.failure is None or self.failed is None:
+            return None
+        f = self.failure
+        return PhysicsError(f.reason, f.t, f.state, self.failed)
+
+
+def run_variants(
     scenario: Scenario,
     spec: ControllerSpec,
+    values: Sequence[Mapping[str, Any]],
+    seeds: Sequence[int],
     *,
-    values: Mapping[str, Any],
     duration: float,
     ideal: bool | None = None,
-    seed: int = 0,
-    targets: tuple[float, float] = (math.nan, math.nan),
+    faults: Sequence[Fault] = (),
+    targets: tuple[float, float] | None = None,
+    channels: Collection[str] | None = None,
     progress: Callable[[float, float], None] | None = None,
-    faults: Sequence[Fault | str] = (),
-) -> tuple[SimResult, SimResult | None, tuple[float, float]]:
-    """One controller on one scenario (a payload scenario's nominal run has the same faults).
+) -> list[Outcome]:
+    """Runs B variants of one controller on a scenario as one batch: THE assembly of a run.
 
-    ``progress(done, total)`` [s] is called with the simulated time of this call's runs
-    (the nominal run's included, see :func:`simulated_seconds`) once per simulated second.
+    ``twin run`` (:func:`run_scenario`, B = 1) and a sweep's batch
+    (``twin.sweeps.run.run_group``) both run here, so a run and the same sweep variant
+    have the same metrics, keys and values.  Each variant's plant, initial state, seed,
+    faults and ``ctrl.*`` keywords come from its values (``twin.scenarios.parameters.setup``);
+    the payload scenario runs every variant with its nominal twin (the same values with
+    payload 0) in the same batch, at any payload, 0 included (the error change is then 0).
 
-    Returns:
-        The result, the nominal run (payload scenario, else None) and the run's resolved
-        targets (q*, z*) [rad]: with the elbow locked from the start, q* is its lock angle.
+    Args:
+        scenario: The scenario.
+        spec: The controller (built once for the batch, its keywords stacked).
+        values: Each variant's parameter values (``values_for`` the controller).
+        seeds: Each variant's seed, unless its values have a ``seed``.
+        duration: Simulated time [s].
+        ideal: Override the scenario's ideal switch.
+        faults: Scheduled faults of every variant (the ``fault`` parameter adds one).
+        targets: (q*, z*) [rad] (default: the scenario's, ``Scenario.targets``).
+        channels: Log channels to keep (None: all; a sweep keeps :data:`METRIC_CHANNELS`).
+        progress: ``progress(simulated, total)`` [s], the engine's, once per simulated second.
 
     Raises:
-        ValueError: Bad parameter values or controller keywords (one line).
-        ControllerError: The controller breaks the contract before the run.
-        PhysicsError: The run failed (``err.result`` keeps its log).
+        ValueError: Bad duration, seed, parameter values or controller keywords (one line).
+        ControllerError: The controller breaks the contract before the first step.
     """
     base = scenario.plant_config(ideal=ideal)
-    run = setup(base, values, seed, faults, scenario.initial_state)
-    controller = spec.build(scenario.kind, run.ctrl)
-    locked = bind(controller).elbow_locked_at_start
-    q0 = np.array([run.initial_state[1]])
-    goal = scenario.goal(q0, *targets, elbow_locked=locked)
-    resolved = (float(np.asarray(goal.q_target).ravel()[0]), targets[1])
-    paired = _paired(scenario, run.config.payload_mass)
-    whole = duration * (2 if paired else 1)
-    kwargs: dict[str, Any] = dict(
-        controller=controller,
-        duration=duration,
-        initial_state=run.initial_state,
-        brake_schedule=scenario.brake_schedule,
-        seed=run.seed,
-        goal=goal,
-        faults=run.faults,
+    check_duration(duration, base.sample_rate_hz)
+    for seed in seeds:
+        check_seed(seed)
+    runs = [
+        setup(base, v, s, faults, scenario.initial_state)
+        for v, s in zip(values, seeds, strict=True)
+    ]
+    n = len(runs)
+    if scenario.payload:  # each variant's nominal twin: its values with payload 0
+        runs += [dataclasses.replace(r, config=r.config.replace(payload_mass=0.0)) for r in runs]
+    controller = spec.build(
+        scenario.kind, {k: stack([r.ctrl[k] for r in runs]) for k in runs[0].ctrl}
     )
-    tick = None if progress is None else lambda done, _: progress(done, whole)
-    result = simulate(config=run.config, progress=tick, **kwargs)
-    nominal = None
-    if paired:
-        controller = spec.build(scenario.kind, run.ctrl)
-        tick = None if progress is None else lambda done, _: progress(duration + done, whole)
-        nominal = simulate(
-            config=run.config.replace(payload_mass=0.0),
-            progress=tick,
-            **kwargs | {"controller": controller},
-        )
-    return result, nominal, resolved
+    states = np.array([r.initial_state for r in runs])
+    targets = scenario.targets() if targets is None else targets
+    locked = bind(controller).elbow_locked_at_start
+    goal = scenario.goal(states[:, 1], *targets, elbow_locked=locked)
+    batch = run_batch(
+        controller=controller,
+        configs=[r.config for r in runs],
+        duration=duration,
+        initial_states=states,
+        brake_engaged=np.zeros(len(runs), dtype=bool),
+        brake_schedule=scenario.brake_schedule,
+        seeds=[r.seed for r in runs],
+        goal=goal,
+        channels=channels,
+        faults=[r.faults for r in runs],
+        progress=progress,
+    )
+    q_targets = goal.targets(len(runs))[0]
+    twin_of = n if scenario.payload else None
+    return [_outcome(scenario, batch, j, twin_of, (q_targets[j], targets[1])) for j in range(n)]
 
 
-def _paired(scenario: Scenario, payload_mass: float) -> bool:
-    """Whether a run also runs its nominal twin (payload scenario with a payload [kg])."""
-    return scenario.payload and payload_mass > 0
+def _outcome(
+    scenario: Scenario,
+    batch: BatchResult,
+    j: int,
+    n: int | None,
+    targets: tuple[float, float],
+) -> Outcome:
+    """Variant ``j`` of a batch, with its nominal twin at ``j + n`` (None: no twin)."""
+    result = variant_result(batch, j)
+    nominal = None if n is None else variant_result(batch, j + n)
+    if batch.failures[j] is not None:
+        return Outcome(result, nominal, {}, batch.failures[j], result)
+    if nominal is not None and batch.failures[j + n] is not None:
+        return Outcome(result, nominal, {}, batch.failures[j + n], nominal)
+    resolved = (float(targets[0]), targets[1])
+    return Outcome(result, nominal, scenario_metrics(scenario, result, nominal, targets=resolved))
 
 
 def simulated_seconds(
-    name: str,
-    controllers: Sequence[str] | None = None,
-    *,
-    duration: float | None = None,
-    ideal: bool | None = None,
-    values: Mapping[str, Any] | None = None,
+    name: str, controllers: Sequence[str] | None = None, *, duration: float | None = None
 ) -> float:
     """The simulated time [s] :func:`run_scenario` runs: its progress total.
 
-    Each controller's run lasts the duration; a payload run with a payload adds its
-    nominal twin.
+    Each controller's batch lasts the duration (the payload scenario's nominal twin runs in
+    the same batch, in lock step).
     """
     scenario = get_scenario(name)
     span = scenario.duration if duration is None else duration
-    mass = (values or {}).get("payload_mass", scenario.plant_config(ideal=ideal).payload_mass)
-    runs = len(controllers or scenario.controllers)
-    return span * runs * (2 if _paired(scenario, mass) else 1)
+    return span * len(controllers or scenario.controllers)
 
 
 def run_scenario(
@@ -275,6 +344,9 @@ def run_scenario(
     faults: Sequence[Fault | str] = (),
 ) -> ScenarioRuns:
     """Runs a scenario for the given controller SPECs (default: its comparison set).
+
+    Each controller's run is a batch of one through :func:`run_variants`, the sweep's
+    assembly (the payload scenario: with its nominal twin, at any payload).
 
     Args:
         name: Scenario name.
@@ -296,48 +368,52 @@ def run_scenario(
     """
     scenario = get_scenario(name)
     specs = [parse_controller(c) for c in (controllers or scenario.controllers)]
-    keys = [s.name for s in specs]
-    for key in keys:
-        if keys.count(key) > 1:
-            raise ValueError(f"controller {key!r} is given twice (results are keyed by name)")
     targets = scenario.targets(q_target, z_target)
-    values = dict(values or {})
-    faults = as_faults(faults)
-    check_ctrl_keywords(specs, scenario, values)
-    for spec in specs:  # every controller is built once before any run: errors come first
-        mine = values_for(spec, scenario, values)
-        run = setup(scenario.plant_config(ideal=ideal), mine, seed, faults)
-        spec.build(scenario.kind, run.ctrl)
+    values, faults = dict(values or {}), as_faults(faults)
+    check_controllers(specs, scenario, values, ideal=ideal, faults=faults)
     span = scenario.duration if duration is None else duration
-    total = simulated_seconds(name, controllers, duration=duration, ideal=ideal, values=values)
-    out, base = ScenarioRuns(name, {}), 0.0
-    for spec in specs:
-        note = f"{name}: {spec.name}"
+    total = simulated_seconds(name, controllers, duration=duration)
+    out = ScenarioRuns(name, {})
+    for i, spec in enumerate(specs):
+        note, base = f"{name}: {spec.name}", i * span
         tick = None
         if progress is not None:
             tick = lambda done, _, b=base, n=note: progress(b + done, total, n)  # noqa: E731
         mine = values_for(spec, scenario, values)
-        try:
-            result, nominal, resolved = run_one(
-                scenario,
-                spec,
-                values=mine,
-                duration=span,
-                ideal=ideal,
-                seed=seed,
-                targets=targets,
-                progress=tick,
-                faults=faults,
-            )
-        except PhysicsError as err:
-            out.failure = RunFailure(spec.name, err)
+        kwargs = dict(ideal=ideal, faults=faults, targets=targets, progress=tick)
+        (run,) = run_variants(scenario, spec, [mine], [seed], duration=span, **kwargs)
+        if run.error is not None:
+            out.failure = RunFailure(spec.name, run.error)
             return out
-        base += span * (2 if nominal is not None else 1)
         if progress is not None:
-            progress(base, total, note)
-        metrics = scenario_metrics(scenario, result, nominal, targets=resolved)
-        out.runs[spec.name] = Run(name, spec.name, result, metrics, nominal)
+            progress(base + span, total, note)
+        out.runs[spec.name] = Run(name, spec.name, run.result, run.metrics, run.nominal)
     return out
+
+
+def check_controllers(
+    specs: Sequence[ControllerSpec],
+    scenario: Scenario,
+    values: Mapping[str, Any],
+    *,
+    ideal: bool | None = None,
+    faults: Sequence[Fault] = (),
+) -> None:
+    """Builds every controller once with its values, before any run: errors come first.
+
+    Raises:
+        ValueError: A controller given twice, a ``ctrl.*`` keyword no controller takes, bad
+            values, or a constructor that refuses its keywords (one line).
+    """
+    keys = [s.name for s in specs]
+    for key in keys:
+        if keys.count(key) > 1:
+            raise ValueError(f"controller {key!r} is given twice (results are keyed by name)")
+    check_ctrl_keywords(specs, scenario, values)
+    for spec in specs:
+        mine = values_for(spec, scenario, values)
+        run = setup(scenario.plant_config(ideal=ideal), mine, 0, faults, scenario.initial_state)
+        spec.build(scenario.kind, run.ctrl)
 
 
 def values_for(spec: ControllerSpec, scenario: Scenario, values: Mapping[str, Any]) -> dict:

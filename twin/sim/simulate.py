@@ -25,7 +25,12 @@ from twin.sim.log import PhysicsError, SimResult
 MAX_SAMPLES = 100_000_000
 
 
-def _samples(duration: float, rate: float) -> int:
+def check_duration(duration: float, rate: float) -> int:
+    """The samples of a run of ``duration`` [s] at ``rate`` [Hz].
+
+    Raises:
+        ValueError: Not a finite number > 0, or outside 1 to :data:`MAX_SAMPLES` samples.
+    """
     if isinstance(duration, bool) or not isinstance(duration, int | float):
         raise ValueError(f"duration must be a number of seconds, got {duration!r}")
     if not math.isfinite(duration) or duration <= 0:
@@ -34,6 +39,12 @@ def _samples(duration: float, rate: float) -> int:
     if n < 1 or n > MAX_SAMPLES:
         raise ValueError(f"duration gives {n} samples; allowed 1 to {MAX_SAMPLES}")
     return n
+
+
+def check_seed(seed: int) -> None:
+    """Raises ValueError unless ``seed`` is a non-negative integer."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
 
 
 def simulate(
@@ -77,15 +88,14 @@ def simulate(
             non-finite torque); ``err.result`` keeps the log so far.
     """
     config = config or PlantConfig()
-    _samples(duration, config.sample_rate_hz)
+    check_duration(duration, config.sample_rate_hz)
     state = np.asarray(initial_state, dtype=float)
     if state.shape != (4,) or not np.all(np.isfinite(state)):
         raise ValueError(
             f"initial_state must be 4 finite numbers (z, q, zd, qd), got {initial_state!r}"
         )
     scheduled = as_faults(faults)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    check_seed(seed)
     if model is not None and not math.isclose(
         model.opt.timestep * config.substeps, config.period, rel_tol=1e-12
     ):

@@ -7,7 +7,8 @@ The unit of work is :func:`run_chunk`, a pure function of (spec, variant range) 
 returns result rows; :func:`run_sweep` feeds it consecutive chunks and appends the rows to
 CSV and JSON-lines files as each chunk finishes, so memory stays flat in the number of
 variants and an interrupted sweep keeps what it finished.  A variant gives exactly the
-metrics of the same run made alone with ``twin run`` (same engine, B = 1).
+metrics of the same run made alone with ``twin run``: both are assembled by
+``twin.scenarios.runs.run_variants`` (``twin run`` is a batch of one).
 """
 
 from __future__ import annotations
@@ -27,11 +28,9 @@ import numpy as np
 
 from twin.fileio import atomic_write, describe, write_json
 from twin.scenarios.controllers import ControllerSpec, parse_controller
-from twin.scenarios.parameters import PARAMETERS, is_ctrl, setup, stack
+from twin.scenarios.parameters import PARAMETERS, is_ctrl
 from twin.scenarios.registry import Scenario, get_scenario
-from twin.scenarios.runs import Progress, scenario_metrics, values_for
-from twin.sim.contract import bind
-from twin.sim.engine import run_batch, variant_result
+from twin.scenarios.runs import METRIC_CHANNELS, Progress, run_variants, values_for
 from twin.sweeps.engines import Engine, LocalEngine
 from twin.sweeps.manifest import ChunkList, SweepFolder, opened
 from twin.sweeps.spec import SUMMARY_METRICS, SweepSpec, count, variant, variant_range
@@ -104,74 +103,30 @@ def run_group(
 ) -> dict[int, dict[str, Any]]:
     """One batch: variants with their parameter values -> {index: failed/reason/metrics}.
 
-    ``progress(simulated, total)`` [s] is the engine's, once per simulated second.
+    The batch is ``twin.scenarios.runs.run_variants``, the assembly ``twin run`` runs too,
+    keeping only :data:`METRIC_CHANNELS`; variant i's seed is ``spec.seed + i`` (unless its
+    values have a ``seed``).  ``progress(simulated, total)`` [s] is the engine's, once per
+    simulated second.
     """
-    base = scenario.plant_config(ideal=spec.ideal)
-    runs = [
-        setup(base, v, spec.seed + i, spec.faults, scenario.initial_state)
-        for v, i in zip(values, index, strict=True)
-    ]
-    paired = scenario.payload  # each payload variant runs with its nominal twin
-    configs = [r.config for r in runs]
-    states = np.array([r.initial_state for r in runs])
-    seeds = [r.seed for r in runs]
-    faults = [r.faults for r in runs]
-    if paired:
-        configs = configs + [c.replace(payload_mass=0.0) for c in configs]
-        states, seeds = np.concatenate([states, states]), seeds + seeds
-        faults = faults + faults
-    keys = runs[0].ctrl.keys()
-    kwargs = {k: stack([r.ctrl[k] for r in runs] * (2 if paired else 1)) for k in keys}
-    controller = cspec.build(scenario.kind, kwargs)
-    locked = bind(controller).elbow_locked_at_start
-    targets = scenario.targets()
-    goal = scenario.goal(states[:, 1], *targets, elbow_locked=locked)
-    batch = run_batch(
-        controller=controller,
-        configs=configs,
+    outcomes = run_variants(
+        scenario,
+        cspec,
+        values,
+        [spec.seed + i for i in index],
         duration=scenario.duration if spec.duration is None else spec.duration,
-        initial_states=states,
-        brake_engaged=np.zeros(len(configs), dtype=bool),
-        brake_schedule=scenario.brake_schedule,
-        seeds=seeds,
-        goal=goal,
+        ideal=spec.ideal,
+        faults=spec.faults,
         channels=METRIC_CHANNELS,
-        faults=faults,
         progress=progress,
     )
-    q_targets = goal.targets(len(configs))[0]
-    out: dict[int, dict[str, Any]] = {}
-    n = len(runs)
-    for j, i in enumerate(index):
-        fail = batch.failures[j] or (batch.failures[j + n] if paired else None)
-        row: dict[str, Any] = {"failed": fail is not None, "reason": fail.reason if fail else ""}
-        if fail is None:
-            nominal = variant_result(batch, j + n) if paired else None
-            row.update(
-                scenario_metrics(
-                    scenario,
-                    variant_result(batch, j),
-                    nominal,
-                    targets=(float(q_targets[j]), targets[1]),
-                )
-            )
-        out[i] = row
-    return out
-
-
-#: The log channels the metrics read (a sweep keeps only these).
-METRIC_CHANNELS = (
-    "q",
-    "qd",
-    "z",
-    "q_ref",
-    "u_applied",
-    "brake",
-    "brake_slip",
-    "brake_torque",
-    "dac_saturated",
-    "tach_saturated",
-)
+    return {
+        i: {
+            "failed": o.failure is not None,
+            "reason": o.failure.reason if o.failure else "",
+            **o.metrics,
+        }
+        for i, o in zip(index, outcomes, strict=True)
+    }
 
 
 #: Log metrics a run has only in some conditions (uncertainty on, faults, missed samples):
