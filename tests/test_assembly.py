@@ -15,7 +15,7 @@ import pytest
 
 from twin.cli.main import main
 from twin.scenarios.registry import SCENARIOS
-from twin.scenarios.runs import run_scenario, simulated_seconds
+from twin.scenarios.runs import run_scenario
 from twin.sweeps.run import run_chunk
 from twin.sweeps.spec import SweepSpec
 
@@ -95,8 +95,9 @@ def test_set_values_ideal_and_a_fault_equal_the_sweep_variant(tmp_path):
     faults = ("tach_dropout@0.05+0.1",)
     argv = [f"--set={k}={v}" for k, v in values.items()] + ["--fault", faults[0]]
     check(tmp_path, "payload", values, faults=faults, argv=argv)
-    check(tmp_path, "step", {"q0": 0.2, "fault": "encoder_glitch:elbow=40@0.1"}, ideal=True,
-          argv=["--set", "q0=0.2", "--set", "fault=encoder_glitch:elbow=40@0.1", "--ideal"])  # fmt: skip
+    glitch = "encoder_glitch:elbow=40@0.1"
+    argv = ["--set", "q0=0.2", "--set", f"fault={glitch}", "--ideal"]
+    check(tmp_path, "step", {"q0": 0.2, "fault": glitch}, ideal=True, argv=argv)
 
 
 def test_a_failure_is_the_same_in_a_run_and_its_variant(tmp_path):
@@ -117,11 +118,3 @@ def test_a_failure_is_the_same_in_a_run_and_its_variant(tmp_path):
     assert row["failed"] and done.failure is not None and not done.runs
     assert str(done.failure.error).startswith(f"{row['reason']} at t = 0.05")
     assert done.failure.error.result.config.payload_mass > 0  # the payload run's log
-
-
-def test_progress_counts_a_batch_once():
-    """The nominal twin runs in the payload run's batch, in lock step: no extra seconds."""
-    calls = []
-    run_scenario("payload", ["smc"], duration=1.0, progress=lambda *c: calls.append(c))
-    assert simulated_seconds("payload", ["smc"], duration=1.0) == 1.0
-    assert [c[:2] for c in calls] == [(1.0, 1.0), (1.0, 1.0)]  # the engine's second, the end

@@ -54,13 +54,13 @@ def test_run_scenario_reports_simulated_seconds():
     assert [c[2] for c in calls] == ["tracking: smc"] * 2 + ["tracking: ctc"] * 2
 
 
-def test_payload_progress_counts_the_nominal_twin():
+def test_payload_progress_counts_its_batch_once():
+    """The nominal twin runs in the payload run's batch, in lock step: no extra seconds."""
     calls = Calls()
     run_scenario("payload", ["smc"], duration=1.0, progress=calls)
     _climbs_to_its_total(calls)
-    assert calls[-1][1] == simulated_seconds("payload", ["smc"], duration=1.0) == 2.0
-    no_payload = simulated_seconds("payload", ["smc"], duration=1.0, values={"payload_mass": 0})
-    assert no_payload == 1.0  # no nominal twin without a payload
+    assert calls[-1][1] == simulated_seconds("payload", ["smc"], duration=1.0) == 1.0
+    assert [c[:2] for c in calls] == [(1.0, 1.0), (1.0, 1.0)]  # the engine's second, the end
 
 
 def test_reproduce_reports_every_scenario_on_one_total(monkeypatch):
