@@ -233,12 +233,12 @@ def run_variants(
     *,
     duration: float,
     ideal: bool | None = None,
-    faults: Sequence[Fault] = (),
+    faults: Sequence[Fault | str] = (),
     targets: tuple[float, float] | None = None,
     channels: Collection[str] | None = None,
     progress: Callable[[float, float], None] | None = None,
 ) -> list[Outcome]:
-    """Runs B variants of one controller on a scenario as one batch: THE assembly of a run.
+    """Runs B variants of one controller on a scenario as one batch: the one assembly of a run.
 
     ``twin run`` (:func:`run_scenario`, B = 1) and a sweep's batch
     (``twin.sweeps.run.run_group``) both run here, so a run and the same sweep variant
@@ -254,7 +254,8 @@ def run_variants(
         seeds: Each variant's seed, unless its values have a ``seed``.
         duration: Simulated time [s].
         ideal: Override the scenario's ideal switch.
-        faults: Scheduled faults of every variant (the ``fault`` parameter adds one).
+        faults: Scheduled faults of every variant, ``Fault`` or text (the ``fault``
+            parameter adds one).
         targets: (q*, z*) [rad] (default: the scenario's, ``Scenario.targets``).
         channels: Log channels to keep (None: all; a sweep keeps :data:`METRIC_CHANNELS`).
         progress: ``progress(simulated, total)`` [s], the engine's, once per simulated second.
