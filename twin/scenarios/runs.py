@@ -179,7 +179,7 @@ def scenario_metrics(
         err, base = log.q - log.q_ref, nominal.log.q - nominal.log.q_ref
         metrics["error_change_deg"] = math.degrees(error_change(err, base))
         metrics["nominal_rms_error_deg"] = tracking_metrics(nominal.log)["rms_error_deg"]
-        metrics["payload_mass_kg"] = float(result.config.payload_mass)
+        metrics["payload_mass_kg"] = result.config.payload_mass
     return metrics
 
 
