@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from twin.calibration.replay import replay_batch
 from twin.plant.config import SAMPLE_RATE_HZ, TACH_RESOLUTION, PlantConfig
+from twin.plant.mjcf import shoulder_friction
 from twin.rig.logs import RigLog, format_constants
 from twin.sim.engine import variant_result
 
@@ -81,11 +82,8 @@ def current_value(config: PlantConfig, name: str) -> float:
     """A parameter's value in ``config`` (friction None: the MJCF's)."""
     value = getattr(config, name)
     if value is None:  # friction_viscous / friction_coulomb: the MJCF's damping, frictionloss
-        from twin.plant.mjcf import build_model, resolve
-
-        model = build_model(config)
-        dof = resolve(model).z_dof
-        value = (model.dof_damping if name == "friction_viscous" else model.dof_frictionloss)[dof]
+        viscous, coulomb = shoulder_friction(config)
+        value = viscous if name == "friction_viscous" else coulomb
     return float(value)
 
 

@@ -180,6 +180,20 @@ def build_model(
     return model
 
 
+def shoulder_friction(config: PlantConfig | None = None) -> tuple[float, float]:
+    """The shoulder's (viscous [N m s/rad], Coulomb [N m]) friction the model compiles with.
+
+    The one reader of the MJCF's ``damping`` and ``frictionloss`` (after the config's
+    overrides: its own values where set, zero with friction off).
+
+    Args:
+        config: Plant options (default: realistic ``PlantConfig()``, the MJCF's values).
+    """
+    model = build_model(config)
+    dof = resolve(model).z_dof
+    return float(model.dof_damping[dof]), float(model.dof_frictionloss[dof])
+
+
 def _scale_links(spec: mujoco.MjSpec, config: PlantConfig) -> None:
     """Applies the config's factors on link 1's and link 2's mass, inertia and lc."""
     for n, name in ((1, "link1"), (2, "link2")):

@@ -42,6 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import Handles
+from twin.rig.timing import TIME_EPS
 
 Bools = NDArray[np.bool_]
 #: The state a physics step advances (the rest of the state is the step's inputs).
@@ -61,7 +62,7 @@ class Stepper(Protocol):
 #: A slipping brake's friction below this fraction of the kinetic torque is sticking (the
 #: solver returns exactly the kinetic torque while sliding; seen to the last bit).
 STUCK = 1.0 - 1e-6
-#: Called with (time [s], variant, event kind, detail) for slips and re-locks.
+#: Called with (time [s], variant, event kind, detail) for switches, slips and re-locks.
 EventSink = Callable[[float, int, str, str], None]
 
 
@@ -89,7 +90,7 @@ class Brake:
             kinetic torque of a slip in progress.
         stepper: Repeats a period after a breakaway (None: the breakaway period keeps the
             lock torque it had; the owner should set one).
-        on_event: Receives the slip and re-lock events.
+        on_event: Receives the switch (engage, release), slip and re-lock events.
     """
 
     def __init__(
@@ -157,10 +158,14 @@ class Brake:
             self.next_due = float(self.pending_at.min())
 
     def update(self, t: float) -> Bools | None:
-        """Applies due commands at sample time ``t``; returns the mask that switched, if any."""
-        if t + 1e-12 < self.next_due:
+        """Applies due commands at sample time ``t``; returns the mask that switched, if any.
+
+        Each switch is reported to ``on_event`` (``brake_engage`` / ``brake_release``, with
+        the elbow angle), the only place brake switches are reported.
+        """
+        if t + TIME_EPS < self.next_due:
             return None
-        due = self.pending_at <= t + 1e-12
+        due = self.pending_at <= t + TIME_EPS
         if not due.any():
             return None
         self.pending_at[due] = np.inf
@@ -175,6 +180,9 @@ class Brake:
         self._release(switch & ~self.commanded)
         self._engage(t, switch & self.commanded)
         self._save()  # the state this period starts from, for a breakaway in it
+        for i in np.flatnonzero(switch):  # before the slips of these engages (deferred)
+            kind = "brake_engage" if self.engaged[i] else "brake_release"
+            self._event(t, int(i), kind, f"elbow at {self.qpos[i, self.h.q_qpos]:.6f} rad")
         return switch
 
     def after_period(self, t: float, torque: np.ndarray) -> None:

@@ -32,12 +32,12 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from twin.rig.timing import TIME_EPS
 from twin.sim.log import Event
 
 JOINTS = ("shoulder", "elbow")
 STAGES = ("encoder", "tach", "loop", "output", "brake", "holding")
 SYNTAX = "NAME[:JOINT][=VALUE]@START[+DURATION]"
-TIME_EPS = 1e-12  # s; a fault starts (ends) at the first sample >= its time, as brake commands
 
 
 class Slot:

@@ -20,6 +20,10 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+#: s; a time (a brake command, a fault's start or end) is due at the first control sample
+#: k with k / rate >= time - TIME_EPS (k / rate is not exact in binary floating point).
+TIME_EPS = 1e-12
+
 
 class DelayLine:
     """Per-element delays of an array of shape ``delays.shape`` (last axis: the B variants).

@@ -28,7 +28,6 @@ from twin.scenarios.registry import POSITION_Q_TOL, POSITION_Z_TOL, STEP_HOLD_FR
 
 MODEL_SPAN = 0.25  # +-25 % (the issue; RealAIGym varies its model parameters similarly)
 MODEL_SCALES = ("m1_scale", "m2_scale", "I1_scale", "I2_scale", "lc1_scale", "lc2_scale")
-FRICTIONS = ("friction_viscous", "friction_coulomb")
 PAYLOAD_SPAN = 2.08  # x m2: the paper's +108 % (Sec V.D) and as far beyond again
 TOLERANCE_DEG = 1.0  # default success tolerance [deg] (the issue's rules)
 
@@ -65,11 +64,9 @@ def _lin(low: float, high: float, n: int) -> tuple[float, ...]:
 
 def nominal_friction() -> tuple[float, float]:
     """The shoulder's (viscous [N m s/rad], Coulomb [N m]) friction of the MJCF."""
-    from twin.plant.mjcf import build_model, resolve  # MuJoCo only when the battery runs
+    from twin.plant.mjcf import shoulder_friction  # MuJoCo only when the battery runs
 
-    model = build_model(PlantConfig())
-    dof = resolve(model).z_dof
-    return float(model.dof_damping[dof]), float(model.dof_frictionloss[dof])
+    return shoulder_friction(PlantConfig())
 
 
 def _model(factor: float) -> dict[str, dict[str, Any]]:

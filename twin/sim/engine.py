@@ -39,13 +39,13 @@ from twin.plant.mjcf import build_model
 from twin.rig.disturbances import MotorResponse, RateNoise, TorquePulses, effect_generators
 from twin.rig.faults import Fault
 from twin.rig.io import RigIO, StateViews
+from twin.rig.timing import TIME_EPS
 from twin.sim.contract import Bound, ControllerError, bind, output_problem, telemetry_problem
 from twin.sim.goal import Goal
 from twin.sim.log import CHANNELS, FLAGS, Event, Failure, Frame, Log, SimResult, StopHit
 from twin.sim.monitor import RunMonitor
 from twin.sim.restep import BatchRestep
-
-TIME_EPS = 1e-12  # s; a scheduled brake command is due at the first sample >= its time
+from twin.sim.wiring import VIEW_FIELDS, wire_rig
 
 
 @dataclasses.dataclass
@@ -124,43 +124,24 @@ def _wire(
     ctrl = bind(controller, reserved={*CHANNELS, *FLAGS})
     batch = mjbatch.Batch(models[0], nsim=size, nthread=nthread or (1 if size == 1 else 2))
     batch.set_models(models)
-    views = StateViews(
-        *(
-            batch.bind(k)
-            for k in ("qpos", "qvel", "ctrl", "qfrc_applied", "eq_active", "qfrc_constraint")
-        )
-    )
-    frame = Frame(size)
-    rngs = [np.random.default_rng(s) for s in seeds]
-    loop_rngs = None  # a second stream per variant: the tachometer noise stays the same
-    if any(c.overrun_probability > 0 for c in configs):
-        loop_rngs = [np.random.default_rng([s, 1]) for s in seeds]
+    views = StateViews(*(batch.bind(k) for k in VIEW_FIELDS))
     effects = any(k.needed(configs) for k in (MotorResponse, RateNoise, TorquePulses))
-    rig = RigIO(
+    overruns = any(c.overrun_probability > 0 for c in configs)
+    c0 = configs[0]
+    rig = wire_rig(
         configs,
         models,
         views,
-        rngs,
-        frame,
-        lambda: batch.set_models(models),
-        faults=faults,
-        loop_rngs=loop_rngs,
-        effect_rngs=[effect_generators(s) for s in seeds] if effects else None,
-    )
-    h = rig.h
-    monitor = RunMonitor(
-        size,
-        rig.rate,
-        h.z_range,
-        views.qvel,
-        views.qpos[:, h.z_qpos],
-        views.qpos[:, h.q_qpos],
         batch.warning,
-        rig.state,
-        frame.true[2],
+        lambda monitor: BatchRestep(batch, c0.substeps, monitor, c0.sample_rate_hz),
+        rngs=[np.random.default_rng(s) for s in seeds],
+        # a second stream per variant: the tachometer noise stays the same
+        loop_rngs=[np.random.default_rng([s, 1]) for s in seeds] if overruns else None,
+        effect_rngs=[effect_generators(s) for s in seeds] if effects else None,
+        faults=faults,
+        models_changed=lambda: batch.set_models(models),
     )
-    rig.brake.stepper = BatchRestep(batch, configs[0].substeps, monitor, rig.rate)
-    rig.brake.on_event = monitor.brake_event
+    frame = rig.frame
     log = Log(n, size, channels)
     telemetry = [(log.add_channel(name), name) for name in ctrl.telemetry_names]
     m = frame.meas
@@ -179,7 +160,7 @@ def _wire(
     )
     if goal.reference is None:
         frame.ref[:] = np.nan
-    return _Parts(batch, rig, monitor, frame, log, obs, ctrl, goal, telemetry, (size,))
+    return _Parts(batch, rig.io, rig.monitor, frame, log, obs, ctrl, goal, telemetry, (size,))
 
 
 def run_batch(
@@ -250,9 +231,7 @@ def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
             if type(cmd) is not np.ndarray or cmd.shape != p.shape:
                 raise ControllerError(output_problem(cmd, p.shape[0], "brake command"))
             brake.command(t, cmd)
-        switched = brake.update(t)
-        if switched is not None:
-            p.monitor.brake_switched(t, switched, brake.engaged)
+        brake.update(t)  # due switches apply (the brake reports them)
         if p.goal.two_step:
             np.add(brake.engaged, 1.0, out=obs.phase)
         u = ctrl.controller(obs)

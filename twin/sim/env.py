@@ -44,12 +44,12 @@ from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model, resolve
 from twin.rig.disturbances import effect_generators
 from twin.rig.faults import Fault, as_faults
-from twin.rig.io import RigIO, StateViews
+from twin.rig.io import StateViews
 from twin.scenarios.registry import SCENARIOS
 from twin.sim.goal import Goal
-from twin.sim.log import Frame
-from twin.sim.monitor import BAD_QACC, RunMonitor
+from twin.sim.monitor import BAD_QACC
 from twin.sim.restep import DataRestep
+from twin.sim.wiring import VIEW_FIELDS, wire_rig
 
 TASKS = ("tracking", "position")
 _TOL = math.radians(0.5)
@@ -87,43 +87,24 @@ class ArmTask(base.Task):
     def initialize_episode(self, physics: Physics) -> None:
         """Arm at rest at zero, brake released, sensors reset, new noise drawn."""
         data, model = physics.data.ptr, physics.model.ptr
-        views = StateViews(
-            *(
-                getattr(data, k)[None, :]
-                for k in ("qpos", "qvel", "ctrl", "qfrc_applied", "eq_active", "qfrc_constraint")
-            )
-        )
+        views = StateViews(*(getattr(data, k)[None, :] for k in VIEW_FIELDS))
         with physics.reset_context():
             physics.named.data.qpos["shoulder"] = 0.0
             physics.named.data.qpos["elbow"] = 0.0
             physics.named.data.qvel[:] = 0.0
-        self.frame = Frame(1)
-        self.rig = RigIO(
+        self._warnings = np.zeros((1, len(data.warning), 2))
+        rig = wire_rig(
             [self.config],
             [model],
             views,
-            [self.rng],
-            self.frame,
-            faults=[self.faults],
+            self._warnings,
+            lambda _: DataRestep(physics, self.config.substeps),
+            rngs=[self.rng],
             loop_rngs=[self.loop_rng],
             effect_rngs=[self.effect_rngs],
+            faults=[self.faults],
         )
-        self.rig.reset(np.zeros((1, 4)), np.zeros(1, dtype=bool))
-        self._warnings = np.zeros((1, len(data.warning), 2))
-        h = self.rig.h
-        self.monitor = RunMonitor(
-            1,
-            self.rig.rate,
-            h.z_range,
-            views.qvel,
-            views.qpos[:, h.z_qpos],
-            views.qpos[:, h.q_qpos],
-            self._warnings,
-            self.rig.state,
-            self.frame.true[2],
-        )
-        self.rig.brake.stepper = DataRestep(physics, self.config.substeps)
-        self.rig.brake.on_event = self.monitor.brake_event
+        self.frame, self.rig, self.monitor = rig.frame, rig.io, rig.monitor
         self.rig.reset(np.zeros((1, 4)), np.zeros(1, dtype=bool))
         self._ref = np.zeros((3, 1))
         self._t = np.zeros(1)
@@ -167,9 +148,7 @@ class ArmTask(base.Task):
         self._k += 1
         t = self._time()
         self._sample()
-        switched = self.rig.brake.update(t)
-        if switched is not None:
-            self.monitor.brake_switched(t, switched, self.rig.brake.engaged)
+        self.rig.brake.update(t)  # a due switch applies (the brake reports it)
 
     def _sample(self) -> None:
         self.rig.sample(self._k)
@@ -244,9 +223,7 @@ class Position(ArmTask):
         """A brake command >= 0.5 engages (after latency); D/A the torque."""
         t = self._time()
         self.rig.brake.command(t, np.array([bool(action[1] >= 0.5)]))
-        switched = self.rig.brake.update(t)
-        if switched is not None:
-            self.monitor.brake_switched(t, switched, self.rig.brake.engaged)
+        self.rig.brake.update(t)
         self._command(action)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:

@@ -105,12 +105,6 @@ class RunMonitor:
         self.ids = np.flatnonzero(self.alive)
         self.any_alive = bool(self.ids.size)
 
-    def brake_switched(self, t: float, switched: np.ndarray, engaged: np.ndarray) -> None:
-        """Brake events for the variants that switched at sample time ``t``."""
-        for i in np.flatnonzero(switched & self.alive):
-            kind = "brake_engage" if engaged[i] else "brake_release"
-            self.events[i].append(Event(t, kind, f"elbow at {self._q[i]:.6f} rad"))
-
     def record(self, events: list[tuple[int, Event]]) -> None:
         """Events of other components (faults), as (variant, event), for the live variants."""
         for i, event in events:
@@ -118,7 +112,7 @@ class RunMonitor:
                 self.events[i].append(event)
 
     def brake_event(self, t: float, i: int, kind: str, detail: str) -> None:
-        """A slip or re-lock of variant i's brake at time ``t`` [s] (reported by the brake)."""
+        """A switch, slip or re-lock of variant i's brake at ``t`` [s] (reported by the brake)."""
         if self.alive[i]:
             self.events[i].append(Event(t, kind, detail))
 
