@@ -54,7 +54,10 @@ class _PassiveLaw(ControllerBase):
             self.e = np.zeros(size)
             self.ed = np.zeros(size)
             self.out = np.zeros(size)
+            self._nominal, self._tmp = np.zeros(size), np.zeros(size)
             self.singular_samples = np.zeros(size, dtype=np.int64)
+            self._abs_b, self._small = np.zeros(size), np.zeros(size, dtype=bool)
+            self._none_small = self._small.tobytes()
 
     def reset(self) -> None:
         """Clears the singularity counter."""
@@ -67,8 +70,8 @@ class _PassiveLaw(ControllerBase):
         np.subtract(obs.q, obs.q_ref, out=self.e)
         np.subtract(obs.qd, obs.qd_ref, out=self.ed)
         f, b = reduced(self.params, obs.q, obs.zd, obs.qd)
-        if np.minimum.reduce(np.abs(b)) < self.b_floor:  # ufunc: no ndarray.min wrapper
-            small = np.abs(b) < self.b_floor
+        small = np.less(np.abs(b, out=self._abs_b), self.b_floor, out=self._small)
+        if small.tobytes() != self._none_small:  # a bytes compare, not a ufunc reduction
             b = np.where(small, np.copysign(self.b_floor, np.where(b == 0, -1.0, b)), b)
             self.singular_samples += small
         tm["f_hat"], tm["b_hat"] = f, b  # fresh arrays from reduced(): rebound, not copied
@@ -126,15 +129,18 @@ class SlidingMode(_PassiveLaw):
             self.telemetry["phi"][:] = self.phi
         tm = self.telemetry
         f, b, s = tm["f_hat"], tm["b_hat"], tm["s"]
-        nominal = qdd_ref - f - self.lam * ed  # -f + q_d'' - lambda e'   [rad/s^2]
+        nominal, tmp = self._nominal, self._tmp  # preallocated: no array made per sample
+        np.subtract(qdd_ref, f, out=nominal)
+        nominal -= np.multiply(self.lam, ed, out=tmp)  # -f + q_d'' - lambda e'   [rad/s^2]
         # Eq. (49) with Y1 = upsilon_f |f| and Y2 = upsilon_b |b|: Y2 |b^-1 x| = upsilon_b |x|
         # and Y2 |b^-1| = upsilon_b, so k = (upsilon_f |f| + upsilon_b |x| + eta) / (1 - ub).
         k = tm["k"]
-        np.multiply(np.abs(f), self._kf, out=k)
-        k += self._kn * np.abs(nominal)
+        np.multiply(np.abs(f, out=tmp), self._kf, out=k)
+        k += np.multiply(self._kn, np.abs(nominal, out=tmp), out=tmp)
         k += self._k0
-        sat = np.minimum(np.maximum(s * self._inv_phi, -1.0), 1.0)
-        nominal -= k * sat
+        sat = np.multiply(s, self._inv_phi, out=tmp)
+        np.minimum(np.maximum(sat, -1.0, out=sat), 1.0, out=sat)
+        nominal -= np.multiply(k, sat, out=sat)
         np.divide(nominal, b, out=self.out)
         return self.out
 

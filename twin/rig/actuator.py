@@ -50,6 +50,7 @@ class CommandPath:
         self._tmp = np.zeros(size)
         self._exact = np.zeros(size)
         self._not_q = ~self.quantize
+        self._none = np.zeros(size, dtype=bool).tobytes()
 
     @property
     def resolution(self) -> Array:
@@ -78,5 +79,6 @@ class CommandPath:
             else:
                 np.copyto(out, exact, where=self._not_q)
                 np.copyto(self._sat, command != exact, where=self._not_q)
-        self.saturated += self._sat
+        if self._sat.tobytes() != self._none:  # a bytes compare: cheaper than the sum
+            self.saturated += self._sat
         return self._sat

@@ -197,7 +197,8 @@ class RigIO:
                     for c, m in zip(configs, models, strict=True)
                 ]
             )
-            self._cap_min = float(self.cap.min())  # one compare per sample in the common case
+            self._abs, self._within = np.zeros(len(configs)), np.zeros(len(configs), dtype=bool)
+            self._all_within = np.ones(len(configs), dtype=bool).tobytes()
 
     def reset(self, initial_states: np.ndarray, brake_engaged: np.ndarray) -> None:
         """Puts (B, 4) states (z, q, zd, qd) into the simulation; sets the brakes, no latency."""
@@ -226,8 +227,8 @@ class RigIO:
                 self.brake.set_holding(held)
         true = self.frame.true
         if self._ordered:  # z, q and zd, qd are adjacent: (B, 2) at once (views made once)
-            np.copyto(self._true_pos, self._qpos_t)
-            np.copyto(self._true_vel, self._qvel_t)
+            self._true_pos[...] = self._qpos_t  # slice copies: cheaper than np.copyto
+            self._true_vel[...] = self._qvel_t
         else:
             true[0], true[1], true[2], true[3] = self._z, self._q, self._zd, self._qd
         self.sensors.read(k, true, self.frame.meas)
@@ -242,7 +243,7 @@ class RigIO:
         ``stopped`` (B,) bool marks variants that failed: their command is 0.
         """
         fr = self.frame
-        np.copyto(fr.u_cmd, u)
+        fr.u_cmd[...] = u
         if stopped is not None:
             fr.u_cmd[stopped] = 0.0
         if not self._plain:
@@ -254,7 +255,7 @@ class RigIO:
             self.faults.apply("output", fr.u_applied, self.k)  # type: ignore[union-attr]
         np.divide(fr.u_applied, self.gear, out=self._ctrl)
         if self.any_uncertain:
-            fr.tau_dist[:] = uncertainty_torque(
+            uncertainty_torque(
                 self.plant,
                 t,
                 self._q,
@@ -266,10 +267,12 @@ class RigIO:
                 self.freq,
                 finite=False,  # checked below, with the cap, in one reduction
                 omega=self.omega,
+                out=fr.tau_dist,
             )
             if self.brake.any_locked or self.brake.any_slipping:
                 fr.tau_dist[self.brake.engaged] = 0.0
-            if not np.maximum.reduce(np.abs(fr.tau_dist)) <= self._cap_min:  # NaN or beyond the cap
+            within = np.less_equal(np.abs(fr.tau_dist, out=self._abs), self.cap, out=self._within)
+            if within.tobytes() != self._all_within:  # NaN or beyond the cap (no reduction)
                 fr.tau_dist[~np.isfinite(fr.tau_dist)] = 0.0  # only at H21 = 0 exactly
                 cap_torque(fr.tau_dist, self.cap, self.disturbance_capped)
             self._qfrc[:] = fr.tau_dist

@@ -113,6 +113,7 @@ class Sensors:
         self.tach_saturated = np.zeros(size, dtype=np.int64)
         self._sat = np.zeros(size, dtype=bool) if saturated is None else saturated
         self._off = ~self.enabled
+        self._none = np.zeros(size, dtype=bool).tobytes()
         self._views: tuple = (None, None)  # the frame's rows, cached by :meth:`read`
         self._where = None if self.all_on else self.enabled
         self.faults: FaultSchedule | None = None  # sensor faults (twin.rig.faults), if any
@@ -191,5 +192,6 @@ class Sensors:
             if faults is not None:
                 faults.apply("encoder", meas, k, self._off)
                 faults.apply("tach", meas[2], k, self._off)
-        self.tach_saturated += self._sat
+        if self._sat.tobytes() != self._none:  # a bytes compare: cheaper than the sum
+            self.tach_saturated += self._sat
         return self._sat

@@ -44,6 +44,7 @@ def uncertainty_torque(
     *,
     finite: bool = True,
     omega: ArrayLike | None = None,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """tau_d [N m] that turns the true plant into eqs. (41)-(42) at time ``t`` [s].
 
@@ -65,12 +66,18 @@ def uncertainty_torque(
             ``twin.rig.io`` does together with the cap).
         omega: w = 2 pi ``freq_hz`` [rad/s], computed once by a caller in a loop (the
             same number: it is the expression's first product).
+        out: Where to write tau_d (a caller's preallocated array of the result's shape).
     """
     w = (2.0 * np.pi) * freq_hz if omega is None else omega
     s = np.sin(w * t)
-    tau = s * (amp_b * u + amp_f * torque_per_b(p, q, zd, qd))
+    term = np.multiply(amp_f, torque_per_b(p, q, zd, qd))
+    term += np.multiply(amp_b, u)  # amp_b u + amp_f f / b: addition commutes exactly
+    tau = np.multiply(s, term, out=out)
     if finite and not math.isfinite(float(tau.sum())):  # only at H21 = 0 exactly
-        tau = np.where(np.isfinite(tau), tau, 0.0)
+        if out is None:
+            tau = np.where(np.isfinite(tau), tau, 0.0)
+        else:
+            out[~np.isfinite(out)] = 0.0
     return tau
 
 

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 from collections.abc import Callable, Collection, Sequence
 from typing import Any
 
@@ -268,12 +267,11 @@ def _loop(
     rig, mon, obs, batch, frame = p.rig, p.monitor, p.obs, p.batch, p.frame
     rate, reference, next_cmd, per_second = rig.rate, p.goal.reference, 0, round(rig.rate)
     ref_t, ref_rows = obs.t, (obs.q_ref, obs.qd_ref, obs.qdd_ref)
-    dac_sat, tach_sat, count, record = (
-        frame.dac_saturated,
-        frame.tach_saturated,
-        np.count_nonzero,
-        p.log.record,
-    )
+    dac_sat, tach_sat, record = frame.dac_saturated, frame.tach_saturated, p.log.record
+    sat_rows = frame.flags[frame.flag_row["dac_saturated"] : frame.flag_row["tach_saturated"] + 1]
+    no_sat, no_sat_row = np.zeros_like(sat_rows).tobytes(), np.zeros_like(dac_sat).tobytes()
+    isfinite, finite = np.isfinite, np.zeros(p.shape, dtype=bool)
+    all_finite = np.ones(p.shape, dtype=bool).tobytes()
     for k in range(n):
         t = k / rate
         rig.sample(k)
@@ -289,15 +287,15 @@ def _loop(
         u = _control(p, k, t)
         if u is None:
             break
-        if not math.isfinite(np.add.reduce(u)):  # a NaN or inf anywhere: a non-finite sum
-            mon.fail(
-                ~np.isfinite(u), t, f"controller {p.ctrl.name} returned a non-finite torque", k
-            )
+        # bool buffers tested by their bytes: cheaper than any ufunc reduction or count
+        if isfinite(u, out=finite).tobytes() != all_finite:  # a NaN or inf anywhere
+            mon.fail(~finite, t, f"controller {p.ctrl.name} returned a non-finite torque", k)
         rig.command(t, u, mon.stopped)
-        if count(dac_sat):  # np.count_nonzero: a third of ndarray.any()'s cost
-            mon.saturation(k, t, "dac", dac_sat, rig.dac_in)
-        if count(tach_sat):
-            mon.saturation(k, t, "tach", tach_sat, frame.true[2])
+        if sat_rows.tobytes() != no_sat:  # the D/A or the tachometer saturated
+            if dac_sat.tobytes() != no_sat_row:
+                mon.saturation(k, t, "dac", dac_sat, rig.dac_in)
+            if tach_sat.tobytes() != no_sat_row:
+                mon.saturation(k, t, "tach", tach_sat, frame.true[2])
         try:
             batch.step(ids=mon.ids, nstep=substeps)
         except mjbatch.SimulationError as err:

@@ -72,6 +72,7 @@ class Frame:
             self.values[row["tau_dist"]],
             self.values[row["brake_torque"]],
         )
+        self.flag_row = {name: j for j, name in enumerate(FLAGS)}
         self.brake, self.brake_slip, self.dac_saturated, self.tach_saturated = self.flags
 
 

@@ -25,8 +25,6 @@ import numpy as np
 
 from twin.sim.log import Event, Failure, StopHit
 
-_MAX, _SUM = np.maximum.reduce, np.add.reduce  # ndarray.max()/sum() without the wrapper
-
 MAX_RATE = 1.0e3  # rad/s; a joint faster than this is taken as diverged
 EPISODE_GAP = 29  # samples (10 ms) without saturation that end a saturation episode
 BAD_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
@@ -78,7 +76,6 @@ class RunMonitor:
         self._zd_sampled = zd_sampled
         self._warn = warnings[:, BAD_QACC, 1]
         self._warn0 = self._warn.copy()
-        self._warn_sum = self._warn0.sum()
         self.warn_start = warnings[:, :, 1].copy()
         self._mid = 0.5 * (z_range[0] + z_range[1])
         self._half = 0.5 * (z_range[1] - z_range[0])
@@ -92,7 +89,12 @@ class RunMonitor:
         }
         self._vbuf, self._lbuf = np.zeros_like(qvel), np.zeros(size)
         self._ok, self._okv = np.zeros(size, dtype=bool), np.zeros(qvel.shape, dtype=bool)
-        self._hit = np.zeros(size, dtype=bool)
+        self._hit, self._new = np.zeros(size, dtype=bool), np.zeros(size, dtype=bool)
+        # "all True" / "none True" of a bool buffer as its bytes: one bytes compare per
+        # sample instead of a ufunc reduction (several times a ufunc call on small arrays)
+        self._all_ok = np.ones(qvel.shape, dtype=bool).tobytes()
+        self._no_hit = self._hit.tobytes()
+        self._warn_bytes = self._warn.tobytes()
 
     def fail(self, mask: np.ndarray, t: float, reason: str, done: int) -> None:
         """Freezes the live variants in ``mask``: reason, time [s], samples kept."""
@@ -120,30 +122,33 @@ class RunMonitor:
         self, k: int, t: float, which: str, flags: np.ndarray, value: np.ndarray
     ) -> None:
         """One event per saturation episode of the D/A (``dac``) or tachometer (``tach``)."""
-        last = self._last[which]
-        for i in np.flatnonzero(flags & (k - last > EPISODE_GAP) & self.alive):
-            detail = (
-                f"command {value[i]:.3f}" if which == "dac" else f"shoulder rate {value[i]:.3f}"
-            )
-            kind = "dac_saturation" if which == "dac" else "tach_saturation"
-            self.events[i].append(Event(t, kind, detail))
-        last[flags] = k
+        last, new = self._last[which], self._new
+        np.less(last, k - EPISODE_GAP, out=new)  # k - last > EPISODE_GAP, in integers
+        new &= flags
+        if new.tobytes() != self._no_hit:  # an episode starts (a bytes compare: cheap)
+            for i in np.flatnonzero(new & self.alive):
+                detail = (
+                    f"command {value[i]:.3f}" if which == "dac" else f"shoulder rate {value[i]:.3f}"
+                )
+                kind = "dac_saturation" if which == "dac" else "tach_saturation"
+                self.events[i].append(Event(t, kind, detail))
+        np.copyto(last, k, where=flags)
 
     def check(self, k: int, t_next: float) -> None:
         """After the step of sample k: divergence (fails variants) and shoulder stop hits."""
-        # ufunc reductions, not ndarray.max()/sum(): those add a Python wrapper per call
-        # (three per sample here, some 3 % of a single run's time).
-        fastest = _MAX(np.abs(self._qvel, out=self._vbuf), axis=None)
-        if not fastest < MAX_RATE or _SUM(self._warn, axis=None) != self._warn_sum:
-            np.less(self._vbuf, MAX_RATE, out=self._okv)
-            np.logical_and.reduce(self._okv, axis=1, out=self._ok)
+        # elementwise tests and a bytes compare, not ufunc reductions (max, sum): those cost
+        # several ufunc calls each on the small arrays of a run
+        okv = np.less(np.abs(self._qvel, out=self._vbuf), MAX_RATE, out=self._okv)
+        if okv.tobytes() != self._all_ok or self._warn.tobytes() != self._warn_bytes:
+            np.logical_and.reduce(okv, axis=1, out=self._ok)
             self._ok &= self._warn == self._warn0
             if not self._ok[self.alive].all():
                 self.fail(~self._ok, t_next, "simulation diverged", k + 1)
             self._warn0[:] = self._warn
-            self._warn_sum = self._warn.sum()
+            self._warn_bytes = self._warn.tobytes()
         lbuf = self._lbuf
-        if _MAX(np.abs(np.subtract(self._z, self._mid, out=lbuf), out=lbuf)) > self._half or (
+        np.abs(np.subtract(self._z, self._mid, out=lbuf), out=lbuf)
+        if np.greater(lbuf, self._half, out=self._hit).tobytes() != self._no_hit or (
             self._any_at_limit
         ):
             self._stops(t_next)
@@ -160,7 +165,7 @@ class RunMonitor:
         if left.any():
             self._close(np.flatnonzero(left), t_next)
             at &= ~left
-        beyond = np.greater(lbuf, self._half, out=self._hit)
+        beyond = self._hit  # lbuf > half, from check()
         new = beyond & ~at & self.alive
         at |= new
         np.maximum(self._deepest, lbuf, out=self._deepest, where=at)
