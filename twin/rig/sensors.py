@@ -106,8 +106,13 @@ class Sensors:
         self.b0, self.b1, self.b2, self.a1, self.a2 = (coef[:, j].copy() for j in range(5))
         self.b0_rate = self.b0 * self.rate
         self.prev = np.zeros(size)
-        self.s1 = np.zeros(size)
-        self.s2 = np.zeros(size)
+        # the biquad's two states as rows of one (2, B) array, updated by one expression:
+        # [s1; s2] = [2 x + s2; x] - qd [a1; a2]
+        self._state = np.zeros((2, size))
+        self.s1, self.s2 = self._state
+        self._a12 = np.stack([self.a1, self.a2])
+        self._x21 = np.zeros((2, size))
+        self._two_one = np.array([[2.0], [1.0]])
         self.x = np.zeros(size)
         self.tmp = np.zeros(size)
         self.tach_saturated = np.zeros(size, dtype=np.int64)
@@ -180,12 +185,9 @@ class Sensors:
         self.prev[:] = q_m
         x *= self.b0_rate  # b0 * rate * (q_k - q_k-1)
         np.add(x, self.s1, out=qd_m)
-        np.multiply(x, 2.0, out=self.s1)
-        self.s1 += self.s2
-        np.multiply(qd_m, self.a1, out=tmp)
-        self.s1 -= tmp
-        np.multiply(qd_m, self.a2, out=tmp)
-        np.subtract(x, tmp, out=self.s2)
+        x21 = np.multiply(x, self._two_one, out=self._x21)  # [2 x; x] (x 1.0 is exact)
+        x21[0] += self.s2
+        np.subtract(x21, np.multiply(qd_m, self._a12, out=self._state), out=self._state)
         if not self.all_on:  # ideal variants: the true state, no saturation
             np.copyto(meas, true, where=self._off)
             self._sat &= self.enabled
