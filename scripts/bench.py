@@ -1,6 +1,9 @@
 """Benchmark of the twin: ratios measured in one run on one machine (not a timed test).
 
-Each figure is the median of ``--repeats`` runs.  Ratios:
+Each figure is timed ``--repeats`` rounds; in a round a ratio's numerator and denominator
+run back to back, so each round gives the ratio under one machine load.  The table shows
+the ratio of the median times and the min / median / max of the per-round ratios (the
+noise).  Ratios:
 
 * ``single_vs_raw``: one closed-loop ``paper-sim`` SMC run with realistic sensors (and the
   Sec IV uncertainty) divided by a bare Python loop of ``mj_step`` over the same physics
@@ -49,18 +52,25 @@ from twin.sim.engine import models_for, run_batch
 from twin.sim.goal import Goal
 
 
-def median_time(fn: Callable[[], Any], repeats: int) -> float:
-    """Median wall time of ``fn()`` over ``repeats`` calls (after one warm-up call)."""
-    fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+def paired_times(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, list[float]]:
+    """Wall times of each ``fn()``, ``repeats`` rounds, every fn once per round, in turn.
+
+    Each round times a ratio's numerator and denominator back to back, so a ratio taken
+    within a round sees the same machine load: its spread over the rounds is the noise.
+    One warm-up call of each fn first.
+    """
+    for fn in fns.values():
         fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    return times
 
 
-def _single(repeats: int, duration: float) -> dict[str, float]:
+def _single(repeats: int, duration: float) -> dict[str, list[float]]:
     """One closed-loop run against bare mj_step loops (its own torques, and zero torque)."""
     p, goal = nominal_params(), Goal(CosineTracking())
     cfg = twin.PlantConfig(uncertainty=True)
@@ -89,14 +99,10 @@ def _single(repeats: int, duration: float) -> dict[str, float]:
         for _ in range(n * cfg.substeps):
             mujoco.mj_step(model, data)
 
-    return {
-        "single": median_time(single, repeats),
-        "raw_replay": median_time(raw_replay, repeats),
-        "raw_idle": median_time(raw_idle, repeats),
-    }
+    return paired_times({"single": single, "raw_replay": raw_replay, "raw_idle": raw_idle}, repeats)
 
 
-def _sweep(repeats: int, sweep_duration: float, nsweep: int) -> tuple[dict[str, float], int]:
+def _sweep(repeats: int, sweep_duration: float, nsweep: int) -> tuple[dict[str, list[float]], int]:
     """A closed-loop batched sweep against an open-loop rollout of the same models."""
     p, goal = nominal_params(), Goal(CosineTracking())
     configs = [twin.PlantConfig(payload_mass=m) for m in np.linspace(0.0, 1.8, nsweep)]
@@ -130,12 +136,11 @@ def _sweep(repeats: int, sweep_duration: float, nsweep: int) -> tuple[dict[str, 
         def open_loop() -> None:
             pool.rollout(models, datas, state0, control, state=state_out)
 
-        t_roll = median_time(open_loop, repeats)
-    t_sweep = median_time(sweep, max(1, repeats // 2))
-    return {"sweep": t_sweep, "rollout": t_roll}, nsweep * ns * substeps
+        times = paired_times({"sweep": sweep, "rollout": open_loop}, repeats)
+    return times, nsweep * ns * substeps
 
 
-def _peer(repeats: int, duration: float) -> dict[str, float]:
+def _peer(repeats: int, duration: float) -> dict[str, list[float]]:
     """The twin's ideal paper-sim run against the hand-written numpy RK4 peer."""
     p, goal = nominal_params(), Goal(CosineTracking())
     ideal = twin.ideal_config(uncertainty=True)
@@ -150,32 +155,51 @@ def _peer(repeats: int, duration: float) -> dict[str, float]:
     def peer() -> None:
         simulate_rk4(SlidingMode(p), p, reference=CosineTracking(), duration=duration)
 
-    return {
-        "twin_ideal": median_time(twin_ideal, repeats),
-        "numpy_rk4": median_time(peer, max(1, repeats // 2)),
-    }
+    return paired_times({"twin_ideal": twin_ideal, "numpy_rk4": peer}, repeats)
 
 
-def _logging(repeats: int, duration: float) -> dict[str, float]:
+def _logging(repeats: int, duration: float) -> dict[str, list[float]]:
     """Writing the tracking scenario's recording against running it."""
     runs: list[Any] = []
 
     def scenario() -> None:
         runs[:] = [run_scenario("tracking", duration=duration)]
 
-    t_scenario = median_time(scenario, repeats)
     out = Path("/tmp") / "bench_tracking.rrd"
-    return {
-        "tracking_run": t_scenario,
-        "tracking_rrd": median_time(lambda: write_rrd(out, runs[0]), repeats),
-    }
+    return paired_times(
+        {"tracking_run": scenario, "tracking_rrd": lambda: write_rrd(out, runs[0])}, repeats
+    )
+
+
+#: Each ratio as (numerator, denominator) of the timed figures (a rate ratio inverts).
+RATIOS = {
+    "single_vs_raw": ("single", "raw_replay"),
+    "single_vs_raw_idle": ("single", "raw_idle"),
+    "sweep_vs_rollout": ("rollout", "sweep"),  # steps/s of the sweep over the rollout's
+    "vs_numpy_rk4": ("numpy_rk4", "twin_ideal"),
+    "logging_fraction": ("tracking_rrd", "tracking_run"),
+}
 
 
 def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> dict[str, Any]:
-    """Measures every figure; returns them with the settings used."""
-    sec = _single(repeats, duration)
+    """Measures every figure; returns them with the settings used.
+
+    ``seconds`` are medians; ``ratios`` are ratios of those medians; ``spread`` gives the
+    min / median / max of each ratio over the rounds (numerator and denominator timed in
+    the same round).
+    """
+    times = _single(repeats, duration)
     sweep, steps = _sweep(repeats, sweep_duration, nsweep)
-    sec |= sweep | _peer(repeats, duration) | _logging(repeats, duration)
+    times |= sweep | _peer(repeats, duration) | _logging(repeats, duration)
+    sec = {name: statistics.median(values) for name, values in times.items()}
+    spread = {}
+    for key, (num, den) in RATIOS.items():
+        rounds = [a / b for a, b in zip(times[num], times[den], strict=True)]
+        spread[key] = {
+            "min": min(rounds),
+            "median": statistics.median(rounds),
+            "max": max(rounds),
+        }
     return {
         "machine": f"{platform.machine()}, {platform.python_version()}, mujoco "
         f"{mujoco.__version__}, numpy {np.__version__}",
@@ -187,16 +211,11 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
             "substeps": twin.PlantConfig().substeps,
         },
         "seconds": sec,
-        "ratios": {
-            "single_vs_raw": sec["single"] / sec["raw_replay"],
-            "single_vs_raw_idle": sec["single"] / sec["raw_idle"],
-            "sweep_vs_rollout": (steps / sec["sweep"]) / (steps / sec["rollout"]),
-            "vs_numpy_rk4": sec["numpy_rk4"] / sec["twin_ideal"],
-            "logging_fraction": sec["tracking_rrd"] / sec["tracking_run"],
-        },
+        "ratios": {key: sec[num] / sec[den] for key, (num, den) in RATIOS.items()},
+        "spread": spread,
         "goals": {
-            "single_vs_raw": "<= 3",
-            "sweep_vs_rollout": ">= 0.7",
+            "single_vs_raw": "<= 2.5",
+            "sweep_vs_rollout": ">= 0.8",
             "vs_numpy_rk4": ">= 5",
             "logging_fraction": "<= 0.1",
         },
@@ -212,16 +231,20 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
 
 def format_table(result: dict[str, Any]) -> str:
     """The measured ratios and absolute figures as a Markdown table."""
-    goals = result["goals"]
+    goals, spread = result["goals"], result["spread"]
     lines = [
-        f"machine: {result['machine']} (this machine's figures)",
-        "| figure | measured | goal |",
-        "| --- | --- | --- |",
+        f"machine: {result['machine']} (this machine's figures, "
+        f"{result['settings']['repeats']} rounds)",
+        "| figure | measured | min | median | max | goal |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     for key, value in result["ratios"].items():
-        lines.append(f"| {key} | {value:.2f} | {goals.get(key, '-')} |")
+        low, mid, high = (spread[key][k] for k in ("min", "median", "max"))
+        lines.append(
+            f"| {key} | {value:.2f} | {low:.2f} | {mid:.2f} | {high:.2f} | {goals.get(key, '-')} |"
+        )
     for key, value in result["absolute"].items():
-        lines.append(f"| {key} | {value:,.1f} | - |")
+        lines.append(f"| {key} | {value:,.1f} | | | | - |")
     return "\n".join(lines)
 
 
