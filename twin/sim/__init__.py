@@ -5,6 +5,7 @@ watches a run (divergence, stop hits, saturation episodes, failures); ``log`` ho
 log and results (and re-exports the rig's frame and events, ``twin.rig.frame``);
 ``contract`` checks a controller against the controller contract once per run;
 ``simulate.simulate`` is one variant, the Python entry point; ``export.log_from_run`` turns
-a run into a rig log.  The dm_control environment on the same rig component reads the
+a run into a rig log; ``wiring.wire_rig`` builds and hooks up the rig and its monitor for
+the engine and the environment.  The dm_control environment on the same rig component reads the
 scenarios, so it is ``twin.scenarios.env``, a layer up.
 """

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 from collections.abc import Callable, Collection, Sequence
 from typing import Any
 
@@ -39,13 +38,13 @@ from twin.plant.mjcf import build_model
 from twin.rig.disturbances import MotorResponse, RateNoise, TorquePulses, effect_generators
 from twin.rig.faults import Fault
 from twin.rig.io import RigIO, StateViews
+from twin.rig.timing import TIME_EPS
 from twin.sim.contract import Bound, ControllerError, bind, output_problem, telemetry_problem
 from twin.sim.goal import Goal
 from twin.sim.log import CHANNELS, FLAGS, Event, Failure, Frame, Log, SimResult, StopHit
 from twin.sim.monitor import RunMonitor
 from twin.sim.restep import BatchRestep
-
-TIME_EPS = 1e-12  # s; a scheduled brake command is due at the first sample >= its time
+from twin.sim.wiring import VIEW_FIELDS, wire_rig
 
 
 @dataclasses.dataclass
@@ -124,43 +123,24 @@ def _wire(
     ctrl = bind(controller, reserved={*CHANNELS, *FLAGS})
     batch = mjbatch.Batch(models[0], nsim=size, nthread=nthread or (1 if size == 1 else 2))
     batch.set_models(models)
-    views = StateViews(
-        *(
-            batch.bind(k)
-            for k in ("qpos", "qvel", "ctrl", "qfrc_applied", "eq_active", "qfrc_constraint")
-        )
-    )
-    frame = Frame(size)
-    rngs = [np.random.default_rng(s) for s in seeds]
-    loop_rngs = None  # a second stream per variant: the tachometer noise stays the same
-    if any(c.overrun_probability > 0 for c in configs):
-        loop_rngs = [np.random.default_rng([s, 1]) for s in seeds]
+    views = StateViews(*(batch.bind(k) for k in VIEW_FIELDS))
     effects = any(k.needed(configs) for k in (MotorResponse, RateNoise, TorquePulses))
-    rig = RigIO(
+    overruns = any(c.overrun_probability > 0 for c in configs)
+    c0 = configs[0]
+    rig = wire_rig(
         configs,
         models,
         views,
-        rngs,
-        frame,
-        lambda: batch.set_models(models),
-        faults=faults,
-        loop_rngs=loop_rngs,
-        effect_rngs=[effect_generators(s) for s in seeds] if effects else None,
-    )
-    h = rig.h
-    monitor = RunMonitor(
-        size,
-        rig.rate,
-        h.z_range,
-        views.qvel,
-        views.qpos[:, h.z_qpos],
-        views.qpos[:, h.q_qpos],
         batch.warning,
-        rig.state,
-        frame.true[2],
+        lambda monitor: BatchRestep(batch, c0.substeps, monitor, c0.sample_rate_hz),
+        rngs=[np.random.default_rng(s) for s in seeds],
+        # a second stream per variant: the tachometer noise stays the same
+        loop_rngs=[np.random.default_rng([s, 1]) for s in seeds] if overruns else None,
+        effect_rngs=[effect_generators(s) for s in seeds] if effects else None,
+        faults=faults,
+        models_changed=lambda: batch.set_models(models),
     )
-    rig.brake.stepper = BatchRestep(batch, configs[0].substeps, monitor, rig.rate)
-    rig.brake.on_event = monitor.brake_event
+    frame = rig.frame
     log = Log(n, size, channels)
     telemetry = [(log.add_channel(name), name) for name in ctrl.telemetry_names]
     m = frame.meas
@@ -179,7 +159,7 @@ def _wire(
     )
     if goal.reference is None:
         frame.ref[:] = np.nan
-    return _Parts(batch, rig, monitor, frame, log, obs, ctrl, goal, telemetry, (size,))
+    return _Parts(batch, rig.io, rig.monitor, frame, log, obs, ctrl, goal, telemetry, (size,))
 
 
 def run_batch(
@@ -250,9 +230,7 @@ def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
             if type(cmd) is not np.ndarray or cmd.shape != p.shape:
                 raise ControllerError(output_problem(cmd, p.shape[0], "brake command"))
             brake.command(t, cmd)
-        switched = brake.update(t)
-        if switched is not None:
-            p.monitor.brake_switched(t, switched, brake.engaged)
+        brake.update(t)  # due switches apply (the brake reports them)
         if p.goal.two_step:
             np.add(brake.engaged, 1.0, out=obs.phase)
         u = ctrl.controller(obs)
@@ -289,12 +267,11 @@ def _loop(
     rig, mon, obs, batch, frame = p.rig, p.monitor, p.obs, p.batch, p.frame
     rate, reference, next_cmd, per_second = rig.rate, p.goal.reference, 0, round(rig.rate)
     ref_t, ref_rows = obs.t, (obs.q_ref, obs.qd_ref, obs.qdd_ref)
-    dac_sat, tach_sat, count, record = (
-        frame.dac_saturated,
-        frame.tach_saturated,
-        np.count_nonzero,
-        p.log.record,
-    )
+    dac_sat, tach_sat, record = frame.dac_saturated, frame.tach_saturated, p.log.record
+    sat_rows = frame.flags[frame.flag_row["dac_saturated"] : frame.flag_row["tach_saturated"] + 1]
+    no_sat, no_sat_row = np.zeros_like(sat_rows).tobytes(), np.zeros_like(dac_sat).tobytes()
+    isfinite, finite = np.isfinite, np.zeros(p.shape, dtype=bool)
+    all_finite = np.ones(p.shape, dtype=bool).tobytes()
     for k in range(n):
         t = k / rate
         rig.sample(k)
@@ -310,15 +287,15 @@ def _loop(
         u = _control(p, k, t)
         if u is None:
             break
-        if not math.isfinite(np.add.reduce(u)):  # a NaN or inf anywhere: a non-finite sum
-            mon.fail(
-                ~np.isfinite(u), t, f"controller {p.ctrl.name} returned a non-finite torque", k
-            )
+        # bool buffers tested by their bytes: cheaper than any ufunc reduction or count
+        if isfinite(u, out=finite).tobytes() != all_finite:  # a NaN or inf anywhere
+            mon.fail(~finite, t, f"controller {p.ctrl.name} returned a non-finite torque", k)
         rig.command(t, u, mon.stopped)
-        if count(dac_sat):  # np.count_nonzero: a third of ndarray.any()'s cost
-            mon.saturation(k, t, "dac", dac_sat, rig.dac_in)
-        if count(tach_sat):
-            mon.saturation(k, t, "tach", tach_sat, frame.true[2])
+        if sat_rows.tobytes() != no_sat:  # the D/A or the tachometer saturated
+            if dac_sat.tobytes() != no_sat_row:
+                mon.saturation(k, t, "dac", dac_sat, rig.dac_in)
+            if tach_sat.tobytes() != no_sat_row:
+                mon.saturation(k, t, "tach", tach_sat, frame.true[2])
         try:
             batch.step(ids=mon.ids, nstep=substeps)
         except mjbatch.SimulationError as err:
