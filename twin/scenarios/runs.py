@@ -23,6 +23,7 @@ import numpy as np
 from twin.plant.dynamics import elbow_inertia
 from twin.plant.mjcf import arm_params, build_model
 from twin.rig.faults import Fault, as_faults, fault_report
+from twin.rig.timing import TIME_EPS
 from twin.scenarios.controllers import ControllerSpec, parse_controller, signature
 from twin.scenarios.metrics import (
     catch_metrics,
@@ -111,7 +112,7 @@ def position_metrics(result: SimResult, q_target: float, z_target: float) -> dic
 
 def hold_error(log: Any, q_target: float) -> float | None:
     """Largest abs elbow error [deg] from ``STEP_HOLD_FROM`` on (None: shorter run or NaN)."""
-    late = log.t >= STEP_HOLD_FROM - 1e-12
+    late = log.t >= STEP_HOLD_FROM - TIME_EPS
     if not late.any() or not math.isfinite(q_target):
         return None
     value = math.degrees(max_abs(log.q[late] - q_target))
