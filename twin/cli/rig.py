@@ -299,11 +299,11 @@ def _worse(before: Mapping[str, Any], after: Mapping[str, Any]) -> list[str]:
 
 
 def _write_plant(path: Path, values: Mapping[str, Any], found: Any, loaded: list) -> None:
-    from twin.scenarios.parameters import PARAMETERS
+    from twin.scenarios.parameters import plant_only
     from twin.scenarios.plant_file import write_plant
     from twin.sweeps.manifest import versions
 
-    plant = {k: v for k, v in values.items() if k in PARAMETERS and PARAMETERS[k][0] == "plant"}
+    plant = plant_only(values)
     v = versions()
     lines = [
         f"twin calibrate (twin {v['twin']}, mujoco {v['mujoco']}): fitted "

@@ -21,7 +21,7 @@ import importlib
 import importlib.util
 import inspect
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -194,6 +194,18 @@ def parse_controller(text: str) -> ControllerSpec:
     if target is None or not callable(target):
         raise ValueError(f"controller {text!r}: {source} has no class {cls_name!r}")
     return ControllerSpec(text, cls_name, target)
+
+
+def check_unique(specs: Sequence[ControllerSpec]) -> None:
+    """Every controller once: results, rows and cards are keyed by its name.
+
+    Raises:
+        ValueError: The first name given twice (one line).
+    """
+    names = [s.name for s in specs]
+    for name in names:
+        if names.count(name) > 1:
+            raise ValueError(f"controller {name!r} is given twice (results are keyed by name)")
 
 
 def _import(name: str) -> Any:

@@ -227,7 +227,7 @@ def setup(
     """
     for name, value in values.items():
         check(name, value)
-    plant = {k: v for k, v in values.items() if k in PARAMETERS and PARAMETERS[k][0] == "plant"}
+    plant = plant_only(values)
     state = tuple(float(values.get(k, x)) for k, x in zip(STATE, initial_state, strict=True))
     return RunSetup(
         config=base.replace(**plant) if plant else base,
@@ -236,6 +236,11 @@ def setup(
         ctrl={k[len(CTRL_PREFIX) :]: v for k, v in values.items() if is_ctrl(k)},
         faults=run_faults(faults, values),
     )
+
+
+def plant_only(values: Mapping[str, Any]) -> dict[str, Any]:
+    """The plant parameters among ``values`` (``PlantConfig`` fields), in their order."""
+    return {k: v for k, v in values.items() if k in PARAMETERS and PARAMETERS[k][0] == "plant"}
 
 
 def stack(values: list[Any]) -> Any:

@@ -24,7 +24,12 @@ from twin.plant.dynamics import elbow_inertia
 from twin.plant.mjcf import arm_params, build_model
 from twin.rig.faults import Fault, as_faults, fault_report
 from twin.rig.timing import TIME_EPS
-from twin.scenarios.controllers import ControllerSpec, parse_controller, signature
+from twin.scenarios.controllers import (
+    ControllerSpec,
+    check_unique,
+    parse_controller,
+    signature,
+)
 from twin.scenarios.metrics import (
     catch_metrics,
     error_change,
@@ -407,10 +412,7 @@ def check_controllers(
         ValueError: A controller given twice, a ``ctrl.*`` keyword no controller takes, bad
             values, or a constructor that refuses its keywords (one line).
     """
-    keys = [s.name for s in specs]
-    for key in keys:
-        if keys.count(key) > 1:
-            raise ValueError(f"controller {key!r} is given twice (results are keyed by name)")
+    check_unique(specs)
     check_ctrl_keywords(specs, scenario, values)
     for spec in specs:
         mine = values_for(spec, scenario, values)

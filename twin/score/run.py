@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.scenarios.controllers import parse_controller
+from twin.scenarios.controllers import check_unique, parse_controller
 from twin.scenarios.registry import get_scenario
 from twin.score.battery import (
     CRITERIA,
@@ -86,9 +86,7 @@ def check_battery(
         raise ValueError(f"tolerance must be a finite angle > 0 deg, got {tolerance!r}")
     kind = get_scenario(scenario).kind
     specs = [parse_controller(c) for c in controllers]
-    names = [s.name for s in specs]
-    if len(set(names)) < len(names):
-        raise ValueError(f"a controller is given twice: {', '.join(names)}")
+    check_unique(specs)
     for spec in specs:
         spec.factory(kind)  # a built-in that does not apply: refused here
     return specs

@@ -37,11 +37,12 @@ from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model
 from twin.rig.disturbances import MotorResponse, RateNoise, TorquePulses, effect_generators
 from twin.rig.faults import Fault
+from twin.rig.frame import CHANNELS, FLAGS, Event, Frame
 from twin.rig.io import RigIO, StateViews
 from twin.rig.timing import TIME_EPS
 from twin.sim.contract import Bound, ControllerError, bind, output_problem, telemetry_problem
 from twin.sim.goal import Goal
-from twin.sim.log import CHANNELS, FLAGS, Event, Failure, Frame, Log, SimResult, StopHit
+from twin.sim.log import Failure, Log, SimResult, StopHit
 from twin.sim.monitor import RunMonitor
 from twin.sim.restep import BatchRestep
 from twin.sim.wiring import VIEW_FIELDS, wire_rig

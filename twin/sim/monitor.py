@@ -23,7 +23,8 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from twin.sim.log import Event, Failure, StopHit
+from twin.rig.frame import Event
+from twin.sim.log import Failure, StopHit
 
 MAX_RATE = 1.0e3  # rad/s; a joint faster than this is taken as diverged
 EPISODE_GAP = 29  # samples (10 ms) without saturation that end a saturation episode

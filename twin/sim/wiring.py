@@ -19,8 +19,8 @@ from twin.plant.config import PlantConfig
 from twin.rig.brake import Stepper
 from twin.rig.disturbances import Generators
 from twin.rig.faults import Fault
+from twin.rig.frame import Frame
 from twin.rig.io import RigIO, StateViews
-from twin.sim.log import Frame
 from twin.sim.monitor import RunMonitor
 
 #: The MjData fields of ``StateViews``, in its order.

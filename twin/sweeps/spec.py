@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from twin.rig.faults import as_faults
-from twin.scenarios.controllers import parse_controller
+from twin.scenarios.controllers import check_unique, parse_controller
 from twin.scenarios.metrics import HEADLINE
 from twin.scenarios.parameters import INTEGER, TEXT, Value, check, run_faults
 from twin.scenarios.plant_file import plant_value, read_plant
@@ -65,10 +65,7 @@ class SweepSpec:
         self._check_plant()
         scenario = get_scenario(self.scenario)
         specs = [parse_controller(c) for c in self.names]
-        keys = [c.name for c in specs]
-        for key in keys:
-            if keys.count(key) > 1:
-                raise ValueError(f"controller {key!r} is given twice (rows are keyed by name)")
+        check_unique(specs)
         for c in specs:
             c.factory(scenario.kind)  # a built-in that does not apply: refused here
         for name, value in (("samples", self.samples), ("chunk", self.chunk), ("seed", self.seed)):
