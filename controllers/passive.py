@@ -15,11 +15,14 @@ finite (and then saturates in the D/A); the samples where this happened are coun
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twin.controllers.base import ControllerBase, Observation, gain
-from twin.plant.dynamics import reduced
+from twin.kernel import kernel
+from twin.plant.dynamics import arm_rows, reduced, reduced1
 from twin.plant.nominal import NOMINAL
 from twin.plant.params import ArmParams
 
@@ -32,11 +35,40 @@ LAMBDA, PHI, ETA, UPSILON_F, UPSILON_B = 10.0, 2.0, 40.0, 0.5, 0.2
 KP, KD = LAMBDA**2, 2.0 * LAMBDA
 
 
+@kernel
+def _errors_and_model(gains: Array, arm: Array, b_floor: float, obs: tuple, out: tuple) -> None:
+    """Per variant: e, e', s = e' + lambda e and the nominal (f, b) of eq. (39), b floored.
+
+    Args:
+        gains: (G, B) gain rows; row 0 is lambda [1/s].
+        arm: (3, B) rows of ``twin.plant.dynamics.arm_rows``.
+        b_floor: Floor on |b| [rad/(s^2 N m)].
+        obs: (q, q_ref, qd, qd_ref, zd), each (B,).
+        out: (e, ed, s, f, b, singular), each (B,), written in place (singular counted).
+    """
+    q, q_ref, qd, qd_ref, zd = obs
+    e, ed, s, f, b, singular = out
+    for i in range(q.shape[0]):
+        e[i] = q[i] - q_ref[i]
+        ed[i] = qd[i] - qd_ref[i]
+        fi, bi = reduced1(arm[0, i], arm[1, i], arm[2, i], q[i], zd[i], qd[i])
+        if abs(bi) < b_floor:  # near the singularity: floored, its sign kept (- at b = 0)
+            bi = math.copysign(b_floor, -1.0 if bi == 0.0 else bi)
+            singular[i] += 1
+        f[i], b[i] = fi, bi
+        s[i] = e[i] * gains[0, i] + ed[i]
+
+
 class _PassiveLaw(ControllerBase):
-    """Shared part: errors against the reference, nominal f and b, telemetry buffers."""
+    """Shared part: errors against the reference, nominal f and b, telemetry buffers.
+
+    Subclasses name their gains in ``_gain_names`` (lambda first); ``_ensure`` broadcasts
+    them to (B,) rows once per batch size (and ``reset`` once per run), for the kernels.
+    """
 
     telemetry_names: tuple[str, ...] = ("s", "f_hat", "b_hat")
     batched_params = True
+    _gain_names: tuple[str, ...] = ("lam",)
 
     def __init__(self, params: ArmParams | None, lam: ArrayLike, b_floor: float | None):
         super().__init__()
@@ -54,30 +86,53 @@ class _PassiveLaw(ControllerBase):
             self.e = np.zeros(size)
             self.ed = np.zeros(size)
             self.out = np.zeros(size)
-            self._nominal, self._tmp = np.zeros(size), np.zeros(size)
             self.singular_samples = np.zeros(size, dtype=np.int64)
-            self._abs_b, self._small = np.zeros(size), np.zeros(size, dtype=bool)
-            self._none_small = self._small.tobytes()
+            self._rows(size)
+
+    def _rows(self, size: int) -> None:
+        """The gains and the model as (G, B) and (3, B) rows for the kernels."""
+        gains = [np.broadcast_to(getattr(self, name), (size,)) for name in self._gain_names]
+        self._gains = np.array(gains, dtype=float)
+        self._arm = arm_rows(self.params, size)
+        tm = self.telemetry
+        self._out = (self.e, self.ed, tm["s"], tm["f_hat"], tm["b_hat"], self.singular_samples)
 
     def reset(self) -> None:
-        """Clears the singularity counter."""
+        """Clears the singularity counter; re-reads the gains (they may have been changed)."""
         self.singular_samples[:] = 0
+        if self._size:
+            self._rows(self._size)
 
     def _common(self, obs: Observation) -> tuple[Array, Array, Array]:
         """Errors e, e', the nominal (f, b) with b floored, and q_d'' -> (e, e', qdd_ref)."""
         self._ensure(obs.t.shape[0])
-        tm = self.telemetry
-        np.subtract(obs.q, obs.q_ref, out=self.e)
-        np.subtract(obs.qd, obs.qd_ref, out=self.ed)
-        f, b = reduced(self.params, obs.q, obs.zd, obs.qd)
-        small = np.less(np.abs(b, out=self._abs_b), self.b_floor, out=self._small)
-        if small.tobytes() != self._none_small:  # a bytes compare, not a ufunc reduction
-            b = np.where(small, np.copysign(self.b_floor, np.where(b == 0, -1.0, b)), b)
-            self.singular_samples += small
-        tm["f_hat"], tm["b_hat"] = f, b  # fresh arrays from reduced(): rebound, not copied
-        np.multiply(self.e, self.lam, out=tm["s"])
-        tm["s"] += self.ed
+        args = (obs.q, obs.q_ref, obs.qd, obs.qd_ref, obs.zd)
+        _errors_and_model(self._gains, self._arm, self.b_floor, args, self._out)
         return self.e, self.ed, obs.qdd_ref
+
+
+@kernel
+def _sliding_mode(
+    gains: Array, ed: Array, qdd_ref: Array, f: Array, b: Array, s: Array, k: Array, u: Array
+) -> None:
+    """Eqs. (48)-(49) per variant: the gain k and the torque u, written in place.
+
+    ``gains`` rows: lambda, upsilon_f / (1 - ub), upsilon_b / (1 - ub), eta / (1 - ub),
+    1 / Phi; the other arrays are (B,).
+    """
+    for i in range(u.shape[0]):
+        lam, kf, kn, k0, inv_phi = gains[0, i], gains[1, i], gains[2, i], gains[3, i], gains[4, i]
+        nominal = qdd_ref[i] - f[i]
+        nominal -= lam * ed[i]  # -f + q_d'' - lambda e'   [rad/s^2]
+        # Eq. (49) with Y1 = upsilon_f |f| and Y2 = upsilon_b |b|: Y2 |b^-1 x| = upsilon_b |x|
+        # and Y2 |b^-1| = upsilon_b, so k = (upsilon_f |f| + upsilon_b |x| + eta) / (1 - ub).
+        ki = abs(f[i]) * kf
+        ki += kn * abs(nominal)
+        ki += k0
+        k[i] = ki
+        sat = np.minimum(np.maximum(s[i] * inv_phi, -1.0), 1.0)  # numpy's NaN rule
+        nominal -= ki * sat
+        u[i] = nominal / b[i]
 
 
 class SlidingMode(_PassiveLaw):
@@ -98,6 +153,7 @@ class SlidingMode(_PassiveLaw):
     """
 
     telemetry_names = (*_PassiveLaw.telemetry_names, "k", "phi")
+    _gain_names = ("lam", "_kf", "_kn", "_k0", "_inv_phi")
 
     def __init__(
         self,
@@ -125,23 +181,12 @@ class SlidingMode(_PassiveLaw):
         """Shoulder torque [N m], shape (B,)."""
         size = self._size
         _, ed, qdd_ref = self._common(obs)
-        if size != self._size:  # new buffers: the (constant) boundary layer, once
-            self.telemetry["phi"][:] = self.phi
         tm = self.telemetry
-        f, b, s = tm["f_hat"], tm["b_hat"], tm["s"]
-        nominal, tmp = self._nominal, self._tmp  # preallocated: no array made per sample
-        np.subtract(qdd_ref, f, out=nominal)
-        nominal -= np.multiply(self.lam, ed, out=tmp)  # -f + q_d'' - lambda e'   [rad/s^2]
-        # Eq. (49) with Y1 = upsilon_f |f| and Y2 = upsilon_b |b|: Y2 |b^-1 x| = upsilon_b |x|
-        # and Y2 |b^-1| = upsilon_b, so k = (upsilon_f |f| + upsilon_b |x| + eta) / (1 - ub).
-        k = tm["k"]
-        np.multiply(np.abs(f, out=tmp), self._kf, out=k)
-        k += np.multiply(self._kn, np.abs(nominal, out=tmp), out=tmp)
-        k += self._k0
-        sat = np.multiply(s, self._inv_phi, out=tmp)
-        np.minimum(np.maximum(sat, -1.0, out=sat), 1.0, out=sat)
-        nominal -= np.multiply(k, sat, out=sat)
-        np.divide(nominal, b, out=self.out)
+        if size != self._size:  # new buffers: the (constant) boundary layer, once
+            tm["phi"][:] = self.phi
+        _sliding_mode(
+            self._gains, ed, qdd_ref, tm["f_hat"], tm["b_hat"], tm["s"], tm["k"], self.out
+        )
         return self.out
 
 

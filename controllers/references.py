@@ -13,6 +13,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twin.kernel import kernel
+
 Array = NDArray[np.float64]
 
 
@@ -37,14 +39,21 @@ class CosineTracking:
         self._rate_gain, self._acc_gain = -amplitude * omega, -amplitude * omega * omega
 
     def __call__(self, t: Array, q: Array, qd: Array, qdd: Array) -> None:
-        """Writes the reference at ``t``."""
-        np.multiply(t, self.w, out=q)
-        np.sin(q, out=qd)
-        np.cos(q, out=qdd)
-        np.multiply(qdd, self.a, out=q)
-        q -= self.a  # -A + A cos(w t)
-        qd *= self._rate_gain
-        qdd *= self._acc_gain
+        """Writes the reference at ``t`` (one axis, as every reference)."""
+        _cosine(t, self.w, self.a, self._rate_gain, self._acc_gain, q, qd, qdd)
+
+
+@kernel
+def _cosine(
+    t: Array, w: float, a: float, rate_gain: float, acc_gain: float, q: Array, qd: Array, qdd: Array
+) -> None:
+    """Eq. (45) and its derivatives at times ``t`` (n,) into ``q``, ``qd``, ``qdd`` (n,)."""
+    for i in range(t.shape[0]):
+        x = t[i] * w
+        c = math.cos(x)
+        q[i] = c * a - a  # -A + A cos(w t)
+        qd[i] = math.sin(x) * rate_gain
+        qdd[i] = c * acc_gain
 
 
 class Step:

@@ -1,4 +1,4 @@
-"""Analytic dynamics of the paper, eqs. (37)-(39), as pure numpy functions.
+"""Analytic dynamics of the paper, eqs. (37)-(39), as pure functions of numpy arrays.
 
 Notation: z is the active (shoulder) angle, q the passive (elbow) angle, u = tau_1 the
 shoulder torque.  Every function takes arrays of any common broadcast shape (a leading
@@ -18,13 +18,21 @@ batch axis is the usual case) and returns arrays of that shape; nothing assumes 
 b -> 0 where H21 -> 0 (|q| near 120.8 deg for Table 1): there the elbow cannot be
 steered.  :func:`reduced` is written over the common denominator H21 H12 - H11 H22 (= -det H,
 never zero), so at H21 = 0 it returns b = 0 and the finite f = -h z'^2 / H22 instead of a NaN.
+
+Eq. (39) is evaluated per sample by the controllers and the Sec IV disturbance, so it is a
+compiled kernel (``twin.kernel``): :func:`reduced1` at one state, :func:`reduced_into` and
+:func:`torque_per_b_into` over (B,) arrays; :func:`reduced` and :func:`torque_per_b` call the
+same kernels for inputs of any shape.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twin.kernel import kernel
 from twin.plant.params import ArmParams
 
 Array = NDArray[np.float64]
@@ -55,31 +63,81 @@ def bias(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> tuple[Arra
     return -2.0 * h * zd * qd - h * qd**2, h * zd**2
 
 
+@kernel
+def reduced1(a: float, h22: float, h11c: float, q: float, zd: float, qd: float) -> tuple:
+    """Eq. (39) at one state: (f, b) from the coupling m2 l1 lc2, H22, H11's constant part."""
+    ac = a * math.cos(q)
+    h21 = ac + h22
+    h11 = h11c + 2.0 * ac
+    h = a * math.sin(q)
+    den = h21 * h21 - h11 * h22  # H21 * (H12 - H11 H22 / H21) = -det H, never 0
+    return h * (h11 * zd * zd + h21 * (2.0 * zd + qd) * qd) / den, h21 / den
+
+
+@kernel
+def reduced_into(arm: Array, q: Array, zd: Array, qd: Array, f: Array, b: Array) -> None:
+    """:func:`reduced` over (B,) arrays into ``f`` and ``b`` (``arm``: (3, B), :func:`arm_rows`)."""
+    for i in range(q.shape[0]):
+        f[i], b[i] = reduced1(arm[0, i], arm[1, i], arm[2, i], q[i], zd[i], qd[i])
+
+
+@kernel
+def torque_per_b1(a: float, h22: float, h11c: float, q: float, zd: float, qd: float) -> float:
+    """:func:`torque_per_b` at one state (the arm as in :func:`reduced1`)."""
+    ac = a * math.cos(q)
+    h21 = ac + h22
+    h11 = h11c + 2.0 * ac
+    h = a * math.sin(q)
+    return h * (h11 * zd * zd / h21 + (2.0 * zd + qd) * qd)
+
+
+@kernel
+def torque_per_b_into(arm: Array, q: Array, zd: Array, qd: Array, out: Array) -> None:
+    """:func:`torque_per_b` over (B,) arrays into ``out`` (``arm``: (3, B), :func:`arm_rows`)."""
+    for i in range(q.shape[0]):
+        out[i] = torque_per_b1(arm[0, i], arm[1, i], arm[2, i], q[i], zd[i], qd[i])
+
+
+def arm_rows(p: ArmParams, size: int) -> Array:
+    """The (3, B) rows (coupling m2 l1 lc2, H22, H11's constant part) the kernels read."""
+    rows = [
+        np.broadcast_to(np.asarray(x, dtype=float), (size,))
+        for x in (p.coupling, p.h22, p.h11_const)
+    ]
+    return np.array(rows)
+
+
+def _flat(p: ArmParams, *states: ArrayLike) -> tuple[tuple[int, ...], Array, list[Array]]:
+    """The broadcast shape, the (3, n) arm rows and the n-long states of any-shape inputs."""
+    arrays = np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (p.coupling, p.h22, p.h11_const, *states))
+    )
+    flat = [np.ascontiguousarray(x).reshape(-1) for x in arrays]
+    return arrays[0].shape, np.array(flat[:3]), flat[3:]
+
+
 def reduced(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> tuple[Array, Array]:
     """Reduced passive-joint dynamics q'' = f + b u, eq. (39).
 
     Computed as b = H21 / (H21 H12 - H11 H22) and f = b * g with
     g = H11 h z'^2 / H21 + 2 h z' q' + h q'^2 written over the common denominator, so the
-    result is finite at H21 = 0 (where b = 0 and f = -h z'^2 / H22).
+    result is finite at H21 = 0 (where b = 0 and f = -h z'^2 / H22).  One kernel
+    (:func:`reduced1`) evaluates it, here and in the controllers' per-sample loops.
 
     Args:
-        p: Arm parameters.
+        p: Arm parameters (floats, or (B,) arrays for a batch).
         q: Passive angle [rad], shape (...).
         zd: Active rate [rad/s], shape (...).
         qd: Passive rate [rad/s], shape (...).
 
     Returns:
-        (f [rad/s^2], b [rad/(s^2 N m)]), each of shape (...).
+        (f [rad/s^2], b [rad/(s^2 N m)]), each of the broadcast shape (numpy floats for
+        scalar inputs).
     """
-    a, h22 = p.coupling, p.h22
-    ac = a * np.cos(q)
-    h21 = ac + h22
-    h11 = p.h11_const + 2.0 * ac
-    h = a * np.sin(q)
-    den = h21 * h21 - h11 * h22  # H21 * (H12 - H11 H22 / H21) = -det H, never 0
-    b = h21 / den
-    f = h * (h11 * zd * zd + h21 * (2.0 * zd + qd) * qd) / den
-    return f, b
+    shape, arm, (q1, zd1, qd1) = _flat(p, q, zd, qd)
+    f, b = np.empty(q1.size), np.empty(q1.size)
+    reduced_into(arm, q1, zd1, qd1, f, b)
+    return f.reshape(shape)[()], b.reshape(shape)[()]
 
 
 def torque_per_b(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> Array:
@@ -87,12 +145,10 @@ def torque_per_b(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> Ar
 
     Undefined (infinite) where H21 = 0; used by the Sec IV uncertainty torque.
     """
-    a = p.coupling
-    ac = a * np.cos(q)
-    h21 = ac + p.h22
-    h11 = p.h11_const + 2.0 * ac
-    h = a * np.sin(q)
-    return h * (h11 * zd * zd / h21 + (2.0 * zd + qd) * qd)
+    shape, arm, (q1, zd1, qd1) = _flat(p, q, zd, qd)
+    out = np.empty(q1.size)
+    torque_per_b_into(arm, q1, zd1, qd1, out)
+    return out.reshape(shape)[()]
 
 
 def accelerations(

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twin.kernel import kernel
 from twin.plant.config import PlantConfig
 
 Array = NDArray[np.float64]
@@ -47,10 +48,7 @@ class CommandPath:
         self.torque_per_code = self.torque_max / half
         self.saturated = np.zeros(size, dtype=np.int64)
         self._sat = np.zeros(size, dtype=bool) if saturated is None else saturated
-        self._tmp = np.zeros(size)
-        self._exact = np.zeros(size)
-        self._not_q = ~self.quantize
-        self._none = np.zeros(size, dtype=bool).tobytes()
+        self._limits = np.array([self.torque_per_code, self.code_lo, self.code_hi, self.torque_max])
 
     @property
     def resolution(self) -> Array:
@@ -63,22 +61,44 @@ class CommandPath:
         Returns:
             Boolean array (B,): the command saturated at this sample.
         """
-        tmp = self._tmp
-        if not self.none_q:
-            np.divide(command, self.torque_per_code, out=tmp)
-            np.rint(tmp, out=tmp)
-            np.minimum(np.maximum(tmp, self.code_lo, out=out), self.code_hi, out=out)
-            np.not_equal(tmp, out, out=self._sat)
-            out *= self.torque_per_code
-        if not self.all_q:
-            exact = self._exact
-            np.minimum(np.maximum(command, -self.torque_max, out=exact), self.torque_max, out=exact)
-            if self.none_q:
-                out[:] = exact
-                np.not_equal(command, exact, out=self._sat)
-            else:
-                np.copyto(out, exact, where=self._not_q)
-                np.copyto(self._sat, command != exact, where=self._not_q)
-        if self._sat.tobytes() != self._none:  # a bytes compare: cheaper than the sum
-            self.saturated += self._sat
+        _convert(command, self.quantize, self._limits, out, self._sat, self.saturated)
         return self._sat
+
+
+@kernel
+def _convert(
+    command: Array,
+    quantize: NDArray[np.bool_],
+    limits: Array,
+    out: Array,
+    sat: NDArray[np.bool_],
+    saturated: NDArray[np.int64],
+) -> None:
+    """The D/A per variant, saturation flagged in ``sat`` and counted.
+
+    A variant with the D/A gets its code (rounded to the nearest, clipped) times the torque
+    per code; one without gets the exact command clipped to the rated torque.
+
+    Args:
+        command: Commanded joint torques (B,) [N m].
+        quantize: (B,) the variant has the 12-bit D/A (else an exact, clipped command).
+        limits: (4, B) rows: torque per code [N m], lowest and highest code (nonzero),
+            rated torque [N m].
+        out: Applied torques (B,) [N m], written.
+        sat: (B,) bool, written.
+        saturated: (B,) saturated-sample counts, incremented.
+    """
+    for i in range(command.shape[0]):
+        c = command[i]
+        if quantize[i]:
+            code = np.rint(c / limits[0, i])
+            clipped = np.minimum(np.maximum(code, limits[1, i]), limits[2, i])  # NaN stays
+            hit = code != clipped
+            out[i] = clipped * limits[0, i]
+        else:
+            clipped = np.minimum(np.maximum(c, -limits[3, i]), limits[3, i])
+            hit = c != clipped
+            out[i] = clipped
+        sat[i] = hit
+        if hit:
+            saturated[i] += 1

@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from twin.plant.config import PlantConfig
+from twin.plant.dynamics import arm_rows
 from twin.plant.mjcf import Handles, arm_params, resolve
 from twin.plant.params import stack_params
 from twin.rig.actuator import CommandPath
@@ -39,7 +40,7 @@ from twin.rig.faults import Fault, FaultSchedule
 from twin.rig.frame import Event, Frame
 from twin.rig.sensors import Sensors
 from twin.rig.timing import DelayLine, Overruns
-from twin.rig.uncertainty import cap_torque, uncertainty_torque
+from twin.rig.uncertainty import cap_torque, uncertainty_into
 
 
 @dataclasses.dataclass(frozen=True)
@@ -187,6 +188,8 @@ class RigIO:
         self.disturbance_capped = np.zeros(len(configs), dtype=np.int64)
         if self.any_uncertain:
             self.plant = stack_params([arm_params(m) for m in models])
+            self._arm = arm_rows(self.plant, len(configs))
+            self._t = np.zeros(len(configs))
             self.amp_f = np.array([c.uncertainty_f for c in configs]) * on
             self.amp_b = np.array([c.uncertainty_b for c in configs]) * on
             self.freq = np.array([c.uncertainty_hz for c in configs])
@@ -255,20 +258,10 @@ class RigIO:
             self.faults.apply("output", fr.u_applied, self.k)  # type: ignore[union-attr]
         np.divide(fr.u_applied, self.gear, out=self._ctrl)
         if self.any_uncertain:
-            uncertainty_torque(
-                self.plant,
-                t,
-                self._q,
-                self._zd,
-                self._qd,
-                fr.u_applied,
-                self.amp_f,
-                self.amp_b,
-                self.freq,
-                finite=False,  # checked below, with the cap, in one reduction
-                omega=self.omega,
-                out=fr.tau_dist,
-            )
+            self._t.fill(t)
+            state = (self._q, self._zd, self._qd)
+            uncertainty_into(self._arm, self._t, self.omega, self.amp_f, self.amp_b, state,
+                             fr.u_applied, fr.tau_dist)  # fmt: skip
             if self.brake.any_locked or self.brake.any_slipping:
                 fr.tau_dist[self.brake.engaged] = 0.0
             within = np.less_equal(np.abs(fr.tau_dist, out=self._abs), self.cap, out=self._within)

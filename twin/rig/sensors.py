@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from twin.kernel import kernel
 from twin.plant.config import PlantConfig
 
 if TYPE_CHECKING:
@@ -111,15 +112,11 @@ class Sensors:
         self._state = np.zeros((2, size))
         self.s1, self.s2 = self._state
         self._a12 = np.stack([self.a1, self.a2])
-        self._x21 = np.zeros((2, size))
-        self._two_one = np.array([[2.0], [1.0]])
-        self.x = np.zeros(size)
-        self.tmp = np.zeros(size)
+        self._conv = np.array([self.tach_res, self.tach_lo, self.tach_hi, self.b0_rate])
+        self.tmp = np.zeros(size)  # the tachometer's signal before the A/D [rad/s]
         self.tach_saturated = np.zeros(size, dtype=np.int64)
         self._sat = np.zeros(size, dtype=bool) if saturated is None else saturated
         self._off = ~self.enabled
-        self._none = np.zeros(size, dtype=bool).tobytes()
-        self._views: tuple = (None, None)  # the frame's rows, cached by :meth:`read`
         self._where = None if self.all_on else self.enabled
         self.faults: FaultSchedule | None = None  # sensor faults (twin.rig.faults), if any
 
@@ -150,50 +147,111 @@ class Sensors:
                 faults.apply("encoder", meas, k)
                 faults.apply("tach", meas[2], k)
             return self._sat
-        if true is not self._views[0] or meas is not self._views[1]:  # rows made once
-            self._views = (true, meas, true[2], meas[2], meas[3], meas[1], true[0:2], meas[0:2])
-        _, _, zd, zd_m, qd_m, q_m, true_angles, meas_angles = self._views
-        quantize_floor(true_angles, self.encoder_res, meas_angles)  # both encoders at once
-        if faults is not None:  # encoder faults, before the elbow rate is differentiated
-            faults.apply("encoder", meas, k, self._where)
-        # Tachometer: noise, 12-bit A/D (round to nearest count), clip, count saturation.
-        tmp = self.tmp
-        if self.affine:  # gain and offset: tach_scale z' + tach_bias
-            np.multiply(zd, self.tach_scale, out=tmp)
-            tmp += self.tach_bias
-            zd = tmp
-        if self.noisy.size:
-            row = k % self.block
-            if row == 0:
-                for i in self.noisy:  # once per simulated second, not per sample
-                    self.noise[:, i] = self.rngs[i].standard_normal(self.block)
-                    self.noise[:, i] *= self.tach_noise[i]
-            np.add(self.noise[row], zd, out=tmp)
-        else:
-            tmp[:] = zd
-        if faults is not None:  # tachometer faults act on the signal before the A/D
-            faults.apply("tach", tmp, k, self._where)
-        np.divide(tmp, self.tach_res, out=tmp)
-        np.rint(tmp, out=tmp)
-        tmp *= self.tach_res
-        np.minimum(np.maximum(tmp, self.tach_lo, out=zd_m), self.tach_hi, out=zd_m)
-        np.not_equal(tmp, zd_m, out=self._sat)
-        # Passive velocity: backward difference of the encoder, then the biquad (DF2T).
-        # A Butterworth low-pass has b1 = 2 b0 and b2 = b0; the rate is folded into b0.
-        x = self.x
-        np.subtract(q_m, self.prev, out=x)
-        self.prev[:] = q_m
-        x *= self.b0_rate  # b0 * rate * (q_k - q_k-1)
-        np.add(x, self.s1, out=qd_m)
-        x21 = np.multiply(x, self._two_one, out=self._x21)  # [2 x; x] (x 1.0 is exact)
-        x21[0] += self.s2
-        np.subtract(x21, np.multiply(qd_m, self._a12, out=self._state), out=self._state)
-        if not self.all_on:  # ideal variants: the true state, no saturation
-            np.copyto(meas, true, where=self._off)
-            self._sat &= self.enabled
-            if faults is not None:
-                faults.apply("encoder", meas, k, self._off)
-                faults.apply("tach", meas[2], k, self._off)
-        if self._sat.tobytes() != self._none:  # a bytes compare: cheaper than the sum
-            self.tach_saturated += self._sat
+        noise = self._noise_row(k)
+        _encoders_and_signal(true, meas, self.encoder_res, self.tach_scale, self.tach_bias,
+                             self.affine, noise, self.tmp)  # fmt: skip
+        if faults is not None:  # encoder faults before the elbow rate is differentiated;
+            faults.apply("encoder", meas, k, self._where)  # tach faults on the signal before
+            faults.apply("tach", self.tmp, k, self._where)  # the A/D
+        _converter_and_filter(self.tmp, true, meas, self._conv, self.prev, self._state,
+                              self._a12, self.enabled, self._sat, self.tach_saturated)  # fmt: skip
+        if faults is not None and not self.all_on:  # ideal variants: the true state, faulted
+            faults.apply("encoder", meas, k, self._off)
+            faults.apply("tach", meas[2], k, self._off)
         return self._sat
+
+    def _noise_row(self, k: int) -> Array | None:
+        """The tachometer noise of sample k (B,), drawn a block at a time; None: no noise."""
+        if not self.noisy.size:
+            return None
+        row = k % self.block
+        if row == 0:
+            for i in self.noisy:  # once per simulated second, not per sample
+                self.noise[:, i] = self.rngs[i].standard_normal(self.block)
+                self.noise[:, i] *= self.tach_noise[i]
+        return self.noise[row]
+
+
+@kernel
+def _encoders_and_signal(
+    true: Array,
+    meas: Array,
+    res: Array,
+    scale: Array,
+    bias: Array,
+    affine: bool,
+    noise: Array | None,
+    signal: Array,
+) -> None:
+    """Both encoders (whole counts) into ``meas[0:2]``; the tachometer signal into ``signal``.
+
+    The signal is tach_scale z' + tach_bias (when any variant has a gain or offset), plus
+    the noise row (when any variant is noisy), all (B,) [rad/s].
+    """
+    for i in range(true.shape[1]):
+        meas[0, i] = np.floor(true[0, i] / res[i]) * res[i]
+        meas[1, i] = np.floor(true[1, i] / res[i]) * res[i]
+        x = true[2, i]
+        if affine:
+            x = x * scale[i] + bias[i]
+        if noise is not None:
+            x = noise[i] + x
+        signal[i] = x
+
+
+@kernel
+def _converter_and_filter(
+    signal: Array,
+    true: Array,
+    meas: Array,
+    conv: Array,
+    prev: Array,
+    state: Array,
+    a12: Array,
+    enabled: NDArray[np.bool_],
+    sat: NDArray[np.bool_],
+    saturated: NDArray[np.int64],
+) -> None:
+    """The 12-bit A/D of the signal into ``meas[2]``; the elbow rate into ``meas[3]``.
+
+    A/D: round to the nearest count, clip, flag and count saturation.  Elbow rate: backward
+    difference of the elbow encoder, then the biquad (DF2T, states ``state`` (2, B)); a
+    Butterworth low-pass has b1 = 2 b0 and b2 = b0, and the rate is folded into b0.
+    Variants with the sensors off read the true state (never saturated).
+
+    Args:
+        signal: The tachometer signal (B,) [rad/s].
+        true: True state rows (4, B).
+        meas: Measurement rows (4, B): rows 0-1 hold the encoders; rows 2-3 are written.
+        conv: (4, B) rows: tachometer resolution [rad/s], A/D low and high ends [rad/s]
+            (nonzero), b0 times the sample rate.
+        prev: The elbow encoder at the previous sample (B,) [rad], updated.
+        state: The biquad's states (2, B), updated.
+        a12: The biquad's (a1, a2) rows (2, B).
+        enabled: (B,) the variant has realistic sensors.
+        sat: (B,) bool, written: the tachometer saturated at this sample.
+        saturated: (B,) saturated-sample counts, incremented.
+    """
+    for i in range(signal.shape[0]):
+        res = conv[0, i]
+        x = np.rint(signal[i] / res) * res
+        zd = np.minimum(np.maximum(x, conv[1, i]), conv[2, i])  # numpy's NaN rule
+        meas[2, i] = zd
+        hit = x != zd
+        d = (meas[1, i] - prev[i]) * conv[3, i]  # b0 * rate * (q_k - q_k-1)
+        prev[i] = meas[1, i]
+        qd = d + state[0, i]
+        meas[3, i] = qd
+        state[0, i] = (d * 2.0 + state[1, i]) - qd * a12[0, i]  # [s1; s2] = [2 d + s2; d]
+        state[1, i] = d - qd * a12[1, i]  # - qd [a1; a2]
+        if not enabled[i]:
+            meas[0, i], meas[1, i], meas[2, i], meas[3, i] = (
+                true[0, i],
+                true[1, i],
+                true[2, i],
+                true[3, i],
+            )
+            hit = False
+        sat[i] = hit
+        if hit:
+            saturated[i] += 1

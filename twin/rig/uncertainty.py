@@ -25,10 +25,44 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
-from twin.plant.dynamics import reduced, torque_per_b
+from twin.kernel import kernel
+from twin.plant.dynamics import reduced, torque_per_b1
 from twin.plant.params import ArmParams
+
+Array = NDArray[np.float64]
+
+
+@kernel
+def uncertainty_into(
+    arm: Array,
+    t: Array,
+    omega: Array,
+    amp_f: Array,
+    amp_b: Array,
+    state: tuple,
+    u: Array,
+    out: Array,
+) -> None:
+    """tau_d = sin(w t) (amp_b u + amp_f f / b) per variant into ``out`` [N m].
+
+    Args:
+        arm: (3, B) true arm rows (``twin.plant.dynamics.arm_rows``).
+        t: Time [s], (B,).
+        omega: w [rad/s], (B,).
+        amp_f: Amplitude on f, (B,).
+        amp_b: Amplitude on b, (B,).
+        state: (q [rad], z' [rad/s], q' [rad/s]), each (B,).
+        u: Motor torque at the joint [N m], (B,).
+        out: (B,) written.
+    """
+    q, zd, qd = state
+    for i in range(out.shape[0]):
+        s = math.sin(omega[i] * t[i])
+        term = amp_f[i] * torque_per_b1(arm[0, i], arm[1, i], arm[2, i], q[i], zd[i], qd[i])
+        term += amp_b[i] * u[i]  # amp_b u + amp_f f / b: addition commutes exactly
+        out[i] = s * term
 
 
 def uncertainty_torque(
@@ -41,16 +75,13 @@ def uncertainty_torque(
     amp_f: ArrayLike,
     amp_b: ArrayLike,
     freq_hz: ArrayLike,
-    *,
-    finite: bool = True,
-    omega: ArrayLike | None = None,
-    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """tau_d [N m] that turns the true plant into eqs. (41)-(42) at time ``t`` [s].
 
-    Batched: every argument broadcasts (shape (B,) for a batch; ``p`` may be stacked).
-    Where H21 = 0 the term f / b is infinite and tau_d is returned as 0 (the elbow
-    cannot be steered there; the plant then runs without the uncertainty).
+    Every argument broadcasts (shape (B,) for a batch; ``p`` may be stacked); the result
+    has the broadcast shape.  Where H21 = 0 the term f / b is infinite and tau_d is
+    returned as 0 (the elbow cannot be steered there; the plant then runs without the
+    uncertainty).  The rig evaluates the same kernel, :func:`uncertainty_into`, per sample.
 
     Args:
         p: True arm parameters.
@@ -62,23 +93,18 @@ def uncertainty_torque(
         amp_f: Amplitude on f.
         amp_b: Amplitude on b.
         freq_hz: Frequency of the sine [Hz].
-        finite: Replace a non-finite tau_d by 0 here (False: the caller does, as
-            ``twin.rig.io`` does together with the cap).
-        omega: w = 2 pi ``freq_hz`` [rad/s], computed once by a caller in a loop (the
-            same number: it is the expression's first product).
-        out: Where to write tau_d (a caller's preallocated array of the result's shape).
     """
-    w = (2.0 * np.pi) * freq_hz if omega is None else omega
-    s = np.sin(w * t)
-    term = np.multiply(amp_f, torque_per_b(p, q, zd, qd))
-    term += np.multiply(amp_b, u)  # amp_b u + amp_f f / b: addition commutes exactly
-    tau = np.multiply(s, term, out=out)
-    if finite and not math.isfinite(float(tau.sum())):  # only at H21 = 0 exactly
-        if out is None:
-            tau = np.where(np.isfinite(tau), tau, 0.0)
-        else:
-            out[~np.isfinite(out)] = 0.0
-    return tau
+    w = (2.0 * np.pi) * np.asarray(freq_hz, dtype=float)
+    values = [np.asarray(x, dtype=float) for x in (p.coupling, p.h22, p.h11_const)]
+    values += [np.asarray(x, dtype=float) for x in (t, w, amp_f, amp_b, q, zd, qd, u)]
+    arrays = np.broadcast_arrays(*values)
+    a, h22, h11c, t1, w1, af, ab, q1, zd1, qd1, u1 = (
+        np.ascontiguousarray(x).reshape(-1) for x in arrays
+    )
+    tau = np.empty(t1.size)
+    uncertainty_into(np.array([a, h22, h11c]), t1, w1, af, ab, (q1, zd1, qd1), u1, tau)
+    tau[~np.isfinite(tau)] = 0.0  # only at H21 = 0 exactly
+    return tau.reshape(arrays[0].shape)[()]
 
 
 def cap_torque(tau: np.ndarray, cap: np.ndarray, capped: np.ndarray) -> None:

@@ -10,8 +10,8 @@
 * failures: a variant that diverged, raised a MuJoCo error or whose controller failed is
   frozen (not stepped again) with its reason, time and state; the others go on.
 
-The common case costs a few array reductions per sample; per-variant Python work happens
-only when something happened.
+The common case costs one compiled test (``_watch``) and a bytes compare per sample;
+per-variant Python work happens only when something happened.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
+from twin.kernel import kernel
 from twin.rig.frame import Event
 from twin.sim.log import Failure, StopHit
 
@@ -88,13 +89,10 @@ class RunMonitor:
             "dac": np.full(size, -EPISODE_GAP - 1),
             "tach": np.full(size, -EPISODE_GAP - 1),
         }
-        self._vbuf, self._lbuf = np.zeros_like(qvel), np.zeros(size)
+        self._lbuf = np.zeros(size)
         self._ok, self._okv = np.zeros(size, dtype=bool), np.zeros(qvel.shape, dtype=bool)
         self._hit, self._new = np.zeros(size, dtype=bool), np.zeros(size, dtype=bool)
-        # "all True" / "none True" of a bool buffer as its bytes: one bytes compare per
-        # sample instead of a ufunc reduction (several times a ufunc call on small arrays)
-        self._all_ok = np.ones(qvel.shape, dtype=bool).tobytes()
-        self._no_hit = self._hit.tobytes()
+        # the warning counts' bytes: one bytes compare per sample, not a ufunc reduction
         self._warn_bytes = self._warn.tobytes()
 
     def fail(self, mask: np.ndarray, t: float, reason: str, done: int) -> None:
@@ -123,35 +121,27 @@ class RunMonitor:
         self, k: int, t: float, which: str, flags: np.ndarray, value: np.ndarray
     ) -> None:
         """One event per saturation episode of the D/A (``dac``) or tachometer (``tach``)."""
-        last, new = self._last[which], self._new
-        np.less(last, k - EPISODE_GAP, out=new)  # k - last > EPISODE_GAP, in integers
-        new &= flags
-        if new.tobytes() != self._no_hit:  # an episode starts (a bytes compare: cheap)
+        new = self._new
+        if _episodes(self._last[which], k, flags, new):  # an episode starts
             for i in np.flatnonzero(new & self.alive):
                 detail = (
                     f"command {value[i]:.3f}" if which == "dac" else f"shoulder rate {value[i]:.3f}"
                 )
                 kind = "dac_saturation" if which == "dac" else "tach_saturation"
                 self.events[i].append(Event(t, kind, detail))
-        np.copyto(last, k, where=flags)
 
     def check(self, k: int, t_next: float) -> None:
         """After the step of sample k: divergence (fails variants) and shoulder stop hits."""
-        # elementwise tests and a bytes compare, not ufunc reductions (max, sum): those cost
-        # several ufunc calls each on the small arrays of a run
-        okv = np.less(np.abs(self._qvel, out=self._vbuf), MAX_RATE, out=self._okv)
-        if okv.tobytes() != self._all_ok or self._warn.tobytes() != self._warn_bytes:
-            np.logical_and.reduce(okv, axis=1, out=self._ok)
+        rates_ok, beyond = _watch(self._qvel, self._z, self._mid, self._half, self._okv,
+                                  self._lbuf, self._hit)  # fmt: skip
+        if not rates_ok or self._warn.tobytes() != self._warn_bytes:
+            np.logical_and.reduce(self._okv, axis=1, out=self._ok)
             self._ok &= self._warn == self._warn0
             if not self._ok[self.alive].all():
                 self.fail(~self._ok, t_next, "simulation diverged", k + 1)
             self._warn0[:] = self._warn
             self._warn_bytes = self._warn.tobytes()
-        lbuf = self._lbuf
-        np.abs(np.subtract(self._z, self._mid, out=lbuf), out=lbuf)
-        if np.greater(lbuf, self._half, out=self._hit).tobytes() != self._no_hit or (
-            self._any_at_limit
-        ):
+        if beyond or self._any_at_limit:
             self._stops(t_next)
 
     def _stops(self, t_next: float) -> None:
@@ -200,3 +190,59 @@ class RunMonitor:
             self._at_limit[:] = False
             self._any_at_limit = False
         return self.stop_hits
+
+
+@kernel
+def _watch(
+    qvel: np.ndarray,
+    z: np.ndarray,
+    mid: float,
+    half: float,
+    rate_ok: np.ndarray,
+    beyond_by: np.ndarray,
+    beyond: np.ndarray,
+) -> tuple[bool, bool]:
+    """The per-sample test: every joint rate below ``MAX_RATE`` (not NaN); a shoulder beyond.
+
+    Args:
+        qvel: (B, nv) joint rates [rad/s].
+        z: (B,) shoulder angles [rad].
+        mid: The middle of the shoulder's range [rad].
+        half: Half its width [rad].
+        rate_ok: (B, nv) bool, written: |rate| < ``MAX_RATE``.
+        beyond_by: (B,) written: |z - mid| [rad].
+        beyond: (B,) bool, written: |z - mid| > half.
+
+    Returns:
+        (every rate is fine, some shoulder is beyond its range).
+    """
+    all_ok = True
+    for i in range(qvel.shape[0]):
+        for j in range(qvel.shape[1]):
+            ok = abs(qvel[i, j]) < MAX_RATE
+            rate_ok[i, j] = ok
+            all_ok = all_ok and ok
+    some = False
+    for i in range(z.shape[0]):
+        dist = abs(z[i] - mid)
+        beyond_by[i] = dist
+        beyond[i] = dist > half
+        some = some or dist > half
+    return all_ok, some
+
+
+@kernel
+def _episodes(last: np.ndarray, k: int, flags: np.ndarray, new: np.ndarray) -> bool:
+    """Saturation episodes: ``new`` marks variants whose episode starts at sample k.
+
+    An episode starts at a flagged sample more than ``EPISODE_GAP`` samples after the last
+    flagged one (``last``, updated to k where flagged).  Returns: any starts.
+    """
+    started = False
+    for i in range(flags.shape[0]):
+        start = flags[i] and last[i] < k - EPISODE_GAP
+        new[i] = start
+        started = started or start
+        if flags[i]:
+            last[i] = k
+    return started
