@@ -1,4 +1,4 @@
-"""Controllers for the passive-jointed arm (numpy only; never import mujoco).
+"""Controllers for the passive-jointed arm (numpy and the twin's kernels; never mujoco).
 
 In the package's layers (README "Layers") the controllers sit beside ``twin.rig``, above
 ``twin.plant``: a control law may use the analytic model (``twin.plant.nominal``,

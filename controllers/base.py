@@ -15,7 +15,7 @@ Written out, with a complete example, in ``docs/controllers.md``.  In short:
   be (B,) arrays, so a sweep over them runs as one batch).
 
 Controllers never import mujoco: the nominal model is ``twin.plant.nominal.NOMINAL`` with
-the analytic dynamics of ``twin.plant.dynamics`` (numpy only).
+the analytic dynamics of ``twin.plant.dynamics`` (numpy arrays in and out).
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@
    z* along a minimum-jerk profile of ``move_time``.
 
 The targets come from the observation (``obs.q_target``, ``obs.z_target``).  The supervisor
-is a controller (numpy only): it returns torque and implements ``brake_command``.  Its
+is a controller (no mujoco): it returns torque and implements ``brake_command``.  Its
 ``mode`` telemetry per batch element: 0 steer, 1 locking, 2 move.
 """
 

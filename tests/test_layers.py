@@ -23,6 +23,7 @@ import pytest
 LAYERS: dict[str, int] = {
     "models": 0,  # the MJCF files (data)
     "fileio": 0,  # atomic writes, JSON, OutputError
+    "kernel": 0,  # the compiled kernels' one decorator (numba)
     "plant": 1,
     "rig": 2,
     "controllers": 2,  # numpy control laws on the analytic model: beside the rig

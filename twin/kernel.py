@@ -15,9 +15,10 @@ bits as the numpy expressions they replaced (tests/test_pinned.py):
   raises ``ZeroDivisionError``);
 * no ``fastmath``: no reassociation and no fused multiply-add contraction, each product and
   sum is rounded in the order written, as numpy evaluates the expression;
-* ``cache=True``: each kernel compiles once per installation (a few seconds in all, the first
+* ``cache=True``: each kernel compiles once per installation (about 2 s in all, the first
   time) and is loaded from numba's cache afterwards (``__pycache__`` beside the module, or
-  the user's cache folder when the package folder is read-only).
+  the user's cache folder when the package folder is read-only; ``NUMBA_CACHE_DIR`` sets
+  another).
 
 Kernels take float64 arrays (and Python floats for constants); their loops run over the
 first axis unless their docstring says otherwise.
@@ -34,5 +35,12 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def kernel(fn: F) -> F:
-    """Compiles ``fn`` as one of the twin's kernels (the options above)."""
-    return numba.njit(cache=True, error_model="numpy", nogil=True)(fn)  # type: ignore[no-any-return]
+    """Compiles ``fn`` as one of the twin's kernels (the options above).
+
+    Where no cache folder is writable (a read-only install and no writable home), numba
+    refuses ``cache=True``; the kernel then compiles in each process (a few seconds).
+    """
+    try:
+        return numba.njit(cache=True, error_model="numpy", nogil=True)(fn)  # type: ignore[no-any-return]
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return numba.njit(cache=False, error_model="numpy", nogil=True)(fn)  # type: ignore[no-any-return]

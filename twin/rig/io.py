@@ -192,6 +192,7 @@ class RigIO:
             self._t = np.zeros(len(configs))
             self.amp_f = np.array([c.uncertainty_f for c in configs]) * on
             self.amp_b = np.array([c.uncertainty_b for c in configs]) * on
+            self._amp = np.array([self.amp_f, self.amp_b])
             self.freq = np.array([c.uncertainty_hz for c in configs])
             self.omega = (2.0 * np.pi) * self.freq  # once, not per sample
             self.cap = np.array(
@@ -200,8 +201,6 @@ class RigIO:
                     for c, m in zip(configs, models, strict=True)
                 ]
             )
-            self._abs, self._within = np.zeros(len(configs)), np.zeros(len(configs), dtype=bool)
-            self._all_within = np.ones(len(configs), dtype=bool).tobytes()
 
     def reset(self, initial_states: np.ndarray, brake_engaged: np.ndarray) -> None:
         """Puts (B, 4) states (z, q, zd, qd) into the simulation; sets the brakes, no latency."""
@@ -258,17 +257,7 @@ class RigIO:
             self.faults.apply("output", fr.u_applied, self.k)  # type: ignore[union-attr]
         np.divide(fr.u_applied, self.gear, out=self._ctrl)
         if self.any_uncertain:
-            self._t.fill(t)
-            state = (self._q, self._zd, self._qd)
-            uncertainty_into(self._arm, self._t, self.omega, self.amp_f, self.amp_b, state,
-                             fr.u_applied, fr.tau_dist)  # fmt: skip
-            if self.brake.any_locked or self.brake.any_slipping:
-                fr.tau_dist[self.brake.engaged] = 0.0
-            within = np.less_equal(np.abs(fr.tau_dist, out=self._abs), self.cap, out=self._within)
-            if within.tobytes() != self._all_within:  # NaN or beyond the cap (no reduction)
-                fr.tau_dist[~np.isfinite(fr.tau_dist)] = 0.0  # only at H21 = 0 exactly
-                cap_torque(fr.tau_dist, self.cap, self.disturbance_capped)
-            self._qfrc[:] = fr.tau_dist
+            self._disturbance(t)
         if self.pulses is not None:
             pulse = self.pulses.torques(self.k)
             if self.any_uncertain:
@@ -276,6 +265,17 @@ class RigIO:
             else:
                 self._qfrc[:] = pulse[0]
             self._qfrc_q[:] = pulse[1]
+
+    def _disturbance(self, t: float) -> None:
+        """The Sec IV torque at time ``t`` [s] into the frame and ``qfrc_applied``."""
+        fr = self.frame
+        self._t.fill(t)
+        state = (self._q, self._zd, self._qd, fr.u_applied)
+        if not uncertainty_into(self._arm, self._t, self.omega, self._amp, state,
+                                self.brake.engaged, self.cap, fr.tau_dist):  # fmt: skip
+            fr.tau_dist[~np.isfinite(fr.tau_dist)] = 0.0  # only at H21 = 0 exactly
+            cap_torque(fr.tau_dist, self.cap, self.disturbance_capped)
+        self._qfrc[:] = fr.tau_dist
 
     def _loop_timing(self, u_cmd: np.ndarray) -> None:
         """The D/A's input: the command of sample k - d, the previous one where missed."""

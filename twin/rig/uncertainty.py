@@ -39,30 +39,40 @@ def uncertainty_into(
     arm: Array,
     t: Array,
     omega: Array,
-    amp_f: Array,
-    amp_b: Array,
+    amp: Array,
     state: tuple,
-    u: Array,
+    engaged: NDArray[np.bool_],
+    cap: Array,
     out: Array,
-) -> None:
+) -> bool:
     """tau_d = sin(w t) (amp_b u + amp_f f / b) per variant into ``out`` [N m].
+
+    Zero where the brake is engaged (f and b describe the free elbow).
 
     Args:
         arm: (3, B) true arm rows (``twin.plant.dynamics.arm_rows``).
         t: Time [s], (B,).
         omega: w [rad/s], (B,).
-        amp_f: Amplitude on f, (B,).
-        amp_b: Amplitude on b, (B,).
-        state: (q [rad], z' [rad/s], q' [rad/s]), each (B,).
-        u: Motor torque at the joint [N m], (B,).
+        amp: (2, B) rows: the amplitudes on f and on b.
+        state: (q [rad], z' [rad/s], q' [rad/s], u [N m] the motor torque at the joint),
+            each (B,).
+        engaged: (B,) the brake is engaged.
+        cap: (B,) bound on |tau_d| [N m] (:func:`cap_torque` applies it).
         out: (B,) written.
+
+    Returns:
+        Every tau_d is finite and within its cap (else the caller repairs them).
     """
-    q, zd, qd = state
+    q, zd, qd, u = state
+    within = True
     for i in range(out.shape[0]):
         s = math.sin(omega[i] * t[i])
-        term = amp_f[i] * torque_per_b1(arm[0, i], arm[1, i], arm[2, i], q[i], zd[i], qd[i])
-        term += amp_b[i] * u[i]  # amp_b u + amp_f f / b: addition commutes exactly
-        out[i] = s * term
+        term = amp[0, i] * torque_per_b1(arm[0, i], arm[1, i], arm[2, i], q[i], zd[i], qd[i])
+        term += amp[1, i] * u[i]  # amp_b u + amp_f f / b: addition commutes exactly
+        tau = 0.0 if engaged[i] else s * term
+        out[i] = tau
+        within = within and abs(tau) <= cap[i]
+    return within
 
 
 def uncertainty_torque(
@@ -101,8 +111,9 @@ def uncertainty_torque(
     a, h22, h11c, t1, w1, af, ab, q1, zd1, qd1, u1 = (
         np.ascontiguousarray(x).reshape(-1) for x in arrays
     )
-    tau = np.empty(t1.size)
-    uncertainty_into(np.array([a, h22, h11c]), t1, w1, af, ab, (q1, zd1, qd1), u1, tau)
+    tau, free, no_cap = np.empty(t1.size), np.zeros(t1.size, bool), np.full(t1.size, np.inf)
+    arm, amp = np.array([a, h22, h11c]), np.array([af, ab])
+    uncertainty_into(arm, t1, w1, amp, (q1, zd1, qd1, u1), free, no_cap, tau)
     tau[~np.isfinite(tau)] = 0.0  # only at H21 = 0 exactly
     return tau.reshape(arrays[0].shape)[()]
 
