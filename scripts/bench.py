@@ -12,7 +12,12 @@ noise).  Ratios:
   same constraint work; ``single_vs_raw_idle`` is the same against a loop at zero torque.
 * ``sweep_vs_rollout``: physics steps per second of a 256-variant closed-loop sweep
   (``run_batch``, tracking, SMC, payload masses 0..1.8 kg, realistic sensors) divided by an
-  open-loop ``mujoco.rollout`` of the same models, steps and threads.
+  open-loop ``mujoco.rollout`` of the same models, steps and threads that replays the
+  sweep's own torques (so it integrates the same trajectories with the same constraint
+  work, as ``single_vs_raw`` does); ``sweep_vs_rollout_idle`` is the same against a
+  rollout at zero torque (the arms at rest: the elbow's friction and the solver have less
+  to do, so this figure also counts physics the rollout skips; before issue 17 it was the
+  only one).
 * ``vs_numpy_rk4``: the hand-written numpy RK4 peer (``scripts/numpy_rk4.py``) divided by
   the twin's ideal ``paper-sim`` SMC run (same controller, rate and physics step).
 * ``logging_fraction``: writing the Rerun recording of the ``tracking`` scenario divided by
@@ -48,7 +53,7 @@ from twin.controllers.passive import SlidingMode
 from twin.controllers.references import CosineTracking
 from twin.plant.nominal import nominal_params
 from twin.scenarios.runs import run_scenario
-from twin.sim.engine import models_for, run_batch
+from twin.sim.engine import BatchResult, models_for, run_batch
 from twin.sim.goal import Goal
 
 
@@ -103,15 +108,15 @@ def _single(repeats: int, duration: float) -> dict[str, list[float]]:
 
 
 def _sweep(repeats: int, sweep_duration: float, nsweep: int) -> tuple[dict[str, list[float]], int]:
-    """A closed-loop batched sweep against an open-loop rollout of the same models."""
+    """A closed-loop batched sweep against open-loop rollouts of the same models."""
     p, goal = nominal_params(), Goal(CosineTracking())
     configs = [twin.PlantConfig(payload_mass=m) for m in np.linspace(0.0, 1.8, nsweep)]
     models = models_for(configs)
     substeps = configs[0].substeps
     ns = round(sweep_duration * configs[0].sample_rate_hz)
 
-    def sweep() -> None:
-        run_batch(
+    def sweep() -> BatchResult:
+        return run_batch(
             controller=SlidingMode(p),
             configs=configs,
             duration=sweep_duration,
@@ -129,14 +134,25 @@ def _sweep(repeats: int, sweep_duration: float, nsweep: int) -> tuple[dict[str, 
     state0 = np.zeros((nsweep, mujoco.mj_stateSize(models[0], spec)))
     for i, m in enumerate(models):
         mujoco.mj_getState(m, mujoco.MjData(m), state0[i], spec)
-    control = np.zeros((nsweep, ns * substeps, models[0].nu))
+    assert not any(c.uncertainty for c in configs)  # the motor's torque is all there is
+    gear = twin.resolve(models[0]).gear
+    u = sweep().log.arrays["u_applied"][:ns] / gear  # (N, B) held over each period
+    control = {
+        "rollout": np.repeat(u.T[:, :, None], substeps, axis=1),  # the sweep's own torques
+        "rollout_idle": np.zeros((nsweep, ns * substeps, models[0].nu)),  # the arm at rest
+    }
     state_out = np.zeros((nsweep, ns * substeps, state0.shape[1]))
     with rollout.Rollout(nthread=2) as pool:
 
-        def open_loop() -> None:
-            pool.rollout(models, datas, state0, control, state=state_out)
+        def open_loop(name: str) -> Callable[[], None]:
+            return lambda: pool.rollout(models, datas, state0, control[name], state=state_out)
 
-        times = paired_times({"sweep": sweep, "rollout": open_loop}, repeats)
+        fns = {
+            "sweep": sweep,
+            "rollout": open_loop("rollout"),
+            "rollout_idle": open_loop("rollout_idle"),
+        }
+        times = paired_times(fns, repeats)
     return times, nsweep * ns * substeps
 
 
@@ -176,6 +192,7 @@ RATIOS = {
     "single_vs_raw": ("single", "raw_replay"),
     "single_vs_raw_idle": ("single", "raw_idle"),
     "sweep_vs_rollout": ("rollout", "sweep"),  # steps/s of the sweep over the rollout's
+    "sweep_vs_rollout_idle": ("rollout_idle", "sweep"),
     "vs_numpy_rk4": ("numpy_rk4", "twin_ideal"),
     "logging_fraction": ("tracking_rrd", "tracking_run"),
 }
