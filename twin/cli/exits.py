@@ -15,6 +15,7 @@ import os
 import sys
 
 from twin.fileio import OutputError
+from twin.sim.contract import Signal
 
 #: Exit status of bad usage (one line naming the argument).
 EXIT_USAGE = 2
@@ -67,7 +68,7 @@ def silence_stdout() -> None:
         pass
 
 
-class Terminated(BaseException):
+class Terminated(Signal):
     """SIGTERM outside a sweep (a sweep stops at its chunk boundary on its own)."""
 
 

@@ -21,6 +21,7 @@ from twin.cli import info, reproduce, rig, run, score, sweep
 from twin.cli.exits import NamedStdout, fail_usage, failed, on_sigterm
 from twin.cli.parser import build_parser
 from twin.fileio import check_file, check_writable
+from twin.sim.contract import on_sigint
 
 #: Each subcommand's handler: parsed arguments -> exit status.
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
@@ -98,6 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     name, stdout = prog(argv), sys.stdout
     sys.stdout = NamedStdout(stdout)  # type: ignore[assignment]
     previous = signal.signal(signal.SIGTERM, on_sigterm)
+    interrupt = signal.signal(signal.SIGINT, on_sigint)  # a real Ctrl-C, not a controller's
     try:
         try:
             status = dispatch(argv)
@@ -109,6 +111,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         sys.stdout = stdout
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, interrupt)
     return status
 
 

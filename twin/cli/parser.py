@@ -59,6 +59,13 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
         "--ideal", action="store_true", help="ideal sensors, exact torque, no friction"
     )
     run.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
+    run.add_argument(
+        "--controller-timeout",
+        type=args_t.duration,
+        metavar="S",
+        help="end the run as a controller failure when one call takes longer than S seconds "
+        "(default: no limit)",
+    )
     run.add_argument("--target-elbow", type=args_t.angle, help="step/position: elbow target [deg]")
     run.add_argument("--target-shoulder", type=args_t.angle, help="position: shoulder target [deg]")
     run.add_argument("--json", type=args_t.json_out, help="write the metrics as JSON")

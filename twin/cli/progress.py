@@ -10,10 +10,15 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 from types import TracebackType
 from typing import Self
 
 from tqdm import tqdm
+
+#: A bar held back this many seconds appears only when the job's wall time grows long (a
+#: short ``twin run`` whose controller is slow).
+LONG_WALL_S = 2.0
 
 
 def interactive() -> bool:
@@ -53,10 +58,17 @@ class Bar(_Closing):
         desc: What is running, shown before the bar.
         unit: The unit's name (``variant``, ``run``, ``s``).
         enabled: Force the bar on or off (None: on when stderr is a terminal).
+        delay: Seconds of wall time before the bar first shows (0: at once).
     """
 
     def __init__(
-        self, total: float, desc: str, unit: str = "it", *, enabled: bool | None = None
+        self,
+        total: float,
+        desc: str,
+        unit: str = "it",
+        *,
+        enabled: bool | None = None,
+        delay: float = 0.0,
     ) -> None:
         on = interactive() if enabled is None else enabled
         self._bar = tqdm(
@@ -67,6 +79,7 @@ class Bar(_Closing):
             file=sys.stderr,
             dynamic_ncols=True,
             leave=True,
+            delay=delay,
         )
 
     @property
@@ -93,25 +106,37 @@ class ProgressBar(_Closing):
     The library (``run_scenario``, ``reproduce``, ``run_sweep``) reports cumulative work
     and its total (``twin.scenarios.runs.Progress``); the bar is made at the first call,
     advances in whole units (the last call reaches the total exactly) and shows the note.
+    It is thread-safe: a run's heartbeat (``twin.sim.heartbeat``) calls it from a watcher
+    thread between the loop's calls, with the fraction of a unit done shown as the note.
 
     Args:
         desc: What is running, shown before the bar.
         unit: The unit's name (``variant``, ``s``).
         enabled: Force the bar on or off (None: on when stderr is a terminal).
+        delay: Seconds of wall time before the bar first shows (0: at once).
     """
 
-    def __init__(self, desc: str, unit: str, *, enabled: bool | None = None) -> None:
-        self._desc, self._unit, self._enabled = desc, unit, enabled
+    def __init__(
+        self, desc: str, unit: str, *, enabled: bool | None = None, delay: float = 0.0
+    ) -> None:
+        self._desc, self._unit, self._enabled, self._delay = desc, unit, enabled, delay
         self._bar: Bar | None = None
         self._shown: float = 0
         self._note = ""
+        self._lock = threading.Lock()
 
     def __call__(self, done: float, total: float, note: str = "") -> None:
         """Moves the bar to ``done`` of ``total`` units (never back) and sets the note."""
+        with self._lock:
+            self._move(done, total, note)
+
+    def _move(self, done: float, total: float, note: str) -> None:
         if float(total).is_integer():  # 10/10, not 10.0/10
             total = int(total)
         if self._bar is None:
-            self._bar = Bar(total, self._desc, self._unit, enabled=self._enabled)
+            self._bar = Bar(
+                total, self._desc, self._unit, enabled=self._enabled, delay=self._delay
+            )
         if note != self._note:
             self._note = note
             self._bar.note(note)

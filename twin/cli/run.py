@@ -15,6 +15,7 @@ def run_command(args: argparse.Namespace) -> int:
     """``twin run SCENARIO``: runs it, prints the metrics, writes the outputs."""
     from twin.cli import output
     from twin.cli.progress import ProgressBar
+    from twin.cli.progress import LONG_WALL_S
     from twin.scenarios.registry import LONG_RUN_S, get_scenario
     from twin.scenarios.runs import run_scenario
     from twin.sim.contract import ControllerError
@@ -26,7 +27,8 @@ def run_command(args: argparse.Namespace) -> int:
         print(f"twin run: warning: --duration {past}", file=sys.stderr)
     span = scenario.duration if args.duration is None else args.duration
     try:
-        with ProgressBar(f"twin run {args.scenario}", "s") as bar:
+        delay = 0.0 if span >= LONG_RUN_S else LONG_WALL_S  # a slow controller: by wall time
+        with ProgressBar(f"twin run {args.scenario}", "s", delay=delay) as bar:
             done = run_scenario(
                 args.scenario,
                 args.controller,
@@ -36,8 +38,10 @@ def run_command(args: argparse.Namespace) -> int:
                 values=run_values(args),
                 q_target=args.target_elbow,
                 z_target=args.target_shoulder,
-                progress=bar if span >= LONG_RUN_S else None,
+                progress=bar,
                 faults=args.fault,
+                controller_timeout=args.controller_timeout,
+                heartbeat=True,
             )
     except (ValueError, ControllerError) as err:
         return fail_usage("run", str(err))

@@ -243,6 +243,8 @@ def run_variants(
     targets: tuple[float, float] | None = None,
     channels: Collection[str] | None = None,
     progress: Callable[[float, float], None] | None = None,
+    controller_timeout: float | None = None,
+    heartbeat: Callable[[float, float], None] | None = None,
 ) -> list[Outcome]:
     """Runs B variants of one controller on a scenario as one batch: the one assembly of a run.
 
@@ -265,6 +267,9 @@ def run_variants(
         targets: (q*, z*) [rad] (default: the scenario's, ``Scenario.targets``).
         channels: Log channels to keep (None: all; a sweep keeps :data:`METRIC_CHANNELS`).
         progress: ``progress(simulated, total)`` [s], the engine's, once per simulated second.
+        controller_timeout: Wall-time limit [s] per controller call (None: none).
+        heartbeat: The engine's thread-safe ``heartbeat(simulated, total)``, about once
+            per wall-clock second (``twin.sim.heartbeat``).
 
     Raises:
         ValueError: Bad duration, seed, parameter values or controller keywords (one line).
@@ -300,6 +305,8 @@ def run_variants(
         channels=channels,
         faults=[r.faults for r in runs],
         progress=progress,
+        controller_timeout=controller_timeout,
+        heartbeat=heartbeat,
     )
     q_targets = goal.targets(len(runs))[0]
     twin_of = n if scenario.payload else None
@@ -349,6 +356,8 @@ def run_scenario(
     z_target: float | None = None,
     progress: Progress | None = None,
     faults: Sequence[Fault | str] = (),
+    controller_timeout: float | None = None,
+    heartbeat: bool = False,
 ) -> ScenarioRuns:
     """Runs a scenario for the given controller SPECs (default: its comparison set).
 
@@ -368,6 +377,10 @@ def run_scenario(
             simulated time run so far of :func:`simulated_seconds`, once per simulated
             second and at the end of each controller's run.
         faults: Scheduled faults of every run (``twin.rig.faults``: text or ``Fault``).
+        controller_timeout: Wall-time limit [s] per controller call (None: none); a call
+            past it fails the run as the controller's failure.
+        heartbeat: ``progress`` is thread-safe: call it also about once per wall-clock
+            second from a watcher thread (a run slowed by its controller shows life).
 
     Raises:
         ValueError: Unknown scenario or controller, bad values, targets or faults (one line).
@@ -388,6 +401,7 @@ def run_scenario(
             tick = lambda done, _, b=base, n=note: progress(b + done, total, n)  # noqa: E731
         mine = values_for(spec, scenario, values)
         kwargs = dict(ideal=ideal, faults=faults, targets=targets, progress=tick)
+        kwargs.update(controller_timeout=controller_timeout, heartbeat=tick if heartbeat else None)
         (run,) = run_variants(scenario, spec, [mine], [seed], duration=span, **kwargs)
         if run.error is not None:
             out.failure = RunFailure(spec.name, run.error)

@@ -40,9 +40,20 @@ from twin.rig.faults import Fault
 from twin.rig.frame import CHANNELS, FLAGS, Event, Frame
 from twin.rig.io import RigIO, StateViews
 from twin.rig.timing import TIME_EPS
-from twin.sim.contract import Bound, ControllerError, bind, output_problem, telemetry_problem
+from twin.sim.contract import (
+    Bound,
+    ControllerError,
+    TimedOut,
+    bind,
+    is_signal,
+    output_problem,
+    read_only,
+    telemetry_problem,
+    written_field,
+)
 from twin.sim.goal import Goal
 from twin.sim.log import Failure, Log, SimResult, StopHit
+from twin.sim.heartbeat import watch
 from twin.sim.monitor import RunMonitor
 from twin.sim.restep import BatchRestep
 from twin.sim.wiring import VIEW_FIELDS, wire_rig
@@ -102,6 +113,7 @@ class _Parts:
     frame: Frame
     log: Log
     obs: Observation
+    view: Observation
     ctrl: Bound
     goal: Goal
     telemetry: list[tuple[np.ndarray, str]]
@@ -118,10 +130,15 @@ def _wire(
     channels: Collection[str] | None,
     nthread: int | None,
     faults: Sequence[Sequence[Fault]],
+    timeout: float | None = None,
 ) -> _Parts:
-    """Builds the batch, the rig, the monitor, the frame, the log and the observation."""
+    """Builds the batch, the rig, the monitor, the frame, the log and the observation.
+
+    The loop writes ``obs``; the controller is handed ``view``, the same memory through
+    non-writeable views made here once (no per-sample cost).
+    """
     size = len(configs)
-    ctrl = bind(controller, reserved={*CHANNELS, *FLAGS})
+    ctrl = bind(controller, reserved={*CHANNELS, *FLAGS}, timeout=timeout)
     batch = mjbatch.Batch(models[0], nsim=size, nthread=nthread or (1 if size == 1 else 2))
     batch.set_models(models)
     views = StateViews(*(batch.bind(k) for k in VIEW_FIELDS))
@@ -160,7 +177,9 @@ def _wire(
     )
     if goal.reference is None:
         frame.ref[:] = np.nan
-    return _Parts(batch, rig.io, rig.monitor, frame, log, obs, ctrl, goal, telemetry, (size,))
+    view = read_only(obs)
+    parts = (batch, rig.io, rig.monitor, frame, log, obs, view, ctrl, goal, telemetry, (size,))
+    return _Parts(*parts)
 
 
 def run_batch(
@@ -178,6 +197,8 @@ def run_batch(
     channels: Collection[str] | None = None,
     progress: Callable[[float, float], None] | None = None,
     faults: Sequence[Sequence[Fault]] | None = None,
+    controller_timeout: float | None = None,
+    heartbeat: Callable[[float, float], None] | None = None,
 ) -> BatchResult:
     """Runs B variants of the closed loop in lock step (arguments validated by the caller).
 
@@ -197,6 +218,11 @@ def run_batch(
         progress: Called as ``progress(simulated, total)`` once per simulated second.
         faults: B sequences of scheduled faults (``twin.rig.faults``; default none),
             validated by the caller (``twin.rig.faults.as_faults``).
+        controller_timeout: Wall-time limit [s] per controller call (None: none); a call
+            past it fails the run as the controller's failure.
+        heartbeat: Called as ``heartbeat(simulated, total)`` about once per wall-clock
+            second from a watcher thread (a run slowed by its controller shows life); it
+            must be thread-safe.
 
     Raises:
         ControllerError: The controller breaks the contract before the first physics step.
@@ -207,12 +233,16 @@ def run_batch(
     faults = [tuple(f) for f in faults] if faults is not None else [()] * len(configs)
     if len(faults) != len(configs):
         raise ValueError(f"faults: one sequence per variant ({len(configs)}), got {len(faults)}")
-    p = _wire(controller, configs, models, n, seeds, goal or Goal(), channels, nthread, faults)
+    p = _wire(
+        controller, configs, models, n, seeds, goal or Goal(), channels, nthread, faults,
+        controller_timeout,
+    )  # fmt: skip
     p.rig.reset(initial_states, np.asarray(brake_engaged, bool) | p.ctrl.elbow_locked_at_start)
     controller.reset()
     schedule = sorted((float(t), bool(e)) for t, e in brake_schedule)
     try:
-        _loop(p, n, configs[0].substeps, schedule, progress)
+        with watch(p.view.t, n / rate, heartbeat):
+            _loop(p, n, configs[0].substeps, schedule, progress)
     finally:  # the brake's hooks close a reference cycle around the batch: open it
         p.rig.brake.stepper = p.rig.brake.on_event = None
     return _result(p, n, configs, faults)
@@ -223,7 +253,7 @@ F64 = np.dtype(np.float64)
 
 def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
     """The controller's brake command and torque at sample k; None if it broke the contract."""
-    obs, ctrl, brake = p.obs, p.ctrl, p.rig.brake
+    obs, ctrl, brake = p.view, p.ctrl, p.rig.brake
     stage = "call"
     try:
         if ctrl.brake_command is not None:
@@ -233,8 +263,8 @@ def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
             brake.command(t, cmd)
         brake.update(t)  # due switches apply (the brake reports them)
         if p.goal.two_step:
-            np.add(brake.engaged, 1.0, out=obs.phase)
-        u = ctrl.controller(obs)
+            np.add(brake.engaged, 1.0, out=p.obs.phase)
+        u = ctrl.call(obs)
         if type(u) is not np.ndarray or u.shape != p.shape or u.dtype != F64:
             raise ControllerError(output_problem(u, p.shape[0]))
         if p.telemetry:
@@ -243,18 +273,31 @@ def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
             for row, name in p.telemetry:
                 row[k] = tele[name]
         return u
-    except Exception as err:  # a user's controller may raise anything: contain it
-        problem = None
-        if stage == "telemetry":
-            problem = telemetry_problem(ctrl.controller, ctrl.telemetry_names)
-        text = problem or (
-            str(err) if isinstance(err, ControllerError) else f"raised {type(err).__name__}: {err}"
-        )
-        message = f"controller {ctrl.name}: {text}"
+    except BaseException as err:  # a user's controller may raise anything: contain it
+        if is_signal(err):
+            raise  # a real Ctrl-C or SIGTERM stays one
+        message = f"controller {ctrl.name}: {_problem(p, err, stage)}"
         if k == 0:
             raise ControllerError(f"{message} (at the first sample)") from None
-        p.monitor.fail(p.monitor.alive, t, message, k)
+        p.monitor.fail(p.monitor.alive, t, f"{message} (sample {k})", k)
         return None
+
+
+def _problem(p: _Parts, err: BaseException, stage: str) -> str:
+    """What a controller's exception means, in one line (without the controller's name)."""
+    if stage == "telemetry":
+        problem = telemetry_problem(p.ctrl.controller, p.ctrl.telemetry_names)
+        if problem is not None:
+            return problem
+    if isinstance(err, ControllerError):
+        return str(err)
+    if isinstance(err, TimedOut):
+        return f"a call took longer than --controller-timeout {p.ctrl.timeout:g} s"
+    field = written_field(err, p.view)
+    if field is not None:
+        return f"wrote into the observation's {field} (read-only: copy it to change it)"
+    text = " ".join(str(err).split())
+    return f"raised {type(err).__name__}" + (f": {text}" if text else "")
 
 
 def _loop(
