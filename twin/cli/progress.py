@@ -134,9 +134,7 @@ class ProgressBar(_Closing):
         if float(total).is_integer():  # 10/10, not 10.0/10
             total = int(total)
         if self._bar is None:
-            self._bar = Bar(
-                total, self._desc, self._unit, enabled=self._enabled, delay=self._delay
-            )
+            self._bar = Bar(total, self._desc, self._unit, enabled=self._enabled, delay=self._delay)
         if note != self._note:
             self._note = note
             self._bar.note(note)

@@ -14,8 +14,7 @@ from twin.cli.exits import fail_usage
 def run_command(args: argparse.Namespace) -> int:
     """``twin run SCENARIO``: runs it, prints the metrics, writes the outputs."""
     from twin.cli import output
-    from twin.cli.progress import ProgressBar
-    from twin.cli.progress import LONG_WALL_S
+    from twin.cli.progress import LONG_WALL_S, ProgressBar
     from twin.scenarios.registry import LONG_RUN_S, get_scenario
     from twin.scenarios.runs import run_scenario
     from twin.sim.contract import ControllerError

@@ -31,7 +31,7 @@ class ControllerError(ValueError):
     """The controller breaks the contract (the message names it and what is wrong)."""
 
 
-class Signal(BaseException):  # noqa: N818 (a stop, not an error)
+class Signal(BaseException):
     """A real signal that ends a command (SIGINT, SIGTERM): never a controller's failure."""
 
 
@@ -56,7 +56,7 @@ def is_signal(err: BaseException) -> bool:
     return isinstance(err, KeyboardInterrupt) and signal.getsignal(signal.SIGINT) is not on_sigint
 
 
-class TimedOut(BaseException):  # noqa: N818 (BaseException: a controller's `except Exception` cannot swallow it)
+class TimedOut(BaseException):
     """A controller call ran past its time limit (raised inside the call by SIGALRM)."""
 
 

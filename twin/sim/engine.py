@@ -52,8 +52,8 @@ from twin.sim.contract import (
     written_field,
 )
 from twin.sim.goal import Goal
-from twin.sim.log import Failure, Log, SimResult, StopHit
 from twin.sim.heartbeat import watch
+from twin.sim.log import Failure, Log, SimResult, StopHit
 from twin.sim.monitor import RunMonitor
 from twin.sim.restep import BatchRestep
 from twin.sim.wiring import VIEW_FIELDS, wire_rig
