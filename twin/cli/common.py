@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from collections.abc import Mapping, Sequence
 
 
 def plant_values(args: argparse.Namespace) -> dict[str, float | int] | None:
@@ -56,3 +58,28 @@ def run_values(args: argparse.Namespace) -> dict[str, object]:
         values["payload_mass"] = args.payload_mass
     plant = plant_values(args)
     return {**plant, **values} if plant else values
+
+
+def warn_idle_faults(
+    command: str,
+    scenario: str,
+    faults: Sequence[object],
+    values: Mapping[str, object],
+    duration: float | None,
+) -> None:
+    """One warning line on stderr per fault that can never act in the run's window.
+
+    Bad faults are left to the run, which refuses them with its own line.
+    """
+    from twin.rig.faults import never_acting
+    from twin.scenarios.parameters import run_faults
+    from twin.scenarios.registry import get_scenario
+
+    known = get_scenario(scenario)
+    try:
+        mine = run_faults(faults, values)  # type: ignore[arg-type]
+    except ValueError:
+        return
+    span = known.duration if duration is None else duration
+    for line in never_acting(mine, span, known.plant_config().sample_rate_hz):
+        print(f"twin {command}: warning: {line}", file=sys.stderr)

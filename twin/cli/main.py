@@ -14,6 +14,7 @@ import argparse
 import os
 import signal
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -81,13 +82,23 @@ def prog(argv: Sequence[str] | None) -> str:
 
 
 def dispatch(argv: Sequence[str] | None) -> int:
-    """Parses ``argv``, checks the outputs, runs the command; its exit status."""
+    """Parses ``argv``, checks the outputs, runs the command; its exit status.
+
+    No numpy warning reaches the user: floating-point errors are ignored for the whole
+    command (one ``errstate``, no per-sample cost) and what they mean is reported by the
+    checks after them (a non-finite torque or state fails the run; an absurd torque is a
+    warning line, ``twin.cli.output.torque_lines``).
+    """
+    import numpy as np
+
     args = build_parser().parse_args(argv)
     try:
         check_outputs(args)
     except ValueError as err:
         return fail_usage(args.command, str(err))
-    return HANDLERS[args.command](args)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # numpy's own (empty slices, ...)
+        return HANDLERS[args.command](args)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from twin.fileio import atomic_path, write_json
+from twin.plant.config import RATED_TORQUE
 from twin.scenarios.metrics import HEADLINE
 from twin.scenarios.reproduce import Reproduction
 from twin.scenarios.runs import ScenarioRuns
@@ -211,5 +212,24 @@ def stop_hit_lines(done: ScenarioRuns) -> list[str]:
                 f"first at {first.t:.3f} s ({first.stop} stop, {first.speed:.2f} rad/s), "
                 f"deepest {run.metrics['max_stop_penetration_deg']:.3f} deg; its metrics are "
                 "after a stop hit, not tracking performance"
+            )
+    return out
+
+
+#: A commanded torque beyond this [N m] is no motor's (the rated torque is 229.585 N m):
+#: the D/A clips it, and near float's range its scaling overflows; one warning line.
+ABSURD_TORQUE = 1e6
+
+
+def torque_lines(done: ScenarioRuns) -> list[str]:
+    """One line per run whose controller commanded an absurd (finite) torque."""
+    out = []
+    for name, run in done.runs.items():
+        u = run.result.log.u_cmd
+        peak = float(np.max(np.abs(u), initial=0.0))
+        if peak > ABSURD_TORQUE:
+            out.append(
+                f"controller {name} commanded torques up to {peak:.3g} N m, beyond any "
+                f"motor (the D/A clipped them at the rated {RATED_TORQUE:g} N m)"
             )
     return out

@@ -7,7 +7,7 @@ import dataclasses
 import sys
 import time
 
-from twin.cli.common import plant_record, run_values
+from twin.cli.common import plant_record, run_values, warn_idle_faults
 from twin.cli.exits import fail_usage
 
 
@@ -26,6 +26,8 @@ def run_command(args: argparse.Namespace) -> int:
         print(f"twin run: warning: --duration {past}", file=sys.stderr)
     span = scenario.duration if args.duration is None else args.duration
     try:
+        values = run_values(args)
+        warn_idle_faults("run", args.scenario, args.fault, values, args.duration)
         delay = 0.0 if span >= LONG_RUN_S else LONG_WALL_S  # a slow controller: by wall time
         with ProgressBar(f"twin run {args.scenario}", "s", delay=delay) as bar:
             done = run_scenario(
@@ -34,7 +36,7 @@ def run_command(args: argparse.Namespace) -> int:
                 duration=args.duration,
                 ideal=True if args.ideal else None,
                 seed=args.seed,
-                values=run_values(args),
+                values=values,
                 q_target=args.target_elbow,
                 z_target=args.target_shoulder,
                 progress=bar,
@@ -49,6 +51,8 @@ def run_command(args: argparse.Namespace) -> int:
         print(f"twin run: simulation failed: {done.failure.error}", file=sys.stderr)
         return 1
     print(output.format_metrics(done))
+    for line in output.torque_lines(done):
+        print(f"twin run: warning: {line}", file=sys.stderr)
     for line in output.stop_hit_lines(done):
         print(f"twin run: {line}", file=sys.stderr)
     print(f"wall time {time.perf_counter() - start:.2f} s (this machine)", file=sys.stderr)
@@ -69,12 +73,14 @@ def export_log_command(args: argparse.Namespace) -> int:
         print(f"twin export-log: warning: --duration {past}", file=sys.stderr)
     controller = args.controller or scenario.controllers[0]
     try:
+        values = run_values(args)
+        warn_idle_faults("export-log", args.scenario, (), values, args.duration)
         done = run_scenario(
             args.scenario,
             [controller],
             duration=args.duration,
             seed=args.seed,
-            values=run_values(args),
+            values=values,
         )
     except (ValueError, ControllerError) as err:
         return fail_usage("export-log", str(err))

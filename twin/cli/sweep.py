@@ -7,7 +7,7 @@ import dataclasses
 import sys
 import time
 
-from twin.cli.common import plant_values
+from twin.cli.common import plant_values, warn_idle_faults
 from twin.cli.exits import EXIT_OUTPUT, fail_usage
 
 
@@ -104,6 +104,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     past = get_scenario(spec.scenario).past_validated(spec.duration)
     if past is not None:
         print(f"twin sweep: warning: duration {past}", file=sys.stderr)
+    warn_idle_faults("sweep", spec.scenario, spec.faults, {}, spec.duration)
     start = time.perf_counter()
     try:
         engine = sweep_engine(args)

@@ -32,6 +32,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from twin.plant.config import MAX_ENCODER_COUNTS
 from twin.rig.frame import Event
 from twin.rig.timing import TIME_EPS
 
@@ -123,6 +124,7 @@ class FaultKind:
         unit: Unit of its ``=VALUE`` (empty: it takes none).
         default: VALUE when none is given.
         integer: VALUE must be a whole number.
+        low, high: VALUE's documented plausible range (refused outside it).
     """
 
     summary: str
@@ -132,6 +134,8 @@ class FaultKind:
     unit: str = ""
     default: float = 0.0
     integer: bool = False
+    low: float = 0.0
+    high: float = 0.0
 
 
 #: The fault catalogue: name -> kind.
@@ -156,6 +160,8 @@ FAULTS: dict[str, FaultKind] = {
         unit="counts",
         default=1.0,
         integer=True,
+        low=-MAX_ENCODER_COUNTS,  # a revolution of the finest encoder, either way
+        high=MAX_ENCODER_COUNTS,
     ),
     "tach_dropout": FaultKind("the tachometer reads 0", "tach", _zero),
     "tach_bias": FaultKind(
@@ -164,6 +170,8 @@ FAULTS: dict[str, FaultKind] = {
         _add,
         unit="rad/s",
         default=0.05,
+        low=-1.0,  # the tach_bias parameter's range
+        high=1.0,
     ),
     "brake_no_engage": FaultKind(
         "brake engage commands have no effect (an engaged brake stays engaged)", "brake", _flag
@@ -174,6 +182,8 @@ FAULTS: dict[str, FaultKind] = {
         _scale,
         unit="x",
         default=0.25,
+        low=0.0,  # from no hold at all to the full rating
+        high=1.0,
     ),
     "loop_overrun": FaultKind(
         "every other sample overruns: the D/A holds the previous command", "loop", _every_other
@@ -221,6 +231,11 @@ class Fault:
             if not _finite(self.value) or (kind.integer and self.value != int(self.value)):
                 what = "a whole number of" if kind.integer else "a finite number in"
                 raise ValueError(f"fault {self.name}: VALUE must be {what} {kind.unit}")
+            if not kind.low <= self.value <= kind.high:
+                raise ValueError(
+                    f"fault {self.name}: VALUE must be in [{_number(kind.low)}, "
+                    f"{_number(kind.high)}] {kind.unit}, got {_number(self.value)}"
+                )
         if not _finite(self.start) or self.start < 0:
             raise ValueError(f"fault {self}: START must be a finite time >= 0 s")
         if self.duration is not None and not (_finite(self.duration) and self.duration > 0):
@@ -310,6 +325,21 @@ def as_faults(items: Iterable[Fault | str]) -> tuple[Fault, ...]:
                     f"faults {a} and {b} overlap (one {a.slot} at a time: shorten the first)"
                 )
     return tuple(out)
+
+
+def never_acting(faults: Iterable[Fault], duration: float, rate: float) -> list[str]:
+    """A warning line for each fault that can never act in a run of ``duration`` [s].
+
+    A fault acts from its first sample at or after START; a run of N = duration x rate
+    samples has none at or after N (``motor_loss@100`` on a 3 s run).
+    """
+    n = round(duration * rate)
+    return [
+        f"fault {f} starts at {_number(f.start)} s, after the run ends at "
+        f"{_number(duration)} s: it never acts"
+        for f in faults
+        if first_sample(f.start, rate) >= n
+    ]
 
 
 def first_sample(t: float, rate: float) -> int:
@@ -425,7 +455,10 @@ def catalogue() -> list[str]:
         example = name + (":elbow" if kind.joints else "")
         value = ""
         if kind.unit:
-            value = f"; VALUE in {kind.unit}, default {_number(kind.default)}"
+            value = (
+                f"; VALUE in {kind.unit}, default {_number(kind.default)}, "
+                f"range [{_number(kind.low)}, {_number(kind.high)}]"
+            )
             example += f"={_number(kind.default)}"
         lines.append(f"{name:16s} {kind.summary}{value}; e.g. {example}@1.0+0.5")
     return lines

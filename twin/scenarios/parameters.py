@@ -18,7 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from twin.plant.config import DELAYS, MAX_DELAY_SAMPLES, PlantConfig
+from twin.plant.config import (
+    DELAYS,
+    MAX_DELAY_SAMPLES,
+    MAX_ENCODER_COUNTS,
+    RATED_TORQUE,
+    SAMPLE_RATE_HZ,
+    PlantConfig,
+)
 from twin.plant.nominal import NOMINAL
 from twin.rig.faults import SYNTAX, Fault, as_faults, parse_fault
 
@@ -26,54 +33,74 @@ CTRL_PREFIX = "ctrl."
 #: A payload beyond this many times m2 is not a payload of this arm (Sec V.D used 1.08).
 PAYLOAD_MAX_FACTOR = 10.0
 PAYLOAD_MAX = PAYLOAD_MAX_FACTOR * NOMINAL.m2
+#: A payload sits on link 2 (l2 from the elbow to the tip) or on a bracket as long again.
+PAYLOAD_DISTANCE_MAX = 2.0 * NOMINAL.l2
+#: A link factor beyond 10 describes another arm (or a unit slip).
+SCALE_MAX = 10.0
+#: A fault starts within a day of simulated time (a later start is a typo).
+DAY_S = 86400.0
+#: The largest seed (numpy's int64; a sweep adds variant numbers to it).
+SEED_MAX = 2**63 - 1
 
-#: Parameters: name -> (group, lower bound, upper bound or None, meaning).  The bounds are
-#: the parameter's domain (a first check with a plain message); the exact rules (Nyquist,
-#: b-bound < 1, ...) belong to ``PlantConfig``, which judges every plant value too.
-PARAMETERS: dict[str, tuple[str, float, float | None, str]] = {
+#: Parameters: name -> (group, lower bound, upper bound, meaning).  The bounds are each
+#: parameter's documented plausible range (docs/sweeps.md "Parameters"; physical where
+#: one exists: the rated torque, the Nyquist rate, link 2's length), refused outside it;
+#: the exact rules (b-bound < 1, ...) belong to ``PlantConfig``, which judges every plant
+#: value too.  ``fault`` is text (its rules: ``twin.rig.faults.FAULTS``).
+PARAMETERS: dict[str, tuple[str, float, float, str]] = {
     "payload_mass": ("plant", 0.0, PAYLOAD_MAX, "payload at the payload body [kg]"),
-    "payload_distance": ("plant", 0.0, None, "elbow to payload along link 2 [m]"),
-    "uncertainty_f": ("plant", 0.0, None, "Sec IV amplitude on f (needs the uncertainty on)"),
-    "uncertainty_b": ("plant", 0.0, None, "Sec IV amplitude on b"),
-    "uncertainty_cap": ("plant", 0.0, None, "bound on the Sec IV torque [N m] (default: rated)"),
-    "friction_viscous": ("plant", 0.0, None, "shoulder viscous friction [N m s/rad]"),
-    "friction_coulomb": ("plant", 0.0, None, "shoulder Coulomb friction [N m]"),
-    "tach_noise_std": ("plant", 0.0, None, "tachometer noise [rad/s rms]"),
-    "tach_resolution": ("plant", 0.0, None, "tachometer A/D resolution [rad/s]"),
-    "tach_scale": ("plant", 0.0, None, "tachometer gain: reads tach_scale x rate + bias [-]"),
+    "payload_distance": ("plant", 0.0, PAYLOAD_DISTANCE_MAX, "elbow to payload along link 2 [m]"),
+    "uncertainty_f": ("plant", 0.0, 10.0, "Sec IV amplitude on f (needs the uncertainty on)"),
+    "uncertainty_b": ("plant", 0.0, 1.0, "Sec IV amplitude on b"),
+    "uncertainty_cap": (
+        "plant",
+        0.0,
+        10 * RATED_TORQUE,
+        "bound on the Sec IV torque [N m] (default: rated)",
+    ),
+    "friction_viscous": ("plant", 0.0, 100.0, "shoulder viscous friction [N m s/rad]"),
+    "friction_coulomb": ("plant", 0.0, RATED_TORQUE, "shoulder Coulomb friction [N m]"),
+    "tach_noise_std": ("plant", 0.0, 10.0, "tachometer noise [rad/s rms]"),
+    "tach_resolution": ("plant", 0.0, 1.0, "tachometer A/D resolution [rad/s]"),
+    "tach_scale": ("plant", 0.0, 10.0, "tachometer gain: reads tach_scale x rate + bias [-]"),
     "tach_bias": ("plant", -1.0, 1.0, "tachometer offset before the A/D [rad/s]"),
-    "velocity_filter_hz": ("plant", 0.0, None, "elbow-rate filter cut-off [Hz]"),
-    "brake_engage_latency": ("plant", 0.0, None, "brake engage latency [s]"),
-    "brake_release_latency": ("plant", 0.0, None, "brake release latency [s]"),
+    "velocity_filter_hz": ("plant", 0.0, SAMPLE_RATE_HZ / 2, "elbow-rate filter cut-off [Hz]"),
+    "brake_engage_latency": ("plant", 0.0, 1.0, "brake engage latency [s]"),
+    "brake_release_latency": ("plant", 0.0, 1.0, "brake release latency [s]"),
     "compute_delay": ("plant", 0, MAX_DELAY_SAMPLES, "command of sample k applied from k + d"),
     "shoulder_encoder_delay": ("plant", 0, MAX_DELAY_SAMPLES, "shoulder encoder [samples]"),
     "elbow_encoder_delay": ("plant", 0, MAX_DELAY_SAMPLES, "elbow encoder and rate [samples]"),
     "tach_delay": ("plant", 0, MAX_DELAY_SAMPLES, "tachometer delay [samples]"),
     "overrun_probability": ("plant", 0.0, 1.0, "chance per sample of a missed D/A update"),
-    "fault": ("fault", 0.0, None, f"one more fault {SYNTAX} (text), or none"),
-    "fault_start": ("fault", 0.0, None, "start [s] of every fault of the run (for @START)"),
-    "brake_holding_torque": ("plant", 0.0, None, "brake static holding torque [N m]"),
+    "fault": ("fault", 0.0, 0.0, f"one more fault {SYNTAX} (text), or none"),
+    "fault_start": ("fault", 0.0, DAY_S, "start [s] of every fault of the run (for @START)"),
+    "brake_holding_torque": ("plant", 0.0, 10 * RATED_TORQUE, "brake static holding torque [N m]"),
     "brake_kinetic_ratio": ("plant", 0.0, 1.0, "brake kinetic (slip) / holding torque"),
-    "brake_relock_rate": ("plant", 0.0, None, "slip rate below which the brake locks [rad/s]"),
+    "brake_relock_rate": ("plant", 0.0, 100.0, "slip rate below which the brake locks [rad/s]"),
     "converter_bits": ("plant", 1, 24, "bits of the D/A and the tachometer A/D"),
-    "encoder_counts": ("plant", 1, None, "encoder counts per revolution (both joints)"),
-    "m1_scale": ("plant", 0.0, None, "factor on link 1's mass (the controller keeps m1)"),
-    "m2_scale": ("plant", 0.0, None, "factor on link 2's mass"),
-    "I1_scale": ("plant", 0.0, None, "factor on link 1's inertia about its centre of mass"),
-    "I2_scale": ("plant", 0.0, None, "factor on link 2's inertia about its centre of mass"),
-    "lc1_scale": ("plant", 0.0, None, "factor on link 1's centre-of-mass distance lc1"),
-    "lc2_scale": ("plant", 0.0, None, "factor on link 2's centre-of-mass distance lc2"),
+    "encoder_counts": (
+        "plant",
+        1,
+        MAX_ENCODER_COUNTS,
+        "encoder counts per revolution (both joints)",
+    ),
+    "m1_scale": ("plant", 0.0, SCALE_MAX, "factor on link 1's mass (the controller keeps m1)"),
+    "m2_scale": ("plant", 0.0, SCALE_MAX, "factor on link 2's mass"),
+    "I1_scale": ("plant", 0.0, SCALE_MAX, "factor on link 1's inertia about its centre of mass"),
+    "I2_scale": ("plant", 0.0, SCALE_MAX, "factor on link 2's inertia about its centre of mass"),
+    "lc1_scale": ("plant", 0.0, SCALE_MAX, "factor on link 1's centre-of-mass distance lc1"),
+    "lc2_scale": ("plant", 0.0, SCALE_MAX, "factor on link 2's centre-of-mass distance lc2"),
     "torque_response": ("plant", 0.0, 2.0, "motor response k per sample, 1 immediate"),
-    "torque_noise_std": ("plant", 0.0, None, "noise on the applied joint torque [N m]"),
-    "elbow_rate_noise_std": ("plant", 0.0, None, "noise on the elbow-rate estimate [rad/s]"),
-    "perturbation_torque": ("plant", 0.0, None, "peak of random torque pulses [N m]"),
-    "perturbation_rate": ("plant", 0.0, None, "torque pulses per second per joint [1/s]"),
-    "perturbation_width": ("plant", 0.0, None, "a torque pulse's width (std) [s]"),
+    "torque_noise_std": ("plant", 0.0, RATED_TORQUE, "noise on the applied joint torque [N m]"),
+    "elbow_rate_noise_std": ("plant", 0.0, 10.0, "noise on the elbow-rate estimate [rad/s]"),
+    "perturbation_torque": ("plant", 0.0, RATED_TORQUE, "peak of random torque pulses [N m]"),
+    "perturbation_rate": ("plant", 0.0, 100.0, "torque pulses per second per joint [1/s]"),
+    "perturbation_width": ("plant", 0.0, 1.0, "a torque pulse's width (std) [s]"),
     "z0": ("state", -math.pi, math.pi, "initial shoulder angle [rad]"),
     "q0": ("state", -math.pi, math.pi, "initial elbow angle [rad]"),
     "zd0": ("state", -50.0, 50.0, "initial shoulder rate [rad/s]"),
     "qd0": ("state", -50.0, 50.0, "initial elbow rate [rad/s]"),
-    "seed": ("seed", 0.0, None, "seed of the run's generator (tachometer noise)"),
+    "seed": ("seed", 0.0, SEED_MAX, "seed of the run's generator (tachometer noise)"),
 }
 STATE = ("z0", "q0", "zd0", "qd0")
 #: Whole numbers: a grid, not a Monte Carlo range.
@@ -148,7 +175,7 @@ def check(name: str, value: Any) -> None:
         raise ValueError(f"parameter {name} must be a finite number, got {value!r}")
     if value < low or (high is not None and value > high):
         unit = _unit(PARAMETERS[name][3])
-        bound = f">= {low:g}{unit}" if high is None else f"in [{low:g}, {high:g}]{unit}"
+        bound = f"in [{low:g}, {high:g}]{unit}"
         why = (
             f" ({PAYLOAD_MAX_FACTOR:g} x m2 = {PAYLOAD_MAX_FACTOR:g} x {NOMINAL.m2:g} kg; "
             "a mass in grams?)"

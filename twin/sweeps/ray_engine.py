@@ -82,7 +82,10 @@ def _run_chunk_task(spec: Any, start: int, stop: int) -> Rows:
                 Path(marker).touch()
                 os.kill(os.getpid(), signal.SIGKILL)
 
-    return run_chunk(spec, start, stop, tick)
+    import numpy as np
+
+    with np.errstate(all="ignore"):  # as the command line: no numpy warning in the logs
+        return run_chunk(spec, start, stop, tick)
 
 
 class RayEngine:
