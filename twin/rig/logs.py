@@ -35,6 +35,12 @@ COUNTS = COLUMNS[1:]
 #: a period (3.4 us at 2.9 kHz) is not a sample of a regular clock (a DAQ writing times with
 #: 6 decimals, 0.5 us, passes).
 T_TOLERANCE = 0.01
+#: An encoder column's range: a 32-bit DAQ counter register (the counts of 2 million
+#: revolutions at 1000 counts per revolution).
+ENCODER_MAX = 2**31 - 1
+#: The largest log read [bytes]: 256 MiB, some 9 M rows (50 min at 2.9 kHz); a larger file
+#: is refused (split it).  Reading 3.6 M rows takes some 30 s (the bar shows it).
+MAX_LOG_BYTES = 256 * 2**20
 #: Metadata keys the reader knows (others are kept as text).
 META_FLOATS = ("sample_rate_hz", "z0_rad", "q0_rad")
 
@@ -128,12 +134,17 @@ def _fail(row: int | None, column: str, message: str) -> ValueError:
     return ValueError(f"{where}, column {column!r}: {message}")
 
 
-def _integers(column: str, values: NDArray[Any]) -> IntArray:
-    """Whole numbers as int64; the first non-finite or fractional value is named."""
+def _integers(column: str, values: NDArray[Any], lo: int, hi: int) -> IntArray:
+    """Whole numbers in [lo, hi] as int64; the first bad value is named (before the cast,
+    which would wrap a count beyond the integer range silently)."""
     bad = ~np.isfinite(values) | (values != np.round(values))
     if bad.any():
         k = int(np.argmax(bad))
         raise _fail(k + 1, column, f"expected an integer count, got {values[k]!r}")
+    out = (values < lo) | (values > hi)
+    if out.any():
+        k = int(np.argmax(out))
+        raise _fail(k + 1, column, f"count {values[k]:.17g} outside {lo}..{hi}")
     return values.astype(np.int64)
 
 
@@ -169,14 +180,15 @@ def validate(columns: dict[str, NDArray[Any]], meta: dict[str, str]) -> RigLog:
         raise ValueError("metadata 'sample_rate_hz' is missing or not positive (a '#' line)")
     t = np.asarray(columns["t"], dtype=float)
     _check_time(t, rate)
-    counts = {k: _integers(k, np.asarray(columns[k], dtype=float)) for k in COUNTS}
     constants = format_constants()
-    lo, hi = int(constants["code_min"]), int(constants["code_max"])
-    for name in ("dac", "tach"):
-        out = (counts[name] < lo) | (counts[name] > hi)
-        if out.any():
-            k = int(np.argmax(out))
-            raise _fail(k + 1, name, f"code {counts[name][k]} outside {lo}..{hi}")
+    code = int(constants["code_min"]), int(constants["code_max"])
+    ranges = {"dac": code, "tach": code, "brake": (0, 1)}
+    counts = {
+        k: _integers(
+            k, np.asarray(columns[k], dtype=float), *ranges.get(k, (-ENCODER_MAX, ENCODER_MAX))
+        )
+        for k in COUNTS
+    }
     for name in ("enc_active", "enc_passive"):
         if counts[name][0] != 0:
             raise _fail(
@@ -243,6 +255,9 @@ def _parse_csv(text: str) -> tuple[dict[str, NDArray[Any]], dict[str, str]]:
     if i == len(lines):
         raise ValueError("no header row (expected " + ",".join(COLUMNS) + ")")
     header = [h.strip() for h in lines[i].split(",")]
+    twice = sorted({h for h in header if header.count(h) > 1})
+    if twice:
+        raise _fail(None, twice[0], "the column is named twice (which one is meant?)")
     for name in COLUMNS:
         if name not in header:
             raise _fail(None, name, f"missing column (expected {','.join(COLUMNS)})")
@@ -267,6 +282,13 @@ def _parse_csv(text: str) -> tuple[dict[str, NDArray[Any]], dict[str, str]]:
 
 def _parse_npz(path: Path) -> tuple[dict[str, NDArray[Any]], dict[str, str]]:
     """Columns and metadata (0-d entries) of an .npz log."""
+    if not zipfile.is_zipfile(path):
+        with open(path, "rb") as f:
+            head = f.read(8)
+        raise ValueError(
+            "not an .npz archive (a zip of .npy arrays): it starts with "
+            f"{head!r}; a CSV log needs the .csv suffix"
+        )
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: np.asarray(data[k]) for k in data.files}
@@ -297,10 +319,16 @@ def read_log(path: Path | str) -> RigLog:
         OSError: The file cannot be read.
     """
     path = Path(path)
+    size = path.stat().st_size
+    if size > MAX_LOG_BYTES:
+        raise ValueError(
+            f"{size / 2**20:.0f} MiB is past the largest log read, {MAX_LOG_BYTES // 2**20} MiB "
+            "(docs/rig-logs.md): split it"
+        )
     if path.suffix.lower() == ".npz":
         columns, meta = _parse_npz(path)
-    else:
-        columns, meta = _parse_csv(path.read_text(encoding="utf-8", errors="replace"))
+    else:  # utf-8-sig: Excel's "CSV UTF-8" starts with a byte-order mark
+        columns, meta = _parse_csv(path.read_text(encoding="utf-8-sig", errors="replace"))
     return validate(columns, meta)
 
 
