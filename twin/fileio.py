@@ -42,6 +42,23 @@ def describe(path: Path | str, err: OSError, verb: str = "write") -> OutputError
     return OutputError(f"cannot {verb} {str(path)!r}: {reason}")
 
 
+def output_target(path: Path | str) -> Path:
+    """Where an output named ``path`` is written: a symbolic link's target (resolved).
+
+    Writing through a link keeps the link (its target gets the new content); a target
+    that exists and is no regular file or folder (a device, a pipe) is refused.
+
+    Raises:
+        OutputError: The target is a device, a pipe or a socket.
+    """
+    path = Path(path)
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    if target.exists() and not (target.is_file() or target.is_dir()):
+        shown = str(path) if target == path else f"{path}' -> '{target}"
+        raise OutputError(f"cannot write '{shown}': not a regular file (a device or a pipe)")
+    return target
+
+
 def _tmp_name(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.tmp")
 
@@ -57,7 +74,7 @@ def atomic_path(path: Path | str) -> Iterator[Path]:
     Raises:
         OutputError: The write, flush or rename failed (one line).
     """
-    path = Path(path)
+    path = output_target(path)
     tmp = _tmp_name(path)
     try:
         yield tmp
@@ -128,7 +145,7 @@ def check_file(path: Path | str) -> None:
     Raises:
         OutputError: The file cannot be written (one line naming it and the reason).
     """
-    path = Path(path)
+    path = output_target(path)
     check_writable(path.parent)
     tmp = _tmp_name(path)
     try:
