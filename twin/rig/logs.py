@@ -135,8 +135,10 @@ def _fail(row: int | None, column: str, message: str) -> ValueError:
 
 
 def _integers(column: str, values: NDArray[Any], lo: int, hi: int) -> IntArray:
-    """Whole numbers in [lo, hi] as int64; the first bad value is named (before the cast,
-    which would wrap a count beyond the integer range silently)."""
+    """Whole numbers in [lo, hi] as int64; the first bad value is named.
+
+    The range is checked before the cast, which wraps a count past int64 silently.
+    """
     bad = ~np.isfinite(values) | (values != np.round(values))
     if bad.any():
         k = int(np.argmax(bad))

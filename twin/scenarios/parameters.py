@@ -194,7 +194,8 @@ def check(name: str, value: Any) -> None:
 
 def _unit(meaning: str) -> str:
     """`` kg`` from ``"... [kg]"`` (empty without a unit)."""
-    return f" {meaning[meaning.rindex('[') + 1 : -1]}" if meaning.endswith("]") else ""
+    unit = meaning[meaning.rindex("[") + 1 : -1] if meaning.endswith("]") else ""
+    return "" if unit in ("", "-") else f" {unit}"
 
 
 @dataclasses.dataclass(frozen=True)

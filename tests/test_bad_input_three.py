@@ -1,0 +1,248 @@
+"""Bad input, round three (issue 22): one test per class, real files, real folders.
+
+User code that misbehaves (a real controller file), numbers out of range, rig logs from
+the wild, outputs through symbolic links.  Every case: one line, the documented exit
+status, no traceback, no numpy warning.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import twin.rig.logs as logs_mod
+from twin.plant.config import PlantConfig
+from twin.rig.logs import read_log
+from twin.sim.engine import run_batch
+
+LAWS = """
+import time
+import numpy as np
+
+class Quit:
+    def reset(self): pass
+    def __call__(self, obs):
+        if obs.t[0] >= 0.1:
+            raise SystemExit(0)
+        return np.zeros(obs.t.shape)
+
+class Writer:
+    def reset(self): pass
+    def __call__(self, obs):
+        if obs.t[0] >= 0.1:
+            obs.q_ref[:] = 0.0
+        return np.zeros(obs.t.shape)
+
+class Alias:
+    def reset(self): pass
+    def __call__(self, obs):
+        rate = obs.qd_ref
+        if obs.t[0] >= 0.1:
+            rate *= 2.0
+        return np.zeros(obs.t.shape)
+
+class Slow:
+    def reset(self): pass
+    def __call__(self, obs):
+        if obs.t[0] >= 0.1:
+            time.sleep(60)  # ended by --controller-timeout long before
+        return np.zeros(obs.t.shape)
+
+class Huge:
+    def reset(self): pass
+    def __call__(self, obs):
+        return np.full(obs.t.shape, 1.7e308)
+"""
+
+
+@pytest.fixture
+def laws(tmp_path: Path) -> Path:
+    path = tmp_path / "laws.py"
+    path.write_text(LAWS)
+    return path
+
+
+def twin_cli(*argv: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "twin", *argv], capture_output=True, text=True, cwd=cwd
+    )
+
+
+def one_line(proc: subprocess.CompletedProcess) -> str:
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr and "Warning" not in proc.stderr
+    return lines[0]
+
+
+# --- user code that misbehaves -------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("law", "needle"),
+    [
+        ("Quit", "controller Quit: raised SystemExit: 0 (sample 290)"),
+        ("Writer", "controller Writer: wrote into the observation's q_ref (read-only"),
+        ("Alias", "controller Alias: wrote into the observation's qd_ref (read-only"),
+    ],
+)
+def test_controller_failure_mid_run_is_exit_1_with_partial_results(laws, tmp_path, law, needle):
+    out = tmp_path / "run.json"
+    npz = tmp_path / "run.npz"
+    proc = twin_cli("run", "tracking", "--controller", f"{laws}:{law}", "--duration", "0.3",
+                    "--json", str(out), "--npz", str(npz))  # fmt: skip
+    assert proc.returncode == 1
+    line = one_line(proc)
+    assert line.startswith("twin run: simulation failed: ") and needle in line, line
+    assert out.exists()
+    log = np.load(npz)
+    assert len(log[f"{law}/t"]) == 290  # the samples before the failing call are kept
+    ref = log[f"{law}/q_ref"]
+    assert np.all(np.isfinite(ref)) and np.count_nonzero(ref[1:]) == len(ref) - 1
+
+
+def test_controller_timeout_ends_the_run_as_its_failure(laws):
+    proc = twin_cli("run", "tracking", "--controller", f"{laws}:Slow", "--duration", "0.3",
+                    "--controller-timeout", "0.5")  # fmt: skip
+    assert proc.returncode == 1
+    assert "controller Slow: a call took longer than --controller-timeout 0.5 s" in one_line(proc)
+    proc = twin_cli("run", "tracking", "--controller", f"{laws}:Slow", "--controller-timeout", "0")
+    assert proc.returncode == 2 and "--controller-timeout" in one_line(proc)
+
+
+def test_a_slow_controller_shows_progress_by_wall_time():
+    """The heartbeat reports the sample time between the loop's per-second calls: the
+    controller waits at 0.1 s until the heartbeat has reported from its own thread."""
+    seen = threading.Event()
+    calls = []
+
+    def progress(done, total, note=""):
+        calls.append((done, total, threading.current_thread() is threading.main_thread()))
+        if threading.current_thread() is not threading.main_thread():
+            seen.set()
+
+    class Waits:
+        def reset(self):
+            pass
+
+        def __call__(self, obs):
+            if obs.t[0] == 0.1:
+                assert seen.wait(60), "no heartbeat"
+            return np.zeros(obs.t.shape)
+
+    run_batch(controller=Waits(), configs=[PlantConfig()], duration=0.2,
+              initial_states=np.zeros((1, 4)), brake_engaged=np.zeros(1, bool), seeds=[0],
+              progress=progress, heartbeat=progress)  # fmt: skip
+    beats = [c for c in calls if not c[2]]
+    assert beats and all(0 < c[0] < 0.2 and c[1] == 0.2 for c in beats)
+
+
+# --- numbers out of range --------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--set", "payload_distance=1e6"], "parameter payload_distance must be in [0, 0.61] m"),
+        (["--set", "friction_viscous=1e300"], "parameter friction_viscous must be in [0, 100]"),
+        (["--fault", "brake_slip=-1@1"], "fault brake_slip: VALUE must be in [0, 1] x, got -1"),
+        (["--fault", "encoder_glitch:elbow=1e300@1"], "VALUE must be in [-16777216, 16777216]"),
+        (["--set", "fault_start=1e9", "--fault", "motor_loss@1"], "fault_start must be in"),
+    ],
+)
+def test_values_out_of_range_are_refused(argv, needle):
+    proc = twin_cli("run", "step", *argv)
+    assert proc.returncode == 2 and needle in one_line(proc)
+
+
+def test_plant_file_out_of_range_is_refused(tmp_path):
+    plant = tmp_path / "p.toml"
+    plant.write_text('format = "twin plant v1"\n[plant]\ntach_scale = 1e9\n')
+    proc = twin_cli("run", "step", "--plant", str(plant))
+    assert proc.returncode == 2 and "tach_scale: must be in [0, 10], got 1" in one_line(proc)
+
+
+def test_a_fault_that_never_acts_is_a_warning(tmp_path):
+    proc = twin_cli("run", "step", "--fault", "motor_loss@100", "--duration", "0.2")
+    assert proc.returncode == 0
+    assert (
+        "twin run: warning: fault motor_loss@100 starts at 100 s, after the run ends at 0.2 s: "
+        "it never acts" in proc.stderr.splitlines()
+    )
+
+
+def test_no_numpy_warning_reaches_the_terminal(laws):
+    proc = twin_cli("run", "tracking", "--controller", f"{laws}:Huge", "--duration", "0.1")
+    assert proc.returncode == 0
+    assert "RuntimeWarning" not in proc.stderr and ".py:" not in proc.stderr
+    assert "controller Huge commanded torques up to 1.7e+308 N m" in proc.stderr
+
+
+# --- rig logs from the wild -------------------------------------------------------------
+
+
+@pytest.fixture
+def log_lines(tmp_path: Path) -> list[str]:
+    path = tmp_path / "ok.csv"
+    assert twin_cli("export-log", "step", "--duration", "0.05", "--out", str(path)).returncode == 0
+    return path.read_text().splitlines()
+
+
+def _header(lines: list[str]) -> int:
+    return next(i for i, line in enumerate(lines) if line.startswith("t,"))
+
+
+def test_logs_from_the_wild(tmp_path, log_lines):
+    h = _header(log_lines)
+    big = list(log_lines)
+    cells = big[h + 3].split(",")
+    cells[2] = "1e20"
+    big[h + 3] = ",".join(cells)
+    (tmp_path / "big.csv").write_text("\n".join(big) + "\n")
+    dup = log_lines[:h] + [log_lines[h] + ",tach"] + [x + ",0" for x in log_lines[h + 1 :]]
+    (tmp_path / "dup.csv").write_text("\n".join(dup) + "\n")
+    (tmp_path / "bom.csv").write_text("\n".join(log_lines) + "\n", encoding="utf-8-sig")
+    (tmp_path / "fake.npz").write_text("\n".join(log_lines) + "\n")
+    cases = {
+        "big.csv": "row 3, column 'enc_active': count 1e+20 outside -2147483647..2147483647",
+        "dup.csv": "header, column 'tach': the column is named twice",
+        "fake.npz": "not an .npz archive (a zip of .npy arrays): it starts with b'# format",
+    }
+    for name, needle in cases.items():
+        proc = twin_cli("replay", str(tmp_path / name))
+        assert proc.returncode == 2 and needle in one_line(proc), name
+    proc = twin_cli("replay", str(tmp_path / "bom.csv"))
+    assert proc.returncode == 0, proc.stderr
+    assert read_log(tmp_path / "bom.csv").equals(read_log(tmp_path / "ok.csv"))
+
+
+def test_a_log_past_the_size_limit_is_refused(tmp_path, log_lines, monkeypatch):
+    path = tmp_path / "ok.csv"
+    monkeypatch.setattr(logs_mod, "MAX_LOG_BYTES", path.stat().st_size - 1)
+    with pytest.raises(ValueError, match="past the largest log read"):
+        read_log(path)
+
+
+# --- outputs ---------------------------------------------------------------------------
+
+
+def test_outputs_through_symbolic_links(tmp_path):
+    target = tmp_path / "target.json"
+    target.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    proc = twin_cli("run", "step", "--duration", "0.05", "--json", str(link))
+    assert proc.returncode == 0, proc.stderr
+    assert link.is_symlink() and json.loads(target.read_text())["scenario"] == "step"
+    device = tmp_path / "dev.json"
+    device.symlink_to(os.devnull)
+    proc = twin_cli("run", "step", "--duration", "0.05", "--json", str(device))
+    assert proc.returncode == 3 and "not a regular file" in one_line(proc)
+    assert device.is_symlink() and os.path.exists(os.devnull)
