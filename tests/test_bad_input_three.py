@@ -213,7 +213,7 @@ def test_logs_from_the_wild(tmp_path, log_lines):
     cases = {
         "big.csv": "row 3, column 'enc_active': count 1e+20 outside -2147483647..2147483647",
         "dup.csv": "header, column 'tach': the column is named twice",
-        "fake.npz": "not an .npz archive (a zip of .npy arrays): it starts with b'# format",
+        "fake.npz": "is not a readable .npz log: not a zip archive of .npy arrays",
     }
     for name, needle in cases.items():
         proc = twin_cli("replay", str(tmp_path / name))

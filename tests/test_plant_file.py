@@ -114,7 +114,11 @@ def test_write_refuses_bad_values_and_writes_nothing(tmp_path):
     path = tmp_path / "p.toml"
     for values, calibration, words in (
         ({"q0": 0.1}, None, "plant value q0: an initial state, not a plant parameter"),
-        ({"friction_coulomb": -1.0}, None, "plant value friction_coulomb: must be >= 0 N m"),
+        (
+            {"friction_coulomb": -1.0},
+            None,
+            r"plant value friction_coulomb: must be in \[0, 229.585\] N m",
+        ),
         ({"encoder_counts": 1000.0}, None, "encoder_counts: must be an integer"),
         ({"payload_mass": True}, None, "payload_mass: must be a number, got True"),
         ({"payload_mass": "0.1"}, None, "payload_mass: must be a number, got '0.1'"),
@@ -171,7 +175,7 @@ BAD = {
     "inf": (f'format = "{FORMAT}"\n[plant]\nfriction_coulomb = inf\n', "must be a finite"),
     "domain": (
         f'format = "{FORMAT}"\n[plant]\nfriction_coulomb = -1\n',
-        "[plant] friction_coulomb: must be >= 0 N m, got -1",
+        "[plant] friction_coulomb: must be in [0, 229.585] N m, got -1",
     ),
     "plantconfig": (
         f'format = "{FORMAT}"\n[plant]\nuncertainty_b = 1.0\n',
@@ -245,7 +249,8 @@ def test_every_command_refuses_a_bad_plant_file_exit_2_one_line(tmp_path, capsys
     assert main([*argv, "--plant", str(bad)]) == 2
     err = capsys.readouterr().err
     assert (
-        err == f"twin {command}: error: {bad}: [plant] friction_coulomb: must be >= 0 N m, got -1\n"
+        err == f"twin {command}: error: {bad}: [plant] friction_coulomb: must be in "
+        "[0, 229.585] N m, got -1\n"
     )
     assert main([*argv, "--plant", str(tmp_path / "none.toml")]) == 2
     err = capsys.readouterr().err
@@ -338,7 +343,10 @@ def test_spec_plant_is_under_the_grid_and_in_the_hash_only_when_given(tmp_path):
     assert spec_hash(spec) != spec_hash(SweepSpec(scenario="step", grid=spec.grid))
     for plant, words in (
         ({"q0": 0.1}, "sweep plant value q0: an initial state"),
-        ({"friction_coulomb": -1}, "sweep plant value friction_coulomb: must be >= 0 N m"),
+        (
+            {"friction_coulomb": -1},
+            r"sweep plant value friction_coulomb: must be in \[0, 229.585\] N m",
+        ),
         ("plant.toml", "sweep plant must be a table of plant values"),
     ):
         with pytest.raises(ValueError, match=words):

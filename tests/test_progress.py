@@ -34,7 +34,7 @@ def test_bar_advances_to_its_total(monkeypatch):
     made = []
 
     class Recorder:  # stands in for the tqdm-backed Bar: what ProgressBar hands it
-        def __init__(self, total, desc, unit, *, enabled=None):
+        def __init__(self, total, desc, unit, *, enabled=None, delay=0.0):
             self.total, self.updates, self.notes = total, [], []
             made.append(self)
 

@@ -288,8 +288,8 @@ def _parse_npz(path: Path) -> tuple[dict[str, NDArray[Any]], dict[str, str]]:
         with open(path, "rb") as f:
             head = f.read(8)
         raise ValueError(
-            "not an .npz archive (a zip of .npy arrays): it starts with "
-            f"{head!r}; a CSV log needs the .csv suffix"
+            f"{str(path)!r} is not a readable .npz log: not a zip archive of .npy arrays, it "
+            f"starts with {head!r} (a CSV log needs the .csv suffix)"
         )
     try:
         with np.load(path, allow_pickle=False) as data:
