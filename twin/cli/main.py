@@ -14,6 +14,7 @@ import argparse
 import os
 import signal
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from twin.cli import info, reproduce, rig, run, score, sweep
 from twin.cli.exits import NamedStdout, fail_usage, failed, on_sigterm
 from twin.cli.parser import build_parser
 from twin.fileio import check_file, check_writable
+from twin.sim.contract import on_sigint
 
 #: Each subcommand's handler: parsed arguments -> exit status.
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
@@ -80,13 +82,23 @@ def prog(argv: Sequence[str] | None) -> str:
 
 
 def dispatch(argv: Sequence[str] | None) -> int:
-    """Parses ``argv``, checks the outputs, runs the command; its exit status."""
+    """Parses ``argv``, checks the outputs, runs the command; its exit status.
+
+    No numpy warning reaches the user: floating-point errors are ignored for the whole
+    command (one ``errstate``, no per-sample cost) and what they mean is reported by the
+    checks after them (a non-finite torque or state fails the run; an absurd torque is a
+    warning line, ``twin.cli.output.torque_lines``).
+    """
+    import numpy as np
+
     args = build_parser().parse_args(argv)
     try:
         check_outputs(args)
     except ValueError as err:
         return fail_usage(args.command, str(err))
-    return HANDLERS[args.command](args)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # numpy's own (empty slices, ...)
+        return HANDLERS[args.command](args)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -98,6 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     name, stdout = prog(argv), sys.stdout
     sys.stdout = NamedStdout(stdout)  # type: ignore[assignment]
     previous = signal.signal(signal.SIGTERM, on_sigterm)
+    interrupt = signal.signal(signal.SIGINT, on_sigint)  # a real Ctrl-C, not a controller's
     try:
         try:
             status = dispatch(argv)
@@ -109,6 +122,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         sys.stdout = stdout
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, interrupt)
     return status
 
 
