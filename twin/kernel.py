@@ -18,7 +18,14 @@ bits as the numpy expressions they replaced (tests/test_pinned.py):
 * ``cache=True``: each kernel compiles once per installation (about 2 s in all, the first
   time) and is loaded from numba's cache afterwards (``__pycache__`` beside the module, or
   the user's cache folder when the package folder is read-only; ``NUMBA_CACHE_DIR`` sets
-  another).
+  another; where no folder is writable, each process compiles them).
+
+Lazily: numba is imported, and a kernel compiled or loaded from the cache, at the kernel's
+first call (about 1 s for the first kernel of a process: numba's import and set-up, then
+some 20 ms per kernel), so a command that simulates nothing (``twin --version``, ``twin
+list``, a refused input) never pays it.  At that first call the kernel replaces itself in
+its module (and the kernels it calls in theirs) by numba's dispatcher, so the per-sample
+calls go to numba directly.
 
 Kernels take float64 arrays (and Python floats for constants); their loops run over the
 first axis unless their docstring says otherwise.
@@ -26,21 +33,57 @@ first axis unless their docstring says otherwise.
 
 from __future__ import annotations
 
+import functools
+import threading
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-import numba
-
 F = TypeVar("F", bound=Callable[..., Any])
+
+_LOCK = threading.RLock()  # two threads calling a kernel first compile it once
+
+
+class Kernel:
+    """A function compiled by numba at its first call (see the module docstring).
+
+    Args:
+        fn: The plain Python function (numba's nopython subset).
+    """
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        functools.update_wrapper(self, fn)
+        self.fn = fn
+        self.compiled: Any = None
+
+    def compile(self) -> Any:
+        """The kernel's numba dispatcher, made once (the kernels it calls first)."""
+        with _LOCK:
+            if self.compiled is None:
+                scope = self.fn.__globals__
+                for name in self.fn.__code__.co_names:  # kernels this one calls
+                    if isinstance(scope.get(name), Kernel):
+                        scope[name] = scope[name].compile()
+                self.compiled = _njit(self.fn)
+                if scope.get(self.fn.__name__) is self:
+                    scope[self.fn.__name__] = self.compiled
+            return self.compiled
+
+    def __call__(self, *args: Any) -> Any:
+        """Calls the compiled kernel (compiling or loading it the first time)."""
+        compiled = self.compiled if self.compiled is not None else self.compile()
+        return compiled(*args)
+
+
+def _njit(fn: Callable[..., Any]) -> Any:
+    """Numba's njit with the options above; without the cache where no folder is writable."""
+    import numba  # here, not at import: a process that runs no kernel never loads numba
+
+    try:
+        return numba.njit(cache=True, error_model="numpy", nogil=True)(fn)
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return numba.njit(cache=False, error_model="numpy", nogil=True)(fn)
 
 
 def kernel(fn: F) -> F:
-    """Compiles ``fn`` as one of the twin's kernels (the options above).
-
-    Where no cache folder is writable (a read-only install and no writable home), numba
-    refuses ``cache=True``; the kernel then compiles in each process (a few seconds).
-    """
-    try:
-        return numba.njit(cache=True, error_model="numpy", nogil=True)(fn)  # type: ignore[no-any-return]
-    except RuntimeError:  # "cannot cache function ...: no locator available"
-        return numba.njit(cache=False, error_model="numpy", nogil=True)(fn)  # type: ignore[no-any-return]
+    """Declares ``fn`` one of the twin's kernels, compiled at its first call."""
+    return Kernel(fn)  # type: ignore[return-value]
