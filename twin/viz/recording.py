@@ -20,10 +20,11 @@ each series and its colour.  In a comparison each controller has its colour fami
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import uuid
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -392,19 +393,19 @@ def recording_problem(path: str | Path) -> str | None:
     """What is wrong with a recording file, or None if rerun reads it whole.
 
     Checks the header and the footer (a cut file has none: an interrupted write), then
-    decodes every chunk with ``rerun.chunk.RrdReader`` (about 10 ms per MB).
+    reads the recording twice with ``rerun.chunk.RrdReader``: every chunk through the
+    footer's index (its byte spans and CRC), and the file front to back as a stream.  The
+    stream stops silently at a damaged frame (rerun logs it and ends the stream), so the
+    two must hold the same number of chunks.  A changed number inside a chunk's column
+    decodes: rerun 0.41 keeps no checksum of chunk data (docs/changes.md).
 
     Args:
         path: The file.
 
     Returns:
         One line naming the problem (``not a Rerun recording ...``, ``truncated ...``,
-        ``cannot be decoded: ...``), or None.
+        ``cannot be decoded: ...``, ``cannot be read whole: ...``), or None.
     """
-    import warnings
-
-    from rerun.chunk import RrdReader
-
     try:
         with open(path, "rb") as fh:
             head = fh.read(len(RRD_HEADER))
@@ -422,15 +423,52 @@ def recording_problem(path: str | Path) -> str | None:
     if not tail.startswith(RRD_FOOTER):
         return f"is truncated ({size} bytes, no end-of-recording footer): an interrupted write?"
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            reader = RrdReader(str(path))
-            kinds = [e.kind for e in reader.recordings()]
-            for _ in reader.store().stream():
-                pass
+        with _quiet_stderr():
+            return _decode_problem(path)
     except Exception as err:  # rerun raises RuntimeError (and ValueError) on bad data
         first = str(err).splitlines()[0] if str(err) else type(err).__name__
         return f"cannot be decoded: {first}"
-    if "recording" not in kinds:
+
+
+def _decode_problem(path: str | Path) -> str | None:
+    """Decodes every store of the file by index and as a stream; the problem or None.
+
+    Raises:
+        RuntimeError: rerun could not decode a chunk (ValueError: a store it cannot open).
+    """
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = RrdReader(str(path))
+        recordings = reader.recordings()
+        for store in [*recordings, *reader.blueprints()]:
+            indexed = sum(1 for _ in reader.store(store=store).stream())
+            streamed = sum(1 for _ in reader.stream(store=store))
+            if streamed != indexed:
+                return (
+                    f"cannot be read whole: its stream breaks after {streamed} of the "
+                    f"{indexed} chunks of a {store.kind} (damaged bytes in the middle?)"
+                )
+    if not recordings:
         return "holds no recording (a blueprint only?)"
     return None
+
+
+@contextlib.contextmanager
+def _quiet_stderr() -> Iterator[None]:
+    """File descriptor 2 on /dev/null: rerun's Rust log lines do not reach the user."""
+    import os
+    import sys
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
