@@ -42,6 +42,54 @@ def describe(path: Path | str, err: OSError, verb: str = "write") -> OutputError
     return OutputError(f"cannot {verb} {str(path)!r}: {reason}")
 
 
+#: The file that marks a results folder as one command's own kind: each command writes it
+#: first or always (``twin sweep``, ``score``, ``reproduce``, ``report --out DIR``).
+FOLDER_MARKERS: dict[str, str] = {
+    "sweep": "manifest.json",
+    "scorecard": "scorecard.json",
+    "reproduction": "reproduce.json",
+    "report": "fig03_sim_error_smc.png",
+}
+
+
+def folder_contents(
+    out: Path | str, kind: str | None = None, skip: tuple[str, ...] = ()
+) -> str | None:
+    """What a results folder holds, in a phrase, unless it is missing, empty or of ``kind``.
+
+    The one check of every command that writes a folder: ``twin sweep`` refuses any
+    non-empty folder (``kind`` None: its own needs ``--resume`` or ``--overwrite``),
+    ``score``, ``reproduce`` and ``report`` a folder of another kind (``--overwrite``).
+
+    Args:
+        out: The folder.
+        kind: A key of :data:`FOLDER_MARKERS`: a folder holding its marker is accepted.
+        skip: Names not counted (the sweep's lock).
+
+    Returns:
+        None, or ``a sweep: manifest.json, summary.csv, ...`` (a kind found: its marker
+        first) or ``notes.txt, ...`` (up to three names).
+
+    Raises:
+        OutputError: The folder cannot be listed.
+    """
+    out = Path(out)
+    try:
+        names = sorted(p.name for p in out.iterdir() if p.name not in skip)
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except OSError as err:
+        raise describe(out, err, "read") from None
+    found = [k for k, marker in FOLDER_MARKERS.items() if marker in names]
+    if not names or kind in found:
+        return None
+    if found:
+        marker = FOLDER_MARKERS[found[0]]
+        names = [marker, *(n for n in names if n != marker)]
+    listed = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+    return f"a {found[0]}: {listed}" if found else listed
+
+
 def output_target(path: Path | str) -> Path:
     """Where an output named ``path`` is written: a symbolic link's target (resolved).
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from twin.cli import info, reproduce, rig, run, score, sweep
 from twin.cli.exits import NamedStdout, fail_usage, failed, on_sigterm
 from twin.cli.parser import build_parser
-from twin.fileio import check_file, check_writable
+from twin.fileio import check_file, check_writable, folder_contents
 from twin.sim.contract import on_sigint
 
 #: Each subcommand's handler: parsed arguments -> exit status.
@@ -54,6 +54,30 @@ def outputs(args: argparse.Namespace) -> tuple[list[tuple[str, Path]], list[Path
     return files, folders
 
 
+#: The kind of results folder (``twin.fileio.FOLDER_MARKERS``) each command's ``--out`` is.
+FOLDER_KINDS = {"score": "scorecard", "reproduce": "reproduction", "report": "report"}
+
+
+def check_folder_kind(args: argparse.Namespace) -> None:
+    """A non-empty ``--out`` of another kind is refused unless ``--overwrite``.
+
+    ``twin sweep`` makes the same check (``twin.fileio.folder_contents``) under its lock.
+
+    Raises:
+        ValueError: The folder holds something else (bad usage, exit 2).
+        twin.fileio.OutputError: The folder cannot be listed.
+    """
+    kind = FOLDER_KINDS.get(args.command)
+    if kind is None or args.out is None or args.overwrite:
+        return
+    found = folder_contents(args.out, kind)
+    if found is not None:
+        raise ValueError(
+            f"--out {str(args.out)!r} is not empty and holds no {kind} ({found}): give "
+            f"--overwrite to write the {kind} into it anyway (its other files are kept)"
+        )
+
+
 def check_outputs(args: argparse.Namespace) -> None:
     """Before any work: no two outputs on one path, every output location writable.
 
@@ -68,6 +92,7 @@ def check_outputs(args: argparse.Namespace) -> None:
         if key in seen:
             raise ValueError(f"{seen[key]} and {option} would both write {str(path)!r}")
         seen[key] = option
+    check_folder_kind(args)
     for folder in folders:
         check_writable(folder)
     for _, path in files:

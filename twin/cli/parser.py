@@ -73,6 +73,16 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--rrd", type=args_t.rrd_out, help="write a Rerun recording (.rrd)")
 
 
+def overwrite_option(parser: argparse.ArgumentParser, kind: str) -> None:
+    """``--overwrite``: write into an ``--out`` folder that holds results of another kind."""
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help=f"write into an --out folder that is not empty and holds no {kind} "
+        "(its other files are kept; a folder of its own kind is always rewritten)",
+    )
+
+
 def _reproduce_parser(sub: argparse._SubParsersAction) -> None:
     rep = sub.add_parser("reproduce", help="run every paper scenario and judge the claims")
     rep.add_argument(
@@ -80,12 +90,14 @@ def _reproduce_parser(sub: argparse._SubParsersAction) -> None:
     )
     rep.add_argument("--json", type=args_t.json_out, help="write scenarios and claims as JSON")
     rep.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
+    overwrite_option(rep, "reproduction")
 
 
 def _report_parser(sub: argparse._SubParsersAction) -> None:
     report = sub.add_parser("report", help="PNG figures in the paper's layout (needs [report])")
     report.add_argument("--out", type=args_t.out_dir, required=True, help="folder for the PNGs")
     report.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
+    overwrite_option(report, "report")
 
 
 def _sweep_parser(sub: argparse._SubParsersAction) -> None:
@@ -179,6 +191,7 @@ def _score_parser(sub: argparse._SubParsersAction) -> None:
         required=True,
         help="folder for scorecard.json/.md/.png and variants.csv/.jsonl",
     )
+    overwrite_option(score, "scorecard")
 
 
 def _export_log_parser(sub: argparse._SubParsersAction) -> None:

@@ -26,10 +26,10 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from twin.fileio import OutputError, atomic_write, describe
+from twin.fileio import FOLDER_MARKERS, OutputError, atomic_write, describe, folder_contents
 from twin.sweeps.spec import DRAW_SCHEME, SweepSpec, canonical, count
 
-MANIFEST, LOCK = "manifest.json", ".lock"
+MANIFEST, LOCK = FOLDER_MARKERS["sweep"], ".lock"
 ROW_FILES = ("variants.jsonl", "variants.csv")
 #: What ``--overwrite`` removes (besides ``sweep_*.png`` and left-over temporary files).
 SWEEP_FILES = (*ROW_FILES, "summary.json", "summary.csv", MANIFEST)
@@ -185,20 +185,19 @@ class SweepFolder:
             raise
 
     def _start(self, resume: bool, overwrite: bool) -> None:
-        entries = sorted(p.name for p in self.out.iterdir() if p.name != LOCK)
+        found = folder_contents(self.out, skip=(LOCK,))
         path = self.out / MANIFEST
         if overwrite:
             self._clear()
         elif resume and path.is_file():
             self._resume(path)
             return
-        elif resume and entries:
+        elif resume and found:
             raise SweepError(f"--resume: {str(self.out)!r} holds no sweep (no {MANIFEST})")
-        elif entries:
+        elif found:
             raise SweepError(
-                f"--out {str(self.out)!r} is not empty ({', '.join(entries[:3])}"
-                f"{', ...' if len(entries) > 3 else ''}): give --resume to continue its sweep "
-                "or --overwrite to replace it"
+                f"--out {str(self.out)!r} is not empty ({found}): give --resume to continue "
+                "its sweep or --overwrite to replace it"
             )
         self.manifest = self._fresh()
         self.write_manifest()
