@@ -8,7 +8,7 @@ format (``twin.sim.export.log_from_run``) and compared channel by channel, in co
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -95,6 +95,7 @@ def replay_batch(
     initial_state: Sequence[float],
     seed: int = 0,
     channels: Sequence[str] | None = None,
+    progress: Callable[[float, float], None] | None = None,
 ) -> BatchResult:
     """Replays one log on B plants at once (one batch of the engine).
 
@@ -104,6 +105,8 @@ def replay_batch(
         initial_state: (z, q, zd, qd) at the first sample [rad, rad, rad/s, rad/s].
         seed: Seed of every variant (the tachometer noise).
         channels: Log channels to keep (None: all).
+        progress: Thread-safe ``progress(simulated, total)`` [s]: the engine's
+            per-simulated-second calls and its wall-time heartbeat (None: none).
     """
     size = len(configs)
     return run_batch(
@@ -114,6 +117,8 @@ def replay_batch(
         brake_engaged=np.full(size, bool(log.brake[0])),
         seeds=[seed] * size,
         channels=channels,
+        progress=progress,
+        heartbeat=progress,
     )
 
 
@@ -136,9 +141,17 @@ class Replay:
     failure: str | None
 
 
-def replay(name: str, log: RigLog, run: RunSetup) -> Replay:
-    """Replays ``log`` open loop on the plant of ``run`` (its config, start state, seed)."""
-    batch = replay_batch(log, [run.config], run.initial_state, run.seed)
+def replay(
+    name: str,
+    log: RigLog,
+    run: RunSetup,
+    progress: Callable[[float, float], None] | None = None,
+) -> Replay:
+    """Replays ``log`` open loop on the plant of ``run`` (its config, start state, seed).
+
+    ``progress(simulated, total)`` [s] is thread-safe (see :func:`replay_batch`).
+    """
+    batch = replay_batch(log, [run.config], run.initial_state, run.seed, progress=progress)
     result = variant_result(batch, 0)
     failure = batch.failures[0]
     twin = log_from_run(result)

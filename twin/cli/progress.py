@@ -92,8 +92,13 @@ class Bar(_Closing):
         self._bar.update(done)
 
     def note(self, text: str) -> None:
-        """The text after the bar (replaces the previous one)."""
+        """The text after the bar (replaces the previous one); redrawn like an update.
+
+        ``update(0)`` keeps tqdm's rules (its ``delay`` and minimum interval): a heartbeat
+        whose note changes keeps a bar whose count stands still alive (a long log read).
+        """
         self._bar.set_postfix_str(text, refresh=False)
+        self._bar.update(0)
 
     def close(self) -> None:
         """Ends the bar (a terminal keeps its last state on its own line)."""

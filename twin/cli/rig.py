@@ -8,13 +8,16 @@ module reads the logs, prints, and writes the outputs.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import hashlib
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from twin.cli.common import plant_record, run_values
 from twin.cli.exits import fail_usage
@@ -33,8 +36,11 @@ class Loaded:
     sha256: str
 
 
-def read_logs(paths: Sequence[Path]) -> list[Loaded]:
+def read_logs(paths: Sequence[Path], command: str = "replay") -> list[Loaded]:
     """Reads and validates every log (unique names: the file stems, numbered on clashes).
+
+    A read that takes longer than ``LONG_WALL_S`` shows a bar in MiB of the files
+    (:func:`_reading`).
 
     Raises:
         ValueError: ``LOG: row N, column 'C': ...`` for a malformed log.
@@ -44,20 +50,65 @@ def read_logs(paths: Sequence[Path]) -> list[Loaded]:
 
     out: list[Loaded] = []
     names: set[str] = set()
-    for path in paths:
-        try:
-            log = read_log(path)
-        except ValueError as err:
-            raise ValueError(f"{str(path)!r}: {err}") from None
-        name, k = path.stem, 2
-        while name in names:
-            name, k = f"{path.stem}-{k}", k + 1
-        names.add(name)
-        out.append(Loaded(name, path, log, hashlib.sha256(path.read_bytes()).hexdigest()))
+    with _reading(paths, command) as advance:
+        for k, path in enumerate(paths):
+            try:
+                log = read_log(path)
+            except ValueError as err:
+                raise ValueError(f"{str(path)!r}: {err}") from None
+            advance(k)
+            out.append(_loaded(path, log, names))
     rates = {g.log.sample_rate_hz for g in out}
     if len(rates) > 1:
         raise ValueError(f"the logs have different sample rates: {sorted(rates)} Hz")
     return out
+
+
+def _loaded(path: Path, log: RigLog, names: set[str]) -> Loaded:
+    """``log`` under a name not in ``names`` (its file stem, numbered on a clash)."""
+    name, k = path.stem, 2
+    while name in names:
+        name, k = f"{path.stem}-{k}", k + 1
+    names.add(name)
+    return Loaded(name, path, log, hashlib.sha256(path.read_bytes()).hexdigest())
+
+
+@contextlib.contextmanager
+def _reading(paths: Sequence[Path], command: str) -> Iterator[Callable[[int], None]]:
+    """A bar over the logs' sizes [MiB] while they are read; yields ``advance(k)``.
+
+    The one progress mechanism (``ProgressBar``, held back ``LONG_WALL_S``): a log is
+    parsed whole (``twin.rig.logs.read_log``), so the bar moves a file at a time, and the
+    wall-time heartbeat (``twin.sim.heartbeat.watch``) redraws it about once per second
+    with the log being read as its note.  A log past ``MAX_LOG_BYTES`` is refused.
+    """
+    from twin.cli.progress import LONG_WALL_S, ProgressBar
+    from twin.sim.heartbeat import watch
+
+    sizes = [_mib(p) for p in paths]
+    done = np.zeros(1)  # MiB read so far, what the heartbeat reports
+    total, current = sum(sizes), [str(paths[0]) if paths else ""]
+    with ProgressBar(f"twin {command}: reading", "MiB", delay=LONG_WALL_S) as bar:
+        start = time.monotonic()
+
+        def beat(mib: float, of: float) -> None:
+            bar(mib, of, f"{current[0]} ({time.monotonic() - start:.0f} s)")
+
+        def advance(k: int) -> None:
+            done[0] += sizes[k]
+            current[0] = str(paths[k + 1]) if k + 1 < len(paths) else ""
+            bar(float(done[0]), total, current[0])
+
+        with watch(done, total, beat):
+            yield advance
+
+
+def _mib(path: Path) -> float:
+    """The file's size [MiB] (0 if it cannot be read: ``read_log`` reports why)."""
+    try:
+        return path.stat().st_size / 2**20
+    except OSError:
+        return 0.0
 
 
 def _start_warnings(loaded: Sequence[Loaded], values: Mapping[str, Any]) -> list[str]:
@@ -90,16 +141,24 @@ def _log_record(g: Loaded, run: Any, replayed: Any, errors: dict) -> dict[str, A
 
 
 def replay_all(
-    loaded: Sequence[Loaded], values: Mapping[str, Any], seed: int
+    loaded: Sequence[Loaded], values: Mapping[str, Any], seed: int, command: str = "replay"
 ) -> tuple[list[Any], list[Any]]:
     """Each log's replay setup and replay, on the plant of ``values``.
 
     The twin's sensor noise is seeded with ``seed`` unless ``values`` has one (``--set seed=``).
     """
     from twin.calibration.replay import replay, replay_setup
+    from twin.cli.progress import LONG_WALL_S, ProgressBar
 
     runs = [replay_setup(g.log, {"seed": seed, **values}) for g in loaded]
-    return runs, [replay(g.name, g.log, run) for g, run in zip(loaded, runs, strict=True)]
+    spans = [len(g.log.t) / g.log.sample_rate_hz for g in loaded]
+    total, replays = sum(spans), []
+    with ProgressBar(f"twin {command}: replaying", "s", delay=LONG_WALL_S) as bar:
+        for k, (g, run) in enumerate(zip(loaded, runs, strict=True)):
+            base = sum(spans[:k])
+            tick = lambda done, _, b=base, n=g.name: bar(b + done, total, n)  # noqa: E731
+            replays.append(replay(g.name, g.log, run, progress=tick))
+    return runs, replays
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,8 +178,8 @@ def _prepare(args: argparse.Namespace, command: str) -> Prepared:
         ValueError: A bad value or a malformed log (one line).
     """
     values = run_values(args)
-    loaded = read_logs(args.logs)
-    runs, replays = replay_all(loaded, values, args.seed)
+    loaded = read_logs(args.logs, command)
+    runs, replays = replay_all(loaded, values, args.seed, command)
     for line in _start_warnings(loaded, values):
         print(f"twin {command}: warning: {line}", file=sys.stderr)
     return Prepared(values, loaded, runs, replays)
@@ -233,7 +292,7 @@ def calibrate_command(args: argparse.Namespace) -> int:
             progress=bar,
         )
     fitted = {**values, **dict(zip(names, found.value.tolist(), strict=True))}
-    _, after = replay_all(loaded, fitted, args.seed)
+    _, after = replay_all(loaded, fitted, args.seed, "calibrate")
     body = _calibration_body(found, before, after, args.holdout)
     body.update(
         logs=[_log_record(g, run, r, {}) for g, run, r in zip(loaded, runs, after, strict=True)],
