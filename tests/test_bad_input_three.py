@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 import subprocess
 import sys
 import threading
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -246,3 +248,147 @@ def test_outputs_through_symbolic_links(tmp_path):
     proc = twin_cli("run", "step", "--duration", "0.05", "--json", str(device))
     assert proc.returncode == 3 and "not a regular file" in one_line(proc)
     assert device.is_symlink() and os.path.exists(os.devnull)
+
+
+# --- folders that already hold results -------------------------------------------------
+
+
+class StartedError(Exception):
+    """Raised where a command's work would begin: its checks let the folder pass."""
+
+
+def _start(*_args, **_kw):
+    raise StartedError
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_folders_of_another_kind_are_refused(tmp_path, monkeypatch, capsys):
+    """score / reproduce / report refuse a non-empty --out of another kind (exit 2, one
+    line naming what is there, nothing touched); their own kind and --overwrite pass."""
+    import twin.scenarios.reproduce as reproduce_mod
+    import twin.score.run as score_mod
+    from twin.cli.main import dispatch, main
+
+    def line() -> str:
+        return one_line(SimpleNamespace(stderr=capsys.readouterr().err))
+
+    sweep = tmp_path / "sweep"
+    assert main(["sweep", "step", "--grid", "payload_mass=0", "--duration", "0.05",
+                 "--out", str(sweep)]) == 0  # fmt: skip
+    notes = tmp_path / "notes"
+    notes.mkdir()
+    (notes / "notes.txt").write_text("mine")
+    before = _tree(sweep), _tree(notes)
+    capsys.readouterr()
+    cases = [
+        (["score", "--quick", "--out", str(sweep)], "holds no scorecard (a sweep: manifest.json"),
+        (["reproduce", "--out", str(sweep)], "holds no reproduction (a sweep: manifest.json"),
+        (["report", "--out", str(notes)], "holds no report (notes.txt)"),
+    ]
+    for argv, needle in cases:
+        assert main(argv) == 2, argv
+        text = line()
+        assert text.startswith(f"twin {argv[0]}: error: --out ") and needle in text, text
+        assert "give --overwrite" in text
+    assert (_tree(sweep), _tree(notes)) == before  # refused before anything was written
+    card = tmp_path / "card"
+    card.mkdir()
+    (card / "scorecard.json").write_text("{}")
+    assert main(["sweep", "step", "--grid", "payload_mass=0", "--out", str(card)]) == 2
+    assert "is not empty (a scorecard: scorecard.json)" in line()
+    monkeypatch.setattr(score_mod, "run_battery", _start)
+    monkeypatch.setattr(reproduce_mod, "reproduce", _start)
+    for argv in (
+        ["score", "--quick", "--out", str(card)],  # its own kind
+        ["score", "--quick", "--out", str(sweep), "--overwrite"],
+        ["reproduce", "--out", str(notes), "--overwrite"],
+    ):
+        with pytest.raises(StartedError):
+            dispatch(argv)
+
+
+def _frames(data: bytes) -> list[tuple[int, int, int]]:
+    """(offset, kind, length) of each message of an .rrd: after the 12-byte stream header
+    (FourCC, version, options) each message is a u64 kind and a u64 length, then its
+    payload (rerun 0.41's framing; kind 0 ends the stream, the footer follows)."""
+    out, at = [], 12
+    while at + 16 <= len(data):
+        kind, length = struct.unpack_from("<QQ", data, at)
+        out.append((at, kind, length))
+        if kind == 0:
+            break
+        at += 16 + length
+    return out
+
+
+def test_view_refuses_a_recording_damaged_in_the_middle(tmp_path, capfd, monkeypatch):
+    """Header, footer and every indexed chunk intact, one message's frame zeroed in the
+    middle: rerun's stream stops there (and logs it); the footer's index still reads."""
+    from twin.cli.main import main
+    from twin.viz.recording import RRD_FOOTER, RRD_HEADER
+
+    good = tmp_path / "good.rrd"
+    assert main(["run", "step", "--duration", "0.3", "--rrd", str(good)]) == 0
+    data = good.read_bytes()
+    frames = _frames(data)
+    assert frames[-1][1] == 0 and len(frames) > 20  # the framing is as described
+    at, kind, _ = frames[len(frames) // 2]
+    assert kind == 2  # an Arrow message (a chunk)
+    bad = tmp_path / "bad.rrd"
+    bad.write_bytes(data[:at] + bytes(16) + data[at + 16 :])
+    assert bad.read_bytes()[:4] == RRD_HEADER and RRD_FOOTER in bad.read_bytes()[-16:]
+    capfd.readouterr()
+    assert main(["view", str(bad)]) == 2
+    err = capfd.readouterr().err
+    line = one_line(SimpleNamespace(stderr=err))  # rerun's own log lines stay off stderr
+    assert "cannot be read whole: its stream breaks after" in line, line
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["view", str(good)]) == 0  # no display: prints how to serve it
+
+
+def test_long_logs_show_progress_while_read_and_replayed(tmp_path, log_lines, monkeypatch):
+    """twin replay: a bar over the files' MiB (redrawn by the wall-time heartbeat while a
+    log is parsed) and one over the simulated seconds of the replays, both to the end.
+    The read waits until the heartbeat has redrawn its bar from its own thread."""
+    import twin.cli.progress as progress_mod
+    from twin.cli.main import main
+
+    path = tmp_path / "ok.csv"
+    bars, beat = [], threading.Event()
+
+    class Recorder:  # stands in for the tqdm-backed Bar
+        def __init__(self, total, desc, unit, *, enabled=None, delay=0.0):
+            self.total, self.desc, self.unit, self.delay = total, desc, unit, delay
+            self.n, self.notes = 0, []
+            bars.append(self)
+
+        def update(self, done):
+            self.n += done
+
+        def note(self, text):
+            self.notes.append(text)
+            if threading.current_thread() is not threading.main_thread():
+                beat.set()
+
+        def close(self):
+            pass
+
+    def slow_read(p):
+        assert beat.wait(60), "no heartbeat while the log was read"
+        return read_log(p)
+
+    monkeypatch.setattr(progress_mod, "Bar", Recorder)
+    monkeypatch.setattr(logs_mod, "read_log", slow_read)
+    assert main(["replay", str(path)]) == 0
+    reading, replaying = bars
+    assert (reading.desc, reading.unit) == ("twin replay: reading", "MiB")
+    assert reading.total == path.stat().st_size / 2**20 and reading.n == reading.total
+    assert any(n.startswith(f"{path} (") for n in reading.notes)  # the heartbeat's note
+    assert (replaying.desc, replaying.unit) == ("twin replay: replaying", "s")
+    log = read_log(path)
+    assert replaying.total == len(log.t) / log.sample_rate_hz == replaying.n
+    assert reading.delay == replaying.delay == progress_mod.LONG_WALL_S

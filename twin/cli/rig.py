@@ -158,6 +158,7 @@ def replay_all(
             base = sum(spans[:k])
             tick = lambda done, _, b=base, n=g.name: bar(b + done, total, n)  # noqa: E731
             replays.append(replay(g.name, g.log, run, progress=tick))
+            bar(base + spans[k], total, g.name)  # the engine's last call is before the end
     return runs, replays
 
 
