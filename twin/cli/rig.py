@@ -104,9 +104,9 @@ def _reading(paths: Sequence[Path], command: str) -> Iterator[Callable[[int], No
 
 
 def _mib(path: Path) -> float:
-    """The file's size [MiB] (0 if it cannot be read: ``read_log`` reports why)."""
+    """The file's size [MiB], to 0.1 (0 if it cannot be read: ``read_log`` says why)."""
     try:
-        return path.stat().st_size / 2**20
+        return round(path.stat().st_size / 2**20, 1)
     except OSError:
         return 0.0
 
