@@ -386,7 +386,7 @@ def test_long_logs_show_progress_while_read_and_replayed(tmp_path, log_lines, mo
     assert main(["replay", str(path)]) == 0
     reading, replaying = bars
     assert (reading.desc, reading.unit) == ("twin replay: reading", "MiB")
-    assert reading.total == round(path.stat().st_size / 2**20, 1) and reading.n == reading.total
+    assert reading.total == 0.1 == reading.n  # the log's size, rounded up to 0.1 MiB
     assert any(n.startswith(f"{path} (") for n in reading.notes)  # the heartbeat's note
     assert (replaying.desc, replaying.unit) == ("twin replay: replaying", "s")
     log = read_log(path)

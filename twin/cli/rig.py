@@ -11,6 +11,7 @@ import argparse
 import contextlib
 import dataclasses
 import hashlib
+import math
 import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -104,9 +105,9 @@ def _reading(paths: Sequence[Path], command: str) -> Iterator[Callable[[int], No
 
 
 def _mib(path: Path) -> float:
-    """The file's size [MiB], to 0.1 (0 if it cannot be read: ``read_log`` says why)."""
+    """The file's size [MiB] rounded up to 0.1 (0 unreadable: ``read_log`` says why)."""
     try:
-        return round(path.stat().st_size / 2**20, 1)
+        return math.ceil(path.stat().st_size / 2**20 * 10) / 10
     except OSError:
         return 0.0
 
