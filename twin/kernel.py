@@ -33,14 +33,18 @@ first axis unless their docstring says otherwise.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 _LOCK = threading.RLock()  # two threads calling a kernel first compile it once
+_SET_UP = False  # numba's first dispatch in this process is done
+_BLAS_PROBE = "scipy.linalg"  # what numba imports at its first dispatch to find a BLAS
 
 
 class Kernel:
@@ -70,8 +74,34 @@ class Kernel:
 
     def __call__(self, *args: Any) -> Any:
         """Calls the compiled kernel (compiling or loading it the first time)."""
-        compiled = self.compiled if self.compiled is not None else self.compile()
-        return compiled(*args)
+        if self.compiled is None:
+            with _first_dispatch():
+                return self.compile()(*args)
+        return self.compiled(*args)
+
+
+@contextlib.contextmanager
+def _first_dispatch() -> Iterator[None]:
+    """Around a process's first kernel dispatch: numba sets up without importing scipy.
+
+    At its first dispatch numba loads its implementations, and one of them imports
+    ``scipy.linalg`` to look for a BLAS (0.3 to 0.4 s, a third of numba's start-up); no
+    kernel of the twin uses one.  While that runs, ``scipy.linalg`` is marked absent (when
+    no one has imported it yet) and is importable again right after; numba then uses its own
+    loop for ``np.correlate``'s inner product, in this process only.
+    """
+    global _SET_UP
+    if _SET_UP or _BLAS_PROBE in sys.modules:
+        yield
+        return
+    with _LOCK:
+        sys.modules[_BLAS_PROBE] = None  # type: ignore[assignment]
+        try:
+            yield
+        finally:
+            if sys.modules.get(_BLAS_PROBE, 0) is None:
+                del sys.modules[_BLAS_PROBE]
+            _SET_UP = True
 
 
 def _njit(fn: Callable[..., Any]) -> Any:
