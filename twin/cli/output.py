@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.fileio import atomic_path, write_json
+from twin.fileio import FOLDER_MARKERS, atomic_path, write_json
 from twin.plant.config import RATED_TORQUE
 from twin.scenarios.metrics import HEADLINE
 from twin.scenarios.reproduce import Reproduction
@@ -149,7 +149,7 @@ def write_reproduce(rep: Reproduction, out_dir: Path | None, json_path: Path | N
         write_json(json_path, rep.body)
     if out_dir is not None:
         out_dir.mkdir(exist_ok=True)
-        write_json(out_dir / "reproduce.json", rep.body)
+        write_json(out_dir / FOLDER_MARKERS["reproduction"], rep.body)
         for name, done in rep.scenarios.items():
             write_npz(out_dir / f"{name}.npz", run_arrays(done))
         for name, done in rep.scenarios.items():
@@ -161,7 +161,7 @@ def reproduce_files(out_dir: Path) -> list[Path]:
     from twin.scenarios.reproduce import PAPER_SCENARIOS
 
     names = [f"{n}.{ext}" for ext in ("npz", "rrd") for n in PAPER_SCENARIOS]
-    return [out_dir / n for n in ("reproduce.json", *names)]
+    return [out_dir / n for n in (FOLDER_MARKERS["reproduction"], *names)]
 
 
 def format_metrics(done: ScenarioRuns) -> str:

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.fileio import atomic_write, json_safe
+from twin.fileio import FOLDER_MARKERS, atomic_write, json_safe
 
 #: Distinct colours per controller (built-ins fixed; others from the cycle).
 COLORS = {"smc": "#d9541e", "ctc": "#1f6fd1", "pd": "#2e9e4f", "none": "#808080"}
@@ -175,7 +175,7 @@ def write_card(out: Path, card: Mapping[str, Any], rows: Sequence[Mapping[str, A
     written = []
     body = json.dumps(json_safe(card), indent=2, allow_nan=False) + "\n"  # as write_json
     for name, data in (
-        ("scorecard.json", body),
+        (FOLDER_MARKERS["scorecard"], body),
         ("scorecard.md", markdown(card)),
         ("variants.csv", rows_csv(rows)),
         ("variants.jsonl", "".join(json.dumps(json_safe(r), allow_nan=False) + "\n" for r in rows)),
