@@ -64,12 +64,19 @@ def bias(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> tuple[Arra
 
 
 @kernel
-def reduced1(a: float, h22: float, h11c: float, q: float, zd: float, qd: float) -> tuple:
-    """Eq. (39) at one state: (f, b) from the coupling m2 l1 lc2, H22, H11's constant part."""
+def entries1(a: float, h22: float, h11c: float, q: float) -> tuple:
+    """(H21, H11, h) of eq. (37) at one elbow angle; the kernels of eq. (39) share them.
+
+    The arm is the coupling a = m2 l1 lc2, H22 and H11's constant part.
+    """
     ac = a * math.cos(q)
-    h21 = ac + h22
-    h11 = h11c + 2.0 * ac
-    h = a * math.sin(q)
+    return ac + h22, h11c + 2.0 * ac, a * math.sin(q)
+
+
+@kernel
+def reduced1(a: float, h22: float, h11c: float, q: float, zd: float, qd: float) -> tuple:
+    """Eq. (39) at one state: (f, b) from the arm as in :func:`entries1`."""
+    h21, h11, h = entries1(a, h22, h11c, q)
     den = h21 * h21 - h11 * h22  # H21 * (H12 - H11 H22 / H21) = -det H, never 0
     return h * (h11 * zd * zd + h21 * (2.0 * zd + qd) * qd) / den, h21 / den
 
@@ -83,11 +90,8 @@ def reduced_into(arm: Array, q: Array, zd: Array, qd: Array, f: Array, b: Array)
 
 @kernel
 def torque_per_b1(a: float, h22: float, h11c: float, q: float, zd: float, qd: float) -> float:
-    """:func:`torque_per_b` at one state (the arm as in :func:`reduced1`)."""
-    ac = a * math.cos(q)
-    h21 = ac + h22
-    h11 = h11c + 2.0 * ac
-    h = a * math.sin(q)
+    """:func:`torque_per_b` at one state (the arm as in :func:`entries1`)."""
+    h21, h11, h = entries1(a, h22, h11c, q)
     return h * (h11 * zd * zd / h21 + (2.0 * zd + qd) * qd)
 
 
@@ -107,8 +111,12 @@ def arm_rows(p: ArmParams, size: int) -> Array:
     return np.array(rows)
 
 
-def _flat(p: ArmParams, *states: ArrayLike) -> tuple[tuple[int, ...], Array, list[Array]]:
-    """The broadcast shape, the (3, n) arm rows and the n-long states of any-shape inputs."""
+def flat_inputs(p: ArmParams, *states: ArrayLike) -> tuple[tuple[int, ...], Array, list[Array]]:
+    """The broadcast shape, the (3, n) arm rows and the n-long inputs, for a kernel.
+
+    The kernels loop over one axis; this broadcasts the arm and inputs of any shape
+    together and flattens them (the caller reshapes the kernel's output to ``shape``).
+    """
     arrays = np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (p.coupling, p.h22, p.h11_const, *states))
     )
@@ -134,7 +142,7 @@ def reduced(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> tuple[A
         (f [rad/s^2], b [rad/(s^2 N m)]), each of the broadcast shape (numpy floats for
         scalar inputs).
     """
-    shape, arm, (q1, zd1, qd1) = _flat(p, q, zd, qd)
+    shape, arm, (q1, zd1, qd1) = flat_inputs(p, q, zd, qd)
     f, b = np.empty(q1.size), np.empty(q1.size)
     reduced_into(arm, q1, zd1, qd1, f, b)
     return f.reshape(shape)[()], b.reshape(shape)[()]
@@ -145,7 +153,7 @@ def torque_per_b(p: ArmParams, q: ArrayLike, zd: ArrayLike, qd: ArrayLike) -> Ar
 
     Undefined (infinite) where H21 = 0; used by the Sec IV uncertainty torque.
     """
-    shape, arm, (q1, zd1, qd1) = _flat(p, q, zd, qd)
+    shape, arm, (q1, zd1, qd1) = flat_inputs(p, q, zd, qd)
     out = np.empty(q1.size)
     torque_per_b_into(arm, q1, zd1, qd1, out)
     return out.reshape(shape)[()]

@@ -118,6 +118,8 @@ class RigIO:
         self._ordered = (h.z_qpos, h.q_qpos, h.z_dof, h.q_dof) == (0, 1, 0, 1)
         self._true_pos, self._true_vel = frame.true[0:2], frame.true[2:4]
         self._qpos_t, self._qvel_t = views.qpos.T, views.qvel.T
+        # what the Sec IV torque reads each sample: live views, gathered once
+        self._dist_state = (self._q, self._zd, self._qd, frame.u_applied)
         self._faults(faults)
         self._timing(configs, loop_rngs)
         self._effects(configs, torque_max, effect_rngs)
@@ -270,8 +272,7 @@ class RigIO:
         """The Sec IV torque at time ``t`` [s] into the frame and ``qfrc_applied``."""
         fr = self.frame
         self._t.fill(t)
-        state = (self._q, self._zd, self._qd, fr.u_applied)
-        if not uncertainty_into(self._arm, self._t, self.omega, self._amp, state,
+        if not uncertainty_into(self._arm, self._t, self.omega, self._amp, self._dist_state,
                                 self.brake.engaged, self.cap, fr.tau_dist):  # fmt: skip
             fr.tau_dist[~np.isfinite(fr.tau_dist)] = 0.0  # only at H21 = 0 exactly
             cap_torque(fr.tau_dist, self.cap, self.disturbance_capped)

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twin.kernel import kernel
-from twin.plant.dynamics import reduced, torque_per_b1
+from twin.plant.dynamics import flat_inputs, reduced, torque_per_b1
 from twin.plant.params import ArmParams
 
 Array = NDArray[np.float64]
@@ -105,17 +105,13 @@ def uncertainty_torque(
         freq_hz: Frequency of the sine [Hz].
     """
     w = (2.0 * np.pi) * np.asarray(freq_hz, dtype=float)
-    values = [np.asarray(x, dtype=float) for x in (p.coupling, p.h22, p.h11_const)]
-    values += [np.asarray(x, dtype=float) for x in (t, w, amp_f, amp_b, q, zd, qd, u)]
-    arrays = np.broadcast_arrays(*values)
-    a, h22, h11c, t1, w1, af, ab, q1, zd1, qd1, u1 = (
-        np.ascontiguousarray(x).reshape(-1) for x in arrays
+    shape, arm, (t1, w1, af, ab, q1, zd1, qd1, u1) = flat_inputs(
+        p, t, w, amp_f, amp_b, q, zd, qd, u
     )
     tau, free, no_cap = np.empty(t1.size), np.zeros(t1.size, bool), np.full(t1.size, np.inf)
-    arm, amp = np.array([a, h22, h11c]), np.array([af, ab])
-    uncertainty_into(arm, t1, w1, amp, (q1, zd1, qd1, u1), free, no_cap, tau)
+    uncertainty_into(arm, t1, w1, np.array([af, ab]), (q1, zd1, qd1, u1), free, no_cap, tau)
     tau[~np.isfinite(tau)] = 0.0  # only at H21 = 0 exactly
-    return tau.reshape(arrays[0].shape)[()]
+    return tau.reshape(shape)[()]
 
 
 def cap_torque(tau: np.ndarray, cap: np.ndarray, capped: np.ndarray) -> None:
