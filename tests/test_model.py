@@ -246,7 +246,10 @@ def test_parameters_that_make_mujoco_warn_are_refused():
         twin.build_model(twin.PlantConfig(payload_mass=1e30))
 
 
-def test_shoulder_range_without_mujoco_is_the_compiled_one():
+def test_shoulder_range_and_rated_torque_without_mujoco_are_the_compiled_ones():
     from twin.plant.nominal import SHOULDER_RANGE
 
     assert SHOULDER_RANGE == twin.resolve(twin.build_model()).z_range
+    from twin.plant.config import RATED_TORQUE
+
+    assert RATED_TORQUE == twin.resolve(twin.build_model()).torque_max  # the MJCF's, to the bit

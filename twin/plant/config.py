@@ -16,14 +16,16 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from twin.plant.nominal import read_rated_torque
+
 SAMPLE_RATE_HZ = 2900.0  # Sec V.A: "sampling rate of 2.9 kHz"
 ENCODER_COUNTS_PER_REV = 1000  # Sec V.A: 1000 pulses/rev -> 0.006283 rad, no x4 decoding
 TACH_RESOLUTION = 0.0005411  # Sec V.A: rad/s per A/D count at the shoulder
 CONVERTER_BITS = 12  # Sec V.A: 12-bit D/A and A/D on the DT2811-PGH
 DAC_VOLTS = 5.0  # Sec V.A: D/A range +-5.0 V
 MAX_ENCODER_COUNTS = 2**24  # counts per revolution: a 24-bit absolute encoder, the finest sold
-#: The motor's rated joint torque [N m]: the MJCF's ctrlrange 3.5872683 N m x gear 64.
-RATED_TORQUE = 229.585
+#: The motor's rated joint torque [N m]: the MJCF's ctrlrange end x gear (229.585 N m).
+RATED_TORQUE = read_rated_torque()
 MAX_DELAY_SAMPLES = 1000  # a delay line's bound (0.34 s at 2.9 kHz); the paper gives no delay
 DELAYS = ("compute_delay", "shoulder_encoder_delay", "elbow_encoder_delay", "tach_delay")
 #: The brake's rating: the paper gives only its mass (m3 = 2.857 kg).  Assumptions, see

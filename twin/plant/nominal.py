@@ -82,6 +82,14 @@ def read_shoulder_range(path: Path = ROBOT_XML) -> tuple[float, float]:
     raise ValueError(f"{path.name} has no joint named 'shoulder'")
 
 
+def read_rated_torque(path: Path = ROBOT_XML) -> float:
+    """The motor's rated joint torque, gear x ctrlrange's end [N m], without MuJoCo."""
+    for motor in ET.parse(path).getroot().iter("motor"):
+        if motor.get("name") == "motor":
+            return _vector(motor, "gear", "1")[0] * _vector(motor, "ctrlrange", "nan nan")[1]
+    raise ValueError(f"{path.name} has no motor named 'motor'")
+
+
 @functools.cache
 def nominal_params() -> ArmParams:
     """The nominal parameters (read once per process)."""
