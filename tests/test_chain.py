@@ -7,11 +7,14 @@
   pinocchio's forward dynamics (ABA).
 - twin.plant.dynamics (the paper's eqs. (37)-(39)) on the paper's arm, to 1e-12.
 - the paper's eqs. (8)-(9) written out, where H21 is regular.
+- the compiled twin (MuJoCo's ``mj_fullM``, ``mj_rne``) on the paper's arm.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -254,3 +257,29 @@ def test_batch_shapes_and_payload_arrays():
 def test_wrong_joint_count_is_one_line():
     with pytest.raises(ValueError, match=r"^arm 'paper': joint arrays need a last axis of n = 2"):
         chain.mass_matrix(load_arm("paper"), np.zeros((4, 3)))
+
+
+def test_paper_arm_equals_mujoco(ideal_model):
+    """H and C equal the compiled twin's ``mj_fullM`` and ``mj_rne`` (PIN_RTOL, same reason)."""
+    import mujoco
+
+    from twin.plant.mjcf import joint_address
+
+    arm, data = load_arm("paper"), mujoco.MjData(ideal_model)
+    assert [joint_address(ideal_model, name) for name in arm.names] == [(0, 0), (1, 1)]
+    theta, thetad = states(arm, seed=6)
+    h, c = np.empty((STATES, 2, 2)), np.empty((STATES, 2))
+    for k in range(STATES):
+        data.qpos[:], data.qvel[:] = theta[k], thetad[k]
+        mujoco.mj_forward(ideal_model, data)
+        mujoco.mj_fullM(ideal_model, data, h[k])
+        mujoco.mj_rne(ideal_model, data, 0, c[k])
+    assert worst(chain.mass_matrix(arm, theta), h, norm(h)) <= PIN_RTOL
+    assert worst(chain.bias(arm, theta, thetad), c, norm(c)) <= PIN_RTOL
+
+
+def test_imports_without_mujoco():
+    """Controllers may import it: numpy only."""
+    code = "import sys, twin.plant.chain; print('mujoco' in sys.modules, 'numba' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
