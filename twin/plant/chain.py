@@ -12,7 +12,7 @@ arm feels gravity g = (0, -9.81) m/s^2 in its plane; a horizontal one none.
 - :func:`mass_matrix`: H = sum_points m J_v^T J_v + sum_links I J_w^T J_w, in closed form.
   Column j of a point's J_v is z x (x - p_j) for the joints j at or inboard of its link
   (p_j: joint j's position), so H_jk = sum_points m (x - p_j).(x - p_k) + sum_links I over
-  the points and links outboard of both j and k.
+  the points and links carried by both joints j and k (links i >= max(j, k)).
 - :func:`bias`: C, Coriolis, centripetal and gravity, by a recursive Newton-Euler pass at
   zero joint acceleration (C = tau at theta'' = 0): a forward pass gives every point's
   acceleration, which at theta'' = 0 is centripetal only, a = -sum_segments l phi'^2 e(phi);
@@ -33,6 +33,7 @@ Every function takes a leading batch shape (...) and loops only over the n joint
 
 Example::
 
+    import numpy as np
     from twin.plant.arm import load_arm
     from twin.plant import chain
 
