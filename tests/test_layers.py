@@ -205,7 +205,7 @@ def test_an_upward_import_is_named(module, source, expected):
         ("twin.score.run", "from twin.sweeps.run import run_group\nfrom twin.viz import report"),
         ("twin.cli.main", "def f():\n    from twin.scenarios.env import load\n"),
         ("twin.__main__", "from twin.cli.main import main\n"),
-        ("twin.plant.nominal", "from twin.models import ROBOT_XML\nimport numpy\n"),
+        ("twin.plant.nominal", "from twin.models import MODELS_DIR\nimport numpy\n"),
     ],
 )
 def test_a_downward_import_passes(module, source):

@@ -7,11 +7,14 @@ import math
 import numpy as np
 import pytest
 
-import models
 import twin
+from twin.models import MODELS_DIR
+from twin.plant.arm import load_arm
 from twin.plant.mjcf import joint_address
 
 from .conftest import FnController
+
+PAPER_TOML = MODELS_DIR / "paper.toml"
 
 
 def run(seed: int):
@@ -104,17 +107,17 @@ def test_unknown_joint_name():
         joint_address(twin.build_model(), "wrist")
 
 
-def test_unreadable_or_wrong_model_file(tmp_path):
-    with pytest.raises(ValueError, match="unreadable"):
-        twin.build_model(path=tmp_path / "missing.xml")
-    bad = tmp_path / "bad.xml"
-    bad.write_text(models.ROBOT_XML.read_text().replace('name="elbow"', 'name="forearm"'))
-    with pytest.raises(ValueError, match="no joint named 'elbow'"):
-        twin.build_model(path=bad)
+def test_unreadable_or_wrong_arm_file(tmp_path):
+    with pytest.raises(ValueError, match="neither a shipped arm"):
+        load_arm(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(PAPER_TOML.read_text().replace('kind = "passive"', 'kind = "free"'))
+    with pytest.raises(ValueError, match=r"joint\[1\]\.kind: must be one of motor, passive"):
+        load_arm(bad)
 
 
-def test_negative_mass_in_mjcf_is_rejected(tmp_path):
-    bad = tmp_path / "neg.xml"
-    bad.write_text(models.ROBOT_XML.read_text().replace('mass="0.836"', 'mass="-0.836"'))
-    with pytest.raises(ValueError, match="mass"):
-        twin.build_model(path=bad)
+def test_negative_mass_in_description_is_rejected(tmp_path):
+    bad = tmp_path / "neg.toml"
+    bad.write_text(PAPER_TOML.read_text().replace("mass = 0.836", "mass = -0.836"))
+    with pytest.raises(ValueError, match=r"link\[1\]\.mass: must be positive"):
+        load_arm(bad)

@@ -108,7 +108,7 @@ def test_dynamics_accept_batches(nominal_params):
 
 
 def test_every_element_is_named():
-    model = mujoco.MjModel.from_xml_path(str(models.SCENE_XML))
+    model = mujoco.MjModel.from_xml_path(str(models.PAPER_XML))
     kinds = {
         mujoco.mjtObj.mjOBJ_BODY: model.nbody,
         mujoco.mjtObj.mjOBJ_JOINT: model.njnt,
@@ -137,11 +137,11 @@ def test_every_element_is_named():
         assert mujoco.mj_name2id(model, kind, name) >= 0, name
 
 
-def test_robot_file_is_robot_only_and_axes_vertical():
-    robot = mujoco.MjModel.from_xml_path(str(models.ROBOT_XML))
-    assert robot.ncam == 0 and robot.nlight == 0
-    assert mujoco.mj_name2id(robot, mujoco.mjtObj.mjOBJ_GEOM, "floor") < 0
-    np.testing.assert_array_equal(robot.jnt_axis, [[0, 0, 1], [0, 0, 1]])
+def test_generated_file_is_self_contained_and_axes_vertical():
+    model = mujoco.MjModel.from_xml_path(str(models.PAPER_XML))
+    assert model.ncam == 2 and model.nlight == 1
+    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor") >= 0
+    np.testing.assert_array_equal(model.jnt_axis, [[0, 0, 1], [0, 0, 1]])
 
 
 def test_motor_gear_and_rating():
@@ -213,7 +213,7 @@ def test_mjcf_ships_as_package_data(tmp_path: Path):
         ],
         check=True,
     )
-    assert (target / "twin" / "models" / "scene.xml").is_file()
+    assert (target / "twin" / "models" / "paper.toml").is_file()
     assert (target / "twin" / "models" / "passive_arm.xml").is_file()
     assert (target / "twin" / "controllers" / "passive.py").is_file()
     # one import name only: no generic top-level packages that collide with other projects
@@ -224,7 +224,7 @@ def test_mjcf_ships_as_package_data(tmp_path: Path):
     ) == ["twin"]
     code = (
         "import mujoco\n"
-        "from twin.models import SCENE_XML\n"
+        "from twin.models import PAPER_XML as SCENE_XML\n"
         "import importlib.util as u\n"
         "assert u.find_spec('controllers') is None and u.find_spec('models') is None\n"
         "m = mujoco.MjModel.from_xml_path(str(SCENE_XML)); print(SCENE_XML)"

@@ -149,7 +149,7 @@ def test_wheel_holds_every_module_and_data_file_and_nothing_else(dists):
     assert package == expected, (
         f"missing {sorted(expected - package)}, unexpected {sorted(package - expected)}"
     )
-    assert "twin/calibration/__init__.py" in package and "twin/models/scene.xml" in package
+    assert "twin/calibration/__init__.py" in package and "twin/models/paper.toml" in package
 
 
 def test_sdist_holds_the_sources_data_files_tests_and_docs(dists):

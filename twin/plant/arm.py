@@ -22,6 +22,7 @@ Example::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import math
 import tomllib
@@ -36,7 +37,7 @@ KINDS = ("motor", "passive")
 GRAVITY = 9.81  # m/s^2: a vertical arm's gravity, in its plane toward -y
 MAX_JOINTS = 6  # the largest n the twin is tested for (docs/arms.md)
 
-TOP_KEYS = ("format", "name", "plane", "steer", "joint", "link")
+TOP_KEYS = ("format", "name", "model_name", "plane", "steer", "joint", "link")
 COMMON_JOINT_KEYS = ("name", "kind", "range_deg", "encoder_counts")
 MOTOR_KEYS = (
     "gear",
@@ -149,6 +150,7 @@ class Arm:
         steer: Names of the n - r motor joints z that steer the passive joints.
         joints: The n joints.
         links: The n links (link i carried by joint i).
+        model_name: The MJCF model's name (default: ``name``).
         source: The file read, or None (built in code).
         sha256: sha256 of the file's bytes ("" when built in code).
     """
@@ -158,6 +160,7 @@ class Arm:
     steer: tuple[str, ...]
     joints: tuple[Joint, ...]
     links: tuple[Link, ...]
+    model_name: str = ""
     source: Path | None = None
     sha256: str = ""
 
@@ -210,6 +213,12 @@ class Arm:
 def arm_names() -> list[str]:
     """The shipped descriptions' names (``models/*.toml``), sorted."""
     return sorted(p.stem for p in MODELS_DIR.glob("*.toml"))
+
+
+@functools.cache
+def paper_arm() -> Arm:
+    """The paper's arm, ``models/paper.toml`` (read once per process; the default everywhere)."""
+    return load_arm("paper")
 
 
 def arm_path(name_or_path: str | Path) -> Path:
@@ -423,6 +432,7 @@ def parse_arm(table: dict[str, Any], *, source: Path | None = None, sha256: str 
         raise where.fail("link", f"need one [[link]] per joint ({len(joints)})")
     arm = Arm(
         name=name,
+        model_name=_text(where, "model_name", table.get("model_name", name)),
         plane=plane,
         steer=_steer(where, table.get("steer")),
         joints=tuple(_joint(where, i, t) for i, t in enumerate(joints)),

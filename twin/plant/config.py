@@ -1,10 +1,11 @@
-"""Configuration of the plant around the MJCF: I/O board, sensors, brake timing, options.
+"""Configuration of the plant around the model: I/O board, sensors, brake timing, options.
 
-Physical parameters of the arm live in the MJCF only (see ``twin.plant.params``); this module
-holds what the MJCF cannot express: the DT2811 board's converters (Sec V.A), the encoder
-resolution, the elbow-rate filter, the brake's latencies and torque rating, friction
-switches and the Sec IV uncertainty.  Every default is documented in docs/assumptions.md
-with its source.
+Physical parameters of the arm live in its description only (``models/paper.toml``, read by
+``twin.plant.arm``); so do the numbers of its converters, encoders, motor rating and brake
+that the defaults below take (read from the paper's description, not typed again).  This
+module holds what the description does not carry: the sample rate, the D/A's volts, the
+elbow-rate filter, friction switches and the Sec IV uncertainty.  Every default is
+documented in docs/assumptions.md with its source.
 
 ``ideal=True`` switches every sensor, converter, filter, latency and friction effect off:
 the controller sees the true state, the motor applies the commanded torque exactly, and the
@@ -16,28 +17,36 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from twin.plant.nominal import read_rated_torque
+from twin.plant.arm import paper_arm
+
+_SHOULDER, _ELBOW = paper_arm().joints  # the paper's motor joint and its braked passive joint
 
 SAMPLE_RATE_HZ = 2900.0  # Sec V.A: "sampling rate of 2.9 kHz"
-ENCODER_COUNTS_PER_REV = 1000  # Sec V.A: 1000 pulses/rev -> 0.006283 rad, no x4 decoding
-TACH_RESOLUTION = 0.0005411  # Sec V.A: rad/s per A/D count at the shoulder
-CONVERTER_BITS = 12  # Sec V.A: 12-bit D/A and A/D on the DT2811-PGH
+#: Sec V.A: 1000 pulses/rev -> 0.006283 rad, no x4 decoding (models/paper.toml).
+ENCODER_COUNTS_PER_REV = _SHOULDER.encoder_counts
+#: Sec V.A: rad/s per A/D count at the shoulder (models/paper.toml).
+TACH_RESOLUTION = _SHOULDER.tach_resolution
+#: Sec V.A: 12-bit D/A and A/D on the DT2811-PGH (models/paper.toml's dac_bits).
+CONVERTER_BITS = _SHOULDER.dac_bits
 DAC_VOLTS = 5.0  # Sec V.A: D/A range +-5.0 V
 MAX_ENCODER_COUNTS = 2**24  # counts per revolution: a 24-bit absolute encoder, the finest sold
-#: The motor's rated joint torque [N m]: the MJCF's ctrlrange end x gear (229.585 N m).
-RATED_TORQUE = read_rated_torque()
+#: The motor's rated joint torque [N m]: models/paper.toml's rated_torque (229.585 N m).
+RATED_TORQUE = _SHOULDER.rated_torque
 MAX_DELAY_SAMPLES = 1000  # a delay line's bound (0.34 s at 2.9 kHz); the paper gives no delay
 DELAYS = ("compute_delay", "shoulder_encoder_delay", "elbow_encoder_delay", "tach_delay")
 #: The brake's rating: the paper gives only its mass (m3 = 2.857 kg).  Assumptions, see
 #: docs/assumptions.md: a spring-applied electromagnetic brake of about 3 kg holds some
 #: 16-32 N m in catalogues; the twin takes the low end.  Dynamic (slip) torque is 70-85 %
-#: of static in catalogues (0.8 in the usual sizing rule); the twin takes 0.75.
-BRAKE_HOLDING_TORQUE = 16.0  # N m, static
-BRAKE_KINETIC_RATIO = 0.75  # kinetic / static torque
+#: of static in catalogues (0.8 in the usual sizing rule); the twin takes 0.75.  Both, and
+#: the latencies (20 ms engage, 10 ms release), are models/paper.toml's.
+BRAKE_HOLDING_TORQUE = _ELBOW.brake_holding_torque  # N m, static
+BRAKE_KINETIC_RATIO = _ELBOW.brake_kinetic_ratio  # kinetic / static torque
+BRAKE_ENGAGE_LATENCY = _ELBOW.brake_engage_latency  # s
+BRAKE_RELEASE_LATENCY = _ELBOW.brake_release_latency  # s
 #: Re-lock slip rate [rad/s]: about one control period of kinetic deceleration of the
 #: elbow (T_k / I_eff / 2900 Hz = 0.17-0.22 rad/s), below which a slip cannot be resolved.
 BRAKE_RELOCK_RATE = 0.25
-#: Factors on the MJCF's link inertials (model inaccuracies; 1: Table 1).
+#: Factors on the links' inertials (model inaccuracies; 1: Table 1).
 SCALES = ("m1_scale", "m2_scale", "I1_scale", "I2_scale", "lc1_scale", "lc2_scale")
 #: Torque pulses (off by default): one per second per joint on average, Gaussian in time
 #: with a 20 ms standard deviation - a push by hand lasts some 50-100 ms (an assumption,
@@ -55,10 +64,10 @@ class PlantConfig:
         sample_rate_hz: Control/sampling rate [Hz].
         substeps: Physics steps per control period (positive integer).
         payload_mass: Payload mass at the payload body [kg] (0 = nominal arm).
-        payload_distance: Elbow to payload [m] along link 2; None keeps the MJCF's (the tip).
+        payload_distance: Elbow to payload [m] along link 2; None keeps the tip.
         friction: Harmonic-drive friction at the shoulder on/off.
-        friction_viscous: Viscous coefficient [N m s/rad]; None keeps the MJCF's damping.
-        friction_coulomb: Coulomb level [N m]; None keeps the MJCF's frictionloss.
+        friction_viscous: Viscous coefficient [N m s/rad]; None keeps the description's.
+        friction_coulomb: Coulomb level [N m]; None keeps the description's.
         encoder_counts: Encoder counts per revolution on both joints.
         tach_resolution: Tachometer A/D resolution at the shoulder [rad/s per count].
         tach_noise_std: Gaussian noise on the tachometer voltage, in rad/s, before the A/D.
@@ -83,7 +92,7 @@ class PlantConfig:
         uncertainty_b: Amplitude on b (0.2 in the paper).
         uncertainty_hz: Frequency of the sin term [Hz] (sin 6 pi t -> 3 Hz).
         uncertainty_cap: Bound on abs(disturbance torque) [N m]; None: the motor's rated
-            joint torque from the MJCF (229.585 N m).  Near the elbow's singularity the
+            joint torque from the description (229.585 N m).  Near the elbow's singularity the
             Sec IV torque f / b grows without bound; capped samples are counted.
         compute_delay: Computation delay [samples]: the command computed from sample k is
             applied from sample k + d (the D/A outputs 0 before the first one arrives).
@@ -94,7 +103,7 @@ class PlantConfig:
         overrun_probability: Chance per sample that the loop overruns: the sample's D/A
             update is missed and the previous command is held (drawn from a generator of
             its own, seeded from the run's seed).
-        m1_scale, m2_scale: Factors on the MJCF masses of link 1 and link 2 (a model
+        m1_scale, m2_scale: Factors on the masses of link 1 and link 2 (a model
             inaccuracy the controller, which keeps the nominal model, does not know).
         I1_scale, I2_scale: Factors on the links' inertias about their centres of mass.
         lc1_scale, lc2_scale: Factors on the distances of the links' centres of mass from
@@ -133,8 +142,8 @@ class PlantConfig:
     converter_bits: int = CONVERTER_BITS
     dac_volts: float = DAC_VOLTS
     velocity_filter_hz: float = 25.0
-    brake_engage_latency: float = 0.02
-    brake_release_latency: float = 0.01
+    brake_engage_latency: float = BRAKE_ENGAGE_LATENCY
+    brake_release_latency: float = BRAKE_RELEASE_LATENCY
     brake_holding_torque: float = BRAKE_HOLDING_TORQUE
     brake_kinetic_ratio: float = BRAKE_KINETIC_RATIO
     brake_relock_rate: float = BRAKE_RELOCK_RATE

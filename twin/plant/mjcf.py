@@ -1,24 +1,23 @@
-"""Builds the MuJoCo model from the MJCF for a :class:`PlantConfig`, and resolves names once.
+"""Builds the MuJoCo model of an arm for a :class:`PlantConfig`, and resolves names once.
 
-The MJCF (``models/scene.xml`` including ``models/passive_arm.xml``) is the model; this
-module only applies the config's overrides (timestep, payload, friction) through
-``mujoco.MjSpec`` and looks up every element the twin uses by its name.
+The generator (``twin.plant.generate``: the description ``models/paper.toml`` for the paper's
+arm, whose output is ``models/passive_arm.xml``) makes the model; this module only applies
+the config's overrides (timestep, payload, friction, link factors) to its ``mujoco.MjSpec``
+and looks up every element the twin uses by its name.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import warnings
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from twin.models import SCENE_XML
+from twin.plant.arm import Arm, paper_arm
 from twin.plant.config import PlantConfig
+from twin.plant.generate import arm_spec
 from twin.plant.params import ArmParams, combine_link
-
-JOINTS = ("shoulder", "elbow")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,62 +100,36 @@ def resolve(model: mujoco.MjModel) -> Handles:
     )
 
 
-def parse_mjcf(path: str | Path = SCENE_XML) -> mujoco.MjSpec:
-    """Parses an MJCF file into a spec.
-
-    Raises:
-        ValueError: The file cannot be read or parsed (names the path).
-    """
-    try:
-        return mujoco.MjSpec.from_file(str(path))
-    except Exception as exc:  # mujoco raises a plain ValueError/Exception with a long text
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ValueError(f"model file {str(path)!r} is unreadable: {first}") from exc
-
-
 def build_model(
-    config: PlantConfig | None = None, path: str | Path = SCENE_XML, *, joint_limits: bool = True
+    config: PlantConfig | None = None, *, arm: Arm | None = None, joint_limits: bool = True
 ) -> mujoco.MjModel:
-    """Compiles the arm for ``config``.
+    """Compiles an arm for ``config``: the generator's spec (one path for every arm), overridden.
 
-    Applies: timestep = 1 / (sample_rate * substeps); the factors on the links' masses,
-    inertias and centre-of-mass distances; payload mass and distance; the shoulder's
-    friction (MJCF values, overridden, or zero when friction is off).
+    Applies: timestep = 1 / (sample_rate * substeps); the factors on link 1's and link 2's
+    masses, inertias and centre-of-mass distances; payload mass and distance; every motor
+    joint's friction (the description's values, the config's where set, or zero when
+    friction is off).
 
     Args:
         config: Plant options (default: realistic ``PlantConfig()``).
-        path: The scene MJCF.
-        joint_limits: Keep the shoulder's sweep limit (False: free rotation, for
-            conservation tests that run longer than the sweep allows).
+        arm: The description (default: the paper's arm, ``models/paper.toml``).
+        joint_limits: Keep the joints' stops (False: free rotation, for conservation tests
+            that run longer than the sweep allows).
 
     Returns:
         The compiled model.
 
     Raises:
-        ValueError: Unreadable file, missing names, or invalid config values.
+        ValueError: Invalid config values (MuJoCo warns or refuses to compile).
     """
     config = config or PlantConfig()
-    spec = parse_mjcf(path)
+    arm = arm or paper_arm()
+    spec = arm_spec(arm)
     spec.option.timestep = config.timestep
-    names = {j.name for j in spec.joints}
-    for name in JOINTS:
-        if name not in names:
-            raise ValueError(f"model file {str(path)!r} has no joint named {name!r}")
-    active = spec.joint("shoulder")
-    if not joint_limits:
-        active.limited = mujoco.mjtLimited.mjLIMITED_FALSE
-    if not config.use_friction:
-        active.damping = [0.0, 0.0, 0.0]  # MuJoCo 4: damping is a polynomial (linear, ...)
-        active.frictionloss = 0.0
-    else:
-        if config.friction_viscous is not None:
-            active.damping = [config.friction_viscous, 0.0, 0.0]
-        if config.friction_coulomb is not None:
-            active.frictionloss = config.friction_coulomb
+    for joint in arm.joints:
+        _override_joint(spec.joint(joint.name), joint.is_motor, config, joint_limits)
     _scale_links(spec, config)
     payload = spec.body("payload")
-    if payload is None:
-        raise ValueError(f"model file {str(path)!r} has no body named 'payload'")
     if config.payload_distance is not None:
         payload.pos = [config.payload_distance, 0.0, payload.pos[2]]
     if config.payload_mass > 0.0:
@@ -169,15 +142,32 @@ def build_model(
         try:
             model = spec.compile()
         except Exception as exc:
-            raise ValueError(f"model file {str(path)!r} does not compile: {exc}") from exc
+            raise ValueError(f"arm {arm.name!r} does not compile: {exc}") from exc
     if caught:  # e.g. a singular inertia: the run would be nonsense, refuse the parameters
         text = str(caught[0].message).split(". Check model")[0]
         raise ValueError(
             f"the plant parameters make MuJoCo warn: {text} (payload "
             f"{config.payload_mass:g} kg, distance {config.payload_distance})"
         )
-    resolve(model)  # fail early on missing names
     return model
+
+
+def _override_joint(
+    hinge: mujoco.MjsJoint, motor: bool, config: PlantConfig, joint_limits: bool
+) -> None:
+    """The config's changes to one joint: stops off, a motor joint's friction."""
+    if not joint_limits:
+        hinge.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+    if not motor:
+        return
+    if not config.use_friction:
+        hinge.damping = [0.0, 0.0, 0.0]  # MuJoCo 4: damping is a polynomial (linear, ...)
+        hinge.frictionloss = 0.0
+    else:
+        if config.friction_viscous is not None:
+            hinge.damping = [config.friction_viscous, 0.0, 0.0]
+        if config.friction_coulomb is not None:
+            hinge.frictionloss = config.friction_coulomb
 
 
 def shoulder_friction(config: PlantConfig | None = None) -> tuple[float, float]:
@@ -226,7 +216,7 @@ def arm_params(model: mujoco.MjModel) -> ArmParams:
     theorem.  With the default payload of 0 kg this returns Table 1 exactly.
 
     Args:
-        model: A model compiled from ``models/passive_arm.xml`` (or the scene).
+        model: The paper's compiled model (``build_model``, or ``models/passive_arm.xml``).
 
     Returns:
         The arm's parameters.

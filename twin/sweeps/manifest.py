@@ -47,14 +47,15 @@ def spec_hash(spec: SweepSpec) -> str:
 
 
 def model_hash() -> str:
-    """SHA-256 of the MJCF text: ``models/scene.xml`` then ``models/passive_arm.xml``.
+    """SHA-256 of the model's files: ``models/paper.toml`` then ``models/passive_arm.xml``.
 
-    The files as shipped; what a run changes in them (``PlantConfig``) is in the spec.
+    The description and the MJCF generated from it, as shipped; what a run changes
+    (``PlantConfig``) is in the spec.
     """
-    from twin.models import ROBOT_XML, SCENE_XML
+    from twin.models import MODELS_DIR, PAPER_XML
 
     digest = hashlib.sha256()
-    for path in (SCENE_XML, ROBOT_XML):
+    for path in (MODELS_DIR / "paper.toml", PAPER_XML):
         digest.update(Path(path).read_bytes())
     return digest.hexdigest()
 
@@ -221,7 +222,7 @@ class SweepFolder:
             "status": "running",
             "versions": versions(),
             "model_sha256": model_hash(),
-            "model_hashed": "MJCF text of models/scene.xml + models/passive_arm.xml",
+            "model_hashed": "text of models/paper.toml + models/passive_arm.xml",
             "spec_sha256": spec_hash(spec),
             "spec": canonical(spec),
             "draw_scheme": DRAW_SCHEME,
