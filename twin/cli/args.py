@@ -135,6 +135,7 @@ toml_file, rrd_file, plant_file = existing("sweep"), existing("recording"), exis
 log_file = existing("log")
 json_out, npz_out, rrd_out = (out_file_named(s) for s in (".json", ".npz", ".rrd"))
 plant_out = out_file_named(".toml")
+xml_out = out_file_named(".xml")
 
 
 def fraction(text: str) -> float:

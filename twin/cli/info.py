@@ -1,4 +1,4 @@
-"""``twin list`` and ``twin view``: what the twin has, and opening what it wrote."""
+"""``twin list`` and ``twin view``: what the twin has (arms too), and opening what it wrote."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from twin.cli.exits import fail_usage
 
 
 def list_command(_: argparse.Namespace) -> int:
-    """``twin list``: scenarios, controllers and faults, one line each."""
+    """``twin list``: scenarios, controllers, faults and arms, one line each."""
     from twin.rig.faults import SYNTAX, catalogue
     from twin.scenarios.controllers import BUILTINS
     from twin.scenarios.registry import SCENARIOS
@@ -33,7 +33,19 @@ def list_command(_: argparse.Namespace) -> int:
     )
     for line in catalogue():
         print(f"  {line}")
+    print("arms (--arm is a later step; twin arm NAME|FILE describes one, docs/arms.md):")
+    for line in arm_lines():
+        print(f"  {line}")
     return 0
+
+
+def arm_lines() -> list[str]:
+    """One line per shipped arm: name, n, r, plane."""
+    from twin.plant.arm import arm_names, load_arm
+
+    arms = [load_arm(name) for name in arm_names()]
+    width = max(len(a.name) for a in arms)
+    return [f"{a.name:{width}s} n = {a.n}, r = {a.r}, {a.plane}" for a in arms]
 
 
 def view_command(args: argparse.Namespace) -> int:

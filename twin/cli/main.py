@@ -2,9 +2,9 @@
 
 The parser is ``twin.cli.parser``; each command's handler is in its module (``info``: list,
 view; ``run``: run, export-log; ``reproduce``: reproduce, report; ``sweep``; ``score``;
-``rig``: replay, calibrate); what several share is in ``common``.  Exit statuses and the one
-line that reports a failure are ``twin.cli.exits``'s (0 done, 1 the simulation failed or an
-internal error, 2 bad usage, 3 an output could not be written, 130 interrupted, 143
+``rig``: replay, calibrate; ``arm``); what several share is in ``common``.  Exit statuses and
+the one line that reports a failure are ``twin.cli.exits``'s (0 done, 1 the simulation failed
+or an internal error, 2 bad usage, 3 an output could not be written, 130 interrupted, 143
 terminated).  No exception ends in a traceback.
 """
 
@@ -18,7 +18,7 @@ import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from twin.cli import info, reproduce, rig, run, score, sweep
+from twin.cli import arm, info, reproduce, rig, run, score, sweep
 from twin.cli.exits import NamedStdout, fail_usage, failed, on_sigterm
 from twin.cli.parser import build_parser
 from twin.fileio import check_file, check_writable, folder_contents
@@ -36,6 +36,7 @@ HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "export-log": run.export_log_command,
     "replay": rig.replay_command,
     "calibrate": rig.calibrate_command,
+    "arm": arm.arm_command,
 }
 
 
@@ -43,7 +44,11 @@ def outputs(args: argparse.Namespace) -> tuple[list[tuple[str, Path]], list[Path
     """The files a command writes, as (option, path), and the folders it writes into."""
     from twin.cli.output import reproduce_files
 
-    files = [(f"--{o}", getattr(args, o)) for o in ("json", "npz", "rrd") if getattr(args, o, None)]
+    files = [
+        (f"--{o}", getattr(args, o))
+        for o in ("json", "npz", "rrd", "mjcf")
+        if getattr(args, o, None)
+    ]
     for dest in ("log_out", "plant_out"):
         if getattr(args, dest, None):
             files.append(("--out", getattr(args, dest)))

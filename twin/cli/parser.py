@@ -32,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     _replay_parser(sub)
     _calibrate_parser(sub)
     _report_parser(sub)
+    _arm_parser(sub)
     view = sub.add_parser("view", help="open a recording (native viewer, or how to serve it)")
     view.add_argument("file", type=args_t.rrd_file, help="a .rrd file")
     return parser
@@ -91,6 +92,17 @@ def _reproduce_parser(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("--json", type=args_t.json_out, help="write scenarios and claims as JSON")
     rep.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
     overwrite_option(rep, "reproduction")
+
+
+def _arm_parser(sub: argparse._SubParsersAction) -> None:
+    arm = sub.add_parser(
+        "arm", help="check an arm description, print it, write its MJCF (docs/arms.md)"
+    )
+    arm.add_argument("arm", metavar="NAME|FILE", help="a shipped arm (see twin list) or a .toml")
+    arm.add_argument(
+        "--mjcf", type=args_t.xml_out, help="write the generated model (robot + scene) as MJCF"
+    )
+    arm.add_argument("--json", type=args_t.json_out, help="write the summary as JSON")
 
 
 def _report_parser(sub: argparse._SubParsersAction) -> None:

@@ -255,6 +255,11 @@ def load_arm(name_or_path: str | Path = "paper") -> Arm:
     return parse_arm(table, source=path, sha256=hashlib.sha256(data).hexdigest())
 
 
+def arm_error(arm: Arm, key: str, why: str) -> ValueError:
+    """The one-line refusal ``arm file 'F': KEY: why`` of a loaded description."""
+    return _Where(arm.source).fail(key, why)
+
+
 class _Where:
     """Builds the messages of one file: ``arm file 'F': KEY: why``."""
 

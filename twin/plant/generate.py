@@ -68,10 +68,13 @@ Example::
 
 from __future__ import annotations
 
+import itertools
+
 import mujoco
 import numpy as np
 
-from twin.plant.arm import GRAVITY, Arm, Joint, Link
+from twin.plant.arm import GRAVITY, Arm, Joint, Link, arm_error
+from twin.plant.config import PlantConfig
 
 BASE_HEIGHT = 0.5  # m: the arm's plane above the floor
 LINK_RISE = 0.04  # m: link i's capsule drawn this far above link i - 1's
@@ -80,7 +83,8 @@ STOP_SOLREF = (0.0004, 1.0)  # s, -: a stiff, critically damped hard stop
 STOP_SOLIMP = (0.99, 0.99, 0.001, 0.5, 2.0)
 BRAKE_SOLREF = (0.002, 1.0)  # s, -: the brake's lock and its slip friction
 BRAKE_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
-TIMESTEP = 1.0 / (2900.0 * 4)  # s: Sec V.A's 2.9 kHz, four RK4 steps per period
+#: s: Sec V.A's 2.9 kHz, four RK4 steps per period (the twin's default PlantConfig).
+TIMESTEP = PlantConfig().timestep
 #: Smallest singular value of H21 (rows q_pas, columns z of MuJoCo's mass matrix) relative
 #: to the mass matrix's largest below which the passive joints cannot be steered: b of
 #: eq. (10) then amplifies a rounding error of the torque by more than 1e6.
@@ -113,8 +117,19 @@ def arm_spec(arm: Arm) -> mujoco.MjSpec:
 
 
 def arm_model(arm: Arm) -> mujoco.MjModel:
-    """The compiled model of a description, at the default timestep :data:`TIMESTEP`."""
-    return arm_spec(arm).compile()
+    """The compiled model of a description, at the default timestep :data:`TIMESTEP`.
+
+    Raises:
+        ValueError: One line naming the file and the key: MuJoCo refuses the model, or H21
+            is singular at the start state (:func:`check_start`).
+    """
+    try:
+        model = arm_spec(arm).compile()
+    except Exception as exc:  # mujoco raises a plain ValueError/Exception with a long text
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise arm_error(arm, "joint", f"MuJoCo does not compile the model: {first}") from None
+    check_start(model, arm)
+    return model
 
 
 def _defaults(spec: mujoco.MjSpec) -> None:
@@ -258,36 +273,90 @@ def _brake(spec: mujoco.MjSpec, joint: Joint) -> None:
     )
 
 
-def h21(model: mujoco.MjModel, arm: Arm, qpos: np.ndarray) -> tuple[np.ndarray, float]:
-    """H21 of eq. (2) at one configuration: rows q_pas, columns z of the mass matrix.
+def _mass_matrix(model: mujoco.MjModel, data: mujoco.MjData, qpos: np.ndarray) -> np.ndarray:
+    """MuJoCo's joint-space mass matrix at ``qpos`` (shape (n,) [rad]), shape (n, n)."""
+    data.qpos[:] = qpos
+    mujoco.mj_fwdPosition(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    return full
+
+
+def h21_sigma(
+    model: mujoco.MjModel, arm: Arm, qpos: np.ndarray, data: mujoco.MjData | None = None
+) -> tuple[float, float]:
+    """Smallest singular value of H21 of eq. (2) at one configuration, and |M|.
+
+    H21 is the block of rows q_pas, columns z of the mass matrix: how the steering joints'
+    accelerations reach the passive joints.
 
     Args:
         model: The arm's compiled model (:func:`arm_model`).
         arm: Its description (for the partition).
         qpos: Joint angles, shape (n,) [rad].
+        data: Scratch ``MjData`` of ``model`` (default: a new one).
 
     Returns:
-        The (n - r, n - r) block [kg m^2] and the mass matrix's largest singular value
-        (its 2-norm) [kg m^2].
+        (smallest singular value of the (n - r, n - r) block, the mass matrix's largest
+        singular value), both [kg m^2].
+    """
+    full = _mass_matrix(model, data or mujoco.MjData(model), qpos)
+    block = full[np.ix_(arm.passive_index, arm.steer_index)]
+    return float(np.linalg.svd(block, compute_uv=False).min()), float(np.linalg.norm(full, 2))
+
+
+def check_start(model: mujoco.MjModel, arm: Arm) -> None:
+    """Refuses an arm whose H21 is singular at the start state (all joints at 0).
+
+    Raises:
+        ValueError: One line naming the file and ``steer``: the smallest singular value is
+            below :data:`H21_SINGULAR` x |M|.
+    """
+    sigma, norm = h21_sigma(model, arm, np.zeros(model.nq))
+    if sigma < H21_SINGULAR * norm:
+        raise arm_error(
+            arm,
+            "steer",
+            f"H21 singular at the start state (all joints at 0): smallest singular value "
+            f"{sigma:.3g} kg m^2 < {H21_SINGULAR:g} x |M| = {H21_SINGULAR * norm:.3g} kg m^2",
+        )
+
+
+#: Points of the grid :func:`h21_scan` evaluates (spread over joints 2..n).
+SCAN_POINTS = 10_000
+
+
+def scan_axes(arm: Arm, points: int = SCAN_POINTS) -> list[np.ndarray]:
+    """The grid's angles for joints 2..n: each joint's range, or [-180, 180] deg without one.
+
+    Each axis has round(points ** (1 / (n - 1))) angles (at least 2), ends included [rad].
+    """
+    count = max(2, round(points ** (1.0 / (arm.n - 1))))
+    return [
+        np.linspace(*(j.range if j.range is not None else (-np.pi, np.pi)), count)
+        for j in arm.joints[1:]
+    ]
+
+
+def h21_scan(
+    model: mujoco.MjModel, arm: Arm, points: int = SCAN_POINTS
+) -> tuple[float, np.ndarray]:
+    """The smallest singular value of H21 over a grid of the joint ranges, and where it is.
+
+    The mass matrix does not depend on joint 1 (the base's rotation), so the grid spans
+    joints 2..n (:func:`scan_axes`) with joint 1 at 0.
+
+    Returns:
+        (smallest singular value [kg m^2], the configuration of it, shape (n,) [rad]).
     """
     data = mujoco.MjData(model)
-    data.qpos[:] = qpos
-    mujoco.mj_fwdPosition(model, data)
-    full = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, full, data.qM)
-    return full[np.ix_(arm.passive_index, arm.steer_index)], float(np.linalg.norm(full, 2))
-
-
-def singular_at_start(model: mujoco.MjModel, arm: Arm) -> str | None:
-    """Why H21 is singular at the start state (all joints at 0), or None when it is not."""
-    block, norm = h21(model, arm, np.zeros(model.nq))
-    sigma = float(np.linalg.svd(block, compute_uv=False).min())
-    if sigma < H21_SINGULAR * norm:
-        return (
-            f"H21 singular at the start state (all joints at 0): smallest singular value "
-            f"{sigma:.3g} kg m^2 < {H21_SINGULAR:g} x |M| = {H21_SINGULAR * norm:.3g}"
-        )
-    return None
+    best, where = np.inf, np.zeros(arm.n)
+    for angles in itertools.product(*scan_axes(arm, points)):
+        qpos = np.array([0.0, *angles])
+        sigma, _ = h21_sigma(model, arm, qpos, data)
+        if sigma < best:
+            best, where = sigma, qpos
+    return best, where
 
 
 def arm_xml(arm: Arm, out_name: str) -> str:
