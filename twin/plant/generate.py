@@ -22,7 +22,8 @@ Choices (from the hand-written MJCF of the paper's arm, kept for every arm):
   (0, -9.81, 0) lies in the arm's plane, toward -y (the scene stays as drawn: the floor is
   then the wall behind the arm).
 * Links: the inertial of link i sits at (com, 0, 0) in its joint's frame with diaginertia
-  (1e-6, I, I): MuJoCo needs the triangle inequality; only the z (normal) component enters
+  (1e-6, I, I) (min(1e-6, I) first for a link lighter than that): MuJoCo needs the triangle
+  inequality; only the z (normal) component enters
   the planar dynamics.  I is taken to INCLUDE a motor rotor's reflected inertia (the paper
   lists no separate rotor term), so no armature is added.  A tip mass is a point mass
   (diaginertia 0) at the link's far end.  Link i's capsule is drawn 0.04 m above link
@@ -78,7 +79,9 @@ from twin.plant.config import PlantConfig
 
 BASE_HEIGHT = 0.5  # m: the arm's plane above the floor
 LINK_RISE = 0.04  # m: link i's capsule drawn this far above link i - 1's
-AXIS_INERTIA = 1e-6  # kg m^2: a link's inertia about its own axis (triangle inequality)
+#: kg m^2: a link's inertia about its own axis (or its planar inertia, if that is smaller):
+#: MuJoCo needs the triangle inequality of the principal inertias.
+AXIS_INERTIA = 1e-6
 STOP_SOLREF = (0.0004, 1.0)  # s, -: a stiff, critically damped hard stop
 STOP_SOLIMP = (0.99, 0.99, 0.001, 0.5, 2.0)
 BRAKE_SOLREF = (0.002, 1.0)  # s, -: the brake's lock and its slip friction
@@ -197,7 +200,7 @@ def _robot(spec: mujoco.MjSpec, arm: Arm) -> None:
         _joint(body, joint, classes["arm"])
         body.explicitinertial = True
         body.mass, body.ipos = link.mass, [link.com, 0.0, 0.0]
-        body.inertia = [AXIS_INERTIA, link.inertia, link.inertia]
+        body.inertia = [min(AXIS_INERTIA, link.inertia), link.inertia, link.inertia]
         rise = LINK_RISE * i
         body.add_geom(
             name=f"link{i + 1}_geom",
