@@ -1,10 +1,11 @@
 """Digital twin of the passive-jointed two-link arm (MuJoCo).
 
 Subpackages by layer, lowest first (each imports only its own and lower ones; README
-"Layers", tests/test_layers.py): ``models`` (the MJCF files) and ``fileio`` (atomic writes,
-JSON); ``plant`` (the arm: parameters, analytic dynamics, options, MJCF); ``rig`` (sensors,
-D/A, the brake's lock, slip and re-lock, faults, timing, disturbances, the per-sample frame,
-rig logs, comparison in counts) beside ``controllers`` (numpy control laws on the analytic
+"Layers", tests/test_layers.py): ``models`` (the arm descriptions, the generated MJCF) and
+``fileio`` (atomic writes, JSON); ``plant`` (the arm: descriptions, parameters, analytic
+dynamics, options, generated model); ``rig`` (sensors, D/A, the brake's lock, slip and
+re-lock, faults, timing, disturbances, the per-sample frame, rig logs, comparison in
+counts) beside ``controllers`` (numpy control laws on the analytic
 model); ``sim`` (the batched loop, monitor, log, ``simulate``, a run as a rig log);
 ``scenarios`` (the paper's experiments, run parameters, plant file, metrics, claims, the
 dm_control environment); the tools ``viz`` (Rerun and matplotlib), ``calibration`` (replay

@@ -1,7 +1,9 @@
-"""The arm itself: Table 1 parameters, the analytic dynamics, the plant options, the MJCF model.
+"""The arm itself: its description, Table 1, the analytic dynamics, the options, the model.
 
-``params`` (ArmParams), ``dynamics`` (eqs. (37)-(39), batched numpy) and ``nominal`` (Table 1
-read from the MJCF file without MuJoCo) import only numpy, so controllers can use them;
-``config`` holds the plant options the MJCF cannot express (``PlantConfig``); ``mjcf``
-compiles the MJCF with MuJoCo for a config and resolves the named elements once.
+``arm`` (the ``twin arm v1`` descriptions, standard library only), ``params`` (ArmParams),
+``dynamics`` (eqs. (37)-(39), batched numpy) and ``nominal`` (Table 1 read from the paper's
+description without MuJoCo) import no MuJoCo, so controllers can use them; ``config`` holds
+the plant options the description does not carry (``PlantConfig``); ``generate`` builds an
+arm's MuJoCo model from its description (``mujoco.MjSpec``); ``mjcf`` compiles it for a
+config and resolves the named elements once.
 """

@@ -1,8 +1,9 @@
 """Physical parameters of the arm in the paper's notation (numpy only, no mujoco).
 
 The analytic model (``twin.plant.dynamics``) and every controller take an :class:`ArmParams`.
-Nobody types Table 1 a second time: ``twin.plant.mjcf.arm_params`` reads masses, inertias and
-lengths from the compiled MJCF (the one source of truth) by element name.
+Nobody types Table 1 a second time: it is in ``models/paper.toml`` only;
+``twin.plant.mjcf.arm_params`` reads masses, inertias and lengths from the model compiled
+from it, by element name, and ``twin.plant.nominal`` from the description itself.
 """
 
 from __future__ import annotations
@@ -99,8 +100,8 @@ def combine_link(
 
     The two centres of mass lie on link 2's axis at ``c_link`` and ``c_payload`` [m] from the
     elbow; ``i_*`` are the inertias about each body's own centre of mass (vertical axis).
-    Both readers of the MJCF (with and without MuJoCo) use this one formula, so they agree
-    to the last bit.
+    Both readers of Table 1 (the compiled model and the description) use this one formula,
+    so they agree to the last bit.
     """
     m = m_link + m_payload
     lc = (m_link * c_link + m_payload * c_payload) / m
