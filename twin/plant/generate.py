@@ -211,15 +211,7 @@ def _robot(spec: mujoco.MjSpec, arm: Arm) -> None:
         if link.tip_mass > 0:
             _tip(body, link, following, classes["hub"])
         if link.payload:
-            payload = body.add_body(name="payload", pos=[link.length, 0.0, rise])
-            payload.add_geom(
-                name="payload_geom",
-                default=classes["arm"],
-                type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                size=[0.03, 0, 0],
-                rgba=PAYLOAD_RGBA,
-            )
-            payload.add_site(name="end_effector", size=[0.01, 0.005, 0.005])
+            _payload(body, [link.length, 0.0, rise], classes["arm"])
         parent, pos = body, [link.length, 0.0, 0.0]
     for joint in arm.joints:
         if joint.is_motor:
@@ -241,7 +233,7 @@ def _joint(body: mujoco.MjsBody, joint: Joint, default: mujoco.MjsDefault) -> No
         hinge.solref_friction, hinge.solimp_friction = BRAKE_SOLREF, BRAKE_SOLIMP
 
 
-def _tip(body: mujoco.MjsBody, link: Link, following: Joint | None, hub: mujoco.MjsDefault):
+def _tip(body: mujoco.MjsBody, link: Link, following: Joint | None, hub: mujoco.MjsDefault) -> None:
     """The point mass at a link's far end: a brake's housing (red) or a plain hub."""
     tip = body.add_body(name=link.tip_name, pos=[link.length, 0.0, 0.0])
     tip.explicitinertial = True
@@ -249,6 +241,19 @@ def _tip(body: mujoco.MjsBody, link: Link, following: Joint | None, hub: mujoco.
     braked = following is not None and following.has_brake
     name = f"{following.brake_name}_geom" if braked else f"{link.tip_name}_geom"
     tip.add_geom(name=name, default=hub, rgba=BRAKE_RGBA if braked else HUB_RGBA)
+
+
+def _payload(body: mujoco.MjsBody, pos: list[float], default: mujoco.MjsDefault) -> None:
+    """The ``payload`` body (massless until ``PlantConfig.payload_mass``) and its site."""
+    payload = body.add_body(name="payload", pos=pos)
+    payload.add_geom(
+        name="payload_geom",
+        default=default,
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.03, 0, 0],
+        rgba=PAYLOAD_RGBA,
+    )
+    payload.add_site(name="end_effector", size=[0.01, 0.005, 0.005])
 
 
 def _motor(spec: mujoco.MjSpec, joint: Joint) -> None:
