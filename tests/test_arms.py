@@ -165,7 +165,7 @@ def test_h21_singular_at_the_start_state_is_refused(tmp_path):
     path.write_text(path.read_text().replace("inertia = 0.0065 ", "inertia = 1e-9 "))
     with pytest.raises(ValueError, match=r"arm\.toml': steer: H21 singular at the start state"):
         arm_model(load_arm(path))
-    sigma, _ = h21_sigma(arm_model(paper_arm()), paper_arm(), np.zeros(2))
+    sigma, _ = h21_sigma(paper_arm(), np.zeros(2))
     assert sigma == pytest.approx(0.0065 + 0.836 * 0.1525**2 + 0.836 * 0.397 * 0.1525)
 
 

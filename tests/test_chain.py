@@ -7,7 +7,8 @@
   pinocchio's forward dynamics (ABA).
 - twin.plant.dynamics (the paper's eqs. (37)-(39)) on the paper's arm, to 1e-12.
 - the paper's eqs. (8)-(9) written out, where H21 is regular.
-- the compiled twin (MuJoCo's ``mj_fullM``, ``mj_rne``) on the paper's arm.
+- the twin's generated MuJoCo model (``mj_fullM``, ``mj_rne``) of every arm, against
+  pinocchio and chain.
 """
 
 from __future__ import annotations
@@ -259,23 +260,37 @@ def test_wrong_joint_count_is_one_line():
         chain.mass_matrix(load_arm("paper"), np.zeros((4, 3)))
 
 
-def test_paper_arm_equals_mujoco(ideal_model):
-    """H and C equal the compiled twin's ``mj_fullM`` and ``mj_rne`` (PIN_RTOL, same reason)."""
+@pytest.mark.parametrize("payload", PAYLOADS)
+@pytest.mark.parametrize("name", ARMS, ids=IDS)
+def test_generated_model_equals_pinocchio(name: str, payload: float):
+    """The twin's generated MuJoCo model (``mj_fullM``, ``mj_rne``) against pinocchio, and chain.
+
+    Issue 18's independent check of the generator: the model compiled for the description
+    (with the payload, through ``build_model``) has pinocchio's H and C at 1,000 random
+    states, to PIN_RTOL (same reason: rounding is near 1e-15, the smallest modelling error
+    checked gives 9e-8).
+    """
     import mujoco
 
+    import twin
     from twin.plant.mjcf import joint_address
 
-    arm, data = load_arm("paper"), mujoco.MjData(ideal_model)
-    assert [joint_address(ideal_model, name) for name in arm.names] == [(0, 0), (1, 1)]
+    arm = load_arm(name)
+    model = twin.build_model(twin.ideal_config(payload_mass=payload), arm=arm)
+    data = mujoco.MjData(model)
+    assert [joint_address(model, j) for j in arm.names] == [(i, i) for i in range(arm.n)]
     theta, thetad = states(arm, seed=6)
-    h, c = np.empty((STATES, 2, 2)), np.empty((STATES, 2))
+    h, c = np.empty((STATES, arm.n, arm.n)), np.empty((STATES, arm.n))
     for k in range(STATES):
         data.qpos[:], data.qvel[:] = theta[k], thetad[k]
-        mujoco.mj_forward(ideal_model, data)
-        mujoco.mj_fullM(ideal_model, data, h[k])
-        mujoco.mj_rne(ideal_model, data, 0, c[k])
-    assert worst(chain.mass_matrix(arm, theta), h, norm(h)) <= PIN_RTOL
-    assert worst(chain.bias(arm, theta, thetad), c, norm(c)) <= PIN_RTOL
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, h[k])
+        mujoco.mj_rne(model, data, 0, c[k])
+    pin_h, pin_c = pinocchio_arm.mass_and_bias(pinocchio_arm.build(arm, payload), theta, thetad)
+    assert worst(h, pin_h, norm(pin_h)) <= PIN_RTOL
+    assert worst(c, pin_c, norm(pin_c)) <= PIN_RTOL
+    assert worst(chain.mass_matrix(arm, theta, payload), h, norm(h)) <= PIN_RTOL
+    assert worst(chain.bias(arm, theta, thetad, payload), c, norm(c)) <= PIN_RTOL
 
 
 def test_imports_without_mujoco():

@@ -72,8 +72,8 @@ def arm_body(arm: Any, model: Any) -> dict[str, Any]:
 
     from twin.plant.generate import H21_SINGULAR, h21_scan, h21_sigma, scan_axes
 
-    start, norm = h21_sigma(model, arm, np.zeros(arm.n))
-    sigma, where = h21_scan(model, arm)
+    start, norm = (float(x) for x in h21_sigma(arm, np.zeros(arm.n)))
+    sigma, where = h21_scan(arm)
     names = arm.names
     return {
         "arm": arm.name,

@@ -69,11 +69,10 @@ Example::
 
 from __future__ import annotations
 
-import itertools
-
 import mujoco
 import numpy as np
 
+from twin.plant import chain
 from twin.plant.arm import GRAVITY, Arm, Joint, Link, arm_error
 from twin.plant.config import PlantConfig
 
@@ -131,7 +130,7 @@ def arm_model(arm: Arm) -> mujoco.MjModel:
     except Exception as exc:  # mujoco raises a plain ValueError/Exception with a long text
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise arm_error(arm, "joint", f"MuJoCo does not compile the model: {first}") from None
-    check_start(model, arm)
+    check_start(arm)
     return model
 
 
@@ -281,46 +280,34 @@ def _brake(spec: mujoco.MjSpec, joint: Joint) -> None:
     )
 
 
-def _mass_matrix(model: mujoco.MjModel, data: mujoco.MjData, qpos: np.ndarray) -> np.ndarray:
-    """MuJoCo's joint-space mass matrix at ``qpos`` (shape (n,) [rad]), shape (n, n)."""
-    data.qpos[:] = qpos
-    mujoco.mj_fwdPosition(model, data)
-    full = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, full)
-    return full
-
-
-def h21_sigma(
-    model: mujoco.MjModel, arm: Arm, qpos: np.ndarray, data: mujoco.MjData | None = None
-) -> tuple[float, float]:
-    """Smallest singular value of H21 of eq. (2) at one configuration, and |M|.
+def h21_sigma(arm: Arm, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest singular value of H21 of eq. (2), and |M|, at configurations ``theta``.
 
     H21 is the block of rows q_pas, columns z of the mass matrix: how the steering joints'
-    accelerations reach the passive joints.
+    accelerations reach the passive joints.  Computed on the description's rigid-body model
+    (``twin.plant.chain``, equal to the generated MuJoCo model's ``mj_fullM`` to 1e-9 at
+    random states: tests/test_chain.py), batched, so a grid of the ranges is one call.
 
     Args:
-        model: The arm's compiled model (:func:`arm_model`).
-        arm: Its description (for the partition).
-        qpos: Joint angles, shape (n,) [rad].
-        data: Scratch ``MjData`` of ``model`` (default: a new one).
+        arm: The description.
+        theta: Joint angles, shape (..., n) [rad].
 
     Returns:
         (smallest singular value of the (n - r, n - r) block, the mass matrix's largest
-        singular value), both [kg m^2].
+        singular value), both of shape (...) [kg m^2].
     """
-    full = _mass_matrix(model, data or mujoco.MjData(model), qpos)
-    block = full[np.ix_(arm.passive_index, arm.steer_index)]
-    return float(np.linalg.svd(block, compute_uv=False).min()), float(np.linalg.norm(full, 2))
+    full = chain.mass_matrix(arm, theta)
+    return chain.h21_sigma_min(arm, theta), np.linalg.norm(full, 2, axis=(-2, -1))
 
 
-def check_start(model: mujoco.MjModel, arm: Arm) -> None:
+def check_start(arm: Arm) -> None:
     """Refuses an arm whose H21 is singular at the start state (all joints at 0).
 
     Raises:
         ValueError: One line naming the file and ``steer``: the smallest singular value is
             below :data:`H21_SINGULAR` x |M|.
     """
-    sigma, norm = h21_sigma(model, arm, np.zeros(model.nq))
+    sigma, norm = (float(x) for x in h21_sigma(arm, np.zeros(arm.n)))
     if sigma < H21_SINGULAR * norm:
         raise arm_error(
             arm,
@@ -346,9 +333,7 @@ def scan_axes(arm: Arm, points: int = SCAN_POINTS) -> list[np.ndarray]:
     ]
 
 
-def h21_scan(
-    model: mujoco.MjModel, arm: Arm, points: int = SCAN_POINTS
-) -> tuple[float, np.ndarray]:
+def h21_scan(arm: Arm, points: int = SCAN_POINTS) -> tuple[float, np.ndarray]:
     """The smallest singular value of H21 over a grid of the joint ranges, and where it is.
 
     The mass matrix does not depend on joint 1 (the base's rotation), so the grid spans
@@ -357,14 +342,11 @@ def h21_scan(
     Returns:
         (smallest singular value [kg m^2], the configuration of it, shape (n,) [rad]).
     """
-    data = mujoco.MjData(model)
-    best, where = np.inf, np.zeros(arm.n)
-    for angles in itertools.product(*scan_axes(arm, points)):
-        qpos = np.array([0.0, *angles])
-        sigma, _ = h21_sigma(model, arm, qpos, data)
-        if sigma < best:
-            best, where = sigma, qpos
-    return best, where
+    grid = np.meshgrid(*scan_axes(arm, points), indexing="ij")
+    theta = np.stack([np.zeros_like(grid[0]), *grid], axis=-1).reshape(-1, arm.n)
+    sigma, _ = h21_sigma(arm, theta)
+    best = int(np.argmin(sigma))  # the first of equal minima, in the grid's order
+    return float(sigma[best]), theta[best]
 
 
 def arm_xml(arm: Arm, out_name: str) -> str:
