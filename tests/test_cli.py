@@ -63,6 +63,12 @@ def test_bad_usage_exits_2_with_one_line(argv):
         (["run", "tracking", "--set", "payload_mass=1e30"], "a mass in grams?"),
         (["run", "tracking", "--target-elbow", "3"], "scenario 'tracking' has no elbow target"),
         (["run", "step", "--target-shoulder", "3"], "scenario 'step' has no shoulder target"),
+        (["run", "step", "--target", "shoulder=3"], "scenario 'step' has no shoulder target"),
+        (["run", "step", "--target", "wrist=3"], "--target wrist: unknown joint; the arm 'paper'"),
+        (["run", "step", "--target", "elbow=3", "--target-elbow", "4"], "elbow is given twice"),
+        (["run", "step", "--target", "elbow=3", "--target", "elbow=4"], "elbow is given twice"),
+        (["run", "step", "--target", "elbow"], "expected JOINT=DEG (e.g. elbow=30)"),
+        (["run", "step", "--target", "elbow=x"], "must be an angle in degrees, got 'x'"),
     ],
 )
 def test_run_bad_usage(argv, needle):
@@ -70,6 +76,24 @@ def test_run_bad_usage(argv, needle):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], proc.stderr
+
+
+def test_target_joint_deg_equals_the_alias_flags(tmp_path):
+    """``--target JOINT=DEG`` is the target flags' general form: the same run, bit for bit."""
+    import json
+
+    outs = [tmp_path / "general.json", tmp_path / "alias.json"]
+    general = ["--target", "shoulder=-10", "--target", "elbow=30"]
+    alias = ["--target-elbow", "30", "--target-shoulder", "-10"]
+    for flags, out in zip((general, alias), outs, strict=True):
+        argv = ["run", "position", "--duration", "0.3", *flags, "--json", str(out)]
+        assert main(argv) == 0
+    general_body, alias_body = (json.loads(p.read_text()) for p in outs)
+    general_body.pop("wall_time_s", None), alias_body.pop("wall_time_s", None)
+    assert general_body == alias_body
+    default = tmp_path / "default.json"
+    assert main(["run", "position", "--duration", "0.3", "--json", str(default)]) == 0
+    assert json.loads(default.read_text())["results"] != general_body["results"]  # it acted
 
 
 def test_run_writes_json_and_npz(tmp_path, capsys):

@@ -58,6 +58,15 @@ def angle(text: str) -> float:
     return math.radians(value)
 
 
+def target(text: str) -> tuple[str, float]:
+    """``JOINT=DEG`` in, (joint name, radians) out; the name is checked against the arm later."""
+    name, sep, value = text.partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected JOINT=DEG (e.g. elbow=30), got {text!r}")
+    return name, angle(value)
+
+
 def seed(text: str) -> int:
     """A non-negative integer."""
     try:

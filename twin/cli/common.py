@@ -60,6 +60,34 @@ def run_values(args: argparse.Namespace) -> dict[str, object]:
     return {**plant, **values} if plant else values
 
 
+def run_targets(args: argparse.Namespace) -> tuple[float | None, float | None]:
+    """(elbow target q*, shoulder target z*) [rad] of ``--target JOINT=DEG`` and its aliases.
+
+    The paper's arm's joints: the passive joint's target is q*, the steering joint's z*
+    (eq. (2)); ``--target-elbow`` / ``--target-shoulder`` are ``--target elbow=`` /
+    ``--target shoulder=``.  None where not given (the scenario's default).
+
+    Raises:
+        ValueError: An unknown joint, or one joint given twice (one line).
+    """
+    from twin.plant.arm import load_arm
+
+    arm = load_arm("paper")
+    aliases = [("elbow", args.target_elbow), ("shoulder", args.target_shoulder)]
+    given = [*args.target, *((n, v) for n, v in aliases if v is not None)]
+    found: dict[str, float] = {}
+    for name, value in given:
+        if name not in arm.names:
+            raise ValueError(
+                f"--target {name}: unknown joint; the arm {arm.name!r} has {', '.join(arm.names)}"
+            )
+        if name in found:
+            raise ValueError(f"--target {name} is given twice (--target-{name} is the same)")
+        found[name] = value
+    passive, steer = (arm.names[i] for i in (*arm.passive_index, *arm.steer_index))
+    return found.get(passive), found.get(steer)
+
+
 def warn_idle_faults(
     command: str,
     scenario: str,

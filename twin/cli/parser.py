@@ -67,8 +67,17 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
         help="end the run as a controller failure when one call takes longer than S seconds "
         "(default: no limit)",
     )
-    run.add_argument("--target-elbow", type=args_t.angle, help="step/position: elbow target [deg]")
-    run.add_argument("--target-shoulder", type=args_t.angle, help="position: shoulder target [deg]")
+    run.add_argument(
+        "--target",
+        type=args_t.target,
+        action="append",
+        default=[],
+        metavar="JOINT=DEG",
+        help="step/position: a joint's final target [deg], repeatable (the paper's arm: "
+        "elbow for step and position, shoulder for position)",
+    )
+    run.add_argument("--target-elbow", type=args_t.angle, help="same as --target elbow=DEG")
+    run.add_argument("--target-shoulder", type=args_t.angle, help="same as --target shoulder=DEG")
     run.add_argument("--json", type=args_t.json_out, help="write the metrics as JSON")
     run.add_argument("--npz", type=args_t.npz_out, help="write the full log as .npz")
     run.add_argument("--rrd", type=args_t.rrd_out, help="write a Rerun recording (.rrd)")

@@ -7,7 +7,7 @@ import dataclasses
 import sys
 import time
 
-from twin.cli.common import plant_record, run_values, warn_idle_faults
+from twin.cli.common import plant_record, run_targets, run_values, warn_idle_faults
 from twin.cli.exits import fail_usage
 
 
@@ -27,6 +27,7 @@ def run_command(args: argparse.Namespace) -> int:
     span = scenario.duration if args.duration is None else args.duration
     try:
         values = run_values(args)
+        q_target, z_target = run_targets(args)
         warn_idle_faults("run", args.scenario, args.fault, values, args.duration)
         delay = 0.0 if span >= LONG_RUN_S else LONG_WALL_S  # a slow controller: by wall time
         with ProgressBar(f"twin run {args.scenario}", "s", delay=delay) as bar:
@@ -37,8 +38,8 @@ def run_command(args: argparse.Namespace) -> int:
                 ideal=True if args.ideal else None,
                 seed=args.seed,
                 values=values,
-                q_target=args.target_elbow,
-                z_target=args.target_shoulder,
+                q_target=q_target,
+                z_target=z_target,
                 progress=bar,
                 faults=args.fault,
                 controller_timeout=args.controller_timeout,
