@@ -227,6 +227,8 @@ def test_twin_arm_prints_and_writes(tmp_path, capsys):
     least = 0.0065 + 0.836 * 0.1525**2 + 0.836 * 0.397 * 0.1525 * np.cos(np.radians(90))
     assert body["h21"]["min"] == pytest.approx(least, rel=1e-9)
     assert body["h21"]["at_deg"]["wrist"] in (-90.0, 90.0)
+    assert body["h21"]["at_deg"]["elbow"] is None  # H21 does not depend on the elbow angle
+    assert "at elbow = any, wrist = " in text
     assert differences(mujoco.MjModel.from_xml_path(str(out)), arm_model(arm)) == []
 
 

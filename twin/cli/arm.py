@@ -106,7 +106,10 @@ def arm_body(arm: Any, model: Any) -> dict[str, Any]:
             "mass_matrix_norm": norm,
             "threshold": H21_SINGULAR * norm,
             "min": sigma,
-            "at_deg": {n: float(np.degrees(q)) for n, q in zip(names[1:], where[1:], strict=True)},
+            "at_deg": {  # None: the minimum does not depend on that joint
+                n: None if np.isnan(q) else float(np.degrees(q))
+                for n, q in zip(names[1:], where[1:], strict=True)
+            },
             "grid": [len(axis) for axis in scan_axes(arm)],
         },
     }
@@ -139,7 +142,9 @@ def arm_lines(body: dict[str, Any]) -> list[str]:
     """The text ``twin arm`` prints, from its JSON document (:func:`arm_body`)."""
     part = body["partition"]
     h21 = body["h21"]
-    at = ", ".join(f"{n} = {q:.1f} deg" for n, q in h21["at_deg"].items())
+    at = ", ".join(
+        f"{n} = any" if q is None else f"{n} = {q:.1f} deg" for n, q in h21["at_deg"].items()
+    )
     lines = [
         f"arm {body['arm']} ({body['file']}, sha256 {body['sha256'][:12]})",
         f"n = {body['n']} joints, r = {body['r']} motors, {body['plane']} plane",

@@ -319,6 +319,9 @@ def check_start(arm: Arm) -> None:
 
 #: Points of the grid :func:`h21_scan` evaluates (spread over joints 2..n).
 SCAN_POINTS = 10_000
+#: Relative variation below which H21's smallest singular value does not depend on a joint:
+#: rounding moves it by ~1e-16 of itself, a real dependence (a cos of the angle) by far more.
+SCAN_FLAT = 1e-9
 
 
 def scan_axes(arm: Arm, points: int = SCAN_POINTS) -> list[np.ndarray]:
@@ -340,13 +343,22 @@ def h21_scan(arm: Arm, points: int = SCAN_POINTS) -> tuple[float, np.ndarray]:
     joints 2..n (:func:`scan_axes`) with joint 1 at 0.
 
     Returns:
-        (smallest singular value [kg m^2], the configuration of it, shape (n,) [rad]).
+        (smallest singular value [kg m^2], the configuration of it, shape (n,) [rad]): NaN
+        for a joint the value does not depend on there (it varies by less than
+        :data:`SCAN_FLAT` of itself along that joint's axis of the grid, e.g. the elbow of
+        ``planar-3r``, whose H21 depends on the wrist alone).
     """
     grid = np.meshgrid(*scan_axes(arm, points), indexing="ij")
     theta = np.stack([np.zeros_like(grid[0]), *grid], axis=-1).reshape(-1, arm.n)
     sigma, _ = h21_sigma(arm, theta)
     best = int(np.argmin(sigma))  # the first of equal minima, in the grid's order
-    return float(sigma[best]), theta[best]
+    where = theta[best].copy()
+    cube, at = sigma.reshape(grid[0].shape), np.unravel_index(best, grid[0].shape)
+    for axis in range(cube.ndim):
+        line = cube[(*at[:axis], slice(None), *at[axis + 1 :])]
+        if np.ptp(line) <= SCAN_FLAT * line.max():
+            where[axis + 1] = np.nan
+    return float(sigma[best]), where
 
 
 def arm_xml(arm: Arm, out_name: str) -> str:
