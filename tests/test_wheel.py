@@ -200,6 +200,17 @@ def test_list_names_every_scenario(venv, user):
         assert name in out, name
 
 
+def test_every_shipped_arm_generates_from_the_installed_package(venv, user):
+    """The descriptions ship as package data: ``twin arm`` finds and generates each one."""
+    from twin.plant.arm import arm_names
+
+    out = _call([venv / "twin", "list"], cwd=user, timeout=120)
+    for name in arm_names():
+        assert name in out, name
+        _call([venv / "twin", "arm", name, "--mjcf", f"{name}.xml"], cwd=user, timeout=120)
+        assert (user / f"{name}.xml").read_text().startswith("<!--\n  Generated from")
+
+
 def test_short_run_writes_its_metrics(venv, user):
     out = _call(
         [venv / "twin", "run", "tracking", "--duration", "0.1", "--json", "out.json"],
