@@ -60,7 +60,9 @@ class Slow:
 class Huge:
     def reset(self): pass
     def __call__(self, obs):
-        return np.full(obs.t.shape, 1.7e308)
+        # overflows to inf in the user's own numpy (a RuntimeWarning without the twin's
+        # errstate), then clipped to a finite, absurd torque
+        return np.minimum(np.full(obs.t.shape, 1e308) * 10.0, 1.7e308)
 """
 
 
@@ -103,7 +105,8 @@ def test_controller_failure_mid_run_is_exit_1_with_partial_results(laws, tmp_pat
     assert proc.returncode == 1
     line = one_line(proc)
     assert line.startswith("twin run: simulation failed: ") and needle in line, line
-    assert out.exists()
+    failed = json.loads(out.read_text())["failed"]  # the JSON records the failure
+    assert (failed["controller"], failed["t"]) == (law, 0.1) and needle in failed["error"]
     log = np.load(npz)
     assert len(log[f"{law}/t"]) == 290  # the samples before the failing call are kept
     ref = log[f"{law}/q_ref"]
@@ -116,7 +119,11 @@ def test_controller_timeout_ends_the_run_as_its_failure(laws):
     assert proc.returncode == 1
     assert "controller Slow: a call took longer than --controller-timeout 0.5 s" in one_line(proc)
     proc = twin_cli("run", "tracking", "--controller", f"{laws}:Slow", "--controller-timeout", "0")
-    assert proc.returncode == 2 and "--controller-timeout" in one_line(proc)
+    assert proc.returncode == 2
+    assert one_line(proc) == (
+        "twin run: error: argument --controller-timeout: must be a finite number of seconds "
+        "> 0, got '0'"
+    )
 
 
 def test_a_slow_controller_shows_progress_by_wall_time():
@@ -152,26 +159,34 @@ def test_a_slow_controller_shows_progress_by_wall_time():
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
-        (["--set", "payload_distance=1e6"], "parameter payload_distance must be in [0, 0.61] m"),
-        (["--set", "friction_viscous=1e300"], "parameter friction_viscous must be in [0, 100]"),
+        (["--set", "payload_distance=1e6"],
+         "parameter payload_distance must be in [0, 0.61] m, got 1000000.0"),
+        (["--set", "friction_viscous=1e300"],
+         "parameter friction_viscous must be in [0, 100] N m s/rad, got 1e+300"),
         (["--fault", "brake_slip=-1@1"], "fault brake_slip: VALUE must be in [0, 1] x, got -1"),
-        (["--fault", "encoder_glitch:elbow=1e300@1"], "VALUE must be in [-16777216, 16777216]"),
-        (["--set", "fault_start=1e9", "--fault", "motor_loss@1"], "fault_start must be in"),
+        (["--fault", "encoder_glitch:elbow=1e300@1"],
+         "fault encoder_glitch: VALUE must be in [-16777216, 16777216] counts, got 1e+300"),
+        (["--set", "fault_start=1e9", "--fault", "motor_loss@1"],
+         "parameter fault_start must be in [0, 86400], got 1000000000.0"),
     ],
-)
+)  # fmt: skip
 def test_values_out_of_range_are_refused(argv, needle):
+    """The whole line: what is out of range, the range and the value given."""
     proc = twin_cli("run", "step", *argv)
-    assert proc.returncode == 2 and needle in one_line(proc)
+    assert proc.returncode == 2 and one_line(proc) == f"twin run: error: {needle}"
 
 
 def test_plant_file_out_of_range_is_refused(tmp_path):
     plant = tmp_path / "p.toml"
     plant.write_text('format = "twin plant v1"\n[plant]\ntach_scale = 1e9\n')
     proc = twin_cli("run", "step", "--plant", str(plant))
-    assert proc.returncode == 2 and "tach_scale: must be in [0, 10], got 1" in one_line(proc)
+    assert proc.returncode == 2
+    assert one_line(proc) == (
+        f"twin run: error: {plant}: [plant] tach_scale: must be in [0, 10], got 1000000000.0"
+    )
 
 
-def test_a_fault_that_never_acts_is_a_warning(tmp_path):
+def test_a_fault_that_never_acts_is_a_warning():
     proc = twin_cli("run", "step", "--fault", "motor_loss@100", "--duration", "0.2")
     assert proc.returncode == 0
     assert (
@@ -181,6 +196,8 @@ def test_a_fault_that_never_acts_is_a_warning(tmp_path):
 
 
 def test_no_numpy_warning_reaches_the_terminal(laws):
+    """Huge's own numpy overflows (inf, then clipped): no RuntimeWarning line; the absurd
+    torque it commands is the twin's one warning line."""
     proc = twin_cli("run", "tracking", "--controller", f"{laws}:Huge", "--duration", "0.1")
     assert proc.returncode == 0
     assert "RuntimeWarning" not in proc.stderr and ".py:" not in proc.stderr
@@ -230,6 +247,8 @@ def test_a_log_past_the_size_limit_is_refused(tmp_path, log_lines, monkeypatch):
     monkeypatch.setattr(logs_mod, "MAX_LOG_BYTES", path.stat().st_size - 1)
     with pytest.raises(ValueError, match="past the largest log read"):
         read_log(path)
+    monkeypatch.setattr(logs_mod, "MAX_LOG_BYTES", path.stat().st_size)
+    assert len(read_log(path).t) > 0  # a log of exactly the limit is read
 
 
 # --- outputs ---------------------------------------------------------------------------
@@ -271,6 +290,7 @@ def test_folders_of_another_kind_are_refused(tmp_path, monkeypatch, capsys):
     import twin.scenarios.reproduce as reproduce_mod
     import twin.score.run as score_mod
     from twin.cli.main import dispatch, main
+    from twin.fileio import FOLDER_MARKERS
 
     def line() -> str:
         return one_line(SimpleNamespace(stderr=capsys.readouterr().err))
@@ -301,13 +321,21 @@ def test_folders_of_another_kind_are_refused(tmp_path, monkeypatch, capsys):
     assert "is not empty (a scorecard: scorecard.json)" in line()
     monkeypatch.setattr(score_mod, "run_battery", _start)
     monkeypatch.setattr(reproduce_mod, "reproduce", _start)
+    own = {"reproduction": tmp_path / "rep", "report": tmp_path / "figs"}
+    for kind, folder in own.items():
+        folder.mkdir()
+        (folder / FOLDER_MARKERS[kind]).write_text("")
     for argv in (
         ["score", "--quick", "--out", str(card)],  # its own kind
+        ["reproduce", "--out", str(own["reproduction"])],
+        ["report", "--out", str(own["report"])],
         ["score", "--quick", "--out", str(sweep), "--overwrite"],
         ["reproduce", "--out", str(notes), "--overwrite"],
+        ["report", "--out", str(sweep), "--overwrite"],  # report runs reproduce first
     ):
         with pytest.raises(StartedError):
             dispatch(argv)
+        assert capsys.readouterr().err == "", argv
 
 
 def _frames(data: bytes) -> list[tuple[int, int, int]]:
