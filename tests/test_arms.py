@@ -99,11 +99,13 @@ def test_every_shipped_arm_generates_and_compiles(name):
     for i in arm.motor_index:
         joint = arm.joints[i]
         motor = model.actuator(joint.motor_name)
+        # one rounding of the product allowed (measured 0 on every shipped arm)
         assert motor.gear[0] * motor.ctrlrange[1] == pytest.approx(joint.rated_torque, rel=1e-15)
     gravity = [0.0, -9.81, 0.0] if arm.plane == "vertical" else [0.0, 0.0, -9.81]
     np.testing.assert_array_equal(model.opt.gravity, gravity)
     assert model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
     total = sum(link.mass + link.tip_mass for link in arm.links)
+    # the two sums' orders differ: a few ulps allowed (measured 0 on every shipped arm)
     assert float(model.body_mass.sum()) == pytest.approx(total, rel=1e-12)
     # the --mjcf text is self-contained and compiles to the same model
     written = mujoco.MjModel.from_xml_string(arm_xml(arm, "out.xml"))
@@ -118,8 +120,11 @@ def test_vertical_arm_falls_toward_minus_y():
     y0 = data.site_xpos[site][1]
     for _ in range(1000):
         mujoco.mj_step(model, data)
-    assert data.site_xpos[site][1] < y0 - 0.01  # fell in the arm's plane
-    assert data.site_xpos[site][2] == pytest.approx(0.54, abs=1e-12)  # stayed in it
+    # fell in the arm's plane: measured 0.039 m in the 0.086 s (g t^2 / 2 = 0.036 m); a
+    # horizontal arm's tip does not move (gravity normal to the plane)
+    assert data.site_xpos[site][1] < y0 - 0.01
+    # stayed in it: the tip's height [m] measured exactly 0.54 (a hinge about z)
+    assert data.site_xpos[site][2] == pytest.approx(0.54, abs=1e-12)
 
 
 def kinetic(model: mujoco.MjModel, data: mujoco.MjData) -> float:
@@ -148,7 +153,8 @@ def test_free_swing_keeps_its_kinetic_energy(name):
             drift = max(drift, abs(kinetic(model, data) - start) / start)
     assert steps == 58000
     # measured (MuJoCo 4.1.0, rates from seed 18): paper and paper-vertical 3.5e-14, planar-3r
-    # 2.0e-14, planar-4r 5.7e-14 (RK4 at h = 1/11600 s; rounding, not truncation)
+    # 2.0e-14, planar-4r 5.7e-14 (RK4 at h = 1/11600 s; rounding, not truncation); the
+    # brake's equality left active (a generator fault) loses 0.11 to 0.28 of it
     assert drift <= 1e-9, drift
 
 
@@ -166,7 +172,8 @@ def test_h21_singular_at_the_start_state_is_refused(tmp_path):
     with pytest.raises(ValueError, match=r"arm\.toml': steer: H21 singular at the start state"):
         arm_model(load_arm(path))
     sigma, _ = h21_sigma(paper_arm(), np.zeros(2))
-    assert sigma == pytest.approx(0.0065 + 0.836 * 0.1525**2 + 0.836 * 0.397 * 0.1525)
+    # I2 + m2 lc2^2 + m2 l1 lc2 at q = 0: measured 1.8e-16 relative (1 ulp)
+    assert sigma == pytest.approx(0.0065 + 0.836 * 0.1525**2 + 0.836 * 0.397 * 0.1525, rel=1e-14)
 
 
 @pytest.mark.parametrize(
@@ -225,6 +232,7 @@ def test_twin_arm_prints_and_writes(tmp_path, capsys):
     assert body["partition"] == {"z": ["elbow"], "q_act": ["shoulder"], "q_pas": ["wrist"]}
     # H21 of the elbow on the wrist: I3 + m3 l3c^2 + m3 l2 l3c cos(q3), least at the stops
     least = 0.0065 + 0.836 * 0.1525**2 + 0.836 * 0.397 * 0.1525 * np.cos(np.radians(90))
+    # the grid holds the stops (at_deg): measured 1.1e-15 relative (a few roundings)
     assert body["h21"]["min"] == pytest.approx(least, rel=1e-9)
     assert body["h21"]["at_deg"]["wrist"] in (-90.0, 90.0)
     assert differences(mujoco.MjModel.from_xml_path(str(out)), arm_model(arm)) == []
@@ -237,12 +245,15 @@ def test_twin_arm_finds_the_papers_singular_elbow(tmp_path):
     # H21 = 0 at cos(q) = -(I2 + m2 lc2^2) / (m2 l1 lc2): +-120.8 deg (NOMINAL.singular_angle)
     singular = np.degrees(twin.NOMINAL.singular_angle)
     assert abs(abs(h21["at_deg"]["elbow"]) - singular) < 0.04  # the grid's 0.036 deg spacing
+    # measured: min 9.0e-6 kg m^2 (the grid point 0.012 deg from the root, where H21 has
+    # slope m2 l1 lc2 sin q = 0.044 kg m^2/rad), start 0.077 kg m^2 (q = 0)
     assert h21["min"] < 1e-4 < h21["start"]
 
 
 def test_twin_arm_unknown_name_exits_2(capsys):
     assert main(["arm", "no-such-arm"]) == 2
     err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("twin arm: error: arm 'no-such-arm': ")
     assert "neither a shipped arm (paper, paper-vertical, planar-3r, planar-4r)" in err
 
 

@@ -167,9 +167,13 @@ def test_partition_shapes_and_order(name: str):
     assert shapes == [(r, n - r), (r, r), (n - r, n - r), (n - r, r), (r,), (n - r,)]
     h, c = chain.mass_matrix(arm, theta), chain.bias(arm, theta, thetad)
     rows, cols = arm.steer_index + arm.act_index, arm.act_index + arm.passive_index
+    steer, passive = arm.steer_index, arm.passive_index
+    assert np.array_equal(blocks.h11, h[:, rows][:, :, steer])
     assert np.array_equal(blocks.h12, h[:, rows][:, :, cols])
-    assert np.array_equal(blocks.h21, h[:, arm.passive_index][:, :, arm.steer_index])
-    assert np.array_equal(blocks.c2, c[:, arm.passive_index])
+    assert np.array_equal(blocks.h21, h[:, passive][:, :, steer])
+    assert np.array_equal(blocks.h22, h[:, passive][:, :, cols])
+    assert np.array_equal(blocks.c1, c[:, rows])
+    assert np.array_equal(blocks.c2, c[:, passive])
     assert chain.order(arm) == arm.steer_index + arm.act_index + arm.passive_index
 
 
@@ -219,8 +223,10 @@ def test_h21_singular_on_the_paper_arm():
     f_ref, b_ref = dynamics.reduced(NOMINAL, theta[:, 1], thetad[:, 0], thetad[:, 1])
     assert np.all(np.isfinite(f))
     np.testing.assert_allclose(b[:, 0, 0], b_ref, atol=1e-14)  # rounding (~4e-16); 4.7 at q = 0
-    np.testing.assert_allclose(f[:, 0], f_ref, rtol=1e-12)  # -h z'^2 / H22, both routes
+    # -h z'^2 / H22, both routes: measured 1.3e-16 relative (a few roundings)
+    np.testing.assert_allclose(f[:, 0], f_ref, rtol=1e-12)
     away = chain.h21_sigma_min(arm, np.array([0.0, 0.0]))
+    # H21 = I2 + m2 lc2^2 + m2 l1 lc2 at q = 0: measured 1.8e-16 relative (1 ulp)
     assert away == pytest.approx(NOMINAL.coupling + NOMINAL.h22, rel=1e-14)
 
 
@@ -237,7 +243,8 @@ def test_gravity():
     elbow = g * (m2 * c2 + 0.5 * l2)
     shoulder = g * (m1 * c1 + m3 * l1 + m2 * (l1 + c2) + 0.5 * (l1 + l2))
     at_zero = chain.gravity(pendubot, np.zeros(2), 0.5)
-    np.testing.assert_allclose(at_zero, [shoulder, elbow], rtol=1e-14)  # a few roundings
+    # a few roundings: measured 1.7e-16 (shoulder) and 0 (elbow) relative
+    np.testing.assert_allclose(at_zero, [shoulder, elbow], rtol=1e-14)
 
 
 def test_batch_shapes_and_payload_arrays():
@@ -250,6 +257,8 @@ def test_batch_shapes_and_payload_arrays():
     f, b = chain.reduced(arm, theta.reshape(2, 3, 3), thetad.reshape(2, 3, 3))
     assert f.shape == (2, 3, 2) and b.shape == (2, 3, 2, 2)
     one = [chain.bias(arm, theta[k], thetad[k], payload[k]) for k in range(6)]
+    # measured bit-identical (difference 0); 1e-15 leaves a batched product's summation
+    # order its few ulps
     np.testing.assert_allclose(chain.bias(arm, theta, thetad, payload), one, rtol=1e-15)
     single = chain.mass_matrix(arm, theta[0])
     assert single.shape == (3, 3) and chain.h21_sigma_min(arm, theta[0]).shape == ()
