@@ -246,10 +246,12 @@ def test_twin_arm_finds_the_papers_singular_elbow(tmp_path):
     h21 = json.loads(js.read_text())["h21"]
     # H21 = 0 at cos(q) = -(I2 + m2 lc2^2) / (m2 l1 lc2): +-120.8 deg (NOMINAL.singular_angle)
     singular = np.degrees(twin.NOMINAL.singular_angle)
-    assert abs(abs(h21["at_deg"]["elbow"]) - singular) < 0.04  # the grid's 0.036 deg spacing
-    # measured: min 9.0e-6 kg m^2 (the grid point 0.012 deg from the root, where H21 has
-    # slope m2 l1 lc2 sin q = 0.044 kg m^2/rad), start 0.077 kg m^2 (q = 0)
-    assert h21["min"] < 1e-4 < h21["start"]
+    # the grid (0.021 deg apart) then 12 refinements of a fifth each: the root to ~1e-10 deg
+    # (measured: min 3.97e-14 kg m^2; H21's slope there is m2 l1 lc2 sin q = 0.044
+    # kg m^2/rad); 1e-6 deg is far above that and far below the grid's step
+    assert abs(abs(h21["at_deg"]["elbow"]) - singular) < 1e-6
+    # start 0.077 kg m^2 (q = 0); the threshold is 1e-6 x |M| = 8.65e-7 kg m^2
+    assert h21["min"] < h21["threshold"] < h21["start"] and h21["singular_in_ranges"]
 
 
 def test_twin_arm_unknown_name_exits_2(capsys):

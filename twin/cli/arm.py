@@ -111,6 +111,7 @@ def arm_body(arm: Any, model: Any) -> dict[str, Any]:
                 for n, q in zip(names[1:], where[1:], strict=True)
             },
             "grid": [len(axis) for axis in scan_axes(arm)],
+            "singular_in_ranges": sigma < H21_SINGULAR * norm,
         },
     }
 
@@ -167,6 +168,11 @@ def arm_lines(body: dict[str, Any]) -> list[str]:
         f"total mass {body['total_mass']:g} kg",
         f"H21 smallest singular value: {h21['start']:.4g} kg m^2 at the start state; "
         f"minimum over the ranges {h21['min']:.4g} kg m^2 at {at} (grid {grid}; "
-        f"singular below {h21['threshold']:.3g})",
+        f"singular below {h21['threshold']:.3g})"
+        + (
+            ": singular inside the ranges, the passive joints cannot be steered there"
+            if h21["singular_in_ranges"]
+            else ""
+        ),
     ]
     return lines

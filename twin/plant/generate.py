@@ -322,6 +322,8 @@ SCAN_POINTS = 10_000
 #: Relative variation below which H21's smallest singular value does not depend on a joint:
 #: rounding moves it by ~1e-16 of itself, a real dependence (a cos of the angle) by far more.
 SCAN_FLAT = 1e-9
+#: Rounds of local refinement after the grid (each a fifth of the previous step).
+SCAN_REFINE = 12
 
 
 def scan_axes(arm: Arm, points: int = SCAN_POINTS) -> list[np.ndarray]:
@@ -337,10 +339,15 @@ def scan_axes(arm: Arm, points: int = SCAN_POINTS) -> list[np.ndarray]:
 
 
 def h21_scan(arm: Arm, points: int = SCAN_POINTS) -> tuple[float, np.ndarray]:
-    """The smallest singular value of H21 over a grid of the joint ranges, and where it is.
+    """The smallest singular value of H21 over the joint ranges, and where it is.
 
-    The mass matrix does not depend on joint 1 (the base's rotation), so the grid spans
-    joints 2..n (:func:`scan_axes`) with joint 1 at 0.
+    The mass matrix does not depend on joint 1 (the base's rotation), so the search spans
+    joints 2..n with joint 1 at 0: a grid of the ranges (:func:`scan_axes`), then
+    :data:`SCAN_REFINE` rounds of a finer grid of 11 angles per joint around the best
+    point so far, one grid step either side, the step a fifth each round (within the
+    ranges).  A grid alone stops a step from a singular set, whose value there is still
+    well above the threshold (the paper's: 9.0e-06 kg m^2 at the grid point next to
+    -120.83 deg); the refinement finds it to 5^-SCAN_REFINE of a step.
 
     Returns:
         (smallest singular value [kg m^2], the configuration of it, shape (n,) [rad]): NaN
@@ -348,17 +355,39 @@ def h21_scan(arm: Arm, points: int = SCAN_POINTS) -> tuple[float, np.ndarray]:
         :data:`SCAN_FLAT` of itself along that joint's axis of the grid, e.g. the elbow of
         ``planar-3r``, whose H21 depends on the wrist alone).
     """
-    grid = np.meshgrid(*scan_axes(arm, points), indexing="ij")
-    theta = np.stack([np.zeros_like(grid[0]), *grid], axis=-1).reshape(-1, arm.n)
-    sigma, _ = h21_sigma(arm, theta)
+    axes = scan_axes(arm, points)
+    sigma, theta = _h21_grid(arm, axes)
     best = int(np.argmin(sigma))  # the first of equal minima, in the grid's order
-    where = theta[best].copy()
-    cube, at = sigma.reshape(grid[0].shape), np.unravel_index(best, grid[0].shape)
-    for axis in range(cube.ndim):
-        line = cube[(*at[:axis], slice(None), *at[axis + 1 :])]
-        if np.ptp(line) <= SCAN_FLAT * line.max():
-            where[axis + 1] = np.nan
-    return float(sigma[best]), where
+    cube = sigma.reshape([len(a) for a in axes])
+    at = np.unravel_index(best, cube.shape)
+    flat = [
+        np.ptp(line) <= SCAN_FLAT * line.max()
+        for axis in range(cube.ndim)
+        for line in [cube[(*at[:axis], slice(None), *at[axis + 1 :])]]
+    ]
+    value, where = float(sigma[best]), theta[best]
+    step = np.array([a[1] - a[0] for a in axes])
+    low, high = (np.array([a[i] for a in axes]) for i in (0, -1))
+    for _ in range(SCAN_REFINE):
+        local = [
+            np.linspace(max(lo, w - d), min(hi, w + d), 11)
+            for w, d, lo, hi in zip(where[1:], step, low, high, strict=True)
+        ]
+        sigma, theta = _h21_grid(arm, local)
+        best = int(np.argmin(sigma))
+        if sigma[best] < value:
+            value, where = float(sigma[best]), theta[best]
+        step = step / 5.0
+    where = where.copy()
+    where[1:][np.array(flat)] = np.nan
+    return value, where
+
+
+def _h21_grid(arm: Arm, axes: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """H21's smallest singular value on the grid of ``axes`` (joints 2..n), and its points."""
+    grid = np.meshgrid(*axes, indexing="ij")
+    theta = np.stack([np.zeros_like(grid[0]), *grid], axis=-1).reshape(-1, arm.n)
+    return h21_sigma(arm, theta)[0], theta
 
 
 def arm_xml(arm: Arm, out_name: str) -> str:
