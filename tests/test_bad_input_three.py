@@ -128,13 +128,19 @@ def test_controller_timeout_ends_the_run_as_its_failure(laws):
 
 def test_a_slow_controller_shows_progress_by_wall_time():
     """The heartbeat reports the sample time between the loop's per-second calls: the
-    controller waits at 0.1 s until the heartbeat has reported from its own thread."""
+    controller waits at 0.1 s until the heartbeat, from its own thread, has reported 0.1 s.
+
+    Only a beat of 0.1 s releases it (the loop is held there, so one comes within a
+    heartbeat period); a beat before it (a slow start, e.g. numba compiling its kernels
+    from a cold cache, takes over the 1 s period) may report an earlier sample time, 0
+    included, and must not release the wait.
+    """
     seen = threading.Event()
     calls = []
 
     def progress(done, total, note=""):
         calls.append((done, total, threading.current_thread() is threading.main_thread()))
-        if threading.current_thread() is not threading.main_thread():
+        if threading.current_thread() is not threading.main_thread() and done == 0.1:
             seen.set()
 
     class Waits:
@@ -150,7 +156,8 @@ def test_a_slow_controller_shows_progress_by_wall_time():
               initial_states=np.zeros((1, 4)), brake_engaged=np.zeros(1, bool), seeds=[0],
               progress=progress, heartbeat=progress)  # fmt: skip
     beats = [c for c in calls if not c[2]]
-    assert beats and all(0 < c[0] < 0.2 and c[1] == 0.2 for c in beats)
+    assert any(c[0] == 0.1 for c in beats)  # the beat during the controller's wait
+    assert all(0 <= c[0] < 0.2 and c[1] == 0.2 for c in beats)
 
 
 # --- numbers out of range --------------------------------------------------------------
