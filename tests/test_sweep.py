@@ -168,20 +168,34 @@ def test_sweep_summary_files(tmp_path):
 
 
 def test_memory_is_flat_in_the_number_of_chunks(tmp_path):
-    def peak(n):
-        spec = SweepSpec(
+    """The peak of a sweep's traced memory does not grow with its chunks.
+
+    Both measurements follow an untraced run of the larger sweep: the first run of a code
+    path in a process imports modules and compiles (or loads) numba kernels, some 31 MB
+    (measured in a fresh process), which would otherwise land in whichever measurement
+    meets it first: in the small one the test could not fail.  Once, on a CI worker that
+    had run other test files first, the large one came out 4.3 MB against 0.44 MB; not
+    reproduced alone (peaks 433, 451, 468 kB for 2, 8, 16 variants, also with the
+    garbage collector off, so no per-chunk garbage), so taken as such a first run.
+    """
+
+    def spec(n):
+        return SweepSpec(
             scenario="tracking",
             grid={"payload_mass": tuple(np.linspace(0, 1, n))},
             duration=0.3,
             chunk=2,
             controllers=("smc",),
         )
+
+    def peak(n):
         tracemalloc.start()
-        run_sweep(spec, tmp_path / f"m{n}", pictures=False)  # a figure's canvas is larger
+        run_sweep(spec(n), tmp_path / f"m{n}", pictures=False)  # a figure's canvas is larger
         _, top = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         return top
 
+    run_sweep(spec(8), tmp_path / "warm", pictures=False)
     small, large = peak(2), peak(8)
     # 4x the variants in 4x the chunks: the peak is one chunk's logs (plus the final
     # summary's few floats per row); 1.5x leaves room for allocator noise.
