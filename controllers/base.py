@@ -43,6 +43,9 @@ OBSERVATION_FIELDS: dict[str, str] = {
     "q_target": "rad, final elbow target (position and step; NaN otherwise)",
     "z_target": "rad, final shoulder target (position; NaN otherwise)",
     "phase": "two-step phase (Sec II): 1 elbow free, 2 elbow locked; 0 outside position",
+    "theta": "rad, (B, n): every joint's encoder angle, base outwards (the paper's arm: "
+    "columns z, q, the same memory as those fields)",
+    "thetad": "rad/s, (B, n): every joint's rate as the rig measures it (columns zd, qd)",
 }
 
 
@@ -63,6 +66,13 @@ class Observation:
         q_target: Final elbow target [rad], shape (B,) (NaN: none).
         z_target: Final shoulder target [rad], shape (B,) (NaN: none).
         phase: Two-step phase, shape (B,): 1 elbow free, 2 locked; 0 outside positioning.
+        theta: Every joint's encoder angle [rad], shape (B, n), joints base outwards (the
+            arm's order); on the paper's arm ``theta[:, 0]`` is ``z`` and ``theta[:, 1]``
+            is ``q``, views of the same memory.
+        thetad: Every joint's measured rate [rad/s], shape (B, n) (``zd``, ``qd``).
+
+    ``theta`` and ``thetad`` are the arm-general form of the paper's named fields: a law
+    written on them reads any arm's joints in one array (docs/controllers.md).
     """
 
     t: Array
@@ -77,13 +87,22 @@ class Observation:
     q_target: Array
     z_target: Array
     phase: Array
+    theta: Array
+    thetad: Array
 
     @classmethod
     def zeros(cls, size: int) -> Observation:
-        """An observation of B = ``size`` arms at rest at zero, brake released, no reference."""
-        z = [np.zeros(size) for _ in range(5)]
+        """An observation of B = ``size`` arms at rest at zero, brake released, no reference.
+
+        Laid out as the twin lays it out: ``theta`` and ``thetad`` are (B, 2) views of the
+        rows ``z``, ``q`` and ``zd``, ``qd``.
+        """
+        meas = np.zeros((4, size))
         nan = [np.full(size, np.nan) for _ in range(5)]
-        return cls(*z, np.zeros(size, dtype=bool), *nan, np.zeros(size))
+        return cls(
+            np.zeros(size), *meas, np.zeros(size, dtype=bool), *nan, np.zeros(size),
+            theta=meas[:2].T, thetad=meas[2:].T,
+        )  # fmt: skip
 
 
 @runtime_checkable

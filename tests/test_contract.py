@@ -250,3 +250,56 @@ def test_public_names_match_the_code_and_the_docs():
     doc = (ROOT / "docs" / "controllers.md").read_text()
     for name in (*OBSERVATION_FIELDS, *CHANNELS, *FLAGS):
         assert f"`{name}`" in doc, name
+
+
+class _JointPD:
+    """A PD on the shoulder with a kick on the elbow's rate, written on the named fields or
+    on ``theta`` / ``thetad``; it checks, every sample, that both forms are one memory."""
+
+    def __init__(self, vectors: bool):
+        self.vectors, self.calls = vectors, 0
+
+    def reset(self):
+        self.calls = 0
+
+    def __call__(self, obs):
+        self.calls += 1
+        assert obs.theta.shape == obs.thetad.shape == (obs.t.shape[0], 2)
+        assert np.shares_memory(obs.theta, obs.z) and np.shares_memory(obs.theta, obs.q)
+        assert np.shares_memory(obs.thetad, obs.zd) and np.shares_memory(obs.thetad, obs.qd)
+        if self.vectors:
+            z, q, zd, qd = obs.theta[:, 0], obs.theta[:, 1], obs.thetad[:, 0], obs.thetad[:, 1]
+        else:
+            z, q, zd, qd = obs.z, obs.q, obs.zd, obs.qd
+        return 40.0 * (0.5 - z) - 4.0 * zd + 0.5 * q - 0.1 * qd
+
+
+def test_theta_and_thetad_are_the_named_fields_as_vectors():
+    """Issue 18: the observation's (B, n) arrays are views of the paper's named fields, so
+    a law on either form gives the same run to the bit (every channel of the log)."""
+    logs = []
+    for vectors in (False, True):
+        law = _JointPD(vectors)
+        logs.append(twin.simulate(controller=law, duration=0.3, seed=2).log)
+        assert law.calls == 870  # 0.3 s at 2.9 kHz: the checks above ran every sample
+    named, vector = logs
+    assert np.abs(named.z).max() > 0.01  # the arm moved: not a comparison of zeros
+    for channel in ("z", "q", "zd_meas", "qd_meas", "u_cmd", "u_applied"):
+        assert np.array_equal(getattr(named, channel), getattr(vector, channel)), channel
+
+
+def test_writing_theta_names_the_field(tmp_path: Path):
+    """A write into ``theta`` is refused like one into ``z`` (read-only views)."""
+    law = tmp_path / "writes_theta.py"
+    law.write_text(
+        "import numpy as np\n"
+        "class WritesTheta:\n"
+        "    def reset(self):\n"
+        "        pass\n"
+        "    def __call__(self, obs):\n"
+        "        obs.theta[:, 0] = 0.0\n"
+        "        return np.zeros(obs.t.shape)\n"
+    )
+    proc = twin_cli("run", "step", "--controller", f"{law}:WritesTheta", "--duration", "0.1")
+    assert proc.returncode == 2, proc.stderr
+    assert "wrote into the observation's theta (read-only" in proc.stderr

@@ -174,6 +174,8 @@ def _wire(
         q_target,
         z_target,
         np.zeros(size),
+        theta=m[:2].T,  # (B, n) views of the rows z, q and zd, qd: no copy per sample
+        thetad=m[2:].T,
     )
     if goal.reference is None:
         frame.ref[:] = np.nan
