@@ -89,7 +89,6 @@ def test_target_joint_deg_equals_the_alias_flags(tmp_path):
         argv = ["run", "position", "--duration", "0.3", *flags, "--json", str(out)]
         assert main(argv) == 0
     general_body, alias_body = (json.loads(p.read_text()) for p in outs)
-    general_body.pop("wall_time_s", None), alias_body.pop("wall_time_s", None)
     assert general_body == alias_body
     default = tmp_path / "default.json"
     assert main(["run", "position", "--duration", "0.3", "--json", str(default)]) == 0

@@ -70,9 +70,9 @@ def run_targets(args: argparse.Namespace) -> tuple[float | None, float | None]:
     Raises:
         ValueError: An unknown joint, or one joint given twice (one line).
     """
-    from twin.plant.arm import load_arm
+    from twin.plant.arm import paper_arm
 
-    arm = load_arm("paper")
+    arm = paper_arm()
     aliases = [("elbow", args.target_elbow), ("shoulder", args.target_shoulder)]
     given = [*args.target, *((n, v) for n, v in aliases if v is not None)]
     found: dict[str, float] = {}

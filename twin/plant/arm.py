@@ -337,22 +337,25 @@ def _joint(where: _Where, i: int, table: Any) -> Joint:
     return Joint(**values)
 
 
+def _given(
+    where: _Where, key: str, table: dict, fields: tuple[str, ...], check: Any
+) -> dict[str, float]:
+    """The optional number keys ``fields`` present in ``table``, each judged by ``check``."""
+    return {f: float(check(where, f"{key}.{f}", table[f])) for f in fields if f in table}
+
+
 def _motor(where: _Where, key: str, name: str, table: dict) -> dict[str, Any]:
     if "rated_torque" not in table:
         raise where.fail(f"{key}.rated_torque", "missing (a motor's D/A full scale [N m])")
     out: dict[str, Any] = {"motor_name": f"{name}_motor"}
-    for field in ("gear", "rated_torque", "tach_resolution"):
-        if field in table:
-            out[field] = float(_positive(where, f"{key}.{field}", table[field]))
+    out |= _given(where, key, table, ("gear", "rated_torque", "tach_resolution"), _positive)
+    out |= _given(where, key, table, ("friction_coulomb", "friction_viscous"), _nonnegative)
     for field in ("dac_bits", "tach_bits"):
         if field in table:
             bits = int(_positive(where, f"{key}.{field}", table[field], integer=True))
             if not 2 <= bits <= 24:
                 raise where.fail(f"{key}.{field}", f"must be in [2, 24], got {bits}")
             out[field] = bits
-    for field in ("friction_coulomb", "friction_viscous"):
-        if field in table:
-            out[field] = float(_nonnegative(where, f"{key}.{field}", table[field]))
     if "motor_name" in table:
         out["motor_name"] = _text(where, f"{key}.motor_name", table["motor_name"])
     return out
@@ -375,9 +378,8 @@ def _passive(where: _Where, key: str, name: str, table: dict) -> dict[str, Any]:
         if ratio > 1:
             raise where.fail(f"{key}.brake_kinetic_ratio", f"must be in (0, 1], got {ratio!r}")
         out["brake_kinetic_ratio"] = float(ratio)
-    for field in ("brake_engage_latency", "brake_release_latency"):
-        if field in table:
-            out[field] = float(_nonnegative(where, f"{key}.{field}", table[field]))
+    latencies = ("brake_engage_latency", "brake_release_latency")
+    out |= _given(where, key, table, latencies, _nonnegative)
     if "brake_name" in table:
         out["brake_name"] = _text(where, f"{key}.brake_name", table["brake_name"])
     return out

@@ -87,9 +87,10 @@ BRAKE_SOLREF = (0.002, 1.0)  # s, -: the brake's lock and its slip friction
 BRAKE_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 #: s: Sec V.A's 2.9 kHz, four RK4 steps per period (the twin's default PlantConfig).
 TIMESTEP = PlantConfig().timestep
-#: Smallest singular value of H21 (rows q_pas, columns z of MuJoCo's mass matrix) relative
-#: to the mass matrix's largest below which the passive joints cannot be steered: b of
-#: eq. (10) then amplifies a rounding error of the torque by more than 1e6.
+#: Smallest singular value of H21 (rows q_pas, columns z of the mass matrix, from
+#: ``twin.plant.chain``) relative to the mass matrix's largest below which the passive
+#: joints cannot be steered: b of eq. (10) then amplifies a rounding error of the torque by
+#: more than 1e6.
 H21_SINGULAR = 1e-6
 
 LINK_RGBA = (0.55, 0.6, 0.7, 1.0)
