@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import tracemalloc
 
 import numpy as np
 import pytest
@@ -167,36 +166,49 @@ def test_sweep_summary_files(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["variants"] == 2
 
 
+MEMORY_PROBE = """
+import sys, tracemalloc
+from pathlib import Path
+import numpy as np
+from twin.sweeps.run import run_sweep
+from twin.sweeps.spec import SweepSpec
+
+def spec(n):
+    grid = {"payload_mass": tuple(np.linspace(0, 1, n))}
+    return SweepSpec(scenario="tracking", grid=grid, duration=0.3, chunk=2, controllers=("smc",))
+
+def peak(n):
+    tracemalloc.start()
+    run_sweep(spec(n), Path(sys.argv[1]) / f"m{n}", pictures=False)  # a figure's canvas is larger
+    _, top = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return top
+
+run_sweep(spec(8), Path(sys.argv[1]) / "warm", pictures=False)
+print(peak(2), peak(8))
+"""
+
+
 def test_memory_is_flat_in_the_number_of_chunks(tmp_path):
     """The peak of a sweep's traced memory does not grow with its chunks.
 
-    Both measurements follow an untraced run of the larger sweep: the first run of a code
-    path in a process imports modules and compiles (or loads) numba kernels, some 31 MB
-    (measured in a fresh process), which would otherwise land in whichever measurement
-    meets it first: in the small one the test could not fail.  Once, on a CI worker that
-    had run other test files first, the large one came out 4.3 MB against 0.44 MB; not
-    reproduced alone (peaks 433, 451, 468 kB for 2, 8, 16 variants, also with the
-    garbage collector off, so no per-chunk garbage), so taken as such a first run.
+    Measured in a fresh process, as a user's ``twin sweep`` runs, after an untraced run of
+    the larger sweep: the first run of a code path in a process imports modules and
+    compiles (or loads) numba kernels, some 31 MB (measured), which would otherwise land in
+    whichever measurement meets it first (in the small one the test could not fail).  In
+    the suite's own process, on a worker that had run other test files first, the large
+    one came out 4.29-4.30 MB against 0.43 MB in 2 of 6 fresh-clone runs, warm-up or not;
+    alone, or in a fresh process, the peaks are 433, 451, 468 kB for 2, 8, 16 variants
+    (also with the garbage collector off).  What state of that process adds the 3.9 MB was
+    not found (left for the next stop); the property tested is the sweep's, so it is
+    measured where no other test's state is.
     """
-
-    def spec(n):
-        return SweepSpec(
-            scenario="tracking",
-            grid={"payload_mass": tuple(np.linspace(0, 1, n))},
-            duration=0.3,
-            chunk=2,
-            controllers=("smc",),
-        )
-
-    def peak(n):
-        tracemalloc.start()
-        run_sweep(spec(n), tmp_path / f"m{n}", pictures=False)  # a figure's canvas is larger
-        _, top = tracemalloc.get_traced_memory()
-        tracemalloc.stop()
-        return top
-
-    run_sweep(spec(8), tmp_path / "warm", pictures=False)
-    small, large = peak(2), peak(8)
+    proc = subprocess.run(
+        [sys.executable, "-c", MEMORY_PROBE, str(tmp_path)],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    small, large = (int(x) for x in proc.stdout.split())
     # 4x the variants in 4x the chunks: the peak is one chunk's logs (plus the final
     # summary's few floats per row); 1.5x leaves room for allocator noise.
     assert large < 1.5 * small
