@@ -46,6 +46,8 @@ OBSERVATION_FIELDS: dict[str, str] = {
     "theta": "rad, (B, n): every joint's encoder angle, base outwards (the paper's arm: "
     "columns z, q, the same memory as those fields)",
     "thetad": "rad/s, (B, n): every joint's rate as the rig measures it (columns zd, qd)",
+    "brakes": "bool, (B, nb): each braked joint's brake engaged, base outwards (the paper's "
+    "arm: the column brake)",
 }
 
 
@@ -70,25 +72,32 @@ class Observation:
             arm's order); on the paper's arm ``theta[:, 0]`` is ``z`` and ``theta[:, 1]``
             is ``q``, views of the same memory.
         thetad: Every joint's measured rate [rad/s], shape (B, n) (``zd``, ``qd``).
+        brakes: Each brake engaged, shape (B, nb), bool (nb brakes, their joints base
+            outwards; the paper's arm: its one column is ``brake``).
 
-    ``theta`` and ``thetad`` are the arm-general form of the paper's named fields: a law
-    written on them reads any arm's joints in one array (docs/controllers.md).
+    ``theta``, ``thetad`` and ``brakes`` are the arm-general form of the paper's named
+    fields: a law written on them reads any arm's joints in one array (docs/controllers.md).
+    On an arm that is not a two-link arm of the paper's kind (n = 2, one motor, one brake)
+    the paper's named fields ``z`` ... ``z_target`` are None.  The controller returns
+    (B,) torques on an arm with one motor, else (B, r), one column per motor base
+    outwards; a ``brake_command`` returns (B,) with one brake, else (B, nb).
     """
 
     t: Array
-    z: Array
-    q: Array
-    zd: Array
-    qd: Array
-    brake: NDArray[np.bool_]
-    q_ref: Array
-    qd_ref: Array
-    qdd_ref: Array
-    q_target: Array
-    z_target: Array
+    z: Array | None
+    q: Array | None
+    zd: Array | None
+    qd: Array | None
+    brake: NDArray[np.bool_] | None
+    q_ref: Array | None
+    qd_ref: Array | None
+    qdd_ref: Array | None
+    q_target: Array | None
+    z_target: Array | None
     phase: Array
     theta: Array
     thetad: Array
+    brakes: NDArray[np.bool_] | None = None
 
     @classmethod
     def zeros(cls, size: int) -> Observation:
@@ -99,9 +108,10 @@ class Observation:
         """
         meas = np.zeros((4, size))
         nan = [np.full(size, np.nan) for _ in range(5)]
+        brakes = np.zeros((1, size), dtype=bool)
         return cls(
-            np.zeros(size), *meas, np.zeros(size, dtype=bool), *nan, np.zeros(size),
-            theta=meas[:2].T, thetad=meas[2:].T,
+            np.zeros(size), *meas, brakes[0], *nan, np.zeros(size),
+            theta=meas[:2].T, thetad=meas[2:].T, brakes=brakes.T,
         )  # fmt: skip
 
 
@@ -162,16 +172,22 @@ def gain(
 
 
 class NoControl(ControllerBase):
-    """Zero torque: the arm coasts (or stays put)."""
+    """Zero torque: the arm coasts (or stays put).
+
+    Args:
+        motors: The arm's motors r (1: torques of shape (B,), else (B, r)).
+    """
 
     batched_params = True
 
-    def __init__(self) -> None:
+    def __init__(self, *, motors: int = 1) -> None:
         super().__init__()
+        self.motors = motors
         self._out = np.zeros(1)
 
     def __call__(self, obs: Observation) -> Array:
-        """Returns zeros of shape (B,)."""
-        if self._out.shape != obs.t.shape:
-            self._out = np.zeros(obs.t.shape)
+        """Returns zeros of shape (B,), or (B, r)."""
+        shape = obs.t.shape if self.motors == 1 else (*obs.t.shape, self.motors)
+        if self._out.shape != shape:
+            self._out = np.zeros(shape)
         return self._out

@@ -22,6 +22,7 @@ import csv
 import hashlib
 import io
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -77,15 +78,37 @@ def checked_on() -> dict[str, Any]:
     }
 
 
+def blas_env() -> dict[str, str]:
+    """The commands' environment: OpenBLAS's kernels fixed to ``Haswell`` where the CPU has them.
+
+    OpenBLAS (numpy's BLAS) picks its level-2/3 kernels by the CPU it runs on, and kernels
+    sum in different orders: the calibrate JSON's least-squares fit (``r @ r``, ``J.T @ J``
+    in ``mujoco.minimize``) differs in the last bits between the Haswell (AVX2) and the
+    SkylakeX (AVX-512) kernels (seen: payload_mass 0.29959693721587277 against
+    0.299596937215873).  The pins are computed with the Haswell kernels, which every x86-64
+    CPU with AVX2 runs; elsewhere (no AVX2, another architecture) OpenBLAS chooses.
+    """
+    env = dict(os.environ)
+    if platform.machine() in ("x86_64", "AMD64"):
+        try:
+            avx2 = " avx2" in Path("/proc/cpuinfo").read_text()
+        except OSError:
+            avx2 = False
+        if avx2:
+            env["OPENBLAS_CORETYPE"] = "Haswell"
+    return env
+
+
 def run_chain(chain: Sequence[Sequence[str]], workdir: Path) -> None:
-    """Runs each ``twin`` command of ``chain`` in ``workdir``, in order.
+    """Runs each ``twin`` command of ``chain`` in ``workdir``, in order (:func:`blas_env`).
 
     Raises:
         RuntimeError: A command exited non-zero (its command line and stderr's last line).
     """
+    env = blas_env()
     for argv in chain:
         cmd = [sys.executable, "-m", "twin", *argv]
-        proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True)
+        proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, env=env)
         if proc.returncode != 0:
             last = (proc.stderr.strip().splitlines() or ["(no stderr)"])[-1]
             raise RuntimeError(f"twin {' '.join(argv)}: exit {proc.returncode}: {last}")

@@ -184,9 +184,9 @@ def test_brake_parameters_are_validated(changes, needle):
 
 def test_effective_brake_values():
     cfg = twin.PlantConfig()
-    assert (cfg.holding_torque, cfg.relock_rate) == (16.0, 0.25)
+    assert (cfg.holding_torque(), cfg.relock_rate) == (16.0, 0.25)
     ideal = twin.ideal_config(brake_holding_torque=5.0)
-    assert ideal.holding_torque == np.inf and ideal.relock_rate == np.inf
+    assert ideal.holding_torque() == np.inf and ideal.relock_rate == np.inf
 
 
 def test_run_json_lists_the_plant(tmp_path, capsys):

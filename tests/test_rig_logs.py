@@ -50,10 +50,10 @@ def test_the_doc_states_the_codes_numbers_and_its_example_is_an_export(tmp_path)
         f"(2 pi / {round(2 * math.pi / c['encoder_resolution'])})",
         f"{c['code_min']:.0f}..{c['code_max']:.0f}",
         f"+-{c['code_max'] * c['tach_resolution']:.3f} rad/s",
-        f"engage {PlantConfig().brake_engage_latency:g} s, release "
-        f"{PlantConfig().brake_release_latency:g} s",
-        f"{round(PlantConfig().brake_engage_latency * 2900)} for engage, "
-        f"{round(PlantConfig().brake_release_latency * 2900)} for release",
+        f"engage {PlantConfig().engage_latency():g} s, release "
+        f"{PlantConfig().release_latency():g} s",
+        f"{round(PlantConfig().engage_latency() * 2900)} for engage, "
+        f"{round(PlantConfig().release_latency() * 2900)} for release",
     ):
         assert number in doc, number
     example = doc.split("```\n")[-2]

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twin.calibration.replay import replay_batch
-from twin.plant.config import SAMPLE_RATE_HZ, TACH_RESOLUTION, PlantConfig
+from twin.plant.config import JOINT_FIELDS, SAMPLE_RATE_HZ, TACH_RESOLUTION, PlantConfig
 from twin.plant.mjcf import shoulder_friction
 from twin.rig.logs import RigLog, format_constants
 from twin.sim.engine import variant_result
@@ -81,6 +81,8 @@ FITTABLE: dict[str, Fittable] = {
 def current_value(config: PlantConfig, name: str) -> float:
     """A parameter's value in ``config`` (friction None: the MJCF's)."""
     value = getattr(config, name)
+    if value is None and name in JOINT_FIELDS:  # the description's (the paper's joint)
+        value = config.of(name)
     if value is None:  # friction_viscous / friction_coulomb: the MJCF's damping, frictionloss
         viscous, coulomb = shoulder_friction(config)
         value = viscous if name == "friction_viscous" else coulomb

@@ -10,6 +10,7 @@ the first failure stops: the files written before it are complete and stay.
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -95,6 +96,16 @@ def plant_block(done: ScenarioRuns) -> dict[str, Any] | None:
     return None if config is None else dataclasses.asdict(config)
 
 
+def arm_block(done: ScenarioRuns) -> dict[str, str]:
+    """The arm the runs used: ``{"name", "file", "sha256"}`` (``twin.plant.arm.arm_record``)."""
+    from twin.plant.arm import arm_record
+
+    runs = [*(r.result for r in done.runs.values())]
+    if done.failure is not None:
+        runs.append(done.failure.error.result)
+    return arm_record(runs[0].log.layout.arm)
+
+
 def run_body(done: ScenarioRuns, plant_file: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The ``twin run`` JSON: ``{"scenario", "results": {CTRL: METRICS}, "plant"[, ...]}``.
 
@@ -106,6 +117,7 @@ def run_body(done: ScenarioRuns, plant_file: Mapping[str, Any] | None = None) ->
         "scenario": done.scenario,
         "results": {c: r.metrics for c, r in done.runs.items()},
         "plant": plant_block(done),
+        "arm": arm_block(done),
     }
     if plant_file is not None:
         body["plant_file"] = {"path": str(plant_file["path"]), "values": plant_file["values"]}
@@ -181,6 +193,9 @@ def format_metrics(done: ScenarioRuns) -> str:
             cells.append(f"{v:14.4f}" if isinstance(v, float) else f"{v!s:>14s}")
         lines.append(f"{name:{width}s}  " + "  ".join(cells))
     for name, run in runs.items():
+        if "shoulder_range_deg" not in run.metrics:  # an arm of another kind: its metrics
+            lines.append(f"{name}: " + json.dumps(run.metrics, default=str))
+            continue
         lo, hi = run.metrics["shoulder_range_deg"]
         first = run.metrics["first_stop_hit_s"]
         after = "" if first is None else f" (first at {first:.3f} s: metrics after a stop hit)"
@@ -225,7 +240,8 @@ def torque_lines(done: ScenarioRuns) -> list[str]:
     """One line per run whose controller commanded an absurd (finite) torque."""
     out = []
     for name, run in done.runs.items():
-        u = run.result.log.u_cmd
+        log = run.result.log
+        u = np.concatenate([getattr(log, c) for c in log.layout.group("u_cmd")])
         peak = float(np.max(np.abs(u), initial=0.0))
         if peak > ABSURD_TORQUE:
             out.append(

@@ -38,6 +38,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def arm_option(parser: argparse.ArgumentParser) -> None:
+    """``--arm NAME|FILE``: a shipped arm (twin list) or a description file (docs/arms.md)."""
+    parser.add_argument(
+        "--arm",
+        default="paper",
+        metavar="NAME|FILE",
+        help="the arm: a shipped one (twin list) or a description file (docs/arms.md); "
+        "default paper",
+    )
+
+
 def _run_parser(sub: argparse._SubParsersAction) -> None:
     from twin.scenarios.registry import SCENARIOS
 
@@ -54,6 +65,7 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
     )
     fault_option(run)
     plant_option(run)
+    arm_option(run)
     run.add_argument("--duration", type=args_t.duration, help="simulated seconds")
     run.add_argument("--payload-mass", type=args_t.mass, help="same as --set payload_mass=KG")
     run.add_argument(

@@ -15,6 +15,7 @@ def run_command(args: argparse.Namespace) -> int:
     """``twin run SCENARIO``: runs it, prints the metrics, writes the outputs."""
     from twin.cli import output
     from twin.cli.progress import LONG_WALL_S, ProgressBar
+    from twin.plant.arm import load_arm
     from twin.scenarios.registry import LONG_RUN_S, get_scenario
     from twin.scenarios.runs import run_scenario
     from twin.sim.contract import ControllerError
@@ -26,6 +27,7 @@ def run_command(args: argparse.Namespace) -> int:
         print(f"twin run: warning: --duration {past}", file=sys.stderr)
     span = scenario.duration if args.duration is None else args.duration
     try:
+        arm = load_arm(args.arm)
         values = run_values(args)
         q_target, z_target = run_targets(args)
         warn_idle_faults("run", args.scenario, args.fault, values, args.duration)
@@ -44,6 +46,7 @@ def run_command(args: argparse.Namespace) -> int:
                 faults=args.fault,
                 controller_timeout=args.controller_timeout,
                 heartbeat=True,
+                arm=arm,
             )
     except (ValueError, ControllerError) as err:
         return fail_usage("run", str(err))

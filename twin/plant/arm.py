@@ -25,6 +25,7 @@ import dataclasses
 import functools
 import hashlib
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -38,7 +39,7 @@ GRAVITY = 9.81  # m/s^2: a vertical arm's gravity, in its plane toward -y
 MAX_JOINTS = 6  # the largest n the twin is tested for (docs/arms.md)
 
 TOP_KEYS = ("format", "name", "model_name", "plane", "steer", "joint", "link")
-COMMON_JOINT_KEYS = ("name", "kind", "range_deg", "encoder_counts")
+COMMON_JOINT_KEYS = ("name", "kind", "symbol", "range_deg", "encoder_counts")
 MOTOR_KEYS = (
     "gear",
     "rated_torque",
@@ -64,8 +65,11 @@ class Joint:
     """One joint of a description, SI units (angles of ``range`` in radians).
 
     Attributes:
-        name: The joint's name (the MJCF joint's, and every channel's suffix).
+        name: The joint's name (the MJCF joint's, and the suffix of its motor's and brake's
+            channels where the arm has several).
         kind: ``"motor"`` or ``"passive"``.
+        symbol: The stem of its log channels (``<symbol>``, ``<symbol>d``,
+            ``<symbol>_meas``, ...); default: the name (the paper's arm: ``z`` and ``q``).
         range: (lower, upper) hard stops [rad], or None (no stops).
         encoder_counts: Encoder counts per revolution (positive integer).
         gear: Motor only: gear ratio (joint torque per motor-shaft torque).
@@ -87,6 +91,7 @@ class Joint:
 
     name: str
     kind: str
+    symbol: str = ""
     range: tuple[float, float] | None = None
     encoder_counts: int = 1000
     gear: float = 1.0
@@ -180,6 +185,11 @@ class Arm:
         return tuple(j.name for j in self.joints)
 
     @property
+    def symbols(self) -> tuple[str, ...]:
+        """The joints' channel stems, base outwards (``symbol``, default the name)."""
+        return tuple(j.symbol or j.name for j in self.joints)
+
+    @property
     def motor_index(self) -> tuple[int, ...]:
         """Indices of the motor joints, base outwards."""
         return tuple(i for i, j in enumerate(self.joints) if j.is_motor)
@@ -255,6 +265,19 @@ def load_arm(name_or_path: str | Path = "paper") -> Arm:
     return parse_arm(table, source=path, sha256=hashlib.sha256(data).hexdigest())
 
 
+def arm_record(arm: Arm) -> dict[str, str]:
+    """What a JSON document records of the arm: name, file and sha256.
+
+    A shipped arm's file is named relative to the package (``models/paper.toml``), a
+    user's as given; an arm built in code has no file ("").
+    """
+    file = ""
+    if arm.source is not None:
+        shipped = arm.source.parent.resolve() == MODELS_DIR.resolve()
+        file = f"models/{arm.source.name}" if shipped else str(arm.source)
+    return {"name": arm.name, "file": file, "sha256": arm.sha256}
+
+
 def arm_error(arm: Arm, key: str, why: str) -> ValueError:
     """The one-line refusal ``arm file 'F': KEY: why`` of a loaded description."""
     return _Where(arm.source).fail(key, why)
@@ -326,7 +349,9 @@ def _joint(where: _Where, i: int, table: Any) -> Joint:
     if "name" not in table:
         raise where.fail(f"{key}.name", "missing")
     name = _text(where, f"{key}.name", table["name"])
-    values: dict[str, Any] = {"name": name, "kind": kind}
+    values: dict[str, Any] = {"name": name, "kind": kind, "symbol": name}
+    if "symbol" in table:
+        values["symbol"] = _symbol(where, f"{key}.symbol", table["symbol"])
     if "range_deg" in table:
         values["range"] = _range(where, f"{key}.range_deg", table["range_deg"])
     if "encoder_counts" in table:
@@ -335,6 +360,13 @@ def _joint(where: _Where, i: int, table: Any) -> Joint:
         )
     values |= (_motor if kind == "motor" else _passive)(where, key, name, table)
     return Joint(**values)
+
+
+def _symbol(where: _Where, key: str, value: Any) -> str:
+    text = _text(where, key, value)
+    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9]*", text):
+        raise where.fail(key, f"must be a letter and letters or digits, got {text!r}")
+    return text
 
 
 def _given(

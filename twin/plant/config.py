@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
-from twin.plant.arm import paper_arm
+from twin.plant.arm import Joint, paper_arm
 
 _SHOULDER, _ELBOW = paper_arm().joints  # the paper's motor joint and its braked passive joint
 
@@ -43,6 +44,17 @@ BRAKE_HOLDING_TORQUE = _ELBOW.brake_holding_torque  # N m, static
 BRAKE_KINETIC_RATIO = _ELBOW.brake_kinetic_ratio  # kinetic / static torque
 BRAKE_ENGAGE_LATENCY = _ELBOW.brake_engage_latency  # s
 BRAKE_RELEASE_LATENCY = _ELBOW.brake_release_latency  # s
+#: The fields whose default (None) is each joint's number in the arm's description.
+JOINT_FIELDS = (
+    "encoder_counts",
+    "tach_resolution",
+    "tach_noise_std",
+    "converter_bits",
+    "brake_engage_latency",
+    "brake_release_latency",
+    "brake_holding_torque",
+    "brake_kinetic_ratio",
+)
 #: Re-lock slip rate [rad/s]: about one control period of kinetic deceleration of the
 #: elbow (T_k / I_eff / 2900 Hz = 0.17-0.22 rad/s), below which a slip cannot be resolved.
 BRAKE_RELOCK_RATE = 0.25
@@ -68,17 +80,23 @@ class PlantConfig:
         friction: Harmonic-drive friction at the shoulder on/off.
         friction_viscous: Viscous coefficient [N m s/rad]; None keeps the description's.
         friction_coulomb: Coulomb level [N m]; None keeps the description's.
-        encoder_counts: Encoder counts per revolution on both joints.
-        tach_resolution: Tachometer A/D resolution at the shoulder [rad/s per count].
-        tach_noise_std: Gaussian noise on the tachometer voltage, in rad/s, before the A/D.
+        encoder_counts: Encoder counts per revolution on every joint (None: each joint's
+            from the arm's description; the fields of :data:`JOINT_FIELDS` all work so,
+            read through :meth:`of`).
+        tach_resolution: Tachometer A/D resolution of every motor [rad/s per count].
+        tach_noise_std: Gaussian noise on the tachometer voltage, in rad/s, before the A/D
+            (None: one count of each tachometer's A/D in the description, rms, also where
+            ``tach_resolution`` changes the A/D).
         tach_scale: Gain error of the tachometer: the A/D sees tach_scale * z' + tach_bias
             (+ noise) [-]; 1 on the paper's rig (the twin's reading is the true rate).
         tach_bias: Offset of the tachometer [rad/s], before the A/D (0 by default).
-        converter_bits: Bits of the D/A and the A/D.
+        converter_bits: Bits of every D/A and tachometer A/D (None: the description's
+            ``dac_bits`` and ``tach_bits``).
         dac_volts: D/A full scale [V]; +-dac_volts maps to +-rated joint torque.
         velocity_filter_hz: Cut-off of the 2nd-order Butterworth on the differentiated
             elbow encoder [Hz].
-        brake_engage_latency: Delay from engage command to lock [s].
+        brake_engage_latency: Delay from engage command to lock [s] (this and the other
+            ``brake_*`` numbers: every brake's; None: each brake's description).
         brake_release_latency: Delay from release command to free [s].
         brake_holding_torque: Static holding torque of the brake [N m]: the locked elbow
             slips when the lock needs more.
@@ -134,18 +152,18 @@ class PlantConfig:
     friction: bool = True
     friction_viscous: float | None = None
     friction_coulomb: float | None = None
-    encoder_counts: int = ENCODER_COUNTS_PER_REV
-    tach_resolution: float = TACH_RESOLUTION
-    tach_noise_std: float = TACH_RESOLUTION
+    encoder_counts: int | None = None
+    tach_resolution: float | None = None
+    tach_noise_std: float | None = None
     tach_scale: float = 1.0
     tach_bias: float = 0.0
-    converter_bits: int = CONVERTER_BITS
+    converter_bits: int | None = None
     dac_volts: float = DAC_VOLTS
     velocity_filter_hz: float = 25.0
-    brake_engage_latency: float = BRAKE_ENGAGE_LATENCY
-    brake_release_latency: float = BRAKE_RELEASE_LATENCY
-    brake_holding_torque: float = BRAKE_HOLDING_TORQUE
-    brake_kinetic_ratio: float = BRAKE_KINETIC_RATIO
+    brake_engage_latency: float | None = None
+    brake_release_latency: float | None = None
+    brake_holding_torque: float | None = None
+    brake_kinetic_ratio: float | None = None
     brake_relock_rate: float = BRAKE_RELOCK_RATE
     uncertainty: bool = False
     uncertainty_f: float = 0.5
@@ -173,6 +191,8 @@ class PlantConfig:
     def __post_init__(self) -> None:
         for name in ("substeps", "encoder_counts", "converter_bits"):
             value = getattr(self, name)
+            if value is None and name != "substeps":
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"PlantConfig.{name} must be a positive integer, got {value!r}")
         for name in DELAYS:
@@ -220,7 +240,7 @@ class PlantConfig:
             "perturbation_torque",
         )
         optional_nonneg = ("payload_distance", "friction_viscous", "friction_coulomb")
-        may_be_none = (*optional_nonneg, "uncertainty_cap")
+        may_be_none = (*optional_nonneg, "uncertainty_cap", *JOINT_FIELDS)
         for name in positive + nonneg + optional_nonneg:
             value = getattr(self, name)
             if value is None and name in may_be_none:
@@ -242,7 +262,7 @@ class PlantConfig:
         if self.overrun_probability > 1.0:
             p = self.overrun_probability
             raise ValueError(f"PlantConfig.overrun_probability must be in [0, 1], got {p!r}")
-        if self.brake_kinetic_ratio > 1.0:
+        if self.brake_kinetic_ratio is not None and self.brake_kinetic_ratio > 1.0:
             raise ValueError(
                 "PlantConfig.brake_kinetic_ratio must be <= 1 (a brake slips at no more than "
                 f"its holding torque), got {self.brake_kinetic_ratio!r}"
@@ -281,20 +301,36 @@ class PlantConfig:
         """Whether the command goes through the quantizing D/A."""
         return not self.ideal
 
-    @property
-    def engage_latency(self) -> float:
-        """Effective brake engage latency [s]."""
-        return 0.0 if self.ideal else self.brake_engage_latency
+    def of(self, name: str, joint: Joint | None = None) -> Any:
+        """A per-joint number: this config's where set, else the joint's description's.
 
-    @property
-    def release_latency(self) -> float:
+        Args:
+            name: A field of :data:`JOINT_FIELDS`, or ``dac_bits`` / ``tach_bits`` (both
+                ``converter_bits`` where set).
+            joint: The joint (default: the paper's shoulder for a motor's number, its
+                elbow for a brake's).
+        """
+        own = "converter_bits" if name in ("dac_bits", "tach_bits") else name
+        value = getattr(self, own)
+        if value is not None:
+            return value
+        if joint is None:
+            joint = _ELBOW if name.startswith("brake_") else _SHOULDER
+        if name == "tach_noise_std":  # the analog signal's: one count of the description's
+            return joint.tach_resolution  # A/D, rms (a finer A/D leaves the noise alone)
+        return getattr(joint, name)
+
+    def engage_latency(self, joint: Joint | None = None) -> float:
+        """Effective brake engage latency [s] (default: the paper's elbow brake)."""
+        return 0.0 if self.ideal else float(self.of("brake_engage_latency", joint))
+
+    def release_latency(self, joint: Joint | None = None) -> float:
         """Effective brake release latency [s]."""
-        return 0.0 if self.ideal else self.brake_release_latency
+        return 0.0 if self.ideal else float(self.of("brake_release_latency", joint))
 
-    @property
-    def holding_torque(self) -> float:
-        """Effective static holding torque of the brake [N m] (infinite in the ideal case)."""
-        return math.inf if self.ideal else self.brake_holding_torque
+    def holding_torque(self, joint: Joint | None = None) -> float:
+        """Effective static holding torque of a brake [N m] (infinite in the ideal case)."""
+        return math.inf if self.ideal else float(self.of("brake_holding_torque", joint))
 
     @property
     def relock_rate(self) -> float:

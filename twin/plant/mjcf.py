@@ -22,36 +22,92 @@ from twin.plant.params import ArmParams, combine_link
 
 @dataclasses.dataclass(frozen=True)
 class Handles:
-    """Indices of the named elements, resolved once per model.
+    """Indices of the named elements of an arm's model, resolved once per model.
+
+    Joints are in the arm's order (base outwards), motors and brakes in the order of their
+    joints (``twin.plant.arm.Arm.motor_index`` and ``brake_index``).
 
     Attributes:
-        z_qpos: qpos address of joint ``shoulder``.
-        q_qpos: qpos address of joint ``elbow``.
-        z_dof: dof address of ``shoulder``.
-        q_dof: dof address of ``elbow``.
-        motor: Actuator id of ``motor``.
-        brake: Equality id of ``brake``.
+        qpos: (n,) qpos address of each joint.
+        dof: (n,) dof address of each joint.
+        motors: (r,) actuator id of each motor joint's motor.
+        brakes: (nb,) equality id of each braked passive joint's brake.
         payload: Body id of ``payload``.
-        gear: Transmission gear of ``motor`` (joint torque per unit ctrl).
-        ctrl_max: Upper end of the motor's ctrlrange [N m at the motor shaft].
-        z_range: (lower, upper) limits of ``shoulder`` [rad].
+        gears: (r,) transmission gear of each motor (joint torque per unit ctrl).
+        ctrl_maxes: (r,) upper end of each motor's ctrlrange [N m at the motor shaft].
+        ranges: (n,) (lower, upper) limits of each joint [rad], or None (no stops).
+        z_index: The joint the paper's ``z`` names (the first steering joint).
+        q_index: The joint the paper's ``q`` names (the first passive joint).
+
+    The paper's names (``z_qpos``, ``q_dof``, ``motor``, ``brake``, ``gear``, ...) are
+    properties on these: the shoulder and the elbow on the paper's arm.
     """
 
-    z_qpos: int
-    q_qpos: int
-    z_dof: int
-    q_dof: int
-    motor: int
-    brake: int
+    qpos: tuple[int, ...]
+    dof: tuple[int, ...]
+    motors: tuple[int, ...]
+    brakes: tuple[int, ...]
     payload: int
-    gear: float
-    ctrl_max: float
-    z_range: tuple[float, float]
+    gears: tuple[float, ...]
+    ctrl_maxes: tuple[float, ...]
+    ranges: tuple[tuple[float, float] | None, ...]
+    z_index: int = 0
+    q_index: int = 1
+
+    @property
+    def z_qpos(self) -> int:
+        """Qpos address of the paper's z joint (the shoulder)."""
+        return self.qpos[self.z_index]
+
+    @property
+    def q_qpos(self) -> int:
+        """Qpos address of the paper's q joint (the elbow)."""
+        return self.qpos[self.q_index]
+
+    @property
+    def z_dof(self) -> int:
+        """Dof address of the shoulder."""
+        return self.dof[self.z_index]
+
+    @property
+    def q_dof(self) -> int:
+        """Dof address of the elbow."""
+        return self.dof[self.q_index]
+
+    @property
+    def motor(self) -> int:
+        """Actuator id of the first motor (the paper's ``motor``)."""
+        return self.motors[0]
+
+    @property
+    def brake(self) -> int:
+        """Equality id of the first brake (the paper's ``brake``)."""
+        return self.brakes[0]
+
+    @property
+    def gear(self) -> float:
+        """Gear of the first motor."""
+        return self.gears[0]
+
+    @property
+    def ctrl_max(self) -> float:
+        """Ctrlrange end of the first motor [N m at the motor shaft]."""
+        return self.ctrl_maxes[0]
+
+    @property
+    def z_range(self) -> tuple[float, float]:
+        """(lower, upper) limits of the shoulder [rad] (infinite: no stops)."""
+        return self.ranges[self.z_index] or (-np.inf, np.inf)
 
     @property
     def torque_max(self) -> float:
         """Rated torque at the shoulder, gear * ctrl_max [N m]."""
         return self.gear * self.ctrl_max
+
+    @property
+    def torque_maxes(self) -> tuple[float, ...]:
+        """(r,) rated joint torque of each motor, gear * ctrl_max [N m]."""
+        return tuple(g * c for g, c in zip(self.gears, self.ctrl_maxes, strict=True))
 
 
 def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
@@ -74,29 +130,34 @@ def joint_address(model: mujoco.MjModel, name: str) -> tuple[int, int]:
     return int(model.jnt_qposadr[idx]), int(model.jnt_dofadr[idx])
 
 
-def resolve(model: mujoco.MjModel) -> Handles:
-    """Resolves the twin's named elements in ``model``.
+def resolve(model: mujoco.MjModel, arm: Arm | None = None) -> Handles:
+    """Resolves the twin's named elements of ``arm`` (default: the paper's) in ``model``.
 
     Raises:
         ValueError: An element the twin needs is missing.
     """
-    z_j = _id(model, mujoco.mjtObj.mjOBJ_JOINT, "shoulder")
-    (z_qpos, z_dof), (q_qpos, q_dof) = (
-        joint_address(model, "shoulder"),
-        joint_address(model, "elbow"),
-    )
-    motor = _id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "motor")
+    arm = arm or paper_arm()
+    obj = mujoco.mjtObj
+    address = [joint_address(model, name) for name in arm.names]
+    ranges = []
+    for name in arm.names:
+        j = _id(model, obj.mjOBJ_JOINT, name)
+        lo, hi = (float(x) for x in model.jnt_range[j])
+        ranges.append((lo, hi) if lo < hi else None)  # as compiled, also with stops off
+    joints = arm.joints
+    motors = tuple(_id(model, obj.mjOBJ_ACTUATOR, joints[i].motor_name) for i in arm.motor_index)
+    brakes = tuple(_id(model, obj.mjOBJ_EQUALITY, joints[i].brake_name) for i in arm.brake_index)
     return Handles(
-        z_qpos=z_qpos,
-        q_qpos=q_qpos,
-        z_dof=z_dof,
-        q_dof=q_dof,
-        motor=motor,
-        brake=_id(model, mujoco.mjtObj.mjOBJ_EQUALITY, "brake"),
-        payload=_id(model, mujoco.mjtObj.mjOBJ_BODY, "payload"),
-        gear=float(model.actuator_gear[motor][0]),
-        ctrl_max=float(model.actuator_ctrlrange[motor][1]),
-        z_range=(float(model.jnt_range[z_j][0]), float(model.jnt_range[z_j][1])),
+        qpos=tuple(a for a, _ in address),
+        dof=tuple(d for _, d in address),
+        motors=motors,
+        brakes=brakes,
+        payload=_id(model, obj.mjOBJ_BODY, "payload"),
+        gears=tuple(float(model.actuator_gear[m][0]) for m in motors),
+        ctrl_maxes=tuple(float(model.actuator_ctrlrange[m][1]) for m in motors),
+        ranges=tuple(ranges),
+        z_index=arm.steer_index[0],
+        q_index=arm.passive_index[0],
     )
 
 

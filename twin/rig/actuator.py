@@ -23,13 +23,14 @@ Array = NDArray[np.float64]
 
 
 class CommandPath:
-    """Quantizes and saturates torque commands for a batch of B arms (per-variant options).
+    """Quantizes and saturates the r motors' torque commands for a batch of B arms.
 
     Args:
         configs: One plant config per variant (bits, ideal switch).
-        torque_max: Rated torque at the shoulder [N m] (gear * motor rating), per
-            variant, shape (B,) or scalar.
-        saturated: Optional (B,) bool buffer for the per-sample saturation flags.
+        torque_max: Rated joint torque of each motor [N m] (gear * motor rating), shape
+            (r, B), (B,) or scalar.
+        saturated: Optional (r, B) bool buffer for the per-sample saturation flags.
+        bits: (r, B) bits of each motor's D/A (default: each config's paper D/A).
     """
 
     def __init__(
@@ -37,29 +38,34 @@ class CommandPath:
         configs: Sequence[PlantConfig],
         torque_max: ArrayLike,
         saturated: NDArray[np.bool_] | None = None,
+        bits: ArrayLike | None = None,
     ) -> None:
         size = len(configs)
+        top = np.asarray(torque_max, dtype=float)
+        r = top.shape[0] if top.ndim == 2 else 1
         self.quantize = np.array([c.use_dac for c in configs])
         self.all_q, self.none_q = bool(self.quantize.all()), not self.quantize.any()
-        self.torque_max = np.broadcast_to(np.asarray(torque_max, dtype=float), (size,)).copy()
-        half = np.array([2.0 ** (c.converter_bits - 1) for c in configs])
+        self.torque_max = np.broadcast_to(top, (r, size)).copy()
+        if bits is None:
+            bits = [[c.of("dac_bits") for c in configs]] * r
+        half = 2.0 ** (np.broadcast_to(np.asarray(bits, dtype=float), (r, size)) - 1)
         self.code_lo, self.code_hi = -half, half - 1
         # Torque per D/A code at the joint: full scale torque_max over half the codes.
         self.torque_per_code = self.torque_max / half
-        self.saturated = np.zeros(size, dtype=np.int64)
-        self._sat = np.zeros(size, dtype=bool) if saturated is None else saturated
+        self.saturated = np.zeros(size, dtype=np.int64)  # samples, summed over the motors
+        self._sat = np.zeros((r, size), dtype=bool) if saturated is None else saturated
         self._limits = np.array([self.torque_per_code, self.code_lo, self.code_hi, self.torque_max])
 
     @property
     def resolution(self) -> Array:
-        """Smallest torque step at the joint [N m] per variant (0 when not quantized)."""
+        """Smallest torque step at the joint [N m] per motor and variant, (r, B) (0: exact)."""
         return np.where(self.quantize, self.torque_per_code, 0.0)
 
     def apply(self, command: Array, out: Array) -> Array:
-        """Turns commanded joint torques [N m], shape (B,), into applied torques in ``out``.
+        """Turns commanded joint torques [N m], shape (r, B), into applied torques in ``out``.
 
         Returns:
-            Boolean array (B,): the command saturated at this sample.
+            Boolean array (r, B): the command saturated at this sample.
         """
         _convert(command, self.quantize, self._limits, out, self._sat, self.saturated)
         return self._sat
@@ -74,31 +80,34 @@ def _convert(
     sat: NDArray[np.bool_],
     saturated: NDArray[np.int64],
 ) -> None:
-    """The D/A per variant, saturation flagged in ``sat`` and counted.
+    """The D/A per motor and variant, saturation flagged in ``sat`` and counted.
 
     A variant with the D/A gets its code (rounded to the nearest, clipped) times the torque
     per code; one without gets the exact command clipped to the rated torque.
 
     Args:
-        command: Commanded joint torques (B,) [N m].
-        quantize: (B,) the variant has the 12-bit D/A (else an exact, clipped command).
-        limits: (4, B) rows: torque per code [N m], lowest and highest code (nonzero),
+        command: Commanded joint torques (r, B) [N m].
+        quantize: (B,) the variant has the D/A (else an exact, clipped command).
+        limits: (4, r, B): torque per code [N m], lowest and highest code (nonzero),
             rated torque [N m].
-        out: Applied torques (B,) [N m], written.
-        sat: (B,) bool, written.
-        saturated: (B,) saturated-sample counts, incremented.
+        out: Applied torques (r, B) [N m], written.
+        sat: (r, B) bool, written.
+        saturated: (B,) saturated-sample counts (any motor), incremented.
     """
-    for i in range(command.shape[0]):
-        c = command[i]
-        if quantize[i]:
-            code = np.rint(c / limits[0, i])
-            clipped = np.minimum(np.maximum(code, limits[1, i]), limits[2, i])  # NaN stays
-            hit = code != clipped
-            out[i] = clipped * limits[0, i]
-        else:
-            clipped = np.minimum(np.maximum(c, -limits[3, i]), limits[3, i])
-            hit = c != clipped
-            out[i] = clipped
-        sat[i] = hit
-        if hit:
+    for i in range(command.shape[1]):
+        any_hit = False
+        for m in range(command.shape[0]):
+            c = command[m, i]
+            if quantize[i]:
+                code = np.rint(c / limits[0, m, i])
+                clipped = np.minimum(np.maximum(code, limits[1, m, i]), limits[2, m, i])
+                hit = code != clipped
+                out[m, i] = clipped * limits[0, m, i]
+            else:
+                clipped = np.minimum(np.maximum(c, -limits[3, m, i]), limits[3, m, i])
+                hit = c != clipped
+                out[m, i] = clipped
+            sat[m, i] = hit
+            any_hit = any_hit or hit
+        if any_hit:
             saturated[i] += 1

@@ -40,6 +40,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twin.plant.arm import Arm, Joint
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import Handles
 from twin.rig.timing import TIME_EPS
@@ -77,7 +78,8 @@ class Brake:
         qvel: The batch's live (B, nv) velocities.
         eq_active: The batch's live (B, neq) equality switches.
         constraint: The batch's live (B, nv) ``qfrc_constraint``.
-        handles: Resolved names.
+        joint: The braked joint's description.
+        address: The joint's (qpos address, dof address) and the brake's equality id.
         models_changed: Called after models were written (the batch re-reads them).
         engaged: Optional (B,) bool buffer holding the brake states (engaged = applied,
             locked or slipping).
@@ -101,18 +103,23 @@ class Brake:
         qvel: np.ndarray,
         eq_active: np.ndarray,
         constraint: np.ndarray,
-        handles: Handles,
+        joint: Joint,
+        address: tuple[int, int, int],
         models_changed: Callable[[], None] = lambda: None,
         *,
         engaged: Bools | None = None,
         slipped: Bools | None = None,
     ) -> None:
         size = len(models)
-        self.models, self.qpos, self.eq_active, self.h = models, qpos, eq_active, handles
+        self.models, self.qpos, self.eq_active = models, qpos, eq_active
+        self.joint = joint
+        self._qpos_i, self._dof, self._eq = address
         self.period = configs[0].period
-        self.latency = np.array([[c.release_latency, c.engage_latency] for c in configs], float)
-        self.holding = np.array([c.holding_torque for c in configs], dtype=float)
-        self.ratio = np.array([c.brake_kinetic_ratio for c in configs], dtype=float)
+        self.latency = np.array(
+            [[c.release_latency(joint), c.engage_latency(joint)] for c in configs], float
+        )
+        self.holding = np.array([c.holding_torque(joint) for c in configs], dtype=float)
+        self.ratio = np.array([c.of("brake_kinetic_ratio", joint) for c in configs], dtype=float)
         self.relock = np.array([c.relock_rate for c in configs], dtype=float)
         self.models_changed = models_changed
         self.stepper: Stepper | None = None
@@ -127,7 +134,7 @@ class Brake:
         self._torque_live = True  # the torque output may be nonzero: write it (once more)
         self._rows = np.arange(size)
         self.blocked: Bools | None = None  # where True engaging has no effect (a fault)
-        self._qd, self._torque = qvel[:, handles.q_dof], constraint[:, handles.q_dof]
+        self._qd, self._torque = qvel[:, self._dof], constraint[:, self._dof]
         self._rate, self._prev = np.zeros(size), np.zeros(size)
         self._over, self._ok = np.zeros(size, dtype=bool), np.zeros(size, dtype=bool)
         self._slip_start = np.zeros((size, 2))  # time [s] and elbow angle [rad]
@@ -182,7 +189,7 @@ class Brake:
         self._save()  # the state this period starts from, for a breakaway in it
         for i in np.flatnonzero(switch):  # before the slips of these engages (deferred)
             kind = "brake_engage" if self.engaged[i] else "brake_release"
-            self._event(t, int(i), kind, f"elbow at {self.qpos[i, self.h.q_qpos]:.6f} rad")
+            self._event(t, int(i), kind, f"{joint_at(self, i)} rad")
         return switch
 
     def after_period(self, t: float, torque: np.ndarray) -> None:
@@ -239,7 +246,7 @@ class Brake:
         if not which.any():
             return
         friction = which & self.slipping
-        self.eq_active[which, self.h.brake] = False
+        self.eq_active[which, self._eq] = False
         self.engaged[which] = False
         self.slipping[which] = False
         if friction.any():
@@ -250,24 +257,24 @@ class Brake:
         """Locks ``which`` at the current elbow angles (equality on, friction off)."""
         if not which.any():
             return
-        h = self.h
+        eq, at = self._eq, self._qpos_i
         friction = which & self.slipping
         for i in np.flatnonzero(which):
             m = self.models[i]
-            m.eq_data[h.brake, 0] = self.qpos[i, h.q_qpos] - m.qpos0[h.q_qpos]
+            m.eq_data[eq, 0] = self.qpos[i, at] - m.qpos0[at]
         self.slipping[which] = False
         if friction.any():
             self._set_friction(friction, notify=False)
         self.models_changed()
-        self.eq_active[which, h.brake] = True
+        self.eq_active[which, eq] = True
         self._flags()
 
     def _slip(self, t: float, which: Bools) -> None:
         """Lets ``which`` slip against the kinetic torque (equality off, friction on)."""
-        self.eq_active[which, self.h.brake] = False
+        self.eq_active[which, self._eq] = False
         self.slipping[which] = True
         self._slip_start[which, 0] = t
-        self._slip_start[which, 1] = self.qpos[which, self.h.q_qpos]
+        self._slip_start[which, 1] = self.qpos[which, self._qpos_i]
         self._set_friction(which)
         self._flags()
 
@@ -275,7 +282,7 @@ class Brake:
         """Elbow frictionloss of ``which``: the kinetic torque while slipping, else 0."""
         for i in np.flatnonzero(which):
             kinetic = self.ratio[i] * self.holding[i] if self.slipping[i] else 0.0
-            self.models[i].dof_frictionloss[self.h.q_dof] = kinetic
+            self.models[i].dof_frictionloss[self._dof] = kinetic
         if notify:
             self.models_changed()
 
@@ -309,14 +316,11 @@ class Brake:
         np.copyto(self._prev, rate)
         if not ok.any():
             return
-        h, t_end = self.h, t + self.period
+        t_end = t + self.period
         for i in np.flatnonzero(ok):
             t0, q0 = self._slip_start[i]
-            slip = np.degrees(self.qpos[i, h.q_qpos] - q0)
-            detail = (
-                f"elbow at {self.qpos[i, h.q_qpos]:.6f} rad after {slip:.4f} deg of slip "
-                f"in {t_end - t0:.6f} s"
-            )
+            slip = np.degrees(self.qpos[i, self._qpos_i] - q0)
+            detail = f"{joint_at(self, i)} rad after {slip:.4f} deg of slip in {t_end - t0:.6f} s"
             self._event(t_end, int(i), "brake_hold", detail)
         self._lock(ok)
 
@@ -338,3 +342,121 @@ class Brake:
         for event in self._deferred:
             self._event(*event)
         self._deferred.clear()
+
+
+def joint_at(brake: Brake, i: int) -> str:
+    """``<joint> at <angle>`` of variant i, the start of a brake event's detail."""
+    return f"{brake.joint.name} at {brake.qpos[i, brake._qpos_i]:.6f}"
+
+
+class Brakes:
+    """The brakes of an arm's braked passive joints (``Arm.brake_index``), one :class:`Brake` each.
+
+    Each brake is its own state machine on its own (B,) rows of the (nb, B) buffers; a
+    command or state is (nb, B), or (B,) for every brake alike.  After a period the brakes
+    check their ratings in joint order; a breakaway repeats the period for its variants,
+    and the brakes after it check the repeated period (docs/arms.md).
+
+    Args:
+        configs, models, qpos, qvel, eq_active, constraint, models_changed: As
+            :class:`Brake`'s.
+        handles: The arm's resolved names.
+        arm: The description.
+        engaged: (nb, B) bool buffer of the brake states.
+        slipped: (nb, B) bool buffer of the slip flags.
+    """
+
+    def __init__(
+        self,
+        configs: Sequence[PlantConfig],
+        models: Sequence[mujoco.MjModel],
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        eq_active: np.ndarray,
+        constraint: np.ndarray,
+        handles: Handles,
+        arm: Arm,
+        models_changed: Callable[[], None],
+        *,
+        engaged: Bools,
+        slipped: Bools,
+    ) -> None:
+        self.engaged = engaged
+        self.units = [
+            Brake(configs, models, qpos, qvel, eq_active, constraint, arm.joints[j],
+                  (handles.qpos[j], handles.dof[j], handles.brakes[k]), models_changed,
+                  engaged=engaged[k], slipped=slipped[k])  # fmt: skip
+            for k, j in enumerate(arm.brake_index)
+        ]
+        self.one = self.units[0] if len(self.units) == 1 else None
+
+    @property
+    def stepper(self) -> Stepper | None:
+        """Repeats a period after a breakaway (set on every brake)."""
+        return self.units[0].stepper if self.units else None
+
+    @stepper.setter
+    def stepper(self, value: Stepper | None) -> None:
+        for unit in self.units:
+            unit.stepper = value
+
+    @property
+    def on_event(self) -> EventSink | None:
+        """Receives every brake's events."""
+        return self.units[0].on_event if self.units else None
+
+    @on_event.setter
+    def on_event(self, value: EventSink | None) -> None:
+        for unit in self.units:
+            unit.on_event = value
+
+    @property
+    def blocked(self) -> Bools | None:
+        """(B,) where True no brake engages (the ``brake_no_engage`` fault)."""
+        return self.units[0].blocked if self.units else None
+
+    @blocked.setter
+    def blocked(self, value: Bools | None) -> None:
+        for unit in self.units:
+            unit.blocked = value
+
+    @property
+    def holding(self) -> np.ndarray:
+        """(nb, B) static holding torques [N m] (a copy)."""
+        return np.array([u.holding for u in self.units]).reshape(len(self.units), -1)
+
+    @property
+    def any_locked(self) -> bool:
+        """Some brake of some variant is locked."""
+        return any(u.any_locked for u in self.units)
+
+    def set(self, engaged: ArrayLike) -> None:
+        """Sets the brakes immediately (no latency): (nb, B) or (B,) for all."""
+        want = np.broadcast_to(np.asarray(engaged, dtype=bool), self.engaged.shape)
+        for unit, row in zip(self.units, want, strict=True):
+            unit.set(row)
+
+    def command(self, t: float, engage: ArrayLike) -> None:
+        """Requests engage (True) or release (False) at ``t`` [s]: (nb, B) or (B,) for all."""
+        if self.one is not None:
+            self.one.command(t, engage)
+            return
+        want = np.broadcast_to(np.asarray(engage, dtype=bool), self.engaged.shape)
+        for unit, row in zip(self.units, want, strict=True):
+            unit.command(t, row)
+
+    def update(self, t: float) -> None:
+        """Applies due commands at sample time ``t`` (each brake reports its switches)."""
+        for unit in self.units:
+            unit.update(t)
+
+    def after_period(self, t: float, torque: np.ndarray) -> None:
+        """After the period that started at ``t`` [s]: (nb, B) brake torques, checks."""
+        for unit, row in zip(self.units, torque, strict=True):
+            unit.after_period(t, row)
+
+    def set_holding(self, holding: ArrayLike) -> None:
+        """Sets the (nb, B) holding torques [N m] ((B,): every brake alike)."""
+        want = np.broadcast_to(np.asarray(holding, dtype=float), self.engaged.shape)
+        for unit, row in zip(self.units, want, strict=True):
+            unit.set_holding(row)

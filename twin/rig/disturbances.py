@@ -84,11 +84,10 @@ class MotorResponse:
     def __init__(
         self, configs: Sequence[PlantConfig], torque_max: Array, rngs: Sequence[Generators]
     ) -> None:
-        size = len(configs)
         self.k = np.array([c.torque_response for c in configs])
         self.std = np.array([c.torque_noise_std for c in configs])
-        self.torque_max = torque_max
-        self.prev = np.zeros(size)
+        self.torque_max = torque_max  # (r, B)
+        self.prev = np.zeros(np.shape(torque_max))
         self.lagged = bool((self.k != 1.0).any())
         noisy = bool((self.std > 0).any())
         rate = configs[0].sample_rate_hz
@@ -100,7 +99,11 @@ class MotorResponse:
         return any(c.torque_response != 1.0 or c.torque_noise_std > 0 for c in configs)
 
     def apply(self, k: int, u: Array) -> None:
-        """Turns the (B,) D/A torques [N m] of sample k into the motor's, in place."""
+        """Turns the (r, B) D/A torques [N m] of sample k into the motors', in place.
+
+        The noise (one draw per variant and sample) is for one motor: an arm with several
+        refuses it (``twin.rig.io``).
+        """
         if self.lagged:
             u -= self.prev
             u *= self.k
@@ -130,15 +133,18 @@ class RateNoise:
 
 
 class TorquePulses:
-    """Random Gaussian torque pulses on the shoulder and the elbow, for B variants.
+    """Random Gaussian torque pulses on every joint (the paper's: shoulder, elbow), for B arms.
 
     The pulse centres of each variant and joint form a Poisson process of rate
     ``perturbation_rate`` drawn as far ahead as needed; the torques of one simulated
     second are tabulated at a time.
     """
 
-    def __init__(self, configs: Sequence[PlantConfig], rngs: Sequence[Generators]) -> None:
+    def __init__(
+        self, configs: Sequence[PlantConfig], rngs: Sequence[Generators], joints: int = 2
+    ) -> None:
         size = len(configs)
+        self.joints = joints
         self.peak = np.array([c.perturbation_torque for c in configs])
         self.lam = np.array([c.perturbation_rate for c in configs])
         self.width = np.array([c.perturbation_width for c in configs])
@@ -146,10 +152,10 @@ class TorquePulses:
         self.rngs = [g[2] for g in rngs]
         self.rate = configs[0].sample_rate_hz
         self.block = max(1, round(self.rate))
-        self.table = np.zeros((self.block, 2, size))  # rows: shoulder, elbow
+        self.table = np.zeros((self.block, joints, size))  # rows: the joints, base outwards
         # per variant and joint: pulse centres [s] and signed peaks [N m] drawn so far
         self.pulses: dict[tuple[int, int], tuple[list[float], list[float]]] = {}
-        self.horizon = np.zeros((size, 2))  # the last centre drawn [s]
+        self.horizon = np.zeros((size, joints))  # the last centre drawn [s]
 
     @staticmethod
     def needed(configs: Sequence[PlantConfig]) -> bool:
@@ -170,7 +176,7 @@ class TorquePulses:
         self.table[:] = 0.0
         for i in self.active:  # once per simulated second
             reach = PULSE_REACH * self.width[i]
-            for j in (0, 1):
+            for j in range(self.joints):
                 centres, peaks = self._draw_until(i, j, float(t[-1]) + reach)
                 for c, a in zip(centres, peaks, strict=True):
                     if t[0] - reach <= c <= t[-1] + reach:
@@ -180,7 +186,7 @@ class TorquePulses:
                 del peaks[: keep if keep is not None else len(peaks)]
 
     def torques(self, k: int) -> Array:
-        """The (2, B) pulse torques [N m] (shoulder, elbow) of sample k."""
+        """The (n, B) pulse torques [N m] of sample k, one row per joint."""
         j = k % self.block
         if j == 0:
             self._tabulate(k)

@@ -358,7 +358,8 @@ class FaultSchedule:
     Args:
         faults: The faults of each variant (B sequences).
         rate: Sample rate [Hz].
-        units: Unit -> (B,) SI factor of a VALUE in that unit (``counts``: the encoder
+        units: Unit -> (B,) or (n, B) (per joint) SI factor of a VALUE in that unit
+            (``counts``: the encoder
             resolution [rad]); a unit not named here is SI already (factor 1).
     """
 
@@ -374,6 +375,8 @@ class FaultSchedule:
                     self.slots[f.slot] = Slot(f.slot, FAULTS[f.name], f.joint, size)
                 k0 = first_sample(f.start, rate)
                 factor = units.get(FAULTS[f.name].unit)  # SI factor per variant, else 1
+                if factor is not None and factor.ndim == 2:  # per joint: the fault's row
+                    factor = factor[self.slots[f.slot].row]
                 scale = 1.0 if factor is None else float(factor[i])
                 steps.append((k0, 1, i, f, f.amount * scale))
                 if f.duration is not None:  # a window holding no sample (k1 == k0) ends

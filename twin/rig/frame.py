@@ -2,8 +2,9 @@
 
 The rig (``twin.rig.io``) writes one :class:`Frame` per control sample and reports what
 happened as :class:`Event` records; the simulation's log (``twin.sim.log``, which re-exports
-these names) keeps the frames.  Public channel names (the paper's symbols: z shoulder, q
-elbow) are listed in :data:`CHANNELS` and :data:`FLAGS` and in docs/controllers.md.
+these names) keeps the frames.  Channel names are the arm's
+(``twin.rig.layout``; the paper's symbols z shoulder, q elbow on the paper's arm, listed in
+:data:`CHANNELS` and :data:`FLAGS` and in docs/controllers.md).
 """
 
 from __future__ import annotations
@@ -12,64 +13,53 @@ import dataclasses
 
 import numpy as np
 
-#: Float channels of the log, one value per control sample (name: unit and meaning).
-CHANNELS: dict[str, str] = {
-    "t": "s, sample time k / sample_rate",
-    "z": "rad, true shoulder angle at the sample",
-    "q": "rad, true elbow angle",
-    "zd": "rad/s, true shoulder rate",
-    "qd": "rad/s, true elbow rate",
-    "z_meas": "rad, shoulder encoder reading",
-    "q_meas": "rad, elbow encoder reading",
-    "zd_meas": "rad/s, tachometer reading",
-    "qd_meas": "rad/s, filtered elbow-rate estimate",
-    "q_ref": "rad, the scenario's elbow reference q_d (NaN: none)",
-    "qd_ref": "rad/s, reference rate q_d'",
-    "qdd_ref": "rad/s^2, reference acceleration q_d''",
-    "u_cmd": "N m, commanded shoulder torque",
-    "u_applied": "N m, motor torque at the joint after D/A and saturation (held over the period)",
-    "tau_dist": "N m, Sec IV uncertainty torque computed at the sample, held (0 if off)",
-    "brake_torque": "N m, brake torque on the elbow at the period's last substep: the lock's "
-    "holding torque, or the kinetic friction torque while slipping (never above the rating)",
-}
-#: Boolean channels.
-FLAGS: dict[str, str] = {
-    "brake": "brake engaged (applied: elbow locked or slipping) during the period",
-    "brake_slip": "the engaged brake slipped (kinetic friction, elbow unlocked) in the period",
-    "dac_saturated": "the command saturated the D/A",
-    "tach_saturated": "the tachometer reading was clipped by the A/D",
-}
+from twin.rig.layout import Layout, paper_layout
+
+#: The paper's arm's float channels, one value per control sample (name: unit and meaning);
+#: any arm's: ``twin.rig.layout.layout_of(arm).channels``.
+CHANNELS: dict[str, str] = paper_layout().channels
+#: The paper's arm's boolean channels.
+FLAGS: dict[str, str] = paper_layout().flags
 
 
 class Frame:
     """One control sample of every channel for B variants, written in place by its producers.
 
     The rig writes the true state, the sensor readings, the reference, the torques and the
-    brake's holding torque into the rows of ``values``; the brake and saturation flags go
+    brakes' holding torques into the rows of ``values``; the brake and saturation flags go
     into ``flags``.  :meth:`twin.sim.log.Log.record` copies a frame into the log with one
-    call per dtype.
+    call per dtype.  Each group of rows is one (k, B) block (n joints, p passive joints, r
+    motors, nb brakes; ``twin.rig.layout``).
 
     Args:
         size: Variants B.
+        layout: The arm's channels (default: the paper's arm).
+
+    Attributes:
+        true: (2n, B) true angles then rates.
+        meas: (2n, B) encoder readings then measured rates.
+        ref: (3p, B) the passive joints' references, then their rates, then accelerations.
+        u_cmd, u_applied, tau_dist: (r, B) per motor [N m].
+        brake_torque: (nb, B) per brake [N m].
+        brake, brake_slip: (nb, B) bool flags; dac_saturated, tach_saturated: (r, B).
     """
 
-    FLOAT_ROWS: tuple[str, ...] = tuple(k for k in CHANNELS if k != "t")
-
-    def __init__(self, size: int) -> None:
+    def __init__(self, size: int, layout: Layout | None = None) -> None:
+        self.layout = layout = layout or paper_layout()
+        self.FLOAT_ROWS: tuple[str, ...] = layout.rows
+        n, p, r, nb = layout.n, layout.p, layout.r, layout.nb
         self.values = np.zeros((len(self.FLOAT_ROWS), size))
-        self.flags = np.zeros((len(FLAGS), size), dtype=bool)
-        row = {name: j for j, name in enumerate(self.FLOAT_ROWS)}
-        self.row = row
-        self.true = self.values[row["z"] : row["qd"] + 1]  # (4, B): z, q, zd, qd
-        self.meas = self.values[row["z_meas"] : row["qd_meas"] + 1]  # (4, B)
-        self.ref = self.values[row["q_ref"] : row["qdd_ref"] + 1]  # (3, B)
-        self.u_cmd, self.u_applied = self.values[row["u_cmd"]], self.values[row["u_applied"]]
-        self.tau_dist, self.brake_torque = (
-            self.values[row["tau_dist"]],
-            self.values[row["brake_torque"]],
-        )
-        self.flag_row = {name: j for j, name in enumerate(FLAGS)}
-        self.brake, self.brake_slip, self.dac_saturated, self.tach_saturated = self.flags
+        self.flags = np.zeros((len(layout.flags), size), dtype=bool)
+        self.row = {name: j for j, name in enumerate(self.FLOAT_ROWS)}
+        v = self.values
+        self.true, self.meas, self.ref = v[0 : 2 * n], v[2 * n : 4 * n], v[4 * n : 4 * n + 3 * p]
+        o = 4 * n + 3 * p
+        self.u_cmd, self.u_applied = v[o : o + r], v[o + r : o + 2 * r]
+        self.tau_dist, self.brake_torque = v[o + 2 * r : o + 3 * r], v[o + 3 * r : o + 3 * r + nb]
+        self.flag_row = {name: j for j, name in enumerate(layout.flags)}
+        f = self.flags
+        self.brake, self.brake_slip = f[0:nb], f[nb : 2 * nb]
+        self.dac_saturated, self.tach_saturated = f[2 * nb : 2 * nb + r], f[2 * nb + r :]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -29,12 +29,13 @@ from collections.abc import Callable, Sequence
 import mujoco
 import numpy as np
 
+from twin.plant.arm import Arm, paper_arm
 from twin.plant.config import PlantConfig
 from twin.plant.dynamics import arm_rows
 from twin.plant.mjcf import Handles, arm_params, resolve
 from twin.plant.params import stack_params
 from twin.rig.actuator import CommandPath
-from twin.rig.brake import Brake
+from twin.rig.brake import Brakes
 from twin.rig.disturbances import Generators, MotorResponse, RateNoise, TorquePulses
 from twin.rig.faults import Fault, FaultSchedule
 from twin.rig.frame import Event, Frame
@@ -56,26 +57,27 @@ class StateViews:
 
 
 class RigIO:
-    """Sensors, D/A, brake, Sec IV disturbance, faults and loop timing of a batch of B arms.
+    """Sensors, D/A, brakes, Sec IV disturbance, faults and loop timing of a batch of B arms.
 
     Args:
         configs: B plant configs (one sample rate).
-        models: B models (their ``eq_data`` receive the brake's lock angles).
+        models: B models (their ``eq_data`` receive the brakes' lock angles).
         views: The simulation's live arrays.
         rngs: B generators, one per variant (tachometer noise).
-        frame: The frame the rig writes each sample into.
+        frame: The frame the rig writes each sample into (its layout is the arm's).
         models_changed: Called after lock angles were written (a batch re-reads models).
         faults: The scheduled faults of each variant (None: none).
         loop_rngs: B generators for the overruns (needed when a config has
             ``overrun_probability > 0``; not the tachometer-noise generators).
         effect_rngs: B variants' generators of the robustness effects
             (``twin.rig.disturbances.effect_generators``; needed when a config has one on).
+        arm: The arm (default: the paper's).
 
     Attributes:
         events: (variant, event) of faults started or ended at the last sample; the loop
             hands them to its monitor and clears the list.
         missed_samples: (B,) samples whose D/A update was missed (overruns).
-        dac_in: The (B,) commands the D/A converted at the last sample.
+        dac_in: The (r, B) commands the D/A converted at the last sample.
     """
 
     def __init__(
@@ -90,15 +92,20 @@ class RigIO:
         faults: Sequence[Sequence[Fault]] | None = None,
         loop_rngs: Sequence[np.random.Generator] | None = None,
         effect_rngs: Sequence[Generators] | None = None,
+        arm: Arm | None = None,
     ) -> None:
-        self.h: Handles = resolve(models[0])
+        self.arm = arm = arm or paper_arm()
+        _refuse_two_link_options(configs, arm, faults)
+        self.h: Handles = resolve(models[0], arm)
         self.v, self.frame = views, frame
         self.rate = configs[0].sample_rate_hz
-        self.sensors = Sensors(configs, rngs, saturated=frame.tach_saturated)
-        self.gear = np.array([resolve(m).gear for m in models])
-        torque_max = np.array([resolve(m).torque_max for m in models])
-        self.dac = CommandPath(configs, torque_max, saturated=frame.dac_saturated)
-        self.brake = Brake(
+        self.sensors = Sensors(configs, rngs, saturated=frame.tach_saturated, arm=arm)
+        handles = [resolve(m, arm) for m in models]
+        self.gear = np.array([hm.gears for hm in handles]).T.copy()  # (r, B)
+        torque_max = np.array([hm.torque_maxes for hm in handles]).T.copy()
+        bits = [[c.of("dac_bits", arm.joints[i]) for c in configs] for i in arm.motor_index]
+        self.dac = CommandPath(configs, torque_max, saturated=frame.dac_saturated, bits=bits)
+        self.brake = Brakes(
             configs,
             models,
             views.qpos,
@@ -106,23 +113,32 @@ class RigIO:
             views.eq_active,
             views.qfrc_constraint,
             self.h,
+            arm,
             models_changed,
             engaged=frame.brake,
             slipped=frame.brake_slip,
         )
         self._uncertainty(configs, models)
-        h = self.h
-        self._z, self._q = views.qpos[:, h.z_qpos], views.qpos[:, h.q_qpos]
-        self._zd, self._qd = views.qvel[:, h.z_dof], views.qvel[:, h.q_dof]
-        self._ctrl, self._qfrc = views.ctrl[:, h.motor], views.qfrc_applied[:, h.z_dof]
-        self._ordered = (h.z_qpos, h.q_qpos, h.z_dof, h.q_dof) == (0, 1, 0, 1)
-        self._true_pos, self._true_vel = frame.true[0:2], frame.true[2:4]
-        self._qpos_t, self._qvel_t = views.qpos.T, views.qvel.T
-        # what the Sec IV torque reads each sample: live views, gathered once
-        self._dist_state = (self._q, self._zd, self._qd, frame.u_applied)
+        self._state_views(views, frame)
         self._faults(faults)
         self._timing(configs, loop_rngs)
         self._effects(configs, torque_max, effect_rngs)
+
+    def _state_views(self, views: StateViews, frame: Frame) -> None:
+        """The live views the rig reads and writes, made once."""
+        h, n = self.h, self.arm.n
+        self._pos_idx, self._vel_idx = np.array(h.qpos), np.array(h.dof)
+        self._ordered = h.qpos == h.dof == tuple(range(n))
+        self._true_pos, self._true_vel = frame.true[:n], frame.true[n:]
+        self._qpos_t, self._qvel_t = views.qpos.T, views.qvel.T
+        self._z, self._q = views.qpos[:, h.z_qpos], views.qpos[:, h.q_qpos]
+        self._zd, self._qd = views.qvel[:, h.z_dof], views.qvel[:, h.q_dof]
+        motors = h.motors == tuple(range(len(h.motors)))
+        self._ctrl = views.ctrl.T[: len(h.motors)] if motors else None  # (r, B) view
+        self._motors = np.array(h.motors)
+        self._qfrc = views.qfrc_applied[:, h.z_dof]
+        # what the Sec IV torque reads each sample: live views, gathered once
+        self._dist_state = (self._q, self._zd, self._qd, frame.u_applied[0])
 
     def _effects(
         self,
@@ -138,8 +154,9 @@ class RigIO:
             MotorResponse(configs, torque_max, rngs) if MotorResponse.needed(configs) else None
         )
         self.rate_noise = RateNoise(configs, rngs) if RateNoise.needed(configs) else None
-        self.pulses = TorquePulses(configs, rngs) if TorquePulses.needed(configs) else None
-        self._qfrc_q = self.v.qfrc_applied[:, self.h.q_dof]
+        pulses = TorquePulses.needed(configs)
+        self.pulses = TorquePulses(configs, rngs, self.arm.n) if pulses else None
+        self._qfrc_t = self.v.qfrc_applied.T  # (nv, B)
 
     def _faults(self, faults: Sequence[Sequence[Fault]] | None) -> None:
         self.k = 0
@@ -160,15 +177,10 @@ class RigIO:
     def _timing(
         self, configs: Sequence[PlantConfig], loop_rngs: Sequence[np.random.Generator] | None
     ) -> None:
-        size = len(configs)
-        # (4, B): rows z, q, zd, qd of the measurement; the elbow rate, computed from the
-        # elbow encoder, has its delay
-        sensor = np.array(
-            [[c.shoulder_encoder_delay, c.elbow_encoder_delay, c.tach_delay] for c in configs]
-        ).T
-        sensor = np.vstack([sensor, sensor[1:2]])
+        size, r = len(configs), self.arm.r
+        sensor = sensor_delays(configs, self.arm, self.sensors.tach_rows)
         self.sensor_delay = DelayLine(sensor, prefill=True) if sensor.any() else None
-        compute = np.array([c.compute_delay for c in configs])
+        compute = np.array([[c.compute_delay for c in configs]] * r).reshape(r, size)
         self.command_delay = DelayLine(compute, prefill=False) if compute.any() else None
         p = np.array([c.overrun_probability for c in configs])
         self.overruns = None
@@ -179,8 +191,8 @@ class RigIO:
         loops = self.faults is not None and self.faults.has("loop")
         self._plain = self.command_delay is None and self.overruns is None and not loops
         self.missed_samples = np.zeros(size, dtype=np.int64)
-        self._delayed, self._missed = np.zeros(size), np.zeros(size, dtype=bool)
-        self.dac_in = self.frame.u_cmd if self._plain else np.zeros(size)
+        self._delayed, self._missed = np.zeros((r, size)), np.zeros(size, dtype=bool)
+        self.dac_in = self.frame.u_cmd if self._plain else np.zeros((r, size))
 
     def _uncertainty(
         self, configs: Sequence[PlantConfig], models: Sequence[mujoco.MjModel]
@@ -199,21 +211,24 @@ class RigIO:
             self.omega = (2.0 * np.pi) * self.freq  # once, not per sample
             self.cap = np.array(
                 [
-                    resolve(m).torque_max if c.uncertainty_cap is None else c.uncertainty_cap
+                    resolve(m, self.arm).torque_max if c.uncertainty_cap is None else c.uncertainty_cap
                     for c, m in zip(configs, models, strict=True)
                 ]
             )
 
     def reset(self, initial_states: np.ndarray, brake_engaged: np.ndarray) -> None:
-        """Puts (B, 4) states (z, q, zd, qd) into the simulation; sets the brakes, no latency."""
-        self._z[:], self._q[:] = initial_states[:, 0], initial_states[:, 1]
-        self._zd[:], self._qd[:] = initial_states[:, 2], initial_states[:, 3]
-        self.sensors.reset(initial_states[:, 1], initial_states[:, 3])
+        """Puts (B, 2n) states (angles, then rates; the paper's: z, q, zd, qd) into the
+        simulation; sets the brakes ((nb, B), or (B,) for all), no latency.
+        """
+        n = self.arm.n
+        self.v.qpos[:, self._pos_idx] = initial_states[:, :n]
+        self.v.qvel[:, self._vel_idx] = initial_states[:, n:]
+        self.sensors.reset(initial_states[:, :n].T, initial_states[:, n:].T)
         self.brake.set(brake_engaged)
 
     def state(self) -> np.ndarray:
-        """The current (B, 4) states (z, q, zd, qd), a copy."""
-        return np.column_stack([self._z, self._q, self._zd, self._qd])
+        """The current (B, 2n) states (angles, then rates), a copy."""
+        return np.concatenate([self.v.qpos[:, self._pos_idx], self.v.qvel[:, self._vel_idx]], 1)
 
     def sample(self, k: int) -> None:
         """Sample k: the true state into ``frame.true``, the sensor readings into ``frame.meas``.
@@ -230,26 +245,28 @@ class RigIO:
                 self.faults.apply("holding", held, k)  # type: ignore[union-attr]
                 self.brake.set_holding(held)
         true = self.frame.true
-        if self._ordered:  # z, q and zd, qd are adjacent: (B, 2) at once (views made once)
+        if self._ordered:  # the joints' qpos and qvel are adjacent: (B, n) at once
             self._true_pos[...] = self._qpos_t  # slice copies: cheaper than np.copyto
             self._true_vel[...] = self._qvel_t
         else:
-            true[0], true[1], true[2], true[3] = self._z, self._q, self._zd, self._qd
+            true[: self.arm.n] = self.v.qpos[:, self._pos_idx].T
+            true[self.arm.n :] = self.v.qvel[:, self._vel_idx].T
         self.sensors.read(k, true, self.frame.meas)
-        if self.rate_noise is not None:
-            self.rate_noise.apply(k, self.frame.meas[3])
+        if self.rate_noise is not None:  # the first passive joint's rate (one on the arm)
+            self.rate_noise.apply(k, self.frame.meas[self.arm.n + self.h.q_index])
         if self.sensor_delay is not None:
             self.sensor_delay(k, self.frame.meas, self.frame.meas)
 
     def command(self, t: float, u: np.ndarray, stopped: np.ndarray | None = None) -> None:
-        """Torque command u [N m], (B,), through the D/A; the disturbance torque at time t.
+        """Torque commands u [N m], (r, B) ((B,) with one motor), through the D/A; the
+        disturbance torque at time t.
 
         ``stopped`` (B,) bool marks variants that failed: their command is 0.
         """
         fr = self.frame
         fr.u_cmd[...] = u
         if stopped is not None:
-            fr.u_cmd[stopped] = 0.0
+            fr.u_cmd[:, stopped] = 0.0
         if not self._plain:
             self._loop_timing(fr.u_cmd)
         self.dac.apply(self.dac_in, fr.u_applied)
@@ -257,29 +274,31 @@ class RigIO:
             self.motor.apply(self.k, fr.u_applied)
         if self._output_faults:
             self.faults.apply("output", fr.u_applied, self.k)  # type: ignore[union-attr]
-        np.divide(fr.u_applied, self.gear, out=self._ctrl)
+        if self._ctrl is not None:
+            np.divide(fr.u_applied, self.gear, out=self._ctrl)
+        else:
+            self.v.ctrl[:, self._motors] = (fr.u_applied / self.gear).T
         if self.any_uncertain:
             self._disturbance(t)
         if self.pulses is not None:
             pulse = self.pulses.torques(self.k)
+            self._qfrc_t[self._vel_idx] = pulse
             if self.any_uncertain:
-                np.add(fr.tau_dist, pulse[0], out=self._qfrc)
-            else:
-                self._qfrc[:] = pulse[0]
-            self._qfrc_q[:] = pulse[1]
+                np.add(fr.tau_dist[0], pulse[0], out=self._qfrc)
 
     def _disturbance(self, t: float) -> None:
         """The Sec IV torque at time ``t`` [s] into the frame and ``qfrc_applied``."""
         fr = self.frame
         self._t.fill(t)
+        tau = fr.tau_dist[0]
         if not uncertainty_into(self._arm, self._t, self.omega, self._amp, self._dist_state,
-                                self.brake.engaged, self.cap, fr.tau_dist):  # fmt: skip
-            fr.tau_dist[~np.isfinite(fr.tau_dist)] = 0.0  # only at H21 = 0 exactly
-            cap_torque(fr.tau_dist, self.cap, self.disturbance_capped)
-        self._qfrc[:] = fr.tau_dist
+                                self.brake.engaged[0], self.cap, tau):  # fmt: skip
+            tau[~np.isfinite(tau)] = 0.0  # only at H21 = 0 exactly
+            cap_torque(tau, self.cap, self.disturbance_capped)
+        self._qfrc[:] = tau
 
     def _loop_timing(self, u_cmd: np.ndarray) -> None:
-        """The D/A's input: the command of sample k - d, the previous one where missed."""
+        """The D/A's (r, B) input: the command of sample k - d, the previous one where missed."""
         src = u_cmd
         if self.command_delay is not None:
             self.command_delay(self.k, u_cmd, self._delayed)
@@ -298,8 +317,57 @@ class RigIO:
             np.copyto(self.dac_in, src)
 
     def after_step(self, t: float) -> None:
-        """After the period that started at ``t`` [s]: the brake's torque into the frame.
+        """After the period that started at ``t`` [s]: the brakes' torques into the frame.
 
-        The brake checks its rating and its slip (``twin.rig.brake.Brake.after_period``).
+        Each brake checks its rating and its slip (``twin.rig.brake.Brake.after_period``).
         """
         self.brake.after_period(t, self.frame.brake_torque)
+
+
+def two_link(arm: Arm) -> bool:
+    """Whether ``arm`` is a two-link arm of the paper's kind (n = 2, one motor, one brake)."""
+    return arm.n == 2 and arm.r == 1 and len(arm.brake_index) == 1
+
+
+#: The options written for the paper's two-link arm: (field, is it on, what it needs).
+TWO_LINK_OPTIONS = (
+    ("uncertainty", lambda c: c.uncertainty, "the Sec IV disturbance of eqs. (41)-(42)"),
+    ("torque_noise_std", lambda c: c.torque_noise_std > 0, "one motor's torque noise"),
+    ("elbow_rate_noise_std", lambda c: c.elbow_rate_noise_std > 0, "one passive joint's rate noise"),
+)
+
+
+def _refuse_two_link_options(
+    configs: Sequence[PlantConfig], arm: Arm, faults: Sequence[Sequence[Fault]] | None
+) -> None:
+    """One line for an option that exists for the paper's two-link arm only (so far).
+
+    Raises:
+        ValueError: ``arm 'NAME' (n = .., r = ..): FIELD needs ...``.
+    """
+    if two_link(arm):
+        return
+    where = f"arm {arm.name!r} (n = {arm.n}, r = {arm.r}, {len(arm.brake_index)} brakes)"
+    for field, on, what in TWO_LINK_OPTIONS:
+        if any(on(c) for c in configs):
+            if field == "elbow_rate_noise_std" and len(arm.passive_index) == 1:
+                continue
+            raise ValueError(f"{where}: {field}: {what} is modelled on two-link arms only")
+    if faults is not None and any(faults):
+        raise ValueError(f"{where}: faults are modelled on two-link arms only (docs/arms.md)")
+
+
+def sensor_delays(configs: Sequence[PlantConfig], arm: Arm, tach_rows: np.ndarray) -> np.ndarray:
+    """(2n, B) delays [samples] of the measurement rows.
+
+    Encoders: a motor joint's the ``shoulder_encoder_delay``, a passive joint's the
+    ``elbow_encoder_delay``; rates: a tachometer's the ``tach_delay``, a rate computed
+    from an encoder its encoder's (the paper's arm: z, q, zd, qd).
+    """
+    rows = []
+    for j in arm.joints:
+        key = "shoulder_encoder_delay" if j.is_motor else "elbow_encoder_delay"
+        rows.append([getattr(c, key) for c in configs])
+    for i in range(arm.n):
+        rows.append([c.tach_delay for c in configs] if i in tach_rows else rows[i])
+    return np.array(rows, dtype=np.int64).reshape(2 * arm.n, len(configs))

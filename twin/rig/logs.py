@@ -116,7 +116,7 @@ def _constants(config: PlantConfig) -> dict[str, float]:
     """
     from twin.plant.mjcf import build_model, resolve
 
-    half = 2.0 ** (config.converter_bits - 1)
+    half = 2.0 ** (config.of("dac_bits") - 1)
     full = resolve(build_model(config)).torque_max
     return {
         "sample_rate_hz": config.sample_rate_hz,
@@ -124,8 +124,8 @@ def _constants(config: PlantConfig) -> dict[str, float]:
         "code_max": half - 1,
         "full_scale_torque": full,
         "torque_per_code": full / half,
-        "encoder_resolution": 2.0 * math.pi / config.encoder_counts,
-        "tach_resolution": config.tach_resolution,
+        "encoder_resolution": 2.0 * math.pi / config.of("encoder_counts"),
+        "tach_resolution": config.of("tach_resolution"),
     }
 
 
@@ -385,7 +385,7 @@ def brake_commands(applied: NDArray[np.bool_], config: PlantConfig) -> NDArray[n
     changes = np.flatnonzero(applied[1:] != applied[:-1]) + 1
     rate = config.sample_rate_hz
     for k in changes:
-        latency = config.engage_latency if applied[k] else config.release_latency
+        latency = config.engage_latency() if applied[k] else config.release_latency()
         # 1e-6 samples: L f is a whole number up to rounding (0.02 s * 2900 Hz = 58).
         out[max(1, k - math.ceil(latency * rate - 1e-6)) :] = applied[k]
     return out

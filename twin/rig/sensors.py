@@ -20,13 +20,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from twin.kernel import kernel
+from twin.plant.arm import Joint, paper_arm
 from twin.plant.config import PlantConfig
+
+if TYPE_CHECKING:
+    from twin.plant.arm import Arm
 
 if TYPE_CHECKING:
     from twin.rig.faults import FaultSchedule
@@ -67,17 +71,23 @@ def filter_lag(cutoff_hz: float, sample_rate_hz: float) -> float:
 
 
 class Sensors:
-    """Encoders, tachometer A/D and elbow-rate filter for a batch of B arms.
+    """Encoders, tachometer A/Ds and rate filters of the n joints of a batch of B arms.
 
-    Every parameter is per variant (arrays of shape (B,)), so one batch can mix sensor
-    options.  Tachometer noise is drawn from each variant's own generator in blocks of
-    ``block`` samples, one simulated second at the sample rate (2900 at the rig's 2.9 kHz);
-    the numbers are the same as one draw of the whole run.
+    Every joint has an encoder; a motor joint with a tachometer (its ``tach_resolution``)
+    reads its rate through the tachometer's A/D; every other joint's rate is the filtered
+    derivative of its encoder (on the paper's arm: the shoulder's tachometer, the elbow's
+    filter).  Every parameter is per variant and joint (arrays of shape (k, B)), so one
+    batch can mix sensor options.  Tachometer noise is drawn from each variant's own
+    generator in blocks of ``block`` samples, one simulated second at the sample rate (2900
+    at the rig's 2.9 kHz), the tachometers' numbers of a sample in joint order; on one
+    tachometer the numbers are the same as one draw of the whole run.
 
     Args:
         configs: One plant config per variant (B of them).
         rngs: One generator per variant (its run's single ``numpy.random.Generator``).
-        saturated: Optional (B,) bool buffer for the per-sample saturation flags.
+        saturated: Optional (r, B) bool buffer for the per-sample saturation flags (one
+            row per motor; a motor without a tachometer never sets its row).
+        arm: The arm (default: the paper's).
     """
 
     def __init__(
@@ -85,16 +95,30 @@ class Sensors:
         configs: Sequence[PlantConfig],
         rngs: Sequence[np.random.Generator],
         saturated: NDArray[np.bool_] | None = None,
+        arm: Arm | None = None,
     ) -> None:
-        size = len(configs)
+        arm = arm or paper_arm()
+        size, joints = len(configs), arm.joints
+        self.n = arm.n
+        self.tach_rows = np.array(
+            [i for i in arm.motor_index if _tach_of(configs[0], joints[i])], np.intp
+        )
+        self.filter_rows = np.array([i for i in range(arm.n) if i not in self.tach_rows], np.intp)
+        motors = list(arm.motor_index)
+        self.tach_slot = np.array([motors.index(i) for i in self.tach_rows], np.intp)
+        tach = [joints[i] for i in self.tach_rows]
         self.enabled = np.array([c.use_sensors for c in configs])
         self.all_on, self.all_off = bool(self.enabled.all()), not self.enabled.any()
-        self.encoder_res = np.array([2.0 * math.pi / c.encoder_counts for c in configs])
-        self.tach_res = np.array([c.tach_resolution for c in configs])
-        half = np.array([2.0 ** (c.converter_bits - 1) for c in configs])
+        self.encoder_res = np.array(
+            [[2.0 * math.pi / c.of("encoder_counts", j) for c in configs] for j in joints]
+        ).reshape(arm.n, size)
+        self.tach_res = _per(configs, tach, lambda c, j: c.of("tach_resolution", j))
+        half = _per(configs, tach, lambda c, j: 2.0 ** (c.of("tach_bits", j) - 1))
         self.tach_lo, self.tach_hi = -half * self.tach_res, (half - 1) * self.tach_res
-        self.tach_noise = np.array([c.tach_noise_std if c.use_sensors else 0.0 for c in configs])
-        self.noisy = np.flatnonzero(self.tach_noise > 0)
+        self.tach_noise = _per(
+            configs, tach, lambda c, j: c.of("tach_noise_std", j) if c.use_sensors else 0.0
+        )
+        self.noisy = np.flatnonzero((self.tach_noise > 0).any(axis=0))
         # Tachometer gain and offset (calibration parameters; identity by default).
         self.tach_scale = np.array([c.tach_scale if c.use_sensors else 1.0 for c in configs])
         self.tach_bias = np.array([c.tach_bias if c.use_sensors else 0.0 for c in configs])
@@ -102,29 +126,37 @@ class Sensors:
         self.rngs = list(rngs)
         self.rate = configs[0].sample_rate_hz
         self.block = max(1, round(self.rate))  # noise samples drawn per variant at a time
-        self.noise = np.zeros((self.block, size))
+        self.noise = np.zeros((self.block, len(tach), size))
         coef = np.array([butterworth2(c.velocity_filter_hz, c.sample_rate_hz) for c in configs])
         self.b0, self.b1, self.b2, self.a1, self.a2 = (coef[:, j].copy() for j in range(5))
         self.b0_rate = self.b0 * self.rate
-        self.prev = np.zeros(size)
-        # the biquad's two states as rows of one (2, B) array, updated by one expression:
+        nf = len(self.filter_rows)
+        self.prev = np.zeros((nf, size))
+        # each filter's biquad states as rows of one (2, nf, B) array:
         # [s1; s2] = [2 x + s2; x] - qd [a1; a2]
-        self._state = np.zeros((2, size))
+        self._state = np.zeros((2, nf, size))
         self.s1, self.s2 = self._state
         self._a12 = np.stack([self.a1, self.a2])
-        self._conv = np.array([self.tach_res, self.tach_lo, self.tach_hi, self.b0_rate])
-        self.tmp = np.zeros(size)  # the tachometer's signal before the A/D [rad/s]
-        self.tach_saturated = np.zeros(size, dtype=np.int64)
-        self._sat = np.zeros(size, dtype=bool) if saturated is None else saturated
+        self._conv = np.array([self.tach_res, self.tach_lo, self.tach_hi]).reshape(3, -1, size)
+        self.tmp = np.zeros((len(tach), size))  # the tachometers' signals before the A/D
+        self.tach_saturated = np.zeros(size, dtype=np.int64)  # samples, all tachometers
+        r = len(motors)
+        self._sat = np.zeros((r, size), dtype=bool) if saturated is None else saturated
         self._off = ~self.enabled
         self._where = None if self.all_on else self.enabled
         self.faults: FaultSchedule | None = None  # sensor faults (twin.rig.faults), if any
 
-    def reset(self, q: Array, qd: Array) -> None:
-        """Initializes the filter as if it had run at steady state with rate ``qd`` [rad/s]."""
-        quantize_floor(q, self.encoder_res, self.prev)
-        np.multiply(qd, 1.0 - self.b0, out=self.s1)
-        np.multiply(qd, self.b2 - self.a2, out=self.s2)
+    def reset(self, angles: Array, rates: Array) -> None:
+        """Initializes the filters as if they had run at steady state.
+
+        Args:
+            angles: (n, B) joint angles [rad].
+            rates: (n, B) joint rates [rad/s].
+        """
+        f = self.filter_rows
+        self.prev[:] = np.floor(angles[f] / self.encoder_res[f]) * self.encoder_res[f]
+        np.multiply(rates[f], 1.0 - self.b0, out=self.s1)
+        np.multiply(rates[f], self.b2 - self.a2, out=self.s2)
         self.tach_saturated[:] = 0
 
     def read(self, k: int, true: Array, meas: Array) -> NDArray[np.bool_]:
@@ -132,44 +164,62 @@ class Sensors:
 
         Args:
             k: Sample index (selects the noise row).
-            true: True state rows (z [rad], q [rad], z' [rad/s], q' [rad/s]), shape (4, B);
-                q' is used only where the sensors are off (it is estimated otherwise).
-            meas: Output rows (active encoder, elbow encoder [rad], tachometer, filtered
-                elbow rate [rad/s]), shape (4, B), written in place.
+            true: True state rows (n angles [rad], then n rates [rad/s]), shape (2n, B);
+                a filtered joint's rate is used only where the sensors are off.
+            meas: Output rows (n encoder readings [rad], n measured rates [rad/s]), shape
+                (2n, B), written in place.
 
         Returns:
-            Boolean array (B,): the tachometer saturated at this sample.
+            Boolean array (r, B): the motors' tachometers saturated at this sample.
         """
         faults = self.faults
+        tach = self.n + self.tach_rows[0] if self.tach_rows.size else None
         if self.all_off:
             meas[:] = true
             if faults is not None:
                 faults.apply("encoder", meas, k)
-                faults.apply("tach", meas[2], k)
+                if tach is not None:
+                    faults.apply("tach", meas[tach], k)
             return self._sat
         noise = self._noise_row(k)
         _encoders_and_signal(true, meas, self.encoder_res, self.tach_scale, self.tach_bias,
-                             self.affine, noise, self.tmp)  # fmt: skip
-        if faults is not None:  # encoder faults before the elbow rate is differentiated;
+                             self.affine, noise, self.tmp, self.tach_rows)  # fmt: skip
+        if faults is not None:  # encoder faults before the rates are differentiated;
             faults.apply("encoder", meas, k, self._where)  # tach faults on the signal before
             faults.apply("tach", self.tmp, k, self._where)  # the A/D
-        _converter_and_filter(self.tmp, true, meas, self._conv, self.prev, self._state,
-                              self._a12, self.enabled, self._sat, self.tach_saturated)  # fmt: skip
+        _converter_and_filter(self.tmp, true, meas, self._conv, self.b0_rate, self.prev,
+                              self._state, self._a12, self.enabled, self._sat,
+                              self.tach_saturated, self.tach_rows, self.tach_slot,
+                              self.filter_rows)  # fmt: skip
         if faults is not None and not self.all_on:  # ideal variants: the true state, faulted
             faults.apply("encoder", meas, k, self._off)
-            faults.apply("tach", meas[2], k, self._off)
+            if tach is not None:
+                faults.apply("tach", meas[tach], k, self._off)
         return self._sat
 
     def _noise_row(self, k: int) -> Array | None:
-        """The tachometer noise of sample k (B,), drawn a block at a time; None: no noise."""
+        """The tachometers' noise of sample k (nt, B), drawn a block at a time; None: none."""
         if not self.noisy.size:
             return None
         row = k % self.block
         if row == 0:
             for i in self.noisy:  # once per simulated second, not per sample
-                self.noise[:, i] = self.rngs[i].standard_normal(self.block)
-                self.noise[:, i] *= self.tach_noise[i]
+                draw = self.rngs[i].standard_normal(self.block * self.noise.shape[1])
+                self.noise[:, :, i] = draw.reshape(self.block, -1)
+                self.noise[:, :, i] *= self.tach_noise[:, i]
         return self.noise[row]
+
+
+def _tach_of(config: PlantConfig, joint: Joint) -> bool:
+    """Whether a motor joint reads its rate through a tachometer."""
+    return config.tach_resolution is not None or joint.tach_resolution is not None
+
+
+def _per(configs: Sequence[PlantConfig], joints: Sequence[Joint], value: Any) -> Array:
+    """(len(joints), B) of ``value(config, joint)``."""
+    return np.array([[float(value(c, j)) for c in configs] for j in joints]).reshape(
+        len(joints), len(configs)
+    )
 
 
 @kernel
@@ -182,21 +232,24 @@ def _encoders_and_signal(
     affine: bool,
     noise: Array | None,
     signal: Array,
+    tach_rows: NDArray[np.intp],
 ) -> None:
-    """Both encoders (whole counts) into ``meas[0:2]``; the tachometer signal into ``signal``.
+    """Every encoder (whole counts) into ``meas[:n]``; the tachometers' signals into ``signal``.
 
-    The signal is tach_scale z' + tach_bias (when any variant has a gain or offset), plus
-    the noise row (when any variant is noisy), all (B,) [rad/s].
+    A signal is tach_scale x' + tach_bias (when any variant has a gain or offset), plus the
+    noise row (when any variant is noisy), each (nt, B) [rad/s].
     """
+    n = res.shape[0]
     for i in range(true.shape[1]):
-        meas[0, i] = np.floor(true[0, i] / res[i]) * res[i]
-        meas[1, i] = np.floor(true[1, i] / res[i]) * res[i]
-        x = true[2, i]
-        if affine:
-            x = x * scale[i] + bias[i]
-        if noise is not None:
-            x = noise[i] + x
-        signal[i] = x
+        for j in range(n):
+            meas[j, i] = np.floor(true[j, i] / res[j, i]) * res[j, i]
+        for t in range(tach_rows.shape[0]):
+            x = true[n + tach_rows[t], i]
+            if affine:
+                x = x * scale[i] + bias[i]
+            if noise is not None:
+                x = noise[t, i] + x
+            signal[t, i] = x
 
 
 @kernel
@@ -205,53 +258,62 @@ def _converter_and_filter(
     true: Array,
     meas: Array,
     conv: Array,
+    b0_rate: Array,
     prev: Array,
     state: Array,
     a12: Array,
     enabled: NDArray[np.bool_],
     sat: NDArray[np.bool_],
     saturated: NDArray[np.int64],
+    tach_rows: NDArray[np.intp],
+    tach_slot: NDArray[np.intp],
+    filter_rows: NDArray[np.intp],
 ) -> None:
-    """The 12-bit A/D of the signal into ``meas[2]``; the elbow rate into ``meas[3]``.
+    """The tachometers' A/Ds into their rate rows; the other joints' filtered rates.
 
-    A/D: round to the nearest count, clip, flag and count saturation.  Elbow rate: backward
-    difference of the elbow encoder, then the biquad (DF2T, states ``state`` (2, B)); a
-    Butterworth low-pass has b1 = 2 b0 and b2 = b0, and the rate is folded into b0.
-    Variants with the sensors off read the true state (never saturated).
+    A/D: round to the nearest count, clip, flag and count saturation.  Rate filter:
+    backward difference of the joint's encoder, then the biquad (DF2T, states ``state``
+    (2, nf, B)); a Butterworth low-pass has b1 = 2 b0 and b2 = b0, and the rate is folded
+    into b0.  Variants with the sensors off read the true state (never saturated).
 
     Args:
-        signal: The tachometer signal (B,) [rad/s].
-        true: True state rows (4, B).
-        meas: Measurement rows (4, B): rows 0-1 hold the encoders; rows 2-3 are written.
-        conv: (4, B) rows: tachometer resolution [rad/s], A/D low and high ends [rad/s]
-            (nonzero), b0 times the sample rate.
-        prev: The elbow encoder at the previous sample (B,) [rad], updated.
-        state: The biquad's states (2, B), updated.
+        signal: The tachometers' signals (nt, B) [rad/s].
+        true: True state rows (2n, B).
+        meas: Measurement rows (2n, B): rows :n hold the encoders; the rate rows are
+            written.
+        conv: (3, nt, B): tachometer resolution [rad/s], A/D low and high ends [rad/s]
+            (nonzero).
+        b0_rate: (B,) b0 times the sample rate.
+        prev: The filtered joints' encoders at the previous sample (nf, B) [rad], updated.
+        state: The biquads' states (2, nf, B), updated.
         a12: The biquad's (a1, a2) rows (2, B).
         enabled: (B,) the variant has realistic sensors.
-        sat: (B,) bool, written: the tachometer saturated at this sample.
-        saturated: (B,) saturated-sample counts, incremented.
+        sat: (r, B) bool, written at the tachometers' motor rows: saturated at this sample.
+        saturated: (B,) saturated-sample counts (all tachometers), incremented.
+        tach_rows, tach_slot: Each tachometer's joint and motor row.
+        filter_rows: The joints whose rate is filtered.
     """
-    for i in range(signal.shape[0]):
-        res = conv[0, i]
-        x = np.rint(signal[i] / res) * res
-        zd = np.minimum(np.maximum(x, conv[1, i]), conv[2, i])  # numpy's NaN rule
-        meas[2, i] = zd
-        hit = x != zd
-        d = (meas[1, i] - prev[i]) * conv[3, i]  # b0 * rate * (q_k - q_k-1)
-        prev[i] = meas[1, i]
-        qd = d + state[0, i]
-        meas[3, i] = qd
-        state[0, i] = (d * 2.0 + state[1, i]) - qd * a12[0, i]  # [s1; s2] = [2 d + s2; d]
-        state[1, i] = d - qd * a12[1, i]  # - qd [a1; a2]
+    n = true.shape[0] // 2
+    for i in range(signal.shape[1]):
+        hit_any = False
+        for t in range(tach_rows.shape[0]):
+            res = conv[0, t, i]
+            x = np.rint(signal[t, i] / res) * res
+            zd = np.minimum(np.maximum(x, conv[1, t, i]), conv[2, t, i])  # numpy's NaN rule
+            meas[n + tach_rows[t], i] = zd
+            hit = x != zd and enabled[i]
+            sat[tach_slot[t], i] = hit
+            if hit:
+                saturated[i] += 1
+            hit_any = hit_any or hit
+        for f in range(filter_rows.shape[0]):
+            j = filter_rows[f]
+            d = (meas[j, i] - prev[f, i]) * b0_rate[i]  # b0 * rate * (q_k - q_k-1)
+            prev[f, i] = meas[j, i]
+            qd = d + state[0, f, i]
+            meas[n + j, i] = qd
+            state[0, f, i] = (d * 2.0 + state[1, f, i]) - qd * a12[0, i]  # [s1; s2] =
+            state[1, f, i] = d - qd * a12[1, i]  # [2 d + s2; d] - qd [a1; a2]
         if not enabled[i]:
-            meas[0, i], meas[1, i], meas[2, i], meas[3, i] = (
-                true[0, i],
-                true[1, i],
-                true[2, i],
-                true[3, i],
-            )
-            hit = False
-        sat[i] = hit
-        if hit:
-            saturated[i] += 1
+            for j in range(2 * n):
+                meas[j, i] = true[j, i]

@@ -20,9 +20,11 @@ from typing import Any
 
 import numpy as np
 
+from twin.plant.arm import Arm, paper_arm
 from twin.plant.dynamics import elbow_inertia
 from twin.plant.mjcf import arm_params, build_model
 from twin.rig.faults import Fault, as_faults, fault_report
+from twin.rig.io import two_link
 from twin.rig.timing import TIME_EPS
 from twin.scenarios.controllers import (
     ControllerSpec,
@@ -42,13 +44,14 @@ from twin.scenarios.parameters import CTRL_PREFIX, is_ctrl, setup, stack
 from twin.scenarios.registry import (
     POSITION_Q_TOL,
     POSITION_Z_TOL,
+    SCENARIOS,
     STEP_HOLD_FROM,
     Scenario,
     get_scenario,
 )
 from twin.sim.contract import bind
 from twin.sim.engine import BatchResult, run_batch, variant_result
-from twin.sim.log import Failure, PhysicsError, SimResult
+from twin.sim.log import Failure, PhysicsError, SimResult, joint_log
 from twin.sim.simulate import check_duration, check_seed
 
 #: A progress callback of the library: ``progress(done, total, note)`` with the work done so
@@ -136,7 +139,7 @@ def brake_catch_metrics(result: SimResult) -> dict[str, Any]:
     metrics["brake_slips"] = len(result.events_of("brake_slip"))
     metrics["brake_holds"] = len(result.events_of("brake_hold"))
     config, rate = result.config, metrics["engage_rate_rad_s"]
-    kinetic = config.brake_kinetic_ratio * config.holding_torque
+    kinetic = config.of("brake_kinetic_ratio") * config.holding_torque()
     estimate = None
     if rate is not None and math.isfinite(kinetic):
         log = result.log
@@ -245,6 +248,7 @@ def run_variants(
     progress: Callable[[float, float], None] | None = None,
     controller_timeout: float | None = None,
     heartbeat: Callable[[float, float], None] | None = None,
+    arm: Arm | None = None,
 ) -> list[Outcome]:
     """Runs B variants of one controller on a scenario as one batch: the one assembly of a run.
 
@@ -270,11 +274,17 @@ def run_variants(
         controller_timeout: Wall-time limit [s] per controller call (None: none).
         heartbeat: The engine's thread-safe ``heartbeat(simulated, total)``, about once
             per wall-clock second (``twin.sim.heartbeat``).
+        arm: The arm (default: the paper's); another arm runs the open-loop scenarios
+            (:data:`ANY_ARM_KINDS`), its state :func:`arm_state`, a controller taking
+            ``motors`` gets the arm's motor count.
 
     Raises:
-        ValueError: Bad duration, seed, parameter values or controller keywords (one line).
+        ValueError: Bad duration, seed, parameter values or controller keywords, or a
+            scenario the arm cannot run (one line).
         ControllerError: The controller breaks the contract before the first step.
     """
+    arm = arm or paper_arm()
+    check_arm(scenario, arm)
     base = scenario.plant_config(ideal=ideal)
     check_duration(duration, base.sample_rate_hz)
     for seed in seeds:
@@ -286,10 +296,11 @@ def run_variants(
     n = len(runs)
     if scenario.payload:  # each variant's nominal twin: its values with payload 0
         runs += [dataclasses.replace(r, config=r.config.replace(payload_mass=0.0)) for r in runs]
-    controller = spec.build(
-        scenario.kind, {k: stack([r.ctrl[k] for r in runs]) for k in runs[0].ctrl}
-    )
-    states = np.array([r.initial_state for r in runs])
+    keywords = {k: stack([r.ctrl[k] for r in runs]) for k in runs[0].ctrl}
+    if arm.r != 1 and spec.accepts(scenario.kind, "motors"):
+        keywords["motors"] = arm.r
+    controller = spec.build(scenario.kind, keywords)
+    states = np.array([arm_state(arm, r.initial_state) for r in runs])
     targets = scenario.targets() if targets is None else targets
     locked = bind(controller).elbow_locked_at_start
     goal = scenario.goal(states[:, 1], *targets, elbow_locked=locked)
@@ -307,10 +318,39 @@ def run_variants(
         progress=progress,
         controller_timeout=controller_timeout,
         heartbeat=heartbeat,
+        arm=arm,
     )
     q_targets = goal.targets(len(runs))[0]
     twin_of = n if scenario.payload else None
     return [_outcome(scenario, batch, j, twin_of, (q_targets[j], targets[1])) for j in range(n)]
+
+
+#: The scenario kinds every arm runs (the closed-loop ones need a two-link arm).
+ANY_ARM_KINDS = ("open-loop", "catch")
+
+
+def check_arm(scenario: Scenario, arm: Arm) -> None:
+    """Refuses a closed-loop scenario on an arm that is not of the paper's two-link kind.
+
+    Raises:
+        ValueError: ``scenario 'NAME' runs on two-link arms only ...``.
+    """
+    if two_link(arm) or scenario.kind in ANY_ARM_KINDS:
+        return
+    names = ", ".join(n for n, s in SCENARIOS.items() if s.kind in ANY_ARM_KINDS)
+    raise ValueError(
+        f"scenario {scenario.name!r} runs on two-link arms (n = 2, one motor, one brake) "
+        f"only; arm {arm.name!r} has n = {arm.n}, r = {arm.r}: on it run {names}"
+    )
+
+
+def arm_state(arm: Arm, state: Sequence[float]) -> np.ndarray:
+    """A scenario's (z, q, zd, qd) as the arm's (2n,) state: every motor joint takes z's
+    angle and rate, every passive joint q's (the paper's arm: the state itself)."""
+    z, q, zd, qd = state
+    motor = [j.is_motor for j in arm.joints]
+    angles = [z if m else q for m in motor]
+    return np.array([*angles, *(zd if m else qd for m in motor)], dtype=float)
 
 
 def _outcome(
@@ -327,8 +367,36 @@ def _outcome(
         return Outcome(result, nominal, {}, batch.failures[j], result)
     if nominal is not None and batch.failures[j + n] is not None:
         return Outcome(result, nominal, {}, batch.failures[j + n], nominal)
+    if not two_link(result.log.layout.arm):
+        return Outcome(result, nominal, arm_metrics(scenario, result))
     resolved = (float(targets[0]), targets[1])
     return Outcome(result, nominal, scenario_metrics(scenario, result, nominal, targets=resolved))
+
+
+def arm_metrics(scenario: Scenario, result: SimResult) -> dict[str, Any]:
+    """The METRICS block of an open-loop scenario on any arm: per passive joint and brake.
+
+    ``coupling``: each passive joint's range [deg] and the brake events; ``brake-catch``:
+    :func:`twin.scenarios.metrics.catch_metrics` of each brake (``brakes``: joint ->
+    metrics); both: the stop hits (of the steering joint ``z``).
+    """
+    log, arm = result.log, result.log.layout.arm
+    metrics: dict[str, Any] = {"arm": arm.name}
+    if scenario.kind == "open-loop":
+        for i in arm.passive_index:
+            x = log.arrays[arm.symbols[i]][: log.length]
+            span = [math.degrees(float(x.min())), math.degrees(float(x.max()))]
+            metrics[f"{arm.names[i]}_range_deg"] = span
+        metrics["brake_events"] = brake_events(result)
+    if scenario.kind == "catch":
+        metrics["brakes"] = {
+            arm.names[j]: catch_metrics(joint_log(log, j)) for j in arm.brake_index
+        }
+        metrics["brake_slips"] = len(result.events_of("brake_slip"))
+        metrics["brake_holds"] = len(result.events_of("brake_hold"))
+    metrics["limit_hits"] = result.limit_hits
+    metrics.update(stop_metrics(result.stop_hits))
+    return metrics
 
 
 def simulated_seconds(
@@ -358,6 +426,7 @@ def run_scenario(
     faults: Sequence[Fault | str] = (),
     controller_timeout: float | None = None,
     heartbeat: bool = False,
+    arm: Arm | None = None,
 ) -> ScenarioRuns:
     """Runs a scenario for the given controller SPECs (default: its comparison set).
 
@@ -381,6 +450,7 @@ def run_scenario(
             past it fails the run as the controller's failure.
         heartbeat: ``progress`` is thread-safe: call it also about once per wall-clock
             second from a watcher thread (a run slowed by its controller shows life).
+        arm: The arm (default: the paper's; :func:`run_variants`).
 
     Raises:
         ValueError: Unknown scenario or controller, bad values, targets or faults (one line).
@@ -402,6 +472,7 @@ def run_scenario(
         mine = values_for(spec, scenario, values)
         kwargs = dict(ideal=ideal, faults=faults, targets=targets, progress=tick)
         kwargs.update(controller_timeout=controller_timeout, heartbeat=tick if heartbeat else None)
+        kwargs.update(arm=arm)
         (run,) = run_variants(scenario, spec, [mine], [seed], duration=span, **kwargs)
         if run.error is not None:
             out.failure = RunFailure(spec.name, run.error)

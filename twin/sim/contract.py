@@ -172,12 +172,15 @@ def bind(controller: Any, reserved: Collection[str] = (), timeout: float | None 
     return Bound(name, controller, brake, tuple(names), bool(locked), call, timeout)
 
 
-def output_problem(value: Any, size: int, what: str = "torque") -> str:
-    """What is wrong with a returned value (expected a float array of shape (size,))."""
+def output_problem(value: Any, size: int, what: str = "torque", per: int = 1) -> str:
+    """What is wrong with a returned value (expected a float array of shape (size,), or
+    (size, per) for ``per`` motors or brakes).
+    """
+    shape = f"({size},)" if per == 1 else f"({size}, {per})"
     if not isinstance(value, np.ndarray):
-        return f"returned {type(value).__name__} as {what}, expected a numpy array ({size},)"
-    if value.shape != (size,):
-        return f"returned {what} of shape {value.shape}, expected ({size},)"
+        return f"returned {type(value).__name__} as {what}, expected a numpy array {shape}"
+    if value.shape != ((size,) if per == 1 else (size, per)):
+        return f"returned {what} of shape {value.shape}, expected {shape}"
     return f"returned {what} of dtype {value.dtype}, expected float64"
 
 
@@ -198,7 +201,11 @@ def read_only(obs: Any) -> Any:
     """
     views = {}
     for field in dataclasses.fields(obs):
-        view = getattr(obs, field.name).view()
+        value = getattr(obs, field.name)
+        if value is None:  # a paper field on an arm without it
+            views[field.name] = None
+            continue
+        view = value.view()
         view.flags.writeable = False
         views[field.name] = view
     return type(obs)(**views)

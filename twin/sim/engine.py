@@ -33,12 +33,14 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from twin.controllers.base import Observation
+from twin.plant.arm import Arm, paper_arm
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model
 from twin.rig.disturbances import MotorResponse, RateNoise, TorquePulses, effect_generators
 from twin.rig.faults import Fault
-from twin.rig.frame import CHANNELS, FLAGS, Event, Frame
-from twin.rig.io import RigIO, StateViews
+from twin.rig.frame import Event, Frame
+from twin.rig.io import RigIO, StateViews, two_link
+from twin.rig.layout import layout_of
 from twin.rig.timing import TIME_EPS
 from twin.sim.contract import (
     Bound,
@@ -69,7 +71,8 @@ class BatchResult:
         dac_saturated, tach_saturated, limit_hits: Counts per variant, shape (B,).
         stop_hits: The shoulder's stop hits per variant.
         disturbance_capped: Samples with the Sec IV disturbance at its cap, shape (B,).
-        final_state: (B, 4) states (z, q, zd, qd) after the last step each variant took.
+        final_state: (B, 2n) states (angles, rates; the paper's z, q, zd, qd) after the
+            last step each variant took.
         failures: None or a :class:`Failure` per variant.
         mujoco_warnings: MuJoCo warning counts per variant (name -> count).
         configs: The plant configs.
@@ -92,13 +95,13 @@ class BatchResult:
     missed_samples: np.ndarray
 
 
-def models_for(configs: Sequence[PlantConfig]) -> list[mujoco.MjModel]:
-    """One model per variant (copies: each keeps its own brake lock angle)."""
+def models_for(configs: Sequence[PlantConfig], arm: Arm | None = None) -> list[mujoco.MjModel]:
+    """One model of ``arm`` per variant (copies: each keeps its own brake lock angles)."""
     built: dict[PlantConfig, mujoco.MjModel] = {}
     out = []
     for c in configs:
         if c not in built:
-            built[c] = build_model(c)
+            built[c] = build_model(c, arm=arm)
         out.append(copy.copy(built[c]))
     return out
 
@@ -117,7 +120,8 @@ class _Parts:
     ctrl: Bound
     goal: Goal
     telemetry: list[tuple[np.ndarray, str]]
-    shape: tuple[int]
+    shape: tuple[int, ...]
+    brake_shape: tuple[int, ...]
 
 
 def _wire(
@@ -131,14 +135,16 @@ def _wire(
     nthread: int | None,
     faults: Sequence[Sequence[Fault]],
     timeout: float | None = None,
+    arm: Arm | None = None,
 ) -> _Parts:
     """Builds the batch, the rig, the monitor, the frame, the log and the observation.
 
     The loop writes ``obs``; the controller is handed ``view``, the same memory through
     non-writeable views made here once (no per-sample cost).
     """
-    size = len(configs)
-    ctrl = bind(controller, reserved={*CHANNELS, *FLAGS}, timeout=timeout)
+    size, arm = len(configs), arm or paper_arm()
+    layout = layout_of(arm)
+    ctrl = bind(controller, reserved={*layout.channels, *layout.flags}, timeout=timeout)
     batch = mjbatch.Batch(models[0], nsim=size, nthread=nthread or (1 if size == 1 else 2))
     batch.set_models(models)
     views = StateViews(*(batch.bind(k) for k in VIEW_FIELDS))
@@ -157,31 +163,33 @@ def _wire(
         effect_rngs=[effect_generators(s) for s in seeds] if effects else None,
         faults=faults,
         models_changed=lambda: batch.set_models(models),
+        arm=arm,
     )
     frame = rig.frame
-    log = Log(n, size, channels)
+    log = Log(n, size, channels, layout)
     telemetry = [(log.add_channel(name), name) for name in ctrl.telemetry_names]
-    m = frame.meas
-    q_target, z_target = goal.targets(size)
-    obs = Observation(
-        np.zeros(size),
-        m[0],
-        m[1],
-        m[2],
-        m[3],
-        frame.brake,
-        *frame.ref,
-        q_target,
-        z_target,
-        np.zeros(size),
-        theta=m[:2].T,  # (B, n) views of the rows z, q and zd, qd: no copy per sample
-        thetad=m[2:].T,
-    )
+    obs = _observation(arm, frame, goal, size)
     if goal.reference is None:
         frame.ref[:] = np.nan
     view = read_only(obs)
-    parts = (batch, rig.io, rig.monitor, frame, log, obs, view, ctrl, goal, telemetry, (size,))
+    shapes = [(size,) if k == 1 else (size, k) for k in (arm.r, len(arm.brake_index))]
+    parts = (batch, rig.io, rig.monitor, frame, log, obs, view, ctrl, goal, telemetry, *shapes)
     return _Parts(*parts)
+
+
+def _observation(arm: Arm, frame: Frame, goal: Goal, size: int) -> Observation:
+    """The observation: (B, n) views of the frame's rows; the paper's fields on two-link arms."""
+    m, n = frame.meas, arm.n
+    general = {"theta": m[:n].T, "thetad": m[n:].T, "brakes": frame.brake.T}  # no copies
+    if not two_link(arm):
+        paper = dict.fromkeys(("z", "q", "zd", "qd", "brake", "q_ref", "qd_ref", "qdd_ref"))
+        paper |= {"q_target": None, "z_target": None}
+        return Observation(np.zeros(size), **paper, phase=np.zeros(size), **general)
+    q_target, z_target = goal.targets(size)
+    return Observation(
+        np.zeros(size), m[0], m[1], m[2], m[3], frame.brake[0], *frame.ref, q_target, z_target,
+        np.zeros(size), **general,
+    )  # fmt: skip
 
 
 def run_batch(
@@ -193,6 +201,7 @@ def run_batch(
     brake_engaged: np.ndarray,
     brake_schedule: Sequence[tuple[float, bool]] = (),
     seeds: Sequence[int],
+    arm: Arm | None = None,
     goal: Goal | None = None,
     models: Sequence[mujoco.MjModel] | None = None,
     nthread: int | None = None,
@@ -208,11 +217,12 @@ def run_batch(
         controller: A controller following ``twin.controllers.base`` (batched over B).
         configs: B plant configs with one sample rate and substep count.
         duration: Simulated time [s].
-        initial_states: (B, 4) initial (z, q, zd, qd).
-        brake_engaged: (B,) brake state at t = 0 (or'ed with the controller's
+        initial_states: (B, 2n) initial angles then rates (the paper's: z, q, zd, qd).
+        brake_engaged: (B,) or (nb, B) brake states at t = 0 (or'ed with the controller's
             ``elbow_locked_at_start``).
-        brake_schedule: (time, engage) commands shared by all variants.
+        brake_schedule: (time, engage) commands shared by all variants (every brake).
         seeds: B seeds, one ``numpy.random.Generator`` per variant.
+        arm: The arm, one for the batch (default: the paper's, ``models/paper.toml``).
         goal: The scenario's reference and targets (default: none).
         models: B models compiled for the configs (default: built from the MJCF).
         nthread: Threads of the batch (default: 1 for one variant, else 2).
@@ -231,13 +241,13 @@ def run_batch(
     """
     rate = configs[0].sample_rate_hz
     n = round(duration * rate)
-    models = [copy.copy(m) for m in models] if models is not None else models_for(configs)
+    models = [copy.copy(m) for m in models] if models is not None else models_for(configs, arm)
     faults = [tuple(f) for f in faults] if faults is not None else [()] * len(configs)
     if len(faults) != len(configs):
         raise ValueError(f"faults: one sequence per variant ({len(configs)}), got {len(faults)}")
     p = _wire(
         controller, configs, models, n, seeds, goal or Goal(), channels, nthread, faults,
-        controller_timeout,
+        controller_timeout, arm,
     )  # fmt: skip
     p.rig.reset(initial_states, np.asarray(brake_engaged, bool) | p.ctrl.elbow_locked_at_start)
     controller.reset()
@@ -260,15 +270,17 @@ def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
     try:
         if ctrl.brake_command is not None:
             cmd = ctrl.brake_command(obs)
-            if type(cmd) is not np.ndarray or cmd.shape != p.shape:
-                raise ControllerError(output_problem(cmd, p.shape[0], "brake command"))
-            brake.command(t, cmd)
+            if type(cmd) is not np.ndarray or cmd.shape != p.brake_shape:
+                per = p.brake_shape[-1] if len(p.brake_shape) == 2 else 1
+                raise ControllerError(output_problem(cmd, p.shape[0], "brake command", per))
+            brake.command(t, cmd if cmd.ndim == 1 else cmd.T)
         brake.update(t)  # due switches apply (the brake reports them)
         if p.goal.two_step:
-            np.add(brake.engaged, 1.0, out=p.obs.phase)
+            np.add(brake.engaged[0], 1.0, out=p.obs.phase)
         u = ctrl.call(obs)
         if type(u) is not np.ndarray or u.shape != p.shape or u.dtype != F64:
-            raise ControllerError(output_problem(u, p.shape[0]))
+            per = p.shape[-1] if len(p.shape) == 2 else 1
+            raise ControllerError(output_problem(u, p.shape[0], "torque", per))
         if p.telemetry:
             stage = "telemetry"
             tele = ctrl.controller.telemetry
@@ -312,12 +324,15 @@ def _loop(
     """The samples: sense, command, step, record, check (see the module docstring)."""
     rig, mon, obs, batch, frame = p.rig, p.monitor, p.obs, p.batch, p.frame
     rate, reference, next_cmd, per_second = rig.rate, p.goal.reference, 0, round(rig.rate)
-    ref_t, ref_rows = obs.t, (obs.q_ref, obs.qd_ref, obs.qdd_ref)
+    npas = frame.layout.p  # the reference is the first passive joint's (its three rows)
+    ref_t, ref_rows = obs.t, (frame.ref[0], frame.ref[npas], frame.ref[2 * npas])
     dac_sat, tach_sat, record = frame.dac_saturated, frame.tach_saturated, p.log.record
-    sat_rows = frame.flags[frame.flag_row["dac_saturated"] : frame.flag_row["tach_saturated"] + 1]
+    sat_rows = frame.flags[2 * frame.layout.nb :]  # the D/A rows, then the tachometers'
     no_sat, no_sat_row = np.zeros_like(sat_rows).tobytes(), np.zeros_like(dac_sat).tobytes()
     isfinite, finite = np.isfinite, np.zeros(p.shape, dtype=bool)
     all_finite = np.ones(p.shape, dtype=bool).tobytes()
+    tach_rate = frame.true[frame.layout.n + rig.h.z_index]  # the rate a saturation reports
+    u_of = (lambda u: u) if len(p.shape) == 1 else (lambda u: u.T)  # (B, r) -> (r, B)
     for k in range(n):
         t = k / rate
         rig.sample(k)
@@ -335,13 +350,14 @@ def _loop(
             break
         # bool buffers tested by their bytes: cheaper than any ufunc reduction or count
         if isfinite(u, out=finite).tobytes() != all_finite:  # a NaN or inf anywhere
-            mon.fail(~finite, t, f"controller {p.ctrl.name} returned a non-finite torque", k)
-        rig.command(t, u, mon.stopped)
-        if sat_rows.tobytes() != no_sat:  # the D/A or the tachometer saturated
+            bad = ~finite if finite.ndim == 1 else ~finite.all(axis=1)
+            mon.fail(bad, t, f"controller {p.ctrl.name} returned a non-finite torque", k)
+        rig.command(t, u_of(u), mon.stopped)
+        if sat_rows.tobytes() != no_sat:  # a D/A or a tachometer saturated
             if dac_sat.tobytes() != no_sat_row:
-                mon.saturation(k, t, "dac", dac_sat, rig.dac_in)
+                mon.saturation(k, t, "dac", dac_sat.any(axis=0), rig.dac_in[0])
             if tach_sat.tobytes() != no_sat_row:
-                mon.saturation(k, t, "tach", tach_sat, frame.true[2])
+                mon.saturation(k, t, "tach", tach_sat.any(axis=0), tach_rate)
         try:
             batch.step(ids=mon.ids, nstep=substeps)
         except mjbatch.SimulationError as err:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 from collections.abc import Collection
 from typing import Any
 
@@ -18,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twin.rig.frame import CHANNELS, FLAGS, Event, Frame
+from twin.rig.layout import Layout, paper_layout
 
 __all__ = [
     "CHANNELS",
@@ -29,6 +31,7 @@ __all__ = [
     "PhysicsError",
     "SimResult",
     "StopHit",
+    "joint_log",
 ]
 
 Array = NDArray[np.float64]
@@ -87,25 +90,39 @@ class Log:
     Args:
         n: Samples.
         size: Variants B.
-        channels: Which of :data:`CHANNELS` and :data:`FLAGS` to keep (None: all).
+        channels: Which of the arm's channels and flags to keep (None: all; names the
+            arm does not have are ignored).
+        layout: The arm's channels (default: the paper's arm, :data:`CHANNELS`).
+
+    Attributes:
+        layout: The arm's channel table (``twin.rig.layout``).
     """
 
-    def __init__(self, n: int, size: int = 1, channels: Collection[str] | None = None) -> None:
+    def __init__(
+        self,
+        n: int,
+        size: int = 1,
+        channels: Collection[str] | None = None,
+        layout: Layout | None = None,
+    ) -> None:
         self.n, self.size = n, size
+        self.layout = layout = layout or paper_layout()
         self.length = 0
         self.lengths = np.zeros(size, dtype=np.int64)
-        keep = set(CHANNELS) | set(FLAGS) if channels is None else set(channels) | {"t"}
-        self.floats = [k for k in CHANNELS if k in keep and k != "t"]
-        self.flags = [k for k in FLAGS if k in keep]
+        table, flags = layout.channels, layout.flags
+        keep = set(table) | set(flags) if channels is None else set(channels) | {"t"}
+        self.floats = [k for k in table if k in keep and k != "t"]
+        self.flags = [k for k in flags if k in keep]
         # One block per dtype, (N, channels, B): a sample is written with one copy.
         self.block = np.zeros((n, len(self.floats), size))
         self.flag_block = np.zeros((n, len(self.flags), size), dtype=bool)
         self.arrays: dict[str, NDArray[Any]] = {"t": np.zeros(n)}
         self.arrays.update({k: self.block[:, j, :] for j, k in enumerate(self.floats)})
         self.arrays.update({k: self.flag_block[:, j, :] for j, k in enumerate(self.flags)})
-        self._float_rows = np.array([Frame.FLOAT_ROWS.index(k) for k in self.floats], np.intp)
-        self._flag_rows = np.array([list(FLAGS).index(k) for k in self.flags], np.intp)
-        self._all = len(self.floats) == len(Frame.FLOAT_ROWS) and len(self.flags) == len(FLAGS)
+        rows = layout.rows
+        self._float_rows = np.array([rows.index(k) for k in self.floats], np.intp)
+        self._flag_rows = np.array([list(flags).index(k) for k in self.flags], np.intp)
+        self._all = len(self.floats) == len(rows) and len(self.flags) == len(flags)
 
     def record(self, k: int, frame: Frame) -> None:
         """Copies sample ``k`` of every kept channel from ``frame`` (one copy per dtype)."""
@@ -129,6 +146,7 @@ class Log:
         """The log of variant ``i`` alone: (N,) views of its columns, its own length."""
         view = Log.__new__(Log)
         view.n, view.size, view.length = self.n, 0, int(self.lengths[i])
+        view.layout = self.layout
         view.lengths = self.lengths[i : i + 1]
         view.arrays = {k: (v if v.ndim == 1 else v[:, i]) for k, v in self.arrays.items()}
         return view
@@ -142,6 +160,28 @@ class Log:
     def as_dict(self) -> dict[str, NDArray[Any]]:
         """The filled part of every channel, keyed by name."""
         return {k: v[: self.length] for k, v in self.arrays.items()}
+
+
+def joint_log(log: Log, j: int) -> Any:
+    """One joint's channels of a log under the paper's elbow names (the catch metrics' input).
+
+    Args:
+        log: A run's log (a variant's, (N,) channels).
+        j: The joint's index in the arm.
+
+    Returns:
+        An object with ``t q qd q_meas qd_meas`` (joint j's) and, for a braked joint,
+        ``brake brake_slip brake_torque`` (its brake's), each the filled part.
+    """
+    layout, arrays = log.layout, log.arrays
+    arm, s = layout.arm, layout.arm.symbols[j]
+    names = {"t": "t", "q": s, "qd": f"{s}d", "q_meas": f"{s}_meas", "qd_meas": f"{s}d_meas"}
+    if j in arm.brake_index:
+        k = arm.brake_index.index(j)
+        for base in ("brake", "brake_slip", "brake_torque"):
+            names[base] = layout.group(base)[k]
+    view = {key: arrays[name][: log.length] for key, name in names.items() if name in arrays}
+    return types.SimpleNamespace(**view)
 
 
 @dataclasses.dataclass

@@ -15,12 +15,14 @@ from collections.abc import Callable, Sequence
 import mujoco
 import numpy as np
 
+from twin.plant.arm import Arm, paper_arm
 from twin.plant.config import PlantConfig
 from twin.rig.brake import Stepper
 from twin.rig.disturbances import Generators
 from twin.rig.faults import Fault
 from twin.rig.frame import Frame
 from twin.rig.io import RigIO, StateViews
+from twin.rig.layout import layout_of
 from twin.sim.monitor import RunMonitor
 
 #: The MjData fields of ``StateViews``, in its order.
@@ -48,6 +50,7 @@ def wire_rig(
     effect_rngs: Sequence[Generators] | None,
     faults: Sequence[Sequence[Fault]],
     models_changed: Callable[[], None] = lambda: None,
+    arm: Arm | None = None,
 ) -> Rig:
     """Builds the frame, the rig component and the monitor of B arms and hooks them up.
 
@@ -66,8 +69,10 @@ def wire_rig(
         effect_rngs: B generators of the robustness effects (None: no config has one).
         faults: B sequences of scheduled faults.
         models_changed: Called after the brake wrote lock angles or friction into models.
+        arm: The arm (default: the paper's).
     """
-    frame = Frame(len(configs))
+    arm = arm or paper_arm()
+    frame = Frame(len(configs), layout_of(arm))
     io = RigIO(
         configs,
         models,
@@ -78,6 +83,7 @@ def wire_rig(
         faults=faults,
         loop_rngs=loop_rngs,
         effect_rngs=effect_rngs,
+        arm=arm,
     )
     h = io.h
     monitor = RunMonitor(
@@ -89,7 +95,7 @@ def wire_rig(
         views.qpos[:, h.q_qpos],
         warnings,
         io.state,
-        frame.true[2],
+        frame.true[arm.n + h.z_index],
     )
     io.brake.stepper = stepper(monitor)
     io.brake.on_event = monitor.brake_event

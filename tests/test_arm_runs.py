@@ -1,0 +1,176 @@
+"""Any arm through the one engine: channels per joint, brakes per passive joint, twin run --arm."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import twin
+from twin.cli.main import main
+from twin.plant.arm import arm_names, load_arm, paper_arm
+from twin.rig.layout import layout_of
+from twin.sim.contract import ControllerError
+from twin.sim.engine import run_batch, variant_result
+
+ARMS = Path(__file__).parent / "arms"
+
+#: The paper's arm's channels, row for row as the twin logged them before arms were data:
+#: the pinned .npz files name these arrays (tests/test_pinned.py checks their bits).
+PAPER_CHANNELS = [
+    "t", "z", "q", "zd", "qd", "z_meas", "q_meas", "zd_meas", "qd_meas", "q_ref", "qd_ref",
+    "qdd_ref", "u_cmd", "u_applied", "tau_dist", "brake_torque",
+]  # fmt: skip
+PAPER_FLAGS = ["brake", "brake_slip", "dac_saturated", "tach_saturated"]
+
+
+class Pulse:
+    """A 0.5 s cosine pulse of 1.5 N m on every motor; records what it observed."""
+
+    def __init__(self, motors: int) -> None:
+        self.motors = motors
+        self.shapes: set[tuple[tuple[int, ...], ...]] = set()
+
+    def reset(self) -> None:
+        """Nothing to clear."""
+
+    def __call__(self, obs: twin.Observation) -> np.ndarray:
+        self.shapes.add((obs.theta.shape, obs.thetad.shape, obs.brakes.shape))
+        u = 0.75 * (1.0 - np.cos(4.0 * np.pi * obs.t)) * (obs.t < 0.5)
+        return u if self.motors == 1 else np.repeat(u[:, None], self.motors, axis=1)
+
+
+def run(arm: twin.plant.arm.Arm, controller: object, duration: float = 1.0, size: int = 2):
+    """A batch of ``size`` variants of ``arm`` from rest, brakes engaging at 0.6 s."""
+    configs = [twin.PlantConfig(payload_mass=0.1 * i) for i in range(size)]
+    return run_batch(
+        controller=controller,
+        configs=configs,
+        duration=duration,
+        initial_states=np.zeros((size, 2 * arm.n)),
+        brake_engaged=np.zeros(size, dtype=bool),
+        brake_schedule=((0.6, True),),
+        seeds=list(range(size)),
+        arm=arm,
+    )
+
+
+def test_the_paper_arm_keeps_its_channels_row_for_row():
+    layout = layout_of(paper_arm())
+    assert list(layout.channels) == PAPER_CHANNELS
+    assert list(layout.flags) == PAPER_FLAGS
+
+
+def test_channels_name_every_joint_motor_and_brake():
+    layout = layout_of(load_arm("planar-4r"))  # motor, passive, motor, passive
+    joints = ["shoulder", "elbow", "wrist", "hand"]
+    for j in joints:
+        assert {j, f"{j}d", f"{j}_meas", f"{j}d_meas"} <= set(layout.channels)
+    assert layout.group("u_cmd") == ("u_cmd_shoulder", "u_cmd_wrist")
+    assert layout.group("brake") == ("brake_elbow", "brake_hand")
+    assert {"elbow_ref", "hand_ref"} <= set(layout.channels)  # the passive joints' references
+
+
+@pytest.mark.parametrize("name", arm_names())
+def test_every_shipped_arm_runs_with_a_channel_per_joint(name):
+    arm = load_arm(name)
+    pulse = Pulse(arm.r)
+    result = run(arm, pulse)
+    assert result.failures == [None, None]
+    r = variant_result(result, 1)
+    assert r.log.length == 2900
+    assert set(layout_of(arm).channels) | set(layout_of(arm).flags) <= set(r.log.arrays)
+    assert pulse.shapes == {((2, arm.n), (2, arm.n), (2, len(arm.brake_index)))}
+    assert len(r.final_state) == 2 * arm.n
+    # the logged true angles are the simulation's: the last sample's rows match its state
+    # a period before the end within what one period of motion moves them (a bound, not 0)
+    last = np.array([r.log.arrays[s][-1] for s in arm.symbols])
+    assert np.all(np.abs(last - np.array(r.final_state[: arm.n])) < 0.01)
+    # every brake engaged at 0.6 s + its latency and says which joint it holds
+    engages = [e for e in r.events if e.kind == "brake_engage"]
+    assert sorted(e.detail.split(" at ")[0] for e in engages) == sorted(
+        arm.names[i] for i in arm.brake_index
+    )
+
+
+def test_the_torque_moves_the_passive_joints_through_the_coupling():
+    arm = load_arm("planar-3r")  # motor, motor, passive + brake
+    r = variant_result(run(arm, Pulse(arm.r)), 0)
+    wrist = r.log.arrays["wrist"]
+    assert np.ptp(wrist[: int(0.6 * 2900)]) > np.radians(5)  # no motor on it: it swung
+    locked = r.log.arrays["brake"][-100:]
+    assert locked.all() and np.ptp(wrist[-100:]) < np.radians(0.5)  # held by its brake
+
+
+def test_a_controller_with_the_wrong_torque_shape_is_told_the_arms():
+    arm = load_arm("planar-3r")
+    with pytest.raises(ControllerError, match=r"expected \(2, 2\)"):
+        run(arm, Pulse(1))
+
+
+def test_the_paper_controllers_fields_are_none_on_other_arms():
+    seen = {}
+
+    class Look(Pulse):
+        def __call__(self, obs):
+            seen.update(z=obs.z, q_ref=obs.q_ref, brake=obs.brake)
+            return super().__call__(obs)
+
+    run(load_arm("planar-3r"), Look(2), duration=0.01)
+    assert seen == {"z": None, "q_ref": None, "brake": None}
+
+
+def test_a_description_from_outside_runs_coupling_and_records_the_arm(tmp_path, capsys):
+    own = tmp_path / "my-six.toml"
+    shutil.copy(ARMS / "vertical-6.toml", own)
+    arm = load_arm(own)
+    js, npz = tmp_path / "c.json", tmp_path / "c.npz"
+    argv = ["run", "coupling", "--arm", str(own), "--json", str(js), "--npz", str(npz)]
+    assert main(argv) == 0
+    body = json.loads(js.read_text())
+    assert body["arm"] == {"name": arm.name, "file": str(own), "sha256": arm.sha256}
+    with np.load(npz) as z:
+        for s in arm.symbols:
+            assert f"pulse/{s}" in z and f"pulse/{s}_meas" in z
+    for i in arm.passive_index:
+        assert f"{arm.names[i]}_range_deg" in body["results"]["pulse"]
+
+
+def test_brake_catch_runs_on_another_arm_brake_by_brake(tmp_path):
+    js = tmp_path / "b.json"
+    assert main(["run", "brake-catch", "--arm", "planar-3r", "--json", str(js)]) == 0
+    body = json.loads(js.read_text())
+    catch = body["results"]["none"]["brakes"]["wrist"]
+    # the brake's rating is the description's 12 N m: it never holds more
+    assert 0.0 < catch["peak_brake_torque_nm"] <= 12.0
+    assert catch["holds"] is True
+    assert body["arm"]["file"] == "models/planar-3r.toml"
+
+
+def test_the_paper_arm_json_records_its_file():
+    from twin.plant.arm import arm_record
+
+    record = arm_record(paper_arm())
+    assert record["file"] == "models/paper.toml" and len(record["sha256"]) == 64
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["run", "tracking", "--arm", "planar-3r"], "runs on two-link arms"),
+        (["run", "coupling", "--arm", "planar-3r", "--set", "uncertainty_f=0.5"], None),
+        (["run", "coupling", "--arm", "no-such-arm"], "neither a shipped arm"),
+        (["run", "coupling", "--arm", "planar-3r", "--fault", "motor_loss@0.1"], "faults"),
+    ],
+)
+def test_what_another_arm_cannot_run_is_one_line(argv, message, capsys):
+    code = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    if message is None:  # uncertainty_f alone changes nothing the arm lacks: it runs
+        assert code == 0
+        return
+    assert code == 2
+    assert len(err) == 1 and message in err[0], err
