@@ -1,6 +1,6 @@
 <!--
   Generated from the arm description paper.toml (name 'paper', sha256
-  7e2775058847e3dc434d341419d4f3a773a52a091569bcc4533d0abbf142627c) by twin.plant.generate:
+  5b8dd0dadc2c33496737102be3837809c635ab0cfd575af595e4dd6b5d1ea287) by twin.plant.generate:
       twin arm paper --mjcf models/passive_arm.xml
   Edit the description, not this file (format and naming: docs/arms.md; the choices
   where the paper is silent: twin/plant/generate.py and docs/assumptions.md).

@@ -174,3 +174,23 @@ def test_what_another_arm_cannot_run_is_one_line(argv, message, capsys):
         return
     assert code == 2
     assert len(err) == 1 and message in err[0], err
+
+
+def test_the_docs_any_arm_controller_runs_on_planar_3r():
+    doc = (Path(__file__).parents[1] / "docs" / "controllers.md").read_text()
+    code = doc[doc.index("class Hold:") : doc.index("```", doc.index("class Hold:"))]
+    space: dict = {"np": np}
+    exec(code, space)  # the docs' example, as written
+    arm = load_arm("planar-3r")
+    states = np.zeros((1, 6))
+    states[0, :2] = 0.2  # both motor joints start off zero: the PD brings them back
+    result = run_batch(
+        controller=space["Hold"](), configs=[twin.PlantConfig()], duration=1.0,
+        initial_states=states, brake_engaged=np.ones(1, bool), seeds=[0], arm=arm,
+    )  # fmt: skip
+    r = variant_result(result, 0)
+    assert result.failures == [None]
+    # 0.2 rad -> below half of it in 1 s: the law acts on both motors (a slow, soft PD:
+    # kp 20 N m/rad on some 1 kg m^2; the 0.5 N m Coulomb friction alone holds 0.025 rad)
+    for s in ("shoulder", "elbow"):
+        assert abs(r.log.arrays[s][-1]) < 0.1

@@ -276,6 +276,6 @@ def test_config_and_nominal_read_the_papers_description():
     assert config.RATED_TORQUE == shoulder.rated_torque == 229.5851712
     assert (config.ENCODER_COUNTS_PER_REV, config.TACH_RESOLUTION) == (1000, 0.0005411)
     assert config.BRAKE_HOLDING_TORQUE == elbow.brake_holding_torque == 16.0
-    assert twin.PlantConfig().brake_engage_latency == elbow.brake_engage_latency == 0.02
+    assert twin.PlantConfig().engage_latency(elbow) == elbow.brake_engage_latency == 0.02
     assert nominal.SHOULDER_RANGE == shoulder.range
     assert twin.arm_params(twin.build_model()) == nominal.NOMINAL

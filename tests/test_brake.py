@@ -157,15 +157,16 @@ def test_holding_torque_can_change_at_run_time():
     env.reset()
     for _ in range(100):  # brake commanded at once: locked after its 20 ms (58 periods)
         env.step(np.array([50.0, 1.0]))
-    brake = env.task.rig.brake
+    brakes = env.task.rig.brake
+    brake = brakes.units[0]  # the elbow's, the arm's one brake
     assert brake.engaged[0] and not brake.slipping[0]
-    torque = abs(env.task.frame.brake_torque[0])
+    torque = abs(env.task.frame.brake_torque[0, 0])
     assert 1.0 < torque < HOLD  # 50 N m at the shoulder: ~4 N m in the lock
-    brake.set_holding(torque / 2)
+    brakes.set_holding(torque / 2)
     env.step(np.array([50.0, 1.0]))
     assert brake.slipping[0] and env.task.events[-1].kind == "brake_slip"
     kinetic = BRAKE_KINETIC_RATIO * torque / 2
-    assert abs(env.task.frame.brake_torque[0]) == pytest.approx(kinetic, rel=1e-9)
+    assert abs(env.task.frame.brake_torque[0, 0]) == pytest.approx(kinetic, rel=1e-9)
 
 
 @pytest.mark.parametrize(
@@ -195,7 +196,9 @@ def test_run_json_lists_the_plant(tmp_path, capsys):
     assert main([*argv, "--rrd", str(rrd)]) == 0
     body = json.loads(js.read_text())
     assert body["plant"]["brake_holding_torque"] == 20.0
-    assert body["plant"]["brake_kinetic_ratio"] == BRAKE_KINETIC_RATIO
+    assert body["plant"]["brake_kinetic_ratio"] is None  # unset: the arm's description's
+    assert body["arm"]["name"] == "paper"
+    assert twin.plant.arm.paper_arm().joints[1].brake_kinetic_ratio == BRAKE_KINETIC_RATIO
     assert set(body["plant"]) == {f.name for f in twin.PlantConfig.__dataclass_fields__.values()}
     assert body["results"]["none"]["peak_brake_torque_nm"] <= 20.0
     assert rrd.stat().st_size > 0
@@ -211,7 +214,8 @@ def test_state_machine_transitions():
     h = twin.resolve(model)
     qpos, qvel, eq, cons = np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 1)), np.zeros((1, 2))
     events = []
-    brake = Brake([cfg], [model], qpos, qvel, eq, cons, h)
+    elbow = twin.plant.arm.paper_arm().joints[1]
+    brake = Brake([cfg], [model], qpos, qvel, eq, cons, elbow, (h.q_qpos, h.q_dof, h.brake))
     brake.on_event = lambda t, i, kind, detail: events.append(kind)
     out = np.zeros(1)
 
@@ -233,5 +237,5 @@ def test_state_machine_transitions():
     assert not brake.slipping[0]
     assert events == ["brake_slip", "brake_hold", "brake_slip", "brake_hold"]
     brake.command(0.4, False)
-    brake.update(0.4 + cfg.brake_release_latency)
+    brake.update(0.4 + cfg.release_latency(elbow))
     assert not brake.engaged[0] and eq[0, h.brake] == 0

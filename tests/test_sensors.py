@@ -61,14 +61,14 @@ def test_dac_quantizes_and_counts_saturation():
     path = CommandPath([twin.PlantConfig()], full)
     lsb = full / 2048
     assert path.resolution == pytest.approx(0.112102, rel=1e-5)
-    out = np.zeros(1)
+    out = np.zeros((1, 1))  # (r, B): one motor, one variant
     commands = np.linspace(-300.0, 300.0, 6001)
     for u in commands:
-        path.apply(np.array([u]), out)
+        path.apply(np.array([[u]]), out)
         if -2048 * lsb <= u <= 2047 * lsb:
-            assert abs(out[0] - u) <= lsb / 2 + 1e-12
+            assert abs(out[0, 0] - u) <= lsb / 2 + 1e-12
         else:
-            assert out[0] in (-2048 * lsb, 2047 * lsb)
+            assert out[0, 0] in (-2048 * lsb, 2047 * lsb)
     codes = np.rint(commands / lsb)
     assert path.saturated[0] == np.sum((codes > 2047) | (codes < -2048))
 
@@ -93,7 +93,7 @@ def test_velocity_filter_lag_and_noise(cutoff):
     fs, w, a = 2900.0, 2 * np.pi * 1.0, 0.5
     t = np.arange(int(3 * fs)) / fs
     q = a * np.sin(w * t)
-    s.reset(q[:1], np.array([a * w]))
+    s.reset(np.array([[0.0], [q[0]]]), np.array([[0.0], [a * w]]))  # (n, B): the elbow's
     out, _ = feed(s, np.zeros_like(t), q, np.zeros_like(t), np.zeros_like(t))
     est = out[3][int(fs) :]  # after the start-up second
     tt = t[int(fs) :]

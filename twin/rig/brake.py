@@ -383,9 +383,19 @@ class Brakes:
     ) -> None:
         self.engaged = engaged
         self.units = [
-            Brake(configs, models, qpos, qvel, eq_active, constraint, arm.joints[j],
-                  (handles.qpos[j], handles.dof[j], handles.brakes[k]), models_changed,
-                  engaged=engaged[k], slipped=slipped[k])  # fmt: skip
+            Brake(
+                configs,
+                models,
+                qpos,
+                qvel,
+                eq_active,
+                constraint,
+                arm.joints[j],
+                (handles.qpos[j], handles.dof[j], handles.brakes[k]),
+                models_changed,
+                engaged=engaged[k],
+                slipped=slipped[k],
+            )
             for k, j in enumerate(arm.brake_index)
         ]
         self.one = self.units[0] if len(self.units) == 1 else None

@@ -211,14 +211,19 @@ class RigIO:
             self.omega = (2.0 * np.pi) * self.freq  # once, not per sample
             self.cap = np.array(
                 [
-                    resolve(m, self.arm).torque_max if c.uncertainty_cap is None else c.uncertainty_cap
+                    resolve(m, self.arm).torque_max
+                    if c.uncertainty_cap is None
+                    else c.uncertainty_cap
                     for c, m in zip(configs, models, strict=True)
                 ]
             )
 
     def reset(self, initial_states: np.ndarray, brake_engaged: np.ndarray) -> None:
-        """Puts (B, 2n) states (angles, then rates; the paper's: z, q, zd, qd) into the
-        simulation; sets the brakes ((nb, B), or (B,) for all), no latency.
+        """Puts (B, 2n) states into the simulation; sets the brakes, no latency.
+
+        Args:
+            initial_states: (B, 2n) angles, then rates (the paper's: z, q, zd, qd).
+            brake_engaged: (nb, B), or (B,) for every brake.
         """
         n = self.arm.n
         self.v.qpos[:, self._pos_idx] = initial_states[:, :n]
@@ -258,10 +263,10 @@ class RigIO:
             self.sensor_delay(k, self.frame.meas, self.frame.meas)
 
     def command(self, t: float, u: np.ndarray, stopped: np.ndarray | None = None) -> None:
-        """Torque commands u [N m], (r, B) ((B,) with one motor), through the D/A; the
-        disturbance torque at time t.
+        """Torque commands u [N m] through the D/A; the disturbance torque at time t.
 
-        ``stopped`` (B,) bool marks variants that failed: their command is 0.
+        ``u`` is (r, B), or (B,) with one motor; ``stopped`` (B,) bool marks variants that
+        failed: their command is 0.
         """
         fr = self.frame
         fr.u_cmd[...] = u
@@ -333,7 +338,11 @@ def two_link(arm: Arm) -> bool:
 TWO_LINK_OPTIONS = (
     ("uncertainty", lambda c: c.uncertainty, "the Sec IV disturbance of eqs. (41)-(42)"),
     ("torque_noise_std", lambda c: c.torque_noise_std > 0, "one motor's torque noise"),
-    ("elbow_rate_noise_std", lambda c: c.elbow_rate_noise_std > 0, "one passive joint's rate noise"),
+    (
+        "elbow_rate_noise_std",
+        lambda c: c.elbow_rate_noise_std > 0,
+        "one passive joint's rate noise",
+    ),
 )
 
 

@@ -290,7 +290,8 @@ def _converter_and_filter(
         enabled: (B,) the variant has realistic sensors.
         sat: (r, B) bool, written at the tachometers' motor rows: saturated at this sample.
         saturated: (B,) saturated-sample counts (all tachometers), incremented.
-        tach_rows, tach_slot: Each tachometer's joint and motor row.
+        tach_rows: Each tachometer's joint.
+        tach_slot: Each tachometer's motor row (of ``sat``).
         filter_rows: The joints whose rate is filtered.
     """
     n = true.shape[0] // 2

@@ -166,7 +166,7 @@ class ArmTask(base.Task):
         obs["encoders"] = np.array([m[0, 0], m[1, 0]])
         obs["tachometer"] = m[2].copy()
         obs["elbow_rate"] = m[3].copy()
-        obs["brake"] = self.rig.brake.engaged.astype(float)
+        obs["brake"] = self.rig.brake.engaged[0].astype(float)
         obs["time"] = self._t.copy()
         return obs
 

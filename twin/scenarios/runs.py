@@ -345,8 +345,10 @@ def check_arm(scenario: Scenario, arm: Arm) -> None:
 
 
 def arm_state(arm: Arm, state: Sequence[float]) -> np.ndarray:
-    """A scenario's (z, q, zd, qd) as the arm's (2n,) state: every motor joint takes z's
-    angle and rate, every passive joint q's (the paper's arm: the state itself)."""
+    """A scenario's (z, q, zd, qd) as the arm's (2n,) state (the paper's arm: itself).
+
+    Every motor joint takes z's angle and rate, every passive joint q's.
+    """
     z, q, zd, qd = state
     motor = [j.is_motor for j in arm.joints]
     angles = [z if m else q for m in motor]

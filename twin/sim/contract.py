@@ -173,8 +173,9 @@ def bind(controller: Any, reserved: Collection[str] = (), timeout: float | None 
 
 
 def output_problem(value: Any, size: int, what: str = "torque", per: int = 1) -> str:
-    """What is wrong with a returned value (expected a float array of shape (size,), or
-    (size, per) for ``per`` motors or brakes).
+    """What is wrong with a returned value.
+
+    Expected: a float array of shape (size,), or (size, per) for ``per`` motors or brakes.
     """
     shape = f"({size},)" if per == 1 else f"({size}, {per})"
     if not isinstance(value, np.ndarray):
