@@ -110,16 +110,10 @@ class Target:
     tach_ok: NDArray[np.bool_]
 
 
-def head(log: RigLog, n: int) -> RigLog:
-    """The first ``n`` samples of a log."""
-    cut = {k: getattr(log, k)[:n] for k in ("t", "dac", "enc_active", "enc_passive", "tach")}
-    return dataclasses.replace(log, **cut, brake=log.brake[:n])
-
-
 def target(log: RigLog, config: PlantConfig, state: Sequence[float], n: int) -> Target:
     """The residual's data of the first ``n`` samples of ``log``."""
     c = format_constants()
-    part = head(log, n)
+    part = log.head(n)
     tach = part.tach.astype(float)
     return Target(
         log=part,

@@ -38,14 +38,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def arm_option(parser: argparse.ArgumentParser) -> None:
+def arm_option(parser: argparse.ArgumentParser, default: str | None = "paper") -> None:
     """``--arm NAME|FILE``: a shipped arm (twin list) or a description file (docs/arms.md)."""
+    what = "default paper" if default else "default: the arm each log's metadata names"
     parser.add_argument(
         "--arm",
-        default="paper",
+        default=default,
         metavar="NAME|FILE",
-        help="the arm: a shipped one (twin list) or a description file (docs/arms.md); "
-        "default paper",
+        help=f"the arm: a shipped one (twin list) or a description file (docs/arms.md); {what}",
     )
 
 
@@ -230,7 +230,7 @@ def _score_parser(sub: argparse._SubParsersAction) -> None:
 def _export_log_parser(sub: argparse._SubParsersAction) -> None:
     from twin.scenarios.registry import SCENARIOS
 
-    exp = sub.add_parser("export-log", help="run a scenario once, write its rig log (v1)")
+    exp = sub.add_parser("export-log", help="run a scenario once, write its rig log (v2)")
     exp.add_argument("scenario", choices=list(SCENARIOS), help="scenario name (see twin list)")
     exp.add_argument(
         "--controller", metavar="SPEC", help="one controller (default: the scenario's first)"
@@ -239,6 +239,7 @@ def _export_log_parser(sub: argparse._SubParsersAction) -> None:
         "--set", action="append", default=[], metavar="NAME=VALUE", help="a parameter (repeat)"
     )
     plant_option(exp)
+    arm_option(exp)
     exp.add_argument("--duration", type=args_t.duration, help="simulated seconds")
     exp.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
     exp.add_argument(
@@ -313,6 +314,7 @@ def _replay_parser(sub: argparse._SubParsersAction) -> None:
     )
     _logs_argument(rep)
     _log_command_options(rep)
+    arm_option(rep, default=None)
 
 
 def _calibrate_parser(sub: argparse._SubParsersAction) -> None:

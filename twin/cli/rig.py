@@ -22,6 +22,7 @@ import numpy as np
 
 from twin.cli.common import plant_record, run_values
 from twin.cli.exits import fail_usage
+from twin.plant.arm import arm_record, two_link
 
 if TYPE_CHECKING:
     from twin.rig.logs import RigLog
@@ -37,8 +38,12 @@ class Loaded:
     sha256: str
 
 
-def read_logs(paths: Sequence[Path], command: str = "replay") -> list[Loaded]:
+def read_logs(
+    paths: Sequence[Path], command: str = "replay", arm: str | None = None
+) -> list[Loaded]:
     """Reads and validates every log (unique names: the file stems, numbered on clashes).
+
+    ``arm``: the description every log must be of (``--arm``; None: each log's own).
 
     A read that takes longer than ``LONG_WALL_S`` shows a bar in MiB of the files
     (:func:`_reading`).
@@ -47,18 +52,23 @@ def read_logs(paths: Sequence[Path], command: str = "replay") -> list[Loaded]:
         ValueError: ``LOG: row N, column 'C': ...`` for a malformed log.
         OSError: A log cannot be read.
     """
+    from twin.plant.arm import load_arm
     from twin.rig.logs import read_log
 
+    description = None if arm is None else load_arm(arm)
     out: list[Loaded] = []
     names: set[str] = set()
     with _reading(paths, command) as advance:
         for k, path in enumerate(paths):
             try:
-                log = read_log(path)
+                log = read_log(path, description)
             except ValueError as err:
                 raise ValueError(f"{str(path)!r}: {err}") from None
             advance(k)
             out.append(_loaded(path, log, names))
+    arms = sorted({g.log.arm.name for g in out})
+    if len(arms) > 1:
+        raise ValueError(f"the logs are of different arms: {', '.join(arms)} (one at a time)")
     rates = {g.log.sample_rate_hz for g in out}
     if len(rates) > 1:
         raise ValueError(f"the logs have different sample rates: {sorted(rates)} Hz")
@@ -116,6 +126,8 @@ def _start_warnings(loaded: Sequence[Loaded], values: Mapping[str, Any]) -> list
     """One warning per log whose start angles are neither in its metadata nor set."""
     out = []
     for g in loaded:
+        if not two_link(g.log.arm):  # the v2 writer records every start angle
+            continue
         missing = [
             k for k, v in (("z0", g.log.z0), ("q0", g.log.q0)) if v is None and k not in values
         ]
@@ -128,14 +140,20 @@ def _start_warnings(loaded: Sequence[Loaded], values: Mapping[str, Any]) -> list
 
 
 def _log_record(g: Loaded, run: Any, replayed: Any, errors: dict) -> dict[str, Any]:
-    z, q, zd, qd = run.initial_state
+    arm = g.log.arm
+    if two_link(arm):
+        z, q, zd, qd = run.initial_state
+        state = {"z0": z, "q0": q, "zd0": zd, "qd0": qd}
+    else:
+        state = dict(zip([*arm.symbols, *(f"{s}d" for s in arm.symbols)], run.initial_state))
     return {
         "name": g.name,
         "path": str(g.path),
         "sha256": g.sha256,
         "samples": len(g.log.t),
         "duration_s": len(g.log.t) / g.log.sample_rate_hz,
-        "initial_state": {"z0": z, "q0": q, "zd0": zd, "qd0": qd},
+        "arm": arm_record(arm),
+        "initial_state": state,
         "failure": replayed.failure,
         "channels": errors,
     }
@@ -180,7 +198,10 @@ def _prepare(args: argparse.Namespace, command: str) -> Prepared:
         ValueError: A bad value or a malformed log (one line).
     """
     values = run_values(args)
-    loaded = read_logs(args.logs, command)
+    loaded = read_logs(args.logs, command, getattr(args, "arm", None))
+    if getattr(args, "rrd", None) is not None and not two_link(loaded[0].log.arm):
+        raise ValueError(f"--rrd: the replay recording draws two-link arms only; the logs are "
+                         f"of {loaded[0].log.arm.name!r}")  # fmt: skip
     runs, replays = replay_all(loaded, values, args.seed, command)
     for line in _start_warnings(loaded, values):
         print(f"twin {command}: warning: {line}", file=sys.stderr)

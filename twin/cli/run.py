@@ -64,7 +64,8 @@ def run_command(args: argparse.Namespace) -> int:
 
 
 def export_log_command(args: argparse.Namespace) -> int:
-    """``twin export-log SCENARIO --out FILE``: one run as a rig log (v1)."""
+    """``twin export-log SCENARIO --out FILE``: one run as a rig log (v2)."""
+    from twin.plant.arm import load_arm
     from twin.rig.logs import write_log
     from twin.scenarios.registry import get_scenario
     from twin.scenarios.runs import run_scenario
@@ -77,6 +78,7 @@ def export_log_command(args: argparse.Namespace) -> int:
         print(f"twin export-log: warning: --duration {past}", file=sys.stderr)
     controller = args.controller or scenario.controllers[0]
     try:
+        arm = load_arm(args.arm)
         values = run_values(args)
         warn_idle_faults("export-log", args.scenario, (), values, args.duration)
         done = run_scenario(
@@ -85,6 +87,7 @@ def export_log_command(args: argparse.Namespace) -> int:
             duration=args.duration,
             seed=args.seed,
             values=values,
+            arm=arm,
         )
     except (ValueError, ControllerError) as err:
         return fail_usage("export-log", str(err))

@@ -220,6 +220,11 @@ class Arm:
         return next(i for i, link in enumerate(self.links) if link.payload)
 
 
+def two_link(arm: Arm) -> bool:
+    """Whether ``arm`` is a two-link arm of the paper's kind (n = 2, one motor, one brake)."""
+    return arm.n == 2 and arm.r == 1 and len(arm.brake_index) == 1
+
+
 def arm_names() -> list[str]:
     """The shipped descriptions' names (``models/*.toml``), sorted."""
     return sorted(p.stem for p in MODELS_DIR.glob("*.toml"))

@@ -26,10 +26,24 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from twin.plant.arm import two_link
 from twin.rig.logs import RigLog
 
-#: The compared channels: shoulder encoder, elbow encoder, shoulder tachometer (counts).
+#: The compared channels of the paper's arm: shoulder encoder, elbow encoder, shoulder
+#: tachometer (counts; the v1 names, :class:`twin.rig.logs.RigLog`'s properties).
 COMPARED = ("enc_active", "enc_passive", "tach")
+
+
+def compared(log: Channels) -> tuple[str, ...]:
+    """A log's compared channels.
+
+    :data:`COMPARED` on a two-link arm of the paper's kind (and for a mapping), else every
+    ``enc_<joint>`` and ``tach_<motor>`` column.
+    """
+    if not isinstance(log, RigLog) or two_link(log.arm):
+        return COMPARED
+    return tuple(k for k in log.counts if k.startswith(("enc_", "tach_")))
+
 
 #: A log's channels: a :class:`RigLog`, or a mapping channel name -> (N,) counts.
 Channels = RigLog | Mapping[str, ArrayLike]
@@ -39,13 +53,16 @@ Errors = dict[str, dict[str, float | None]]
 
 def _values(log: Channels, channel: str) -> np.ndarray:
     """One channel of a log as float64, (N,)."""
-    raw: Any = getattr(log, channel) if isinstance(log, RigLog) else log[channel]
+    if isinstance(log, RigLog):
+        raw: Any = log.counts[channel] if channel in log.counts else getattr(log, channel)
+    else:
+        raw = log[channel]
     return np.asarray(raw, dtype=np.float64).ravel()
 
 
 def common_length(rig: Channels, twin: Channels) -> int:
     """Samples both logs have in every compared channel (the shorter log's length)."""
-    return min(len(_values(log, c)) for log in (rig, twin) for c in COMPARED)
+    return min(len(_values(log, c)) for log in (rig, twin) for c in compared(rig))
 
 
 def pooled_errors(pairs: Sequence[tuple[Channels, Channels]]) -> Errors:
@@ -64,7 +81,7 @@ def pooled_errors(pairs: Sequence[tuple[Channels, Channels]]) -> Errors:
     """
     out: Errors = {}
     lengths = [common_length(rig, twin) for rig, twin in pairs]
-    for channel in COMPARED:
+    for channel in compared(pairs[0][0]) if pairs else COMPARED:
         count, square, largest = 0, 0.0, 0.0
         lo, hi = math.inf, -math.inf
         for (rig, twin), n in zip(pairs, lengths, strict=True):

@@ -29,7 +29,7 @@ from collections.abc import Callable, Sequence
 import mujoco
 import numpy as np
 
-from twin.plant.arm import Arm, paper_arm
+from twin.plant.arm import Arm, paper_arm, two_link
 from twin.plant.config import PlantConfig
 from twin.plant.dynamics import arm_rows
 from twin.plant.mjcf import Handles, arm_params, resolve
@@ -327,11 +327,6 @@ class RigIO:
         Each brake checks its rating and its slip (``twin.rig.brake.Brake.after_period``).
         """
         self.brake.after_period(t, self.frame.brake_torque)
-
-
-def two_link(arm: Arm) -> bool:
-    """Whether ``arm`` is a two-link arm of the paper's kind (n = 2, one motor, one brake)."""
-    return arm.n == 2 and arm.r == 1 and len(arm.brake_index) == 1
 
 
 #: The options written for the paper's two-link arm: (field, is it on, what it needs).

@@ -17,6 +17,7 @@ import dataclasses
 import math
 from typing import Any
 
+from twin.plant.arm import arm_record, paper_arm
 from twin.scenarios.metrics import reduction
 from twin.scenarios.registry import SCENARIOS
 from twin.scenarios.runs import (
@@ -183,6 +184,7 @@ def reproduce(*, seed: int = 0, progress: Progress | None = None) -> Reproductio
             for n, rs in runs.items()
         },
         "claims": claims(runs),
+        "arm": arm_record(paper_arm()),  # the paper's claims are the paper's arm's
     }
     return Reproduction(done, body)
 

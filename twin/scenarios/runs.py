@@ -20,11 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from twin.plant.arm import Arm, paper_arm
+from twin.plant.arm import Arm, paper_arm, two_link
 from twin.plant.dynamics import elbow_inertia
 from twin.plant.mjcf import arm_params, build_model
 from twin.rig.faults import Fault, as_faults, fault_report
-from twin.rig.io import two_link
 from twin.rig.timing import TIME_EPS
 from twin.scenarios.controllers import (
     ControllerSpec,

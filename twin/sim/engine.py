@@ -33,13 +33,13 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from twin.controllers.base import Observation
-from twin.plant.arm import Arm, paper_arm
+from twin.plant.arm import Arm, paper_arm, two_link
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model
 from twin.rig.disturbances import MotorResponse, RateNoise, TorquePulses, effect_generators
 from twin.rig.faults import Fault
 from twin.rig.frame import Event, Frame
-from twin.rig.io import RigIO, StateViews, two_link
+from twin.rig.io import RigIO, StateViews
 from twin.rig.layout import layout_of
 from twin.rig.timing import TIME_EPS
 from twin.sim.contract import (

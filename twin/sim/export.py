@@ -1,4 +1,4 @@
-"""A twin run as a rig log (format v1, docs/rig-logs.md): :func:`log_from_run`.
+"""A twin run as a rig log (format v2, docs/rig-logs.md): :func:`log_from_run`.
 
 ``twin export-log`` writes what this returns; the format itself (:class:`RigLog`, the reader
 and the writer) is the rig's, ``twin.rig.logs``.
@@ -8,45 +8,81 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin.rig.logs import RigLog, brake_commands, format_constants
+from twin.plant.arm import Arm
+from twin.rig.logs import RigLog, brake_commands, columns_of
 from twin.sim.log import SimResult
 
 
 def log_from_run(result: SimResult) -> RigLog:
-    """A twin run as a format v1 log.
+    """A twin run as a v2 log of its arm.
 
-    ``dac`` = rint(u_applied / torque_per_code) clipped to the codes; encoders from the true
-    angles relative to the start, floor((z - z0) / res) (the twin's own encoder reads
-    floor(z / res) of the absolute angle: the two are equal for z0 = 0 and differ by at
-    most one count otherwise); ``tach`` = rint(z'_meas / tach_res), the twin's tachometer
-    A/D count (noise included; the true rate on an ideal plant), clipped; ``brake`` from
-    :func:`twin.rig.logs.brake_commands`.  A failed run's log ends before its first
-    non-finite sample.  The units are the format's (the default plant's,
-    :func:`twin.rig.logs.format_constants`): a run with other converter, encoder or
-    tachometer resolutions is logged in them, as a rig's data acquisition would convert its
-    readings.
+    ``dac_<motor>`` = rint(u_applied / torque_per_code) clipped to the codes; encoders from
+    the true angles relative to the start, floor((theta - theta_0) / res) (the twin's own
+    encoder reads floor(theta / res) of the absolute angle: the two are equal for theta_0 =
+    0 and differ by at most one count otherwise); ``tach_<motor>`` = rint(measured rate /
+    tach_res), the twin's tachometer A/D count (noise included; the true rate on an ideal
+    plant), clipped; ``brake_<joint>`` from :func:`twin.rig.logs.brake_commands`.  A failed
+    run's log ends before its first non-finite sample.  The units are the arm's
+    description's (:func:`units`): a run with other converter, encoder or tachometer
+    resolutions is logged in them, as a rig's data acquisition would convert its readings.
     """
     log, config = result.log, result.config
-    c = format_constants()
-    lo, hi = c["code_min"], c["code_max"]
-    res = c["encoder_resolution"]
-    z, q, zd, u = log.z, log.q, log.zd_meas, log.u_applied
-    finite = np.isfinite(z) & np.isfinite(q) & np.isfinite(zd) & np.isfinite(u)
-    n = len(z) if finite.all() else int(np.argmin(finite))
+    arm, layout = log.layout.arm, log.layout
+    unit = units(arm)
+    angles = [log.arrays[s][: log.length] for s in arm.symbols]
+    motors = [arm.names[i] for i in arm.motor_index]
+    rates = {
+        arm.names[i]: log.arrays[f"{arm.symbols[i]}d_meas"][: log.length] for i in arm.motor_index
+    }
+    applied = [log.arrays[c][: log.length] for c in layout.group("u_applied")]
+    torques = dict(zip(motors, applied, strict=True))
+    every = [*angles, *rates.values(), *torques.values()]
+    finite = np.logical_and.reduce([np.isfinite(x) for x in every])
+    n = len(finite) if finite.all() else int(np.argmin(finite))
     if n == 0:
         raise ValueError("the run has no finite sample to log")
-    z, q, zd, u = z[:n], q[:n], zd[:n], u[:n]
-    z0, q0 = float(z[0]), float(q[0])
-    dac = np.clip(np.rint(u / c["torque_per_code"]), lo, hi)
-    tach = np.clip(np.rint(zd / c["tach_resolution"]), lo, hi)
+    counts: dict[str, np.ndarray] = {}
+    for name, u in torques.items():
+        lo, hi = unit[f"dac_{name}"][1:]
+        counts[f"dac_{name}"] = np.clip(np.rint(u[:n] / unit[f"dac_{name}"][0]), lo, hi)
+    for name, x in zip(arm.names, angles, strict=True):
+        counts[f"enc_{name}"] = np.floor((x[:n] - x[0]) / unit[f"enc_{name}"][0])
+    for name, rate in rates.items():
+        if f"tach_{name}" in unit:
+            res, lo, hi = unit[f"tach_{name}"]
+            counts[f"tach_{name}"] = np.clip(np.rint(rate[:n] / res), lo, hi)
+    counts = {k: v.astype(np.int64) for k, v in counts.items()}
+    for k, i in enumerate(arm.brake_index):
+        applied = np.asarray(log.arrays[layout.group("brake")[k]][:n], dtype=bool)
+        counts[f"brake_{arm.names[i]}"] = brake_commands(applied, config, arm.joints[i])
+    order = columns_of(arm)[1:]
     return RigLog(
         t=np.array(log.t[:n], dtype=float),
-        dac=dac.astype(np.int64),
-        enc_active=np.floor((z - z0) / res).astype(np.int64),
-        enc_passive=np.floor((q - q0) / res).astype(np.int64),
-        tach=tach.astype(np.int64),
-        brake=brake_commands(np.asarray(log.brake[:n], dtype=bool), config),
+        counts={k: counts[k] for k in order},
         sample_rate_hz=config.sample_rate_hz,
-        z0=z0,
-        q0=q0,
+        arm=arm,
+        start={name: float(x[0]) for name, x in zip(arm.names, angles, strict=True)},
     )
+
+
+def units(arm: Arm) -> dict[str, tuple[float, float, float]]:
+    """Each column's (SI value per count, lowest count, highest count), the description's.
+
+    ``dac_<motor>``: N m per code (the rated torque over half the codes); ``enc_<joint>``:
+    rad per count (2 pi / encoder_counts; no bounds: +-inf); ``tach_<motor>``: rad/s per
+    count.  On the paper's arm these are :func:`twin.rig.logs.format_constants`'.
+    """
+    from twin.plant.mjcf import build_model, resolve
+
+    out: dict[str, tuple[float, float, float]] = {}
+    full_scale = resolve(build_model(arm=arm), arm).torque_maxes  # the MJCF's, to the bit
+    for i, full in zip(arm.motor_index, full_scale, strict=True):
+        j = arm.joints[i]
+        half = 2.0 ** (j.dac_bits - 1)
+        out[f"dac_{j.name}"] = (full / half, -half, half - 1)
+        if j.tach_resolution:
+            half = 2.0 ** (j.tach_bits - 1)
+            out[f"tach_{j.name}"] = (j.tach_resolution, -half, half - 1)
+    for j in arm.joints:
+        out[f"enc_{j.name}"] = (2.0 * np.pi / j.encoder_counts, -np.inf, np.inf)
+    return out
