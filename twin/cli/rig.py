@@ -145,7 +145,9 @@ def _log_record(g: Loaded, run: Any, replayed: Any, errors: dict) -> dict[str, A
         z, q, zd, qd = run.initial_state
         state = {"z0": z, "q0": q, "zd0": zd, "qd0": qd}
     else:
-        state = dict(zip([*arm.symbols, *(f"{s}d" for s in arm.symbols)], run.initial_state))
+        state = dict(
+            zip([*arm.symbols, *(f"{s}d" for s in arm.symbols)], run.initial_state, strict=True)
+        )
     return {
         "name": g.name,
         "path": str(g.path),
