@@ -18,6 +18,9 @@ noise).  Ratios:
   rollout at zero torque (the arms at rest: the elbow's friction and the solver have less
   to do, so this figure also counts physics the rollout skips; before issue 17 it was the
   only one).
+* ``sweep_vs_rollout_3r``: the same on ``planar-3r`` (three joints, two motors, a braked
+  passive wrist, brake released): 256 variants of a batched PD on both motors
+  (:class:`MotorPD`) against a rollout of the sweep's own torques; the issue's goal >= 0.7.
 * ``vs_numpy_rk4``: the hand-written numpy RK4 peer (``scripts/numpy_rk4.py``) divided by
   the twin's ideal ``paper-sim`` SMC run (same controller, rate and physics step).
 * ``logging_fraction``: writing the Rerun recording of the ``tracking`` scenario divided by
@@ -51,6 +54,7 @@ import twin
 from twin.cli.output import write_rrd
 from twin.controllers.passive import SlidingMode
 from twin.controllers.references import CosineTracking
+from twin.plant.arm import load_arm
 from twin.plant.nominal import nominal_params
 from twin.scenarios.runs import run_scenario
 from twin.sim.engine import BatchResult, models_for, run_batch
@@ -107,26 +111,59 @@ def _single(repeats: int, duration: float) -> dict[str, list[float]]:
     return paired_times({"single": single, "raw_replay": raw_replay, "raw_idle": raw_idle}, repeats)
 
 
-def _sweep(repeats: int, sweep_duration: float, nsweep: int) -> tuple[dict[str, list[float]], int]:
-    """A closed-loop batched sweep against open-loop rollouts of the same models."""
-    p, goal = nominal_params(), Goal(CosineTracking())
+class MotorPD:
+    """A batched PD of every motor joint of an arm toward 0.3 sin(2 pi t) [rad] (any r).
+
+    The closed loop of ``sweep_vs_rollout_3r``: its law costs what a small user controller
+    does (a few numpy operations on (B, r) arrays per sample); the passive joints swing.
+    """
+
+    def __init__(self, arm: Any, kp: float = 40.0, kd: float = 4.0) -> None:
+        self.cols, self.kp, self.kd = list(arm.motor_index), kp, kd
+
+    def reset(self) -> None:
+        """Nothing to clear."""
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        """The motors' torques [N m]: (B,) with one motor, else (B, r)."""
+        target = 0.3 * np.sin(2.0 * np.pi * obs.t)[:, None]
+        th, thd = obs.theta[:, self.cols], obs.thetad[:, self.cols]
+        u = self.kp * (target - th) - self.kd * thd
+        return u if u.shape[1] > 1 else u[:, 0]
+
+
+def _sweep(
+    repeats: int, sweep_duration: float, nsweep: int, arm: Any = None
+) -> tuple[dict[str, list[float]], int]:
+    """A closed-loop batched sweep against open-loop rollouts of the same models.
+
+    The paper's arm (``arm`` None): the tracking scenario's SMC; another arm: :class:`MotorPD`
+    (the figures' names then end ``_3r``).
+    """
     configs = [twin.PlantConfig(payload_mass=m) for m in np.linspace(0.0, 1.8, nsweep)]
-    models = models_for(configs)
+    models = models_for(configs, arm)
     substeps = configs[0].substeps
     ns = round(sweep_duration * configs[0].sample_rate_hz)
+    n = 2 if arm is None else arm.n
+    if arm is None:
+        controller, goal = SlidingMode(nominal_params()), Goal(CosineTracking())
+        keep = ("q", "z", "q_ref", "u_applied", "brake", "dac_saturated", "tach_saturated")
+    else:
+        controller, goal, keep = MotorPD(arm), None, None
 
     def sweep() -> BatchResult:
         return run_batch(
-            controller=SlidingMode(p),
+            controller=controller,
             configs=configs,
             duration=sweep_duration,
-            initial_states=np.zeros((nsweep, 4)),
+            initial_states=np.zeros((nsweep, 2 * n)),
             brake_engaged=np.zeros(nsweep, bool),
             seeds=list(range(nsweep)),
             goal=goal,
             models=models,
             nthread=2,
-            channels=("q", "z", "q_ref", "u_applied", "brake", "dac_saturated", "tach_saturated"),
+            channels=keep,
+            arm=arm,
         )
 
     datas = [mujoco.MjData(models[0]) for _ in range(2)]
@@ -135,25 +172,27 @@ def _sweep(repeats: int, sweep_duration: float, nsweep: int) -> tuple[dict[str, 
     for i, m in enumerate(models):
         mujoco.mj_getState(m, mujoco.MjData(m), state0[i], spec)
     assert not any(c.uncertainty for c in configs)  # the motor's torque is all there is
-    gear = twin.resolve(models[0]).gear
-    u = sweep().log.arrays["u_applied"][:ns] / gear  # (N, B) held over each period
+    handles = twin.resolve(models[0], arm)
+    log = sweep().log
+    applied = log.layout.group("u_applied")
+    # (B, N, nu): each motor's torque at the shaft, held over each period
+    u = np.stack([log.arrays[c][:ns] / g for c, g in zip(applied, handles.gears, strict=True)])
     control = {
-        "rollout": np.repeat(u.T[:, :, None], substeps, axis=1),  # the sweep's own torques
+        "rollout": np.repeat(u.transpose(2, 1, 0), substeps, axis=1),  # the sweep's own torques
         "rollout_idle": np.zeros((nsweep, ns * substeps, models[0].nu)),  # the arm at rest
     }
     state_out = np.zeros((nsweep, ns * substeps, state0.shape[1]))
+    suffix = "" if arm is None else "_3r"
     with rollout.Rollout(nthread=2) as pool:
 
         def open_loop(name: str) -> Callable[[], None]:
             return lambda: pool.rollout(models, datas, state0, control[name], state=state_out)
 
-        fns = {
-            "sweep": sweep,
-            "rollout": open_loop("rollout"),
-            "rollout_idle": open_loop("rollout_idle"),
-        }
+        fns = {"sweep": sweep, "rollout": open_loop("rollout")}
+        if arm is None:
+            fns["rollout_idle"] = open_loop("rollout_idle")
         times = paired_times(fns, repeats)
-    return times, nsweep * ns * substeps
+    return {f"{k}{suffix}": v for k, v in times.items()}, nsweep * ns * substeps
 
 
 def _peer(repeats: int, duration: float) -> dict[str, list[float]]:
@@ -193,6 +232,7 @@ RATIOS = {
     "single_vs_raw_idle": ("single", "raw_idle"),
     "sweep_vs_rollout": ("rollout", "sweep"),  # steps/s of the sweep over the rollout's
     "sweep_vs_rollout_idle": ("rollout_idle", "sweep"),
+    "sweep_vs_rollout_3r": ("rollout_3r", "sweep_3r"),  # the same on planar-3r, MotorPD
     "vs_numpy_rk4": ("numpy_rk4", "twin_ideal"),
     "logging_fraction": ("tracking_rrd", "tracking_run"),
 }
@@ -207,7 +247,8 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
     """
     times = _single(repeats, duration)
     sweep, steps = _sweep(repeats, sweep_duration, nsweep)
-    times |= sweep | _peer(repeats, duration) | _logging(repeats, duration)
+    times |= sweep | _sweep(repeats, sweep_duration, nsweep, load_arm("planar-3r"))[0]
+    times |= _peer(repeats, duration) | _logging(repeats, duration)
     sec = {name: statistics.median(values) for name, values in times.items()}
     spread = {}
     for key, (num, den) in RATIOS.items():
@@ -233,6 +274,7 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
         "goals": {
             "single_vs_raw": "<= 2.5",
             "sweep_vs_rollout": ">= 0.8",
+            "sweep_vs_rollout_3r": ">= 0.7",
             "vs_numpy_rk4": ">= 5",
             "logging_fraction": "<= 0.1",
         },

@@ -96,17 +96,18 @@ def test_a_malformed_log_is_refused_naming_row_and_column(logs, tmp_path):
     for command in (["replay"], ["calibrate", "--fit", "payload_mass"]):
         proc = _twin(command[0], str(bad), *command[1:])
         assert proc.returncode == 2
-        assert "row 3, column 'dac'" in proc.stderr and proc.stderr.count("\n") == 1
+        assert "row 3, column 'dac_shoulder'" in proc.stderr and proc.stderr.count("\n") == 1
 
 
 def test_a_log_without_start_angles_warns_and_starts_at_zero(tmp_path):
     done = run_scenario("step", ["smc"], duration=0.3)
-    log = dataclasses.replace(log_from_run(next(iter(done.runs.values())).result), q0=None)
+    log = log_from_run(next(iter(done.runs.values())).result)
+    log = dataclasses.replace(log, start={"shoulder": log.start["shoulder"]})  # no q0
     path = tmp_path / "bare.csv"
     write_log(path, log)
     proc = _twin("replay", str(path))
     assert proc.returncode == 0
-    assert "no q0_rad metadata" in proc.stderr and "--set q0=RAD" in proc.stderr
+    assert "no start_elbow_rad metadata" in proc.stderr and "--set q0=RAD" in proc.stderr
 
 
 def test_calibrate_finds_the_rigs_parameters(logs, tmp_path):

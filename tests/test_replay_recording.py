@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import uuid
 
@@ -36,8 +35,7 @@ def _exported(scenario: str, duration: float, **values: float) -> RigLog:
 
 def _head(log: RigLog, n: int) -> RigLog:
     """The first n samples of a log (a replay that failed at sample n)."""
-    cut = {k: getattr(log, k)[:n] for k in ("t", "dac", "enc_active", "enc_passive", "tach")}
-    return dataclasses.replace(log, brake=log.brake[:n], **cut)
+    return log.head(n)
 
 
 @pytest.fixture(scope="module")
@@ -293,17 +291,15 @@ def _synthetic(seconds: float, offset: int = 0, seed: int = 0) -> RigLog:
     t = np.arange(n) / RATE
     rng = np.random.default_rng(seed)
     z = 0.8 * np.sin(2.0 * t)
-    return RigLog(
-        t=t,
-        dac=np.rint(200 * np.sin(3.0 * t)).astype(np.int64),
-        enc_active=np.floor(z / (2 * math.pi / 1000)).astype(np.int64),
-        enc_passive=np.floor(np.sin(3.1 * t) / (2 * math.pi / 1000)).astype(np.int64),
-        tach=(np.rint(1.6 * np.cos(2.0 * t) / 0.0005411 + rng.normal(0, 1, n)) + offset).astype(
-            np.int64
-        ),
-        brake=t > seconds / 2,
-        sample_rate_hz=RATE,
-    )
+    tach = np.rint(1.6 * np.cos(2.0 * t) / 0.0005411 + rng.normal(0, 1, n)) + offset
+    counts = {
+        "dac_shoulder": np.rint(200 * np.sin(3.0 * t)).astype(np.int64),
+        "enc_shoulder": np.floor(z / (2 * math.pi / 1000)).astype(np.int64),
+        "enc_elbow": np.floor(np.sin(3.1 * t) / (2 * math.pi / 1000)).astype(np.int64),
+        "tach_shoulder": tach.astype(np.int64),
+        "brake_elbow": t > seconds / 2,
+    }
+    return RigLog(t=t, counts=counts, sample_rate_hz=RATE)
 
 
 def test_a_six_second_log_is_small_and_quick(tmp_path):
@@ -325,7 +321,7 @@ def test_channel_errors_of_identical_logs_are_zero(logs):
 
 def test_channel_errors_of_a_known_offset():
     rig = _synthetic(1.0)
-    twin = dataclasses.replace(rig, tach=rig.tach + 3, enc_active=rig.enc_active - 2)
+    twin = rig.with_counts(tach=rig.tach + 3, enc_active=rig.enc_active - 2)
     errors = channel_errors(rig, twin)
     assert errors["tach"]["max_abs"] == 3.0
     assert errors["tach"]["nrmse"] == pytest.approx(3.0 / np.ptp(rig.tach), rel=1e-12)
@@ -338,8 +334,8 @@ def test_channel_errors_of_a_known_offset():
 
 def test_channel_errors_over_the_common_length_and_of_a_still_channel():
     rig = _synthetic(1.0)
-    still = dataclasses.replace(rig, enc_active=np.zeros_like(rig.enc_active))
-    twin = _head(dataclasses.replace(still, tach=rig.tach + 1), 1000)  # failed at 1000
+    still = rig.with_counts(enc_active=np.zeros_like(rig.enc_active))
+    twin = _head(still.with_counts(tach=rig.tach + 1), 1000)  # failed at 1000
     errors = channel_errors(still, twin)
     assert errors["enc_active"] == {"nrmse": None, "max_abs": 0.0}  # range 0: no scale
     # the rig's range over the 1000 samples compared, not the whole log

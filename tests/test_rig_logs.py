@@ -14,7 +14,8 @@ import pytest
 
 from twin.cli.main import main
 from twin.plant.config import PlantConfig
-from twin.rig.logs import COLUMNS, RigLog, format_constants, read_log, write_log
+from twin.rig.logs import COLUMNS_V1 as COLUMNS
+from twin.rig.logs import RigLog, format_constants, read_log, write_log
 from twin.scenarios.runs import run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -165,7 +166,8 @@ def test_malformed_logs_are_refused_naming_row_and_column(tmp_path, text, where,
     [
         (GOOD.split("t,dac")[0] + "t,dac,enc_active,enc_passive,tach,brake\n", "no data rows"),
         (GOOD.replace("# sample_rate_hz: 2900\n", ""), "'sample_rate_hz' is missing"),
-        ("# format: rig-log v2\n" + GOOD, "this reader reads 'rig-log v1'"),
+        ("# format: rig-log v3\n" + GOOD, "this reader reads 'rig-log v2' and 'rig-log v1'"),
+        ("# format: rig-log v2\n" + GOOD, "metadata 'arm' is missing"),
         (GOOD.replace("# sample_rate_hz: 2900", "# sample rate 2900"), "line 1: metadata"),
     ],
 )
@@ -266,3 +268,63 @@ def test_export_log_on_a_full_disk_exits_3_and_leaves_no_file(tmp_path):
         f"twin export-log: cannot write '{full}/s.csv': No space left on device"
     ]
     assert proc.stdout.split() == [".", ".."]  # the temporary file was removed
+
+
+def test_a_v1_log_reads_as_the_papers_arm_and_is_written_back_as_v2(tmp_path):
+    old = tmp_path / "old.csv"
+    old.write_text("# format: rig-log v1\n# z0_rad: 0.25\n" + GOOD)
+    log = read_log(old)
+    assert log.arm.name == "paper" and log.z0 == 0.25 and log.start == {"shoulder": 0.25}
+    assert list(log.counts) == ["dac_shoulder", "enc_shoulder", "enc_elbow", "tach_shoulder",
+                                "brake_elbow"]  # fmt: skip
+    assert np.array_equal(log.counts["dac_shoulder"], np.arange(8))
+    new = tmp_path / "new.csv"
+    write_log(new, log)
+    text = new.read_text()
+    assert text.startswith("# format: rig-log v2\n# arm: paper\n")
+    assert "t,dac_shoulder,enc_shoulder,enc_elbow,tach_shoulder,brake_elbow\n" in text
+    assert read_log(new).equals(log)
+
+
+def test_any_arm_round_trips_with_a_column_per_joint(tmp_path):
+    from twin.plant.arm import load_arm
+    from twin.rig.logs import columns_of
+
+    arm = load_arm("planar-4r")
+    log = _export(tmp_path, "4r.npz", "coupling", "--arm", "planar-4r", "--duration", "0.5")
+    assert log.arm.name == "planar-4r" and list(log.columns()) == list(columns_of(arm))
+    assert [c for c in columns_of(arm) if c.startswith("brake_")] == ["brake_elbow", "brake_hand"]
+    assert set(log.start) == set(arm.names)
+    write_log(tmp_path / "4r.csv", log)
+    assert read_log(tmp_path / "4r.csv").equals(log)
+
+
+def test_a_log_of_an_edited_or_unknown_arm_is_refused(tmp_path):
+    from twin.plant.arm import MODELS_DIR
+
+    log = _export(tmp_path, "3r.csv", "coupling", "--arm", "planar-3r", "--duration", "0.2")
+    own = tmp_path / "mine.toml"
+    own.write_text((MODELS_DIR / "planar-3r.toml").read_text() + "\n# edited\n")
+    with pytest.raises(ValueError, match="metadata 'arm_sha256': the log's description"):
+        read_log(tmp_path / "3r.csv", arm=__import__("twin").plant.arm.load_arm(own))
+    text = (tmp_path / "3r.csv").read_text().replace("# arm: planar-3r", "# arm: mine")
+    (tmp_path / "mine.csv").write_text(text)
+    with pytest.raises(ValueError, match="not a shipped arm: give its description"):
+        read_log(tmp_path / "mine.csv")
+    assert log.arm.name == "planar-3r"
+
+
+def test_replay_of_an_exported_log_of_another_arm_reproduces_it(tmp_path):
+    import json
+
+    path = tmp_path / "3r.csv"
+    assert main(["export-log", "coupling", "--arm", "planar-3r", "--out", str(path)]) == 0
+    out = tmp_path / "r.json"
+    assert main(["replay", str(path), "--json", str(out)]) == 0
+    body = json.loads(out.read_text())
+    # the same arm, plant and seed: the twin's replay of its own log is the log, count for
+    # count, on every joint's encoder and every tachometer
+    assert set(body["channels"]) == {"enc_shoulder", "enc_elbow", "enc_wrist", "tach_shoulder",
+                                     "tach_elbow"}  # fmt: skip
+    assert all(c["max_abs"] == 0.0 for c in body["channels"].values())
+    assert body["logs"][0]["arm"]["name"] == "planar-3r"

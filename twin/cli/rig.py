@@ -124,16 +124,21 @@ def _mib(path: Path) -> float:
 
 def _start_warnings(loaded: Sequence[Loaded], values: Mapping[str, Any]) -> list[str]:
     """One warning per log whose start angles are neither in its metadata nor set."""
+    from twin.rig.logs import start_key
+
     out = []
     for g in loaded:
         if not two_link(g.log.arm):  # the v2 writer records every start angle
             continue
+        arm = g.log.arm
+        joints = {"z0": arm.names[arm.steer_index[0]], "q0": arm.names[arm.passive_index[0]]}
         missing = [
             k for k, v in (("z0", g.log.z0), ("q0", g.log.q0)) if v is None and k not in values
         ]
         if missing:
+            keys = "/".join(start_key(joints[m]) for m in missing)
             out.append(
-                f"{g.name}: no {'/'.join(m + '_rad' for m in missing)} metadata; the replay "
+                f"{g.name}: no {keys} metadata; the replay "
                 f"starts at {' = '.join(missing)} = 0 rad (give --set {missing[-1]}=RAD)"
             )
     return out
@@ -201,6 +206,13 @@ def _prepare(args: argparse.Namespace, command: str) -> Prepared:
     """
     values = run_values(args)
     loaded = read_logs(args.logs, command, getattr(args, "arm", None))
+    arm = loaded[0].log.arm
+    if command == "calibrate" and not two_link(arm):
+        raise ValueError(
+            f"the logs are of {arm.name!r} (n = {arm.n}, r = {arm.r}): the fit's residual "
+            "is written for two-link arms (n = 2, one motor, one brake) so far; "
+            "twin replay compares them"
+        )
     if getattr(args, "rrd", None) is not None and not two_link(loaded[0].log.arm):
         raise ValueError(f"--rrd: the replay recording draws two-link arms only; the logs are "
                          f"of {loaded[0].log.arm.name!r}")  # fmt: skip

@@ -258,6 +258,8 @@ def validate(
         )
     arm, columns, meta = _version(version, columns, meta, arm)
     names = columns_of(arm)
+    # messages name the file's own columns (a v1 file's v1 names)
+    shown = {v: k for k, v in V1_NAMES.items()} if version == FORMAT_V1 else {}
     for name in names:
         if name not in columns:
             raise _fail(None, name, f"missing column (expected {','.join(names)})")
@@ -272,14 +274,18 @@ def validate(
     _check_time(t, rate)
     limits = code_limits(arm)
     counts = {
-        k: _integers(k, _floats(k, columns[k]), *limits.get(k, (-ENCODER_MAX, ENCODER_MAX)))
+        k: _integers(
+            shown.get(k, k),
+            _floats(shown.get(k, k), columns[k]),
+            *limits.get(k, (-ENCODER_MAX, ENCODER_MAX)),
+        )
         for k in names[1:]
     }
     for name in names:
         if name.startswith("enc_") and counts[name][0] != 0:
             raise _fail(
                 1,
-                name,
+                shown.get(name, name),
                 f"the first count must be 0 (zero at the start angle), got {counts[name][0]}",
             )
     for name in names:
