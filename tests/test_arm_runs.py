@@ -164,6 +164,7 @@ def test_the_paper_arm_json_records_its_file():
         (["run", "coupling", "--arm", "planar-3r", "--set", "uncertainty_f=0.5"], None),
         (["run", "coupling", "--arm", "no-such-arm"], "neither a shipped arm"),
         (["run", "coupling", "--arm", "planar-3r", "--fault", "motor_loss@0.1"], "faults"),
+        (["run", "coupling", "--arm", "planar-3r", "--rrd", "x.rrd"], "draws two-link arms"),
     ],
 )
 def test_what_another_arm_cannot_run_is_one_line(argv, message, capsys):
@@ -194,3 +195,13 @@ def test_the_docs_any_arm_controller_runs_on_planar_3r():
     # kp 20 N m/rad on some 1 kg m^2; the 0.5 N m Coulomb friction alone holds 0.025 rad)
     for s in ("shoulder", "elbow"):
         assert abs(r.log.arrays[s][-1]) < 0.1
+
+
+def test_calibrate_refuses_a_log_of_another_arm_in_one_line(tmp_path, capsys):
+    path = tmp_path / "3r.csv"
+    assert main(["export-log", "coupling", "--arm", "planar-3r", "--duration", "0.2",
+                 "--out", str(path)]) == 0  # fmt: skip
+    capsys.readouterr()
+    assert main(["calibrate", str(path), "--fit", "payload_mass"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "written for two-link arms" in err[0], err
