@@ -163,7 +163,14 @@ def test_the_paper_arm_json_records_its_file():
         (["run", "tracking", "--arm", "planar-3r"], "runs on two-link arms"),
         (["run", "coupling", "--arm", "planar-3r", "--set", "uncertainty_f=0.5"], None),
         (["run", "coupling", "--arm", "no-such-arm"], "neither a shipped arm"),
-        (["run", "coupling", "--arm", "planar-3r", "--fault", "motor_loss@0.1"], "faults"),
+        (
+            ["run", "coupling", "--arm", "planar-3r", "--fault", "motor_loss@0.1"],
+            "needs a joint: motor_loss:shoulder or motor_loss:elbow",
+        ),
+        (
+            ["run", "coupling", "--arm", "planar-3r", "--fault", "brake_slip:elbow@0.1"],
+            "needs a joint: brake_slip:wrist, got 'elbow'",
+        ),
         (["run", "coupling", "--arm", "planar-3r", "--rrd", "x.rrd"], "draws two-link arms"),
     ],
 )
@@ -205,3 +212,23 @@ def test_calibrate_refuses_a_log_of_another_arm_in_one_line(tmp_path, capsys):
     assert main(["calibrate", str(path), "--fit", "payload_mass"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "written for two-link arms" in err[0], err
+
+
+def test_faults_act_on_the_joints_the_arm_names(tmp_path):
+    npz = tmp_path / "f.npz"
+    faults = ["motor_loss:elbow@0+2", "encoder_stuck:wrist@0.2+0.1", "brake_slip=0.1@1.5"]
+    argv = ["run", "coupling", "--arm", "planar-3r", "--npz", str(npz)]
+    assert main([*argv, *(x for f in faults for x in ("--fault", f))]) == 0
+    with np.load(npz) as z:
+        t = z["pulse/t"]
+        # the elbow's motor is lost for the whole run: commanded, never applied
+        assert np.abs(z["pulse/u_cmd_elbow"]).max() > 1.0
+        assert not z["pulse/u_applied_elbow"].any() and z["pulse/u_applied_shoulder"].any()
+        # the wrist's encoder froze in [0.2, 0.3) s while the wrist moved on
+        window = (t >= 0.2 - 1e-12) & (t < 0.3 - 1e-12)
+        assert np.ptp(z["pulse/wrist_meas"][window]) == 0.0
+        assert np.ptp(z["pulse/wrist"][window]) > 0.0
+        # the one brake (no joint named) held only 0.1 x 12 N m from 1.5 s: never more
+        late = t >= 1.5 + 1 / 2900
+        # (1e-9 N m: the rating is 0.1 x 12.0 computed in floating point)
+        assert np.abs(z["pulse/brake_torque"][late]).max() <= 0.1 * 12.0 + 1e-9

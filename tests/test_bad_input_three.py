@@ -232,13 +232,13 @@ def test_logs_from_the_wild(tmp_path, log_lines):
     cells[2] = "1e20"
     big[h + 3] = ",".join(cells)
     (tmp_path / "big.csv").write_text("\n".join(big) + "\n")
-    dup = log_lines[:h] + [log_lines[h] + ",tach"] + [x + ",0" for x in log_lines[h + 1 :]]
+    dup = [*log_lines[:h], log_lines[h] + ",tach_shoulder"] + [x + ",0" for x in log_lines[h + 1 :]]
     (tmp_path / "dup.csv").write_text("\n".join(dup) + "\n")
     (tmp_path / "bom.csv").write_text("\n".join(log_lines) + "\n", encoding="utf-8-sig")
     (tmp_path / "fake.npz").write_text("\n".join(log_lines) + "\n")
     cases = {
-        "big.csv": "row 3, column 'enc_active': count 1e+20 outside -2147483647..2147483647",
-        "dup.csv": "header, column 'tach': the column is named twice",
+        "big.csv": "row 3, column 'enc_shoulder': count 1e+20 outside -2147483647..2147483647",
+        "dup.csv": "header, column 'tach_shoulder': the column is named twice",
         "fake.npz": "is not a readable .npz log: not a zip archive of .npy arrays",
     }
     for name, needle in cases.items():
@@ -412,9 +412,9 @@ def test_long_logs_show_progress_while_read_and_replayed(tmp_path, log_lines, mo
         def close(self):
             pass
 
-    def slow_read(p):
+    def slow_read(p, arm=None):
         assert beat.wait(60), "no heartbeat while the log was read"
-        return read_log(p)
+        return read_log(p, arm)
 
     monkeypatch.setattr(progress_mod, "Bar", Recorder)
     monkeypatch.setattr(logs_mod, "read_log", slow_read)

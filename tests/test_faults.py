@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import twin
+from twin.plant.arm import paper_arm
 from twin.rig.faults import FAULTS, Fault, as_faults, first_sample, parse_fault
 
 from .conftest import FnController
@@ -270,14 +271,17 @@ def test_parse_and_text_round_trip():
         ("motor_loss@1+0", "DURATION must be a finite time > 0 s"),
         ("encoder_stuck@1", "needs a joint: encoder_stuck:shoulder or encoder_stuck:elbow"),
         ("encoder_stuck:wrist@1", "needs a joint"),
-        ("motor_loss:shoulder@1", "takes no joint"),
+        ("motor_loss:elbow@1", "needs a joint: motor_loss:shoulder, got 'elbow'"),
+        ("brake_slip:shoulder@1", "needs a joint: brake_slip:elbow, got 'shoulder'"),
+        ("loop_overrun:shoulder@1", "takes no joint"),
         ("motor_loss=2@1", "takes no =VALUE"),
         ("encoder_glitch:elbow=1.5@1", "whole number of counts"),
     ],
 )
 def test_bad_faults_are_named_in_one_line(text, needle):
+    """Read as a fault of the paper's arm (a joint's name is checked against the arm's)."""
     with pytest.raises(ValueError, match=None) as info:
-        parse_fault(text)
+        as_faults([text], arm=paper_arm())
     assert needle in str(info.value) and "\n" not in str(info.value)
 
 

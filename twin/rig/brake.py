@@ -422,13 +422,16 @@ class Brakes:
 
     @property
     def blocked(self) -> Bools | None:
-        """(B,) where True no brake engages (the ``brake_no_engage`` fault)."""
-        return self.units[0].blocked if self.units else None
+        """(nb, B) where True the brake does not engage (``brake_no_engage``), or None."""
+        if not self.units or self.units[0].blocked is None:
+            return None
+        return np.array([u.blocked for u in self.units])
 
     @blocked.setter
     def blocked(self, value: Bools | None) -> None:
-        for unit in self.units:
-            unit.blocked = value
+        rows = [None] * len(self.units) if value is None else list(value)
+        for unit, row in zip(self.units, rows, strict=True):
+            unit.blocked = row
 
     @property
     def holding(self) -> np.ndarray:

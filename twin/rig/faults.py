@@ -32,11 +32,14 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from twin.plant.arm import Arm, paper_arm
 from twin.plant.config import MAX_ENCODER_COUNTS
 from twin.rig.frame import Event
 from twin.rig.timing import TIME_EPS
 
-JOINTS = ("shoulder", "elbow")
+#: What a kind's ``:JOINT`` names: any joint (``joint``, required), a motor joint
+#: (``motor``) or a braked joint (``brake``), either optional where the arm has one.
+TARGETS = ("joint", "motor", "brake", "")
 STAGES = ("encoder", "tach", "loop", "output", "brake", "holding")
 SYNTAX = "NAME[:JOINT][=VALUE]@START[+DURATION]"
 
@@ -47,7 +50,9 @@ class Slot:
     Attributes:
         name: The kind's name, with ``:joint`` for joint faults.
         kind: Its :class:`FaultKind`.
-        row: The measurement row of the joint's encoder (0 shoulder, 1 elbow).
+        row: The row of its joint in the stage's (k, B) array: the joint's encoder row
+            (``joint``), the motor's row among the motors, the tachometer's among the
+            tachometers, the brake's among the brakes (0 with one).
         mask: (B,) bool, the fault is on.
         value: (B,) the fault's VALUE in SI units (counts times the encoder resolution).
         held: (B,) the value a stuck fault holds, taken at the window's first sample.
@@ -56,9 +61,9 @@ class Slot:
         count: Variants with the fault on.
     """
 
-    def __init__(self, name: str, kind: FaultKind, joint: str | None, size: int) -> None:
+    def __init__(self, name: str, kind: FaultKind, row: int, size: int) -> None:
         self.name, self.kind = name, kind
-        self.row = JOINTS.index(joint) if joint else 0
+        self.row = row
         self.mask = np.zeros(size, dtype=bool)
         self.value = np.zeros(size)
         self.held = np.zeros(size)
@@ -91,11 +96,12 @@ def _lower(slot: Slot, x: np.ndarray, on: np.ndarray, k: int) -> None:
 
 
 def _zero(slot: Slot, x: np.ndarray, on: np.ndarray, k: int) -> None:
-    np.copyto(x, 0.0, where=on)
+    np.copyto(_row(slot, x), 0.0, where=on)
 
 
 def _add(slot: Slot, x: np.ndarray, on: np.ndarray, k: int) -> None:
-    np.add(x, slot.value, out=x, where=on)
+    row = _row(slot, x)
+    np.add(row, slot.value, out=row, where=on)
 
 
 def _every_other(slot: Slot, missed: np.ndarray, on: np.ndarray, k: int) -> None:
@@ -104,12 +110,14 @@ def _every_other(slot: Slot, missed: np.ndarray, on: np.ndarray, k: int) -> None
 
 
 def _flag(slot: Slot, x: np.ndarray, on: np.ndarray, k: int) -> None:
-    np.logical_or(x, on, out=x)
+    row = _row(slot, x)
+    np.logical_or(row, on, out=row)
 
 
 def _scale(slot: Slot, x: np.ndarray, on: np.ndarray, k: int) -> None:
     """Multiplies x by VALUE where on (the holding torque of a worn or oily brake lining)."""
-    np.multiply(x, np.where(on, slot.value, 1.0), out=x)
+    row = _row(slot, x)
+    np.multiply(row, np.where(on, slot.value, 1.0), out=row)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,7 +128,9 @@ class FaultKind:
         summary: One line for ``twin list`` and the README.
         stage: Where it acts (:data:`STAGES`).
         apply: ``apply(slot, x, on, k)`` changes the stage's array ``x`` in place where ``on``.
-        joints: Whether it needs ``:shoulder`` or ``:elbow``.
+        target: What its ``:JOINT`` names (:data:`TARGETS`): ``joint`` any joint (required),
+            ``motor`` a motor joint, ``brake`` a braked joint (optional on an arm with one),
+            empty: it takes none.
         unit: Unit of its ``=VALUE`` (empty: it takes none).
         default: VALUE when none is given.
         integer: VALUE must be a whole number.
@@ -130,7 +140,7 @@ class FaultKind:
     summary: str
     stage: str
     apply: Apply
-    joints: bool = False
+    target: str = ""
     unit: str = ""
     default: float = 0.0
     integer: bool = False
@@ -141,45 +151,56 @@ class FaultKind:
 #: The fault catalogue: name -> kind.
 FAULTS: dict[str, FaultKind] = {
     "motor_loss": FaultKind(
-        "the motor applies no torque (the active joint turns passive)", "output", _zero
+        "the motor applies no torque (the active joint turns passive)",
+        "output",
+        _zero,
+        target="motor",
     ),
     "dac_stuck": FaultKind(
-        "the D/A output freezes at its value at the window's first sample", "output", _hold
+        "the D/A output freezes at its value at the window's first sample",
+        "output",
+        _hold,
+        target="motor",
     ),
     "encoder_stuck": FaultKind(
         "the joint's encoder reading freezes at its first reading in the window",
         "encoder",
         _hold,
-        joints=True,
+        target="joint",
     ),
     "encoder_glitch": FaultKind(
         "the joint's encoder reads VALUE counts low (missed counts)",
         "encoder",
         _lower,
-        joints=True,
+        target="joint",
         unit="counts",
         default=1.0,
         integer=True,
         low=-MAX_ENCODER_COUNTS,  # a revolution of the finest encoder, either way
         high=MAX_ENCODER_COUNTS,
     ),
-    "tach_dropout": FaultKind("the tachometer reads 0", "tach", _zero),
+    "tach_dropout": FaultKind("the tachometer reads 0", "tach", _zero, target="motor"),
     "tach_bias": FaultKind(
         "VALUE rad/s added to the tachometer signal before the A/D",
         "tach",
         _add,
+        target="motor",
         unit="rad/s",
         default=0.05,
         low=-1.0,  # the tach_bias parameter's range
         high=1.0,
     ),
     "brake_no_engage": FaultKind(
-        "brake engage commands have no effect (an engaged brake stays engaged)", "brake", _flag
+        "brake engage commands have no effect (an engaged brake stays engaged)",
+        "brake",
+        _flag,
+        target="brake",
     ),
     "brake_slip": FaultKind(
         "the brake holds only VALUE x its rating (and slips at VALUE x its kinetic torque)",
         "holding",
         _scale,
+        target="brake",
         unit="x",
         default=0.25,
         low=0.0,  # from no hold at all to the full rating
@@ -204,7 +225,9 @@ class Fault:
         name: A key of :data:`FAULTS`.
         start: Start time [s], >= 0.
         duration: Length [s], > 0; None lasts to the end of the run.
-        joint: ``shoulder`` or ``elbow`` for joint faults, else None.
+        joint: The joint it acts on (``:JOINT``; an encoder fault needs one, a motor's or a
+            brake's needs one where the arm has several), else None.  The names are checked
+            against the run's arm (:func:`check_joints`).
         value: VALUE in the kind's unit; None takes the kind's default.
     """
 
@@ -218,12 +241,7 @@ class Fault:
         if self.name not in FAULTS:
             raise ValueError(f"unknown fault {self.name!r}; known: {', '.join(FAULTS)}")
         kind = FAULTS[self.name]
-        if kind.joints and self.joint not in JOINTS:
-            got = "" if self.joint is None else f", got {self.joint!r}"
-            raise ValueError(
-                f"fault {self.name} needs a joint: {self.name}:shoulder or {self.name}:elbow{got}"
-            )
-        if not kind.joints and self.joint is not None:
+        if not kind.target and self.joint is not None:
             raise ValueError(f"fault {self.name} takes no joint, got :{self.joint}")
         if self.value is not None:
             if not kind.unit:
@@ -304,8 +322,49 @@ def parse_fault(text: str) -> Fault:
     )
 
 
-def as_faults(items: Iterable[Fault | str]) -> tuple[Fault, ...]:
+def targets(kind: FaultKind, arm: Arm) -> tuple[str, ...]:
+    """The joints a kind's ``:JOINT`` may name on ``arm`` (its row order)."""
+    names = arm.names
+    if kind.target == "joint":
+        return names
+    if kind.target == "motor":
+        motors = [names[i] for i in arm.motor_index]
+        if kind.stage == "tach":  # a tachometer's motor
+            motors = [m for m in motors if arm.joints[names.index(m)].tach_resolution]
+        return tuple(motors)
+    if kind.target == "brake":
+        return tuple(names[i] for i in arm.brake_index)
+    return ()
+
+
+def fault_row(fault: Fault, arm: Arm) -> int:
+    """The row of a fault's joint in its stage's array on ``arm`` (:func:`check_joints`)."""
+    kind = FAULTS[fault.name]
+    return targets(kind, arm).index(fault.joint) if fault.joint else 0
+
+
+def check_joints(faults: Iterable[Fault], arm: Arm) -> None:
+    """Each fault's joint is one its kind can act on in ``arm``.
+
+    Raises:
+        ValueError: ``fault NAME needs a joint: NAME:J1 or NAME:J2`` (one line).
+    """
+    for f in faults:
+        kind = FAULTS[f.name]
+        allowed = targets(kind, arm)
+        if not kind.target or (f.joint is None and kind.target != "joint" and len(allowed) == 1):
+            continue
+        if f.joint not in allowed:
+            got = "" if f.joint is None else f", got {f.joint!r}"
+            what = " or ".join(f"{f.name}:{j}" for j in allowed) or f"(arm {arm.name!r} has none)"
+            raise ValueError(f"fault {f.name} needs a joint: {what}{got}")
+
+
+def as_faults(items: Iterable[Fault | str], arm: Arm | None = None) -> tuple[Fault, ...]:
     """Faults from texts or :class:`Fault` objects; two of one slot may not overlap.
+
+    ``arm``: the joints are checked against it (:func:`check_joints`; None: not yet, the
+    run's rig checks them against its arm).
 
     Raises:
         ValueError: A bad fault, or two faults of one kind and joint whose windows overlap.
@@ -324,6 +383,8 @@ def as_faults(items: Iterable[Fault | str]) -> tuple[Fault, ...]:
                 raise ValueError(
                     f"faults {a} and {b} overlap (one {a.slot} at a time: shorten the first)"
                 )
+    if arm is not None:
+        check_joints(out, arm)
     return tuple(out)
 
 
@@ -364,15 +425,22 @@ class FaultSchedule:
     """
 
     def __init__(
-        self, faults: Sequence[Sequence[Fault]], rate: float, units: Mapping[str, np.ndarray]
+        self,
+        faults: Sequence[Sequence[Fault]],
+        rate: float,
+        units: Mapping[str, np.ndarray],
+        arm: Arm | None = None,
     ) -> None:
+        arm = arm or paper_arm()
         size = self.size = len(faults)
         self.slots: dict[str, Slot] = {}
         steps = []
         for i, mine in enumerate(faults):
+            check_joints(mine, arm)
             for f in mine:
                 if f.slot not in self.slots:
-                    self.slots[f.slot] = Slot(f.slot, FAULTS[f.name], f.joint, size)
+                    row = fault_row(f, arm)
+                    self.slots[f.slot] = Slot(f.slot, FAULTS[f.name], row, size)
                 k0 = first_sample(f.start, rate)
                 factor = units.get(FAULTS[f.name].unit)  # SI factor per variant, else 1
                 if factor is not None and factor.ndim == 2:  # per joint: the fault's row
@@ -388,6 +456,7 @@ class FaultSchedule:
         self.active = dict.fromkeys(STAGES, 0)
         self.events: list[tuple[int, Event]] = []
         self.brake_blocked: np.ndarray | None = None
+        self._brakes = len(arm.brake_index)
 
     def has(self, *stages: str) -> bool:
         """Whether any fault of the run acts in one of ``stages``."""
@@ -415,8 +484,8 @@ class FaultSchedule:
         for stage, slots in self.by_stage.items():
             self.active[stage] = sum(s.count for s in slots)
         self.brake_blocked = None
-        if self.active["brake"]:
-            self.brake_blocked = np.zeros(self.size, dtype=bool)
+        if self.active["brake"]:  # (nb, B): each brake's blocked variants
+            self.brake_blocked = np.zeros((self._brakes, self.size), dtype=bool)
             self.apply("brake", self.brake_blocked, k)
         return self.next_k
 
@@ -455,7 +524,7 @@ def catalogue() -> list[str]:
     """One line per fault kind (``twin list``): name, what it does, VALUE, an example."""
     lines = []
     for name, kind in FAULTS.items():
-        example = name + (":elbow" if kind.joints else "")
+        example = name + (":elbow" if kind.target == "joint" else "")
         value = ""
         if kind.unit:
             value = (

@@ -95,7 +95,7 @@ class RigIO:
         arm: Arm | None = None,
     ) -> None:
         self.arm = arm = arm or paper_arm()
-        _refuse_two_link_options(configs, arm, faults)
+        _refuse_two_link_options(configs, arm)
         self.h: Handles = resolve(models[0], arm)
         self.v, self.frame = views, frame
         self.rate = configs[0].sample_rate_hz
@@ -167,7 +167,7 @@ class RigIO:
         self._rated_holding = self.brake.holding.copy()  # brake_slip scales it in its window
         if faults is not None and any(faults):
             units = {"counts": self.sensors.encoder_res}
-            self.faults = schedule = FaultSchedule(faults, self.rate, units)
+            self.faults = schedule = FaultSchedule(faults, self.rate, units, self.arm)
             self.events = schedule.events
             self._next_fault = schedule.next_k
             self._output_faults = schedule.has("output")
@@ -341,9 +341,7 @@ TWO_LINK_OPTIONS = (
 )
 
 
-def _refuse_two_link_options(
-    configs: Sequence[PlantConfig], arm: Arm, faults: Sequence[Sequence[Fault]] | None
-) -> None:
+def _refuse_two_link_options(configs: Sequence[PlantConfig], arm: Arm) -> None:
     """One line for an option that exists for the paper's two-link arm only (so far).
 
     Raises:
@@ -357,8 +355,6 @@ def _refuse_two_link_options(
             if field == "elbow_rate_noise_std" and len(arm.passive_index) == 1:
                 continue
             raise ValueError(f"{where}: {field}: {what} is modelled on two-link arms only")
-    if faults is not None and any(faults):
-        raise ValueError(f"{where}: faults are modelled on two-link arms only (docs/arms.md)")
 
 
 def sensor_delays(configs: Sequence[PlantConfig], arm: Arm, tach_rows: np.ndarray) -> np.ndarray:

@@ -173,13 +173,11 @@ class Sensors:
             Boolean array (r, B): the motors' tachometers saturated at this sample.
         """
         faults = self.faults
-        tach = self.n + self.tach_rows[0] if self.tach_rows.size else None
         if self.all_off:
             meas[:] = true
             if faults is not None:
                 faults.apply("encoder", meas, k)
-                if tach is not None:
-                    faults.apply("tach", meas[tach], k)
+                self._true_rate_faults(faults, meas, k, None)
             return self._sat
         noise = self._noise_row(k)
         _encoders_and_signal(true, meas, self.encoder_res, self.tach_scale, self.tach_bias,
@@ -193,9 +191,20 @@ class Sensors:
                               self.filter_rows)  # fmt: skip
         if faults is not None and not self.all_on:  # ideal variants: the true state, faulted
             faults.apply("encoder", meas, k, self._off)
-            if tach is not None:
-                faults.apply("tach", meas[tach], k, self._off)
+            self._true_rate_faults(faults, meas, k, self._off)
         return self._sat
+
+    def _true_rate_faults(
+        self, faults: FaultSchedule, meas: Array, k: int, where: NDArray[np.bool_] | None
+    ) -> None:
+        """The tachometer faults on the rates of ideal variants (their rows of ``meas``)."""
+        rows = self.n + self.tach_rows
+        if rows.size == 1:
+            faults.apply("tach", meas[rows[0]], k, where)
+        elif rows.size:
+            block = meas[rows]  # a copy: the faults act on it, then it goes back
+            faults.apply("tach", block, k, where)
+            meas[rows] = block
 
     def _noise_row(self, k: int) -> Array | None:
         """The tachometers' noise of sample k (nt, B), drawn a block at a time; None: none."""

@@ -40,6 +40,7 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
+from twin.plant.arm import paper_arm
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model, resolve
 from twin.rig.disturbances import effect_generators
@@ -267,7 +268,7 @@ def load(
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
     config = config or PlantConfig()
-    scheduled = as_faults(faults)
+    scheduled = as_faults(faults, paper_arm())
     scenario = SCENARIOS[task]
     limit = time_limit if time_limit is not None else scenario.duration
     if not (isinstance(limit, int | float) and math.isfinite(limit) and limit > 0):

@@ -460,7 +460,7 @@ def run_scenario(
     scenario = get_scenario(name)
     specs = [parse_controller(c) for c in (controllers or scenario.controllers)]
     targets = scenario.targets(q_target, z_target)
-    values, faults = dict(values or {}), as_faults(faults)
+    values, faults = dict(values or {}), as_faults(faults, arm or paper_arm())
     check_controllers(specs, scenario, values, ideal=ideal, faults=faults)
     span = scenario.duration if duration is None else duration
     total = simulated_seconds(name, controllers, duration=duration)

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from twin.controllers.base import Controller
+from twin.plant.arm import paper_arm
 from twin.plant.config import PlantConfig
 from twin.rig.faults import Fault, as_faults
 from twin.sim.engine import run_batch, variant_result
@@ -94,7 +95,7 @@ def simulate(
         raise ValueError(
             f"initial_state must be 4 finite numbers (z, q, zd, qd), got {initial_state!r}"
         )
-    scheduled = as_faults(faults)
+    scheduled = as_faults(faults, paper_arm())
     check_seed(seed)
     if model is not None and not math.isclose(
         model.opt.timestep * config.substeps, config.period, rel_tol=1e-12

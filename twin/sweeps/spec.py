@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from twin.plant.arm import paper_arm
 from twin.rig.faults import as_faults
 from twin.scenarios.controllers import check_unique, parse_controller
 from twin.scenarios.metrics import HEADLINE
@@ -142,7 +143,7 @@ class SweepSpec:
         """The common faults, and every variant's faults when the sweep varies them."""
         if isinstance(self.faults, str) or not all(isinstance(f, str) for f in self.faults):
             raise ValueError(f"sweep faults must be a list of fault texts, got {self.faults!r}")
-        as_faults(self.faults)
+        as_faults(self.faults, paper_arm())
         # The faults of a variant depend on its fault and fault_start only: every pair of
         # their grid values (and a fault_start range's ends) is checked, not each variant.
         extra = self.grid.get("fault", ("none",))
