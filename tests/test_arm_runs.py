@@ -232,3 +232,18 @@ def test_faults_act_on_the_joints_the_arm_names(tmp_path):
         late = t >= 1.5 + 1 / 2900
         # (1e-9 N m: the rating is 0.1 x 12.0 computed in floating point)
         assert np.abs(z["pulse/brake_torque"][late]).max() <= 0.1 * 12.0 + 1e-9
+
+
+def test_every_joint_with_stops_reports_its_hits():
+    from twin.scenarios.runs import run_scenario
+
+    arm = load_arm("planar-4r")  # stops on the shoulder and on the wrist
+    assert [j.name for j in arm.joints if j.range is not None] == ["shoulder", "wrist"]
+    done = run_scenario("brake-catch", duration=2.0, arm=arm)
+    result = done.runs["none"].result
+    joints = {h.joint for h in result.stop_hits}
+    assert joints == {"shoulder", "wrist"}  # both passive joints at 10 rad/s fling both
+    texts = [e.detail for e in result.events if e.kind == "stop_hit"]
+    assert any(t.startswith("wrist ") for t in texts)  # another joint's hit names it
+    assert any(t.startswith(("lower stop", "upper stop")) for t in texts)  # z's: as ever
+    assert result.limit_hits == len(result.stop_hits)

@@ -234,7 +234,7 @@ def test_exported_log_replays_to_the_count(venv, user):
     lines = (user / "log.csv").read_text().splitlines()
     rows = list(csv.DictReader(line for line in lines if not line.startswith("#")))
     assert len(rows) == round(0.2 * 2900)  # 0.2 s at the rig's 2.9 kHz
-    assert int(rows[-1]["enc_active"]) != 0  # the arm moved: the comparison is not of zeros
+    assert int(rows[-1]["enc_shoulder"]) != 0  # the arm moved: the comparison is not of zeros
     _call([venv / "twin", "replay", "log.csv", "--json", "r.json"], cwd=user, timeout=300)
     body = json.loads((user / "r.json").read_text())
     assert body["logs"][0]["samples"] == len(rows)

@@ -215,14 +215,15 @@ def format_metrics(done: ScenarioRuns) -> str:
 
 
 def stop_hit_lines(done: ScenarioRuns) -> list[str]:
-    """One line per run that hit a shoulder stop: count, first hit, deepest, the caveat."""
+    """One line per run that hit a stop: count, first hit, deepest, the caveat."""
     out = []
     for name, run in done.runs.items():
         hits = run.result.stop_hits
         if hits:
             first = hits[0]
+            joints = " or ".join(dict.fromkeys(h.joint for h in hits))  # in order of hits
             out.append(
-                f"{name} hit a shoulder stop "
+                f"{name} hit a {joints} stop "
                 f"{'once' if len(hits) == 1 else f'{len(hits)} times'}, "
                 f"first at {first.t:.3f} s ({first.stop} stop, {first.speed:.2f} rad/s), "
                 f"deepest {run.metrics['max_stop_penetration_deg']:.3f} deg; its metrics are "

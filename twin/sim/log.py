@@ -62,6 +62,7 @@ class StopHit:
             is in progress).
         t_exit: Sample time of the first sample back inside [s]; None if the run ended
             (or the variant failed) at the stop.
+        joint: The joint whose stop it was (any joint with stops; the paper's: shoulder).
     """
 
     t: float
@@ -69,6 +70,7 @@ class StopHit:
     speed: float
     penetration_deg: float
     t_exit: float | None = None
+    joint: str = "shoulder"
 
     def detail(self) -> str:
         """The event's text: stop, speed, penetration and time out."""

@@ -1,11 +1,11 @@
 """The run monitor: what happened to each of B variants, checked cheaply once per sample.
 
-* events: brake switches, shoulder stop hits (:class:`twin.sim.log.StopHit`: time and
-  speed at entry; the penetration, the deepest sampled angle beyond the stop, is known when
-  the joint comes back inside or the run ends, and is then written into the hit and its
-  event), saturation episodes of the D/A and the tachometer (one event per episode:
-  ``EPISODE_GAP`` quiet samples end one), and the fault starts and ends the rig reports
-  (:meth:`RunMonitor.record`);
+* events: brake switches, stop hits of every joint with stops
+  (:class:`twin.sim.log.StopHit`: joint, time and speed at entry; the penetration, the
+  deepest sampled angle beyond the stop, is known when the joint comes back inside or the
+  run ends, and is then written into the hit and its event), saturation episodes of the
+  D/A and the tachometer (one event per episode: ``EPISODE_GAP`` quiet samples end one),
+  and the fault starts and ends the rig reports (:meth:`RunMonitor.record`);
 * divergence: a joint rate beyond ``MAX_RATE`` or NaN, or a MuJoCo bad-qacc warning;
 * failures: a variant that diverged, raised a MuJoCo error or whose controller failed is
   frozen (not stepped again) with its reason, time and state; the others go on.
@@ -42,27 +42,29 @@ class RunMonitor:
     Args:
         size: Variants B.
         rate: Sample rate [Hz].
-        z_range: (lower, upper) shoulder stops [rad].
+        stops: Per joint with stops: (name, qpos address, (lower, upper) [rad], its row of
+            ``rates_sampled``); the paper's arm: the shoulder alone.
         qvel: The batch's live (B, nv) velocities.
-        z: The live (B,) shoulder angles.
-        q: The live (B,) elbow angles.
-        zd_sampled: The (B,) shoulder rates at the current sample, before its physics
-            steps (the frame's true z'), read as a hit's entry speed [rad/s].
+        qpos: The batch's live (B, nq) positions.
         warnings: The live (B, n_warnings, 2) MuJoCo warning array (count in [..., 1]).
-        state: Returns the current (B, 4) states (z, q, zd, qd), for failure records.
+        state: Returns the current (B, 2n) states (angles, rates), for failure records.
+        rates_sampled: The (n, B) joint rates at the current sample, before its physics
+            steps (the frame's true rates), read as a hit's entry speed [rad/s].
+        first: The name of the joint whose hits are reported without it (the paper's
+            shoulder, z: ``lower stop at ...``); another joint's event names it.
     """
 
     def __init__(
         self,
         size: int,
         rate: float,
-        z_range: tuple[float, float],
+        stops: list[tuple[str, int, tuple[float, float], int]],
         qvel: np.ndarray,
-        z: np.ndarray,
-        q: np.ndarray,
+        qpos: np.ndarray,
         warnings: np.ndarray,
         state: Callable[[], np.ndarray],
-        zd_sampled: np.ndarray,
+        rates_sampled: np.ndarray,
+        first: str = "shoulder",
     ) -> None:
         self.size, self.rate = size, rate
         self.events: list[list[Event]] = [[] for _ in range(size)]
@@ -74,24 +76,29 @@ class RunMonitor:
         self.done = np.zeros(size, dtype=np.int64)  # valid samples of a failed variant
         self.limit_hits = np.zeros(size, dtype=np.int64)
         self.stop_hits: list[list[StopHit]] = [[] for _ in range(size)]
-        self._qvel, self._z, self._q, self._state = qvel, z, q, state
-        self._zd_sampled = zd_sampled
+        self._qvel, self._qpos, self._state = qvel, qpos, state
+        self._rates = rates_sampled
         self._warn = warnings[:, BAD_QACC, 1]
         self._warn0 = self._warn.copy()
         self.warn_start = warnings[:, :, 1].copy()
-        self._mid = 0.5 * (z_range[0] + z_range[1])
-        self._half = 0.5 * (z_range[1] - z_range[0])
-        self._at_limit = np.zeros(size, dtype=bool)
+        self._names = [s[0] for s in stops]
+        self._first = first
+        self._addr = np.array([s[1] for s in stops], dtype=np.intp)
+        self._rows = [s[3] for s in stops]
+        self._mid = np.array([0.5 * (s[2][0] + s[2][1]) for s in stops])
+        self._half = np.array([0.5 * (s[2][1] - s[2][0]) for s in stops])
+        shape = (size, len(stops))
+        self._at_limit = np.zeros(shape, dtype=bool)
         self._any_at_limit = False
-        self._deepest = np.zeros(size)  # max |z - mid| [rad] of the hit in progress
-        self._open: dict[int, int] = {}  # variant -> index of its open hit's event
+        self._deepest = np.zeros(shape)  # max |angle - mid| [rad] of the hit in progress
+        self._open: dict[tuple[int, int], int] = {}  # (variant, stop) -> its hit's event
         self._last = {
             "dac": np.full(size, -EPISODE_GAP - 1),
             "tach": np.full(size, -EPISODE_GAP - 1),
         }
-        self._lbuf = np.zeros(size)
+        self._lbuf = np.zeros(shape)
         self._ok, self._okv = np.zeros(size, dtype=bool), np.zeros(qvel.shape, dtype=bool)
-        self._hit, self._new = np.zeros(size, dtype=bool), np.zeros(size, dtype=bool)
+        self._hit, self._new = np.zeros(shape, dtype=bool), np.zeros(size, dtype=bool)
         # the warning counts' bytes: one bytes compare per sample, not a ufunc reduction
         self._warn_bytes = self._warn.tobytes()
 
@@ -132,8 +139,8 @@ class RunMonitor:
 
     def check(self, k: int, t_next: float) -> None:
         """After the step of sample k: divergence (fails variants) and shoulder stop hits."""
-        rates_ok, beyond = _watch(self._qvel, self._z, self._mid, self._half, self._okv,
-                                  self._lbuf, self._hit)  # fmt: skip
+        rates_ok, beyond = _watch(self._qvel, self._qpos, self._addr, self._mid, self._half,
+                                  self._okv, self._lbuf, self._hit)  # fmt: skip
         if not rates_ok or self._warn.tobytes() != self._warn_bytes:
             np.logical_and.reduce(self._okv, axis=1, out=self._ok)
             self._ok &= self._warn == self._warn0
@@ -150,43 +157,51 @@ class RunMonitor:
         A hit opens at the first sample beyond the range and closes at the first sample
         ``STOP_HYSTERESIS`` back inside; its penetration is the deepest sample between.
         """
-        lbuf = self._lbuf  # |z - mid| [rad], (B,)
+        lbuf = self._lbuf  # |angle - mid| [rad], (B, L)
         at = self._at_limit
         left = at & (lbuf < self._half - STOP_HYSTERESIS)  # a failed variant never leaves
         if left.any():
-            self._close(np.flatnonzero(left), t_next)
+            self._close(np.argwhere(left), t_next)
             at &= ~left
         beyond = self._hit  # lbuf > half, from check()
-        new = beyond & ~at & self.alive
+        new = beyond & ~at & self.alive[:, None]
         at |= new
         np.maximum(self._deepest, lbuf, out=self._deepest, where=at)
         if new.any():
-            self.limit_hits += new
-            for i in np.flatnonzero(new):
-                stop = "upper" if self._z[i] > self._mid else "lower"
-                record = StopHit(float(t_next), stop, abs(float(self._zd_sampled[i])), math.nan)
-                self._open[int(i)] = len(self.events[i])
+            self.limit_hits += new.sum(axis=1)
+            for i, s in np.argwhere(new):
+                angle = self._qpos[i, self._addr[s]]
+                stop = "upper" if angle > self._mid[s] else "lower"
+                speed = abs(float(self._rates[self._rows[s], i]))
+                joint = self._names[s]
+                record = StopHit(float(t_next), stop, speed, math.nan, joint=joint)
+                self._open[(int(i), int(s))] = len(self.events[i])
                 self.stop_hits[i].append(record)
-                self.events[i].append(Event(t_next, "stop_hit", record.detail()))
+                self.events[i].append(Event(t_next, "stop_hit", self._text(record)))
         self._any_at_limit = bool(at.any())
 
-    def _close(self, ids: np.ndarray, t_exit: float | None) -> None:
-        """Writes the depth (and exit time) into the open hits of variants ``ids``."""
-        for i in ids:
-            j = self._open.pop(int(i), None)
+    def _text(self, hit: StopHit) -> str:
+        """A hit's event text: the paper's joint's hits as ever, another's named first."""
+        return hit.detail() if hit.joint == self._first else f"{hit.joint} {hit.detail()}"
+
+    def _close(self, pairs: np.ndarray, t_exit: float | None) -> None:
+        """Writes the depth (and exit time) into the open hits of (variant, stop) ``pairs``."""
+        for i, s in pairs:
+            j = self._open.pop((int(i), int(s)), None)
             if j is None:
                 continue
-            pen = math.degrees(float(self._deepest[i]) - self._half)
-            done = dataclasses.replace(self.stop_hits[i][-1], penetration_deg=pen, t_exit=t_exit)
-            self.stop_hits[i][-1] = done
+            pen = math.degrees(float(self._deepest[i, s]) - self._half[s])
+            k = max(n for n, h in enumerate(self.stop_hits[i]) if h.joint == self._names[s])
+            done = dataclasses.replace(self.stop_hits[i][k], penetration_deg=pen, t_exit=t_exit)
+            self.stop_hits[i][k] = done
             event = self.events[i][j]
-            self.events[i][j] = Event(event.t, event.kind, done.detail())
-        self._deepest[ids] = 0.0
+            self.events[i][j] = Event(event.t, event.kind, self._text(done))
+            self._deepest[i, s] = 0.0
 
     def finish(self) -> list[list[StopHit]]:
         """Closes the hits still open at the end (exit time None); the hits per variant."""
         if self._open:
-            self._close(np.array(sorted(self._open)), None)
+            self._close(np.array(sorted(self._open)).reshape(-1, 2), None)
             self._at_limit[:] = False
             self._any_at_limit = False
         return self.stop_hits
@@ -195,26 +210,28 @@ class RunMonitor:
 @kernel
 def _watch(
     qvel: np.ndarray,
-    z: np.ndarray,
-    mid: float,
-    half: float,
+    qpos: np.ndarray,
+    addr: np.ndarray,
+    mid: np.ndarray,
+    half: np.ndarray,
     rate_ok: np.ndarray,
     beyond_by: np.ndarray,
     beyond: np.ndarray,
 ) -> tuple[bool, bool]:
-    """The per-sample test: every joint rate below ``MAX_RATE`` (not NaN); a shoulder beyond.
+    """The per-sample test: every joint rate below ``MAX_RATE`` (not NaN); a joint beyond.
 
     Args:
         qvel: (B, nv) joint rates [rad/s].
-        z: (B,) shoulder angles [rad].
-        mid: The middle of the shoulder's range [rad].
-        half: Half its width [rad].
+        qpos: (B, nq) joint angles [rad].
+        addr: (L,) qpos addresses of the joints with stops.
+        mid: (L,) the middle of each one's range [rad].
+        half: (L,) half its width [rad].
         rate_ok: (B, nv) bool, written: |rate| < ``MAX_RATE``.
-        beyond_by: (B,) written: |z - mid| [rad].
-        beyond: (B,) bool, written: |z - mid| > half.
+        beyond_by: (B, L) written: |angle - mid| [rad].
+        beyond: (B, L) bool, written: |angle - mid| > half.
 
     Returns:
-        (every rate is fine, some shoulder is beyond its range).
+        (every rate is fine, some joint is beyond its range).
     """
     all_ok = True
     for i in range(qvel.shape[0]):
@@ -223,11 +240,12 @@ def _watch(
             rate_ok[i, j] = ok
             all_ok = all_ok and ok
     some = False
-    for i in range(z.shape[0]):
-        dist = abs(z[i] - mid)
-        beyond_by[i] = dist
-        beyond[i] = dist > half
-        some = some or dist > half
+    for i in range(qpos.shape[0]):
+        for s in range(addr.shape[0]):
+            dist = abs(qpos[i, addr[s]] - mid[s])
+            beyond_by[i, s] = dist
+            beyond[i, s] = dist > half[s]
+            some = some or dist > half[s]
     return all_ok, some
 
 

@@ -86,16 +86,19 @@ def wire_rig(
         arm=arm,
     )
     h = io.h
+    stops = [
+        (arm.names[j], h.qpos[j], h.ranges[j], j) for j in range(arm.n) if h.ranges[j] is not None
+    ]
     monitor = RunMonitor(
         len(configs),
         io.rate,
-        h.z_range,
+        stops,
         views.qvel,
-        views.qpos[:, h.z_qpos],
-        views.qpos[:, h.q_qpos],
+        views.qpos,
         warnings,
         io.state,
-        frame.true[arm.n + h.z_index],
+        frame.true[arm.n :],
+        first=arm.names[h.z_index],
     )
     io.brake.stepper = stepper(monitor)
     io.brake.on_event = monitor.brake_event
