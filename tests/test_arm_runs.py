@@ -247,3 +247,27 @@ def test_every_joint_with_stops_reports_its_hits():
     assert any(t.startswith("wrist ") for t in texts)  # another joint's hit names it
     assert any(t.startswith(("lower stop", "upper stop")) for t in texts)  # z's: as ever
     assert result.limit_hits == len(result.stop_hits)
+
+
+def test_a_sweep_runs_another_arm_with_columns_per_joint(tmp_path):
+    import csv
+
+    from twin.sweeps.spec import SweepSpec, canonical, read_sweep_file
+
+    out = tmp_path / "sw"
+    argv = ["sweep", "coupling", "--arm", "planar-3r", "--grid", "payload_mass=0,0.5"]
+    assert main([*argv, "--duration", "0.5", "--out", str(out)]) == 0
+    rows = list(csv.DictReader((out / "variants.csv").open()))
+    assert [r["payload_mass"] for r in rows] == ["0", "0.5"]
+    assert {r["arm"] for r in rows} == {"planar-3r"}
+    low = [float(r["wrist_min_deg"]) for r in rows]
+    assert low[0] < low[1] < 0  # a payload on the wrist's link: it swings less far
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["spec"]["arm"]["name"] == "planar-3r"
+    # a sweep file names its arm; the paper's spec keeps the data it had before arms
+    spec_file = tmp_path / "s.toml"
+    spec_file.write_text('scenario = "brake-catch"\narm = "planar-3r"\n[grid]\nseed = [0]\n')
+    assert read_sweep_file(spec_file).arm == "planar-3r"
+    assert "arm" not in canonical(SweepSpec(scenario="coupling", grid={"seed": (0,)}))
+    with pytest.raises(ValueError, match="runs on two-link arms"):
+        SweepSpec(scenario="tracking", grid={"seed": (0,)}, arm="planar-3r")

@@ -38,9 +38,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def arm_option(parser: argparse.ArgumentParser, default: str | None = "paper") -> None:
+def arm_option(
+    parser: argparse.ArgumentParser,
+    default: str | None = "paper",
+    what: str = "default: the arm each log's metadata names",
+) -> None:
     """``--arm NAME|FILE``: a shipped arm (twin list) or a description file (docs/arms.md)."""
-    what = "default paper" if default else "default: the arm each log's metadata names"
+    what = "default paper" if default else what
     parser.add_argument(
         "--arm",
         default=default,
@@ -159,6 +163,7 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
     )
     fault_option(sweep)
     plant_option(sweep)
+    arm_option(sweep, default=None, what="default: the sweep file's, else paper")
     sweep.add_argument("--seed", type=args_t.seed, default=0, help="Monte Carlo / base seed")
     sweep.add_argument("--duration", type=args_t.duration, help="simulated seconds per run")
     sweep.add_argument("--chunk", type=args_t.count, default=64, help="variants per batch (64)")

@@ -25,6 +25,10 @@ def sweep_spec(args: argparse.Namespace) -> object:
         spec = read_sweep_file(args.file)
         if plant and spec.plant:
             raise ValueError("the sweep file names a plant file and so does --plant: give one")
+        if args.arm is not None and spec.arm != "paper" and args.arm != spec.arm:
+            raise ValueError("the sweep file names an arm and so does --arm: give one")
+        if args.arm is not None:
+            spec = dataclasses.replace(spec, arm=args.arm)
         return dataclasses.replace(spec, plant=plant) if plant else spec
     if args.scenario is None:
         raise ValueError("give a scenario (or --file)")
@@ -60,6 +64,7 @@ def sweep_spec(args: argparse.Namespace) -> object:
         chunk=args.chunk,
         faults=tuple(args.fault),
         plant=plant,
+        arm=args.arm or "paper",
     )
 
 

@@ -20,6 +20,7 @@ import io
 import json
 import signal
 import threading
+import types
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from twin.fileio import atomic_write, describe, write_json
+from twin.plant.arm import two_link
 from twin.scenarios.controllers import ControllerSpec, parse_controller
 from twin.scenarios.parameters import PARAMETERS, is_ctrl
 from twin.scenarios.registry import Scenario, get_scenario
@@ -116,8 +118,9 @@ def run_group(
         duration=scenario.duration if spec.duration is None else spec.duration,
         ideal=spec.ideal,
         faults=spec.faults,
-        channels=METRIC_CHANNELS,
+        channels=METRIC_CHANNELS if two_link(spec.description) else None,
         progress=progress,
+        arm=spec.description,
     )
     return {
         i: {
@@ -171,8 +174,11 @@ def csv_fields(spec: SweepSpec) -> list[str]:
     params = dict.fromkeys([*spec.plant, *spec.grid, *spec.ranges])
     row = {"variant": 0, "controller": "", **params, "failed": False, "reason": ""}
     row.update(dict.fromkeys(metric_names(spec)))
-    if "shoulder_range_deg" in row:
-        row["shoulder_range_deg"] = [0.0, 0.0]
+    for key in row:
+        if key.endswith("_range_deg"):
+            row[key] = [0.0, 0.0]
+    if "brakes" in row:  # any arm's brake-catch: the brakes and metric names of a dry run
+        row["brakes"] = _dry_brakes(spec)
     row["faults"] = []
     return list(_flat(row))
 
@@ -281,10 +287,39 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def _dry_brakes(spec: SweepSpec) -> dict[str, dict[str, None]]:
+    """The ``brakes`` metrics' shape (joint -> metric names) of the spec's arm."""
+    from twin.scenarios.metrics import catch_metrics
+
+    arm = spec.description
+    names = list(catch_metrics(types.SimpleNamespace(**_EMPTY_CATCH)))
+    return {arm.names[i]: dict.fromkeys(names) for i in arm.brake_index}
+
+
+_EMPTY_CATCH = {k: np.zeros(1) for k in ("t", "q", "qd", "brake_torque")} | {
+    k: np.zeros(1, dtype=bool) for k in ("brake", "brake_slip")
+}
+
+
 def _flat(row: Mapping[str, Any]) -> dict[str, Any]:
-    flat = dict(row)
-    if "shoulder_range_deg" in flat:
-        flat["shoulder_min_deg"], flat["shoulder_max_deg"] = flat.pop("shoulder_range_deg")
+    """A row's CSV cells.
+
+    A joint's range is its min and max (after the other cells, as the shoulder's always
+    was), each brake's catch metrics ``<joint>_<metric>``, the faults one text cell.
+    """
+    flat: dict[str, Any] = {}
+    ranges = {k: v for k, v in row.items() if k.endswith("_range_deg")}
+    for key, value in row.items():
+        if key in ranges:
+            continue
+        if key == "brakes" and isinstance(value, Mapping):  # any arm's brake-catch
+            for joint, metrics in value.items():
+                flat.update({f"{joint}_{k}": v for k, v in metrics.items()})
+        else:
+            flat[key] = value
+    for key, (low, high) in ranges.items():
+        stem = key.removesuffix("_range_deg")
+        flat[f"{stem}_min_deg"], flat[f"{stem}_max_deg"] = low, high
     if "faults" in flat:  # one cell: the run's faults (their times are in variants.jsonl)
         flat["faults"] = " ".join(f["fault"] for f in flat["faults"])
     return flat

@@ -7,6 +7,7 @@ the same rules; ``ctrl.NAME`` varies a controller's constructor keyword.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 from collections.abc import Mapping
@@ -15,14 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from twin.plant.arm import paper_arm
+from twin.plant.arm import Arm, arm_names, arm_record, load_arm
 from twin.rig.faults import as_faults
 from twin.scenarios.controllers import check_unique, parse_controller
 from twin.scenarios.metrics import HEADLINE
 from twin.scenarios.parameters import INTEGER, TEXT, Value, check, run_faults
 from twin.scenarios.plant_file import plant_value, read_plant
 from twin.scenarios.registry import get_scenario
-from twin.scenarios.runs import check_ctrl_keywords
+from twin.scenarios.runs import check_arm, check_ctrl_keywords
 
 #: Metrics summarized (mean, median, p95, max) when present.
 SUMMARY_METRICS = HEADLINE
@@ -47,6 +48,8 @@ class SweepSpec:
             [+DURATION]``); a ``fault`` grid adds one per variant, ``fault_start`` moves them.
         plant: Plant parameter values of every variant (a plant file, ``--plant``), under
             each variant's grid and range values (a swept parameter overrides its value).
+        arm: The arm of every variant: a shipped arm's name or a description's path
+            (docs/arms.md; default the paper's).  Another arm runs the open-loop scenarios.
     """
 
     scenario: str
@@ -60,11 +63,13 @@ class SweepSpec:
     chunk: int = 64
     faults: tuple[str, ...] = ()
     plant: Mapping[str, Value] = dataclasses.field(default_factory=dict)
+    arm: str = "paper"
 
     def __post_init__(self) -> None:
         self._check_types()
         self._check_plant()
         scenario = get_scenario(self.scenario)
+        check_arm(scenario, self.description)
         specs = [parse_controller(c) for c in self.names]
         check_unique(specs)
         for c in specs:
@@ -129,6 +134,11 @@ class SweepSpec:
                     f"range of {name!r} must be [low, high] with numbers, got {bounds!r}"
                 )
 
+    @property
+    def description(self) -> Arm:
+        """The arm, loaded (``twin.plant.arm.load_arm``, cached by the file's content)."""
+        return _load(self.arm)
+
     def _check_plant(self) -> None:
         """The plant values: plant parameters only, each as a plant file takes it."""
         if not isinstance(self.plant, Mapping):
@@ -143,7 +153,7 @@ class SweepSpec:
         """The common faults, and every variant's faults when the sweep varies them."""
         if isinstance(self.faults, str) or not all(isinstance(f, str) for f in self.faults):
             raise ValueError(f"sweep faults must be a list of fault texts, got {self.faults!r}")
-        as_faults(self.faults, paper_arm())
+        as_faults(self.faults, self.description)
         # The faults of a variant depend on its fault and fault_start only: every pair of
         # their grid values (and a fault_start range's ends) is checked, not each variant.
         extra = self.grid.get("fault", ("none",))
@@ -267,6 +277,8 @@ def canonical(spec: SweepSpec) -> dict[str, Any]:
     }
     if spec.plant:
         out["plant"] = dict(spec.plant)
+    if spec.arm != "paper":  # the paper's arm keeps the data (and hash) of before arms
+        out["arm"] = arm_record(spec.description)
     return out
 
 
@@ -282,6 +294,7 @@ TOML_KEYS: dict[str, tuple[type, ...]] = {
     "seed": (int,),
     "faults": (list, str),  # a text is refused by SweepSpec, naming the fault syntax
     "plant": (str,),  # a plant file, relative to the sweep file's folder
+    "arm": (str,),  # a shipped arm's name, or a description relative to the folder
 }
 #: Keys of the ``[monte_carlo]`` table.
 MONTE_CARLO_KEYS: dict[str, tuple[type, ...]] = {
@@ -356,6 +369,7 @@ def read_sweep_file(path: Path) -> SweepSpec:
             chunk=data.get("chunk", 64),
             faults=tuple(faults) if isinstance(faults := data.get("faults", ()), list) else faults,
             plant=read_plant(path.parent / data["plant"]) if "plant" in data else {},
+            arm=_arm_of(path, data.get("arm", "paper")),
         )
     except ValueError as err:
         raise ValueError(f"sweep file {str(path)!r}: {err}") from None
@@ -375,3 +389,13 @@ def _dotted(table: Mapping[str, Any]) -> dict[str, Any]:
         else:
             out[key] = value
     return out
+
+
+def _arm_of(path: Path, text: str) -> str:
+    """A sweep file's ``arm``: a shipped arm's name, else a path relative to its folder."""
+    return text if text in arm_names() else str(path.parent / text)
+
+
+@functools.lru_cache(maxsize=16)
+def _load(text: str) -> Arm:
+    return load_arm(text)
