@@ -271,3 +271,32 @@ def test_a_sweep_runs_another_arm_with_columns_per_joint(tmp_path):
     assert "arm" not in canonical(SweepSpec(scenario="coupling", grid={"seed": (0,)}))
     with pytest.raises(ValueError, match="runs on two-link arms"):
         SweepSpec(scenario="tracking", grid={"seed": (0,)}, arm="planar-3r")
+
+
+def test_a_recording_of_another_arm_draws_every_link_and_channel(tmp_path):
+    from rerun.chunk import RrdReader
+
+    from twin.viz.recording import recording_problem
+
+    path = tmp_path / "c.rrd"
+    assert main(["run", "coupling", "--arm", "planar-4r", "--rrd", str(path)]) == 0
+    assert recording_problem(path) is None
+    rows: dict[str, int] = {}
+    static: set[str] = set()
+    for chunk in RrdReader(path).store().stream():
+        if chunk.is_static:
+            static.add(chunk.entity_path)
+        else:
+            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    n = 2 * 2900  # the coupling's 2 s
+    link = "/pulse/arm"
+    for i, joint in enumerate(["shoulder", "elbow", "wrist", "hand"]):
+        link += f"/link{i + 1}"  # each link's transform turns by its joint's angle
+        assert rows.get(link) == n and f"{link}/geom" in static
+        assert rows.get(f"/pulse/joints/{joint}") == n == rows.get(f"/pulse/joints/{joint}_meas")
+    for motor in ("shoulder", "wrist"):
+        assert rows.get(f"/pulse/torque/{motor}") == n
+    for passive in ("elbow", "hand"):  # a brake and a phase portrait per passive joint
+        assert rows.get(f"/pulse/brake/{passive}") == n
+        assert rows.get(f"/pulse/phase/{passive}/now") == n
+    assert rows.get("/pulse/events", 0) > 0

@@ -66,6 +66,7 @@ def write_rrd(path: Path, done: ScenarioRuns) -> None:
     Raises:
         twin.fileio.OutputError: The file cannot be written (one line).
     """
+    from twin.plant.arm import two_link
     from twin.plant.nominal import NOMINAL
     from twin.viz.recording import write_recording
 
@@ -79,6 +80,11 @@ def write_rrd(path: Path, done: ScenarioRuns) -> None:
     failure = done.failure
     if failure is not None and failure.error.result.log.length:
         entries[failure.controller] = (failure.error.result.log, failure.error.result.events)
+    if not two_link(next(iter(entries.values()))[0].layout.arm):  # n links: its own layout
+        from twin.viz.arm_recording import write_arm_recording
+
+        write_arm_recording(path, title=done.scenario, runs=entries, payload_mass=mass)
+        return
     write_recording(path, title=done.scenario, runs=entries, params=NOMINAL, payload_mass=mass)
 
 

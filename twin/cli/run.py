@@ -15,7 +15,7 @@ def run_command(args: argparse.Namespace) -> int:
     """``twin run SCENARIO``: runs it, prints the metrics, writes the outputs."""
     from twin.cli import output
     from twin.cli.progress import LONG_WALL_S, ProgressBar
-    from twin.plant.arm import load_arm, two_link
+    from twin.plant.arm import load_arm
     from twin.scenarios.registry import LONG_RUN_S, get_scenario
     from twin.scenarios.runs import run_scenario
     from twin.sim.contract import ControllerError
@@ -28,11 +28,6 @@ def run_command(args: argparse.Namespace) -> int:
     span = scenario.duration if args.duration is None else args.duration
     try:
         arm = load_arm(args.arm)
-        if args.rrd is not None and not two_link(arm):
-            raise ValueError(
-                f"--rrd: the recording draws two-link arms (n = 2, one motor, one brake) so "
-                f"far; arm {arm.name!r} has n = {arm.n}: write --npz or --json"
-            )
         values = run_values(args)
         q_target, z_target = run_targets(args)
         warn_idle_faults("run", args.scenario, args.fault, values, args.duration)
