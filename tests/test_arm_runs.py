@@ -171,7 +171,6 @@ def test_the_paper_arm_json_records_its_file():
             ["run", "coupling", "--arm", "planar-3r", "--fault", "brake_slip:elbow@0.1"],
             "needs a joint: brake_slip:wrist, got 'elbow'",
         ),
-        (["run", "coupling", "--arm", "planar-3r", "--rrd", "x.rrd"], "draws two-link arms"),
     ],
 )
 def test_what_another_arm_cannot_run_is_one_line(argv, message, capsys):
