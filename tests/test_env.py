@@ -226,3 +226,47 @@ def test_brake_is_part_of_the_position_action():
 def test_unknown_task():
     with pytest.raises(ValueError, match="unknown task 'walk'; known: tracking, position"):
         twin_env.load("walk")
+
+
+@pytest.mark.parametrize("arm_name", ["planar-3r", "planar-4r"])
+def test_env_of_another_arm_is_bit_identical_to_the_engine(arm_name):
+    """load(task, arm=...): the r motor torques, then one brake command per brake; the
+    observations (encoders (n,), rates (n,), brakes (nb,)) equal the engine's log."""
+    from twin.plant.arm import load_arm
+    from twin.rig.layout import layout_of
+    from twin.sim.engine import run_batch, variant_result
+
+    arm = load_arm(arm_name)
+    r, nb, n = arm.r, len(arm.brake_index), arm.n
+    env = twin_env.load("position", time_limit=0.3, seed=4, arm=arm_name)
+    assert env.action_spec().shape == (r + nb,)
+    ts, obs = env.reset(), []
+    for k in range(round(0.3 * 2900)):
+        t = k / 2900
+        torques = [3.0 * math.sin(5 * t + j) for j in range(r)]
+        ts = env.step(np.array([*torques, *[float(t >= 0.1)] * nb]))
+        o = ts.observation
+        obs.append([*o["encoders"], *o["rates"], *o["brakes"]])
+    assert ts.last()
+
+    class Open:
+        def reset(self):
+            pass
+
+        def __call__(self, o):
+            return np.column_stack([3.0 * np.sin(5 * o.t + j) for j in range(r)])
+
+        def brake_command(self, o):
+            out = np.repeat((o.t >= 0.1)[:, None], nb, axis=1)
+            return out[:, 0] if nb == 1 else out
+
+    result = run_batch(controller=Open(), configs=[twin.PlantConfig()], duration=0.3,
+                       initial_states=np.zeros((1, 2 * n)), brake_engaged=np.zeros(1, bool),
+                       seeds=[4], arm=arm)  # fmt: skip
+    log = variant_result(result, 0).log
+    layout = layout_of(arm)
+    meas = [f"{s}_meas" for s in arm.symbols] + [f"{s}d_meas" for s in arm.symbols]
+    cols = [log.arrays[c] for c in meas] + [log.arrays[c] for c in layout.group("brake")]
+    # the log holds each sample at the start of its period; the env reports it after
+    np.testing.assert_array_equal(np.array(obs)[:-1], np.column_stack(cols)[1:])
+    assert np.array(obs)[-1, -nb:].all()  # every brake engaged

@@ -451,8 +451,9 @@ class Brakes:
 
     def command(self, t: float, engage: ArrayLike) -> None:
         """Requests engage (True) or release (False) at ``t`` [s]: (nb, B) or (B,) for all."""
-        if self.one is not None:
-            self.one.command(t, engage)
+        if self.one is not None:  # (B,), or its (1, B) row
+            want = np.asarray(engage)
+            self.one.command(t, want[0] if want.ndim == 2 else want)
             return
         want = np.broadcast_to(np.asarray(engage, dtype=bool), self.engaged.shape)
         for unit, row in zip(self.units, want, strict=True):

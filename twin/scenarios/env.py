@@ -40,7 +40,7 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
-from twin.plant.arm import paper_arm
+from twin.plant.arm import Arm, load_arm, paper_arm, two_link
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model, resolve
 from twin.rig.disturbances import effect_generators
@@ -76,22 +76,29 @@ class ArmTask(base.Task):
     extra_observation: tuple[str, int] = ("reference", 3)
 
     def __init__(
-        self, config: PlantConfig, goal: Goal, seed: int | None, faults: tuple[Fault, ...] = ()
+        self,
+        config: PlantConfig,
+        goal: Goal,
+        seed: int | None,
+        faults: tuple[Fault, ...] = (),
+        arm: Arm | None = None,
     ) -> None:
         super().__init__(random=None)
         self.config, self.goal, self.faults = config, goal, faults
+        self.arm = arm or paper_arm()
+        self.paper = two_link(self.arm)  # the paper's observation names
         self.rng = np.random.default_rng(seed)
         self.loop_rng = np.random.default_rng(None if seed is None else [seed, 1])
         self.effect_rngs = effect_generators(seed)
         self._k = 0
 
     def initialize_episode(self, physics: Physics) -> None:
-        """Arm at rest at zero, brake released, sensors reset, new noise drawn."""
+        """Arm at rest at zero, brakes released, sensors reset, new noise drawn."""
         data, model = physics.data.ptr, physics.model.ptr
         views = StateViews(*(getattr(data, k)[None, :] for k in VIEW_FIELDS))
         with physics.reset_context():
-            physics.named.data.qpos["shoulder"] = 0.0
-            physics.named.data.qpos["elbow"] = 0.0
+            for name in self.arm.names:
+                physics.named.data.qpos[name] = 0.0
             physics.named.data.qvel[:] = 0.0
         self._warnings = np.zeros((1, len(data.warning), 2))
         rig = wire_rig(
@@ -104,9 +111,10 @@ class ArmTask(base.Task):
             loop_rngs=[self.loop_rng],
             effect_rngs=[self.effect_rngs],
             faults=[self.faults],
+            arm=self.arm,
         )
         self.frame, self.rig, self.monitor = rig.frame, rig.io, rig.monitor
-        self.rig.reset(np.zeros((1, 4)), np.zeros(1, dtype=bool))
+        self.rig.reset(np.zeros((1, 2 * self.arm.n)), np.zeros(1, dtype=bool))
         self._ref = np.zeros((3, 1))
         self._t = np.zeros(1)
         self._k = 0
@@ -118,14 +126,13 @@ class ArmTask(base.Task):
 
     def observation_spec(self, physics: Physics) -> collections.OrderedDict:
         """Shapes of the observations (float64 arrays)."""
-        shapes = [
-            ("encoders", 2),
-            ("tachometer", 1),
-            ("elbow_rate", 1),
-            ("brake", 1),
-            ("time", 1),
-            self.extra_observation,
-        ]
+        n, nb = self.arm.n, len(self.arm.brake_index)
+        shapes = (
+            [("encoders", 2), ("tachometer", 1), ("elbow_rate", 1), ("brake", 1)]
+            if self.paper
+            else [("encoders", n), ("rates", n), ("brakes", nb)]
+        )
+        shapes += [("time", 1), self._extra()]
         return collections.OrderedDict(
             (name, specs.Array((size,), np.float64, name=name)) for name, size in shapes
         )
@@ -133,9 +140,15 @@ class ArmTask(base.Task):
     def _time(self) -> float:
         return self._k / self.config.sample_rate_hz
 
+    def _extra(self) -> tuple[str, int]:
+        """The task's goal observation (name, size)."""
+        return self.extra_observation
+
     def _command(self, action: np.ndarray) -> None:
-        """Torque through the D/A (and the disturbance torque) for this period."""
-        self.rig.command(self._time(), np.asarray(action[:1], dtype=float))
+        """Torques (the action's first r entries) through the D/A for this period."""
+        r = self.arm.r
+        torque = np.asarray(action[:r], dtype=float)
+        self.rig.command(self._time(), torque if r == 1 else torque[:, None])
 
     def after_step(self, physics: Physics) -> None:
         """Brake torque, monitor checks, next sample: faults, sensors, reference, brake switch.
@@ -162,14 +175,23 @@ class ArmTask(base.Task):
             self.goal.reference(self._t, r[0], r[1], r[2])
 
     def _observation(self) -> collections.OrderedDict:
-        m = self.frame.meas
+        m, n = self.frame.meas, self.arm.n
         obs = collections.OrderedDict()
-        obs["encoders"] = np.array([m[0, 0], m[1, 0]])
-        obs["tachometer"] = m[2].copy()
-        obs["elbow_rate"] = m[3].copy()
-        obs["brake"] = self.rig.brake.engaged[0].astype(float)
+        obs["encoders"] = m[:n, 0].copy()
+        if self.paper:
+            obs["tachometer"] = m[2].copy()
+            obs["elbow_rate"] = m[3].copy()
+            obs["brake"] = self.rig.brake.engaged[0].astype(float)
+        else:
+            obs["rates"] = m[n:, 0].copy()
+            obs["brakes"] = self.rig.brake.engaged[:, 0].astype(float)
         obs["time"] = self._t.copy()
         return obs
+
+    def _torque_spec(self, physics: Physics) -> tuple[list[float], list[float]]:
+        """The motors' rated ranges at the joints [N m], (low, high) lists of r."""
+        top = list(resolve(physics.model.ptr, self.arm).torque_maxes)
+        return [-x for x in top], top
 
     def get_termination(self, physics: Physics) -> float | None:
         """0.0 (terminal, discount 0) once the run monitor saw the simulation fail."""
@@ -177,12 +199,16 @@ class ArmTask(base.Task):
 
 
 class Tracking(ArmTask):
-    """Track eq. (45) with the free elbow; action = shoulder torque."""
+    """Track eq. (45) with the free elbow; action = the motors' torques.
+
+    On any arm the tracked joint is its first passive joint (the paper's elbow).
+    """
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
-        """Shoulder torque [N m] within the motor's rating at the joint."""
-        tmax = resolve(physics.model.ptr).torque_max
-        return specs.BoundedArray((1,), float, -tmax, tmax, name="shoulder_torque")
+        """The motors' torques [N m] within their ratings at the joints, (r,)."""
+        low, high = self._torque_spec(physics)
+        name = "shoulder_torque" if self.paper else "motor_torques"
+        return specs.BoundedArray((self.arm.r,), float, low, high, name=name)
 
     def initialize_episode(self, physics: Physics) -> None:
         """As :class:`ArmTask`, then the first sample."""
@@ -201,19 +227,36 @@ class Tracking(ArmTask):
 
     def get_reward(self, physics: Physics) -> float:
         """1 within 0.5 deg of the reference, Gaussian fall-off over 5 deg."""
-        err = physics.named.data.qpos["elbow"][0] - self._ref[0, 0]
+        tracked = self.arm.names[self.arm.passive_index[0]]  # the paper's elbow
+        err = physics.named.data.qpos[tracked][0] - self._ref[0, 0]
         return float(rewards.tolerance(err, bounds=(-_TOL, _TOL), margin=_MARGIN))
 
 
 class Position(ArmTask):
-    """Sec II positioning: reach (q*, z*) using torque and the brake; action = (torque, brake)."""
+    """Sec II positioning: reach the targets using torques and brakes.
+
+    The action is the r motor torques, then one brake command per brake (the paper's arm:
+    (torque, brake)); the targets are (q*, z*) on the paper's arm, else one per joint
+    (every passive joint q*, every motor joint z*, the scenario's mapping by kind).
+    """
 
     extra_observation = ("targets", 2)
 
+    def _extra(self) -> tuple[str, int]:
+        return ("targets", 2 if self.paper else self.arm.n)
+
+    def _targets(self) -> np.ndarray:
+        """Each joint's target [rad], base outwards."""
+        q, z = float(self.goal.q_target), float(self.goal.z_target)
+        return np.array([z if j.is_motor else q for j in self.arm.joints])
+
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
-        """(shoulder torque [N m], brake command in [0, 1])."""
-        tmax = resolve(physics.model.ptr).torque_max
-        return specs.BoundedArray((2,), float, [-tmax, 0.0], [tmax, 1.0], name="torque_and_brake")
+        """(motor torques [N m], brake commands in [0, 1]), (r + nb,)."""
+        low, high = self._torque_spec(physics)
+        nb = len(self.arm.brake_index)
+        name = "torque_and_brake" if self.paper else "torques_and_brakes"
+        shape = (self.arm.r + nb,)
+        return specs.BoundedArray(shape, float, low + [0.0] * nb, high + [1.0] * nb, name=name)
 
     def initialize_episode(self, physics: Physics) -> None:
         """As :class:`ArmTask`, then the first sample."""
@@ -221,26 +264,29 @@ class Position(ArmTask):
         self._sample()
 
     def before_step(self, action: np.ndarray, physics: Physics) -> None:
-        """A brake command >= 0.5 engages (after latency); D/A the torque."""
+        """A brake command >= 0.5 engages (after latency); D/A the torques."""
         t = self._time()
-        self.rig.brake.command(t, np.array([bool(action[1] >= 0.5)]))
+        engage = np.asarray(action[self.arm.r :]) >= 0.5
+        self.rig.brake.command(t, engage[:1] if self.paper else engage[:, None])
         self.rig.brake.update(t)
         self._command(action)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        """Sensor readings and the targets (q*, z*)."""
+        """Sensor readings and the targets ((q*, z*), or one per joint)."""
         obs = self._observation()
-        obs["targets"] = np.array([self.goal.q_target, self.goal.z_target], dtype=float)
+        if self.paper:
+            obs["targets"] = np.array([self.goal.q_target, self.goal.z_target], dtype=float)
+        else:
+            obs["targets"] = self._targets()
         return obs
 
     def get_reward(self, physics: Physics) -> float:
-        """Product of the two joints' tolerances (1 within 0.5 deg of both targets)."""
-        eq = physics.named.data.qpos["elbow"][0] - float(self.goal.q_target)
-        ez = physics.named.data.qpos["shoulder"][0] - float(self.goal.z_target)
-        return float(
-            rewards.tolerance(eq, bounds=(-_TOL, _TOL), margin=_MARGIN)
-            * rewards.tolerance(ez, bounds=(-_TOL, _TOL), margin=_MARGIN)
-        )
+        """Product of the joints' tolerances (1 within 0.5 deg of every target)."""
+        reward = 1.0
+        for name, target in zip(self.arm.names, self._targets(), strict=True):
+            err = physics.named.data.qpos[name][0] - target
+            reward *= rewards.tolerance(err, bounds=(-_TOL, _TOL), margin=_MARGIN)
+        return float(reward)
 
 
 def load(
@@ -250,6 +296,7 @@ def load(
     time_limit: float | None = None,
     seed: int | None = 0,
     faults: Sequence[Fault | str] = (),
+    arm: Arm | str | None = None,
 ) -> control.Environment:
     """A ``control.Environment`` for ``task`` in ``("tracking", "position")``.
 
@@ -261,6 +308,10 @@ def load(
         seed: Seed of the task's generator (tachometer noise).
         faults: Scheduled faults of every episode, as ``twin.rig.faults.Fault`` or text
             (``"motor_loss@2.0"``, ``"tach_dropout@1.0+0.5"``; see ``twin list``).
+        arm: The arm: an :class:`twin.plant.arm.Arm`, a shipped arm's name or a description
+            file (default: the paper's).  Another arm's observation is ``encoders`` (n,),
+            ``rates`` (n,), ``brakes`` (nb,), ``time`` and the goal; its action the r
+            motor torques (``position``: then one brake command per brake).
 
     Raises:
         ValueError: Unknown task (lists the known ones), a bad time limit or a bad fault.
@@ -268,12 +319,13 @@ def load(
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
     config = config or PlantConfig()
-    scheduled = as_faults(faults, paper_arm())
+    arm = load_arm(arm) if isinstance(arm, str) else (arm or paper_arm())
+    scheduled = as_faults(faults, arm)
     scenario = SCENARIOS[task]
     limit = time_limit if time_limit is not None else scenario.duration
     if not (isinstance(limit, int | float) and math.isfinite(limit) and limit > 0):
         raise ValueError(f"time_limit must be a finite number of seconds > 0, got {limit!r}")
-    physics = Physics.from_model(dm_mujoco.wrapper.MjModel(build_model(config)))
+    physics = Physics.from_model(dm_mujoco.wrapper.MjModel(build_model(config, arm=arm)))
     goal = scenario.goal(np.zeros(1), *scenario.targets())
     cls = Tracking if task == "tracking" else Position
     # dm_control ends an episode after time_limit / control_timestep steps (rounded up);
@@ -281,7 +333,7 @@ def load(
     steps = max(1, round(limit * config.sample_rate_hz))
     return control.Environment(
         physics,
-        cls(config, goal, seed, scheduled),
+        cls(config, goal, seed, scheduled, arm),
         time_limit=(steps - 0.5) / config.sample_rate_hz,
         n_sub_steps=config.substeps,
     )
