@@ -299,3 +299,29 @@ def test_a_recording_of_another_arm_draws_every_link_and_channel(tmp_path):
         assert rows.get(f"/pulse/brake/{passive}") == n
         assert rows.get(f"/pulse/phase/{passive}/now") == n
     assert rows.get("/pulse/events", 0) > 0
+
+
+def test_per_link_factors_and_per_joint_friction_on_any_arm():
+    from twin.plant.mjcf import build_model
+    from twin.scenarios.parameters import check, setup
+
+    arm = load_arm("planar-3r")
+    run = setup(twin.PlantConfig(), {"link3.mass_scale": 2.0, "elbow.friction_coulomb": 0.3}, 0)
+    assert run.config.link_scales == (("link3.mass_scale", 2.0),)
+    model, nominal = build_model(run.config, arm=arm), build_model(arm=arm)
+    assert model.body("link3").mass[0] == 2.0 * nominal.body("link3").mass[0]
+    dof = model.joint("elbow").dofadr[0]
+    assert model.dof_frictionloss[dof] == 0.3 and nominal.dof_frictionloss[dof] == 0.5
+    assert model.dof_frictionloss[model.joint("shoulder").dofadr[0]] == 0.5  # the others'
+    # the paper's names are aliases of links 1 and 2's: the same model, to the bit
+    a = build_model(twin.PlantConfig(m2_scale=1.3, lc1_scale=0.9))
+    b = build_model(twin.PlantConfig(link_scales=(("link1.com_scale", 0.9),
+                                                  ("link2.mass_scale", 1.3))))  # fmt: skip
+    assert np.array_equal(a.body_mass, b.body_mass) and np.array_equal(a.body_ipos, b.body_ipos)
+    for name, value, message in (
+        ("link0.mass_scale", 1.0, "unknown parameter"),
+        ("link2.mass_scale", 0.0, "must be finite and > 0"),
+        ("elbow.friction_viscous", -1.0, "must be finite and >= 0"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            check(name, value)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from typing import Any
 
 from twin.plant.arm import Joint, paper_arm
@@ -60,6 +61,19 @@ JOINT_FIELDS = (
 BRAKE_RELOCK_RATE = 0.25
 #: Factors on the links' inertials (model inaccuracies; 1: Table 1).
 SCALES = ("m1_scale", "m2_scale", "I1_scale", "I2_scale", "lc1_scale", "lc2_scale")
+#: Any arm's per-link factors (``link<i>.<kind>_scale``, i from 1; the paper's names above
+#: are aliases of links 1 and 2's) and per-joint friction (``<joint>.friction_coulomb``,
+#: ``<joint>.friction_viscous``; the bare names set every motor joint's).
+LINK_SCALE = re.compile(r"link([1-9][0-9]*)\.(mass|inertia|com)_scale")
+JOINT_FRICTION = re.compile(r"([A-Za-z][A-Za-z0-9_-]*)\.(friction_coulomb|friction_viscous)")
+_ALIAS = {"mass": "m", "inertia": "I", "com": "lc"}
+
+
+def per_part(name: str) -> bool:
+    """Whether ``name`` is a per-link factor or a per-joint friction (dotted)."""
+    return bool(LINK_SCALE.fullmatch(name) or JOINT_FRICTION.fullmatch(name))
+
+
 #: Torque pulses (off by default): one per second per joint on average, Gaussian in time
 #: with a 20 ms standard deviation - a push by hand lasts some 50-100 ms (an assumption,
 #: docs/assumptions.md), in the manner of the double_pendulum benchmark's perturbations.
@@ -137,6 +151,12 @@ class PlantConfig:
             pulses arrive as a Poisson process on each joint, with a random sign.
         perturbation_rate: Mean pulses per second on each joint [1/s].
         perturbation_width: Standard deviation of a pulse's Gaussian shape in time [s].
+        link_scales: Any arm's per-link factors, ``(("link3.mass_scale", 1.2), ...)``
+            (:data:`LINK_SCALE`; kinds ``mass``, ``inertia`` about the centre of mass,
+            ``com`` its distance from the joint); ``m1_scale`` ... ``lc2_scale`` are links
+            1 and 2's (give one of the two names).
+        joint_friction: Any arm's per-motor-joint friction, ``(("wrist.friction_coulomb",
+            0.3), ...)`` [N m, N m s/rad] (:data:`JOINT_FRICTION`), over ``friction_*``.
 
     The delays, the overrun model, the factors, the torque response, the noises and the
     pulses are off by default (0 or 1) and act also with ``ideal=True`` (the ideal switch
@@ -187,8 +207,11 @@ class PlantConfig:
     perturbation_torque: float = 0.0
     perturbation_rate: float = PERTURBATION_RATE
     perturbation_width: float = PERTURBATION_WIDTH
+    link_scales: tuple[tuple[str, float], ...] = ()
+    joint_friction: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
+        self._check_parts()
         for name in ("substeps", "encoder_counts", "converter_bits"):
             value = getattr(self, name)
             if value is None and name != "substeps":
@@ -274,6 +297,45 @@ class PlantConfig:
             )
         if self.uncertainty_b >= 1.0:
             raise ValueError(f"PlantConfig.uncertainty_b must be < 1, got {self.uncertainty_b!r}")
+
+    def _check_parts(self) -> None:
+        """The per-link factors and per-joint frictions: names, values, no alias twice."""
+        for field, pattern, positive in (
+            ("link_scales", LINK_SCALE, True),
+            ("joint_friction", JOINT_FRICTION, False),
+        ):
+            items = getattr(self, field)
+            if not isinstance(items, tuple) or not all(
+                isinstance(x, tuple) and len(x) == 2 and isinstance(x[0], str) for x in items
+            ):
+                raise ValueError(f"PlantConfig.{field} must be ((NAME, VALUE), ...), got {items!r}")
+            names = [k for k, _ in items]
+            for key, value in items:
+                if not pattern.fullmatch(key):
+                    raise ValueError(f"PlantConfig.{field}: {key!r} is not {pattern.pattern}")
+                if names.count(key) > 1:
+                    raise ValueError(f"PlantConfig.{field}: {key} is given twice")
+                ok = not isinstance(value, bool) and isinstance(value, int | float)
+                if not ok or not math.isfinite(value) or value < 0 or (positive and value == 0):
+                    bound = "> 0" if positive else ">= 0"
+                    raise ValueError(f"parameter {key} must be finite and {bound}, got {value!r}")
+        for key, _ in self.link_scales:
+            i, kind = LINK_SCALE.fullmatch(key).groups()  # type: ignore[union-attr]
+            alias = f"{_ALIAS[kind]}{i}_scale"
+            if int(i) <= 2 and getattr(self, alias) != 1.0:
+                raise ValueError(f"give {alias} or {key}, not both (one is the other's name)")
+
+    def link_factor(self, i: int, kind: str) -> float:
+        """The factor on link ``i``'s (from 1) ``mass``, ``inertia`` or ``com``."""
+        value = dict(self.link_scales).get(f"link{i}.{kind}_scale")
+        if value is not None:
+            return float(value)
+        return getattr(self, f"{_ALIAS[kind]}{i}_scale") if i <= 2 else 1.0
+
+    def friction_of(self, joint: str, kind: str) -> float | None:
+        """A motor joint's ``friction_coulomb`` or ``friction_viscous`` (None: the arm's)."""
+        value = dict(self.joint_friction).get(f"{joint}.{kind}")
+        return getattr(self, kind) if value is None else float(value)
 
     # The effective switches: every consumer reads these, never the raw fields.
     @property

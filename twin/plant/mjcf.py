@@ -14,7 +14,7 @@ import warnings
 import mujoco
 import numpy as np
 
-from twin.plant.arm import Arm, paper_arm
+from twin.plant.arm import Arm, Joint, paper_arm
 from twin.plant.config import PlantConfig
 from twin.plant.generate import arm_spec
 from twin.plant.params import ArmParams, combine_link
@@ -187,9 +187,10 @@ def build_model(
     arm = arm or paper_arm()
     spec = arm_spec(arm)
     spec.option.timestep = config.timestep
+    _check_parts(config, arm)
     for joint in arm.joints:
-        _override_joint(spec.joint(joint.name), joint.is_motor, config, joint_limits)
-    _scale_links(spec, config)
+        _override_joint(spec.joint(joint.name), joint, config, joint_limits)
+    _scale_links(spec, config, arm.n)
     payload = spec.body("payload")
     if config.payload_distance is not None:
         payload.pos = [config.payload_distance, 0.0, payload.pos[2]]
@@ -213,22 +214,44 @@ def build_model(
     return model
 
 
+def _check_parts(config: PlantConfig, arm: Arm) -> None:
+    """The config's per-link factors and per-joint frictions name links and motors of ``arm``.
+
+    Raises:
+        ValueError: ``parameter link4.mass_scale: arm 'paper' has links 1..2`` (one line).
+    """
+    for key, _ in config.link_scales:
+        i = int(key.split(".")[0].removeprefix("link"))
+        if i > arm.n:
+            raise ValueError(f"parameter {key}: arm {arm.name!r} has links 1..{arm.n}")
+    motors = [arm.names[i] for i in arm.motor_index]
+    for key, _ in config.joint_friction:
+        joint = key.split(".")[0]
+        if joint not in motors:
+            raise ValueError(
+                f"parameter {key}: arm {arm.name!r} has no motor joint {joint!r} "
+                f"(its motors: {', '.join(motors)}; a passive joint has no drive friction)"
+            )
+
+
 def _override_joint(
-    hinge: mujoco.MjsJoint, motor: bool, config: PlantConfig, joint_limits: bool
+    hinge: mujoco.MjsJoint, joint: Joint, config: PlantConfig, joint_limits: bool
 ) -> None:
     """The config's changes to one joint: stops off, a motor joint's friction."""
     if not joint_limits:
         hinge.limited = mujoco.mjtLimited.mjLIMITED_FALSE
-    if not motor:
+    if not joint.is_motor:
         return
     if not config.use_friction:
         hinge.damping = [0.0, 0.0, 0.0]  # MuJoCo 4: damping is a polynomial (linear, ...)
         hinge.frictionloss = 0.0
     else:
-        if config.friction_viscous is not None:
-            hinge.damping = [config.friction_viscous, 0.0, 0.0]
-        if config.friction_coulomb is not None:
-            hinge.frictionloss = config.friction_coulomb
+        viscous = config.friction_of(joint.name, "friction_viscous")
+        coulomb = config.friction_of(joint.name, "friction_coulomb")
+        if viscous is not None:
+            hinge.damping = [viscous, 0.0, 0.0]
+        if coulomb is not None:
+            hinge.frictionloss = coulomb
 
 
 def shoulder_friction(config: PlantConfig | None = None) -> tuple[float, float]:
@@ -245,10 +268,11 @@ def shoulder_friction(config: PlantConfig | None = None) -> tuple[float, float]:
     return float(model.dof_damping[dof]), float(model.dof_frictionloss[dof])
 
 
-def _scale_links(spec: mujoco.MjSpec, config: PlantConfig) -> None:
-    """Applies the config's factors on link 1's and link 2's mass, inertia and lc."""
-    for n, name in ((1, "link1"), (2, "link2")):
-        m, i, lc = (getattr(config, f"{p}{n}_scale") for p in ("m", "I", "lc"))
+def _scale_links(spec: mujoco.MjSpec, config: PlantConfig, n_links: int) -> None:
+    """Applies the config's factors on each link's mass, inertia and centre-of-mass distance."""
+    for n in range(1, n_links + 1):
+        name = f"link{n}"
+        m, i, lc = (config.link_factor(n, kind) for kind in ("mass", "inertia", "com"))
         if (m, i, lc) == (1.0, 1.0, 1.0):
             continue
         body = spec.body(name)

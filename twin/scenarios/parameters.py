@@ -20,11 +20,14 @@ import numpy as np
 
 from twin.plant.config import (
     DELAYS,
+    JOINT_FRICTION,
+    LINK_SCALE,
     MAX_DELAY_SAMPLES,
     MAX_ENCODER_COUNTS,
     RATED_TORQUE,
     SAMPLE_RATE_HZ,
     PlantConfig,
+    per_part,
 )
 from twin.plant.nominal import NOMINAL
 from twin.rig.faults import SYNTAX, Fault, as_faults, parse_fault
@@ -145,6 +148,12 @@ def check(name: str, value: Any) -> None:
     Raises:
         ValueError: Unknown name or a value outside its domain (one line).
     """
+    if per_part(name):  # link<i>.mass_scale, <joint>.friction_coulomb: any arm's parts
+        try:
+            PlantConfig(**parts({name: value}))
+        except ValueError as err:
+            raise ValueError(str(err) if name in str(err) else f"parameter {name}: {err}") from None
+        return
     if is_ctrl(name):
         key = name[len(CTRL_PREFIX) :]
         if not key.isidentifier():
@@ -160,7 +169,10 @@ def check(name: str, value: Any) -> None:
     if name not in PARAMETERS:
         hint = f" (a controller keyword: ctrl.{name}?)" if name.isidentifier() else ""
         allowed = ", ".join(PARAMETERS)
-        raise ValueError(f"unknown parameter {name!r}{hint}; allowed: {allowed}, ctrl.NAME")
+        raise ValueError(
+            f"unknown parameter {name!r}{hint}; allowed: {allowed}, ctrl.NAME, "
+            "link<i>.{mass,inertia,com}_scale, <joint>.friction_{coulomb,viscous}"
+        )
     group, low, high, _ = PARAMETERS[name]
     if name in TEXT:
         if not isinstance(value, str):
@@ -255,7 +267,7 @@ def setup(
     """
     for name, value in values.items():
         check(name, value)
-    plant = plant_only(values)
+    plant = plant_only(values) | parts(values, base)
     state = tuple(float(values.get(k, x)) for k, x in zip(STATE, initial_state, strict=True))
     return RunSetup(
         config=base.replace(**plant) if plant else base,
@@ -264,6 +276,20 @@ def setup(
         ctrl={k[len(CTRL_PREFIX) :]: v for k, v in values.items() if is_ctrl(k)},
         faults=run_faults(faults, values),
     )
+
+
+def parts(values: Mapping[str, Any], base: PlantConfig | None = None) -> dict[str, Any]:
+    """The per-link factors and per-joint frictions among ``values`` as PlantConfig fields.
+
+    Over ``base``'s own, each sorted by name; {} when there are none.
+    """
+    out: dict[str, Any] = {}
+    for field, pattern in (("link_scales", LINK_SCALE), ("joint_friction", JOINT_FRICTION)):
+        given = {k: v for k, v in values.items() if pattern.fullmatch(k)}
+        if given:
+            mine = dict(getattr(base, field)) if base is not None else {}
+            out[field] = tuple(sorted((mine | given).items()))
+    return out
 
 
 def plant_only(values: Mapping[str, Any]) -> dict[str, Any]:

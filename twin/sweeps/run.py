@@ -29,6 +29,7 @@ import numpy as np
 
 from twin.fileio import atomic_write, describe, write_json
 from twin.plant.arm import two_link
+from twin.plant.config import per_part
 from twin.scenarios.controllers import ControllerSpec, parse_controller
 from twin.scenarios.parameters import PARAMETERS, is_ctrl
 from twin.scenarios.registry import Scenario, get_scenario
@@ -330,7 +331,7 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
     keep = {"variant", "controller", "failed", "reason", *SUMMARY_METRICS, *PARAMETERS}
     with path.open() as fh:
         return [
-            {k: v for k, v in json.loads(line).items() if k in keep or is_ctrl(k)}
+            {k: v for k, v in json.loads(line).items() if k in keep or is_ctrl(k) or per_part(k)}
             for line in fh
             if line
         ]
