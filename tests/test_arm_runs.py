@@ -325,3 +325,20 @@ def test_per_link_factors_and_per_joint_friction_on_any_arm():
     ):
         with pytest.raises(ValueError, match=message):
             check(name, value)
+
+
+def test_noises_draw_one_number_per_motor_and_passive_joint():
+    from twin.scenarios.runs import run_scenario
+
+    arm = load_arm("planar-4r")  # two motors, two passive joints
+    values = {"torque_noise_std": 0.5, "elbow_rate_noise_std": 0.2}
+    noisy = run_scenario("coupling", duration=0.3, arm=arm, values=values).runs["pulse"]
+    clean = run_scenario("coupling", duration=0.3, arm=arm).runs["pulse"]
+    a, b = noisy.result.log.arrays, clean.result.log.arrays
+    for motor in ("shoulder", "wrist"):
+        assert not np.array_equal(a[f"u_applied_{motor}"], b[f"u_applied_{motor}"])
+    # independent draws: the two motors' noises differ (the pulse is the same on both)
+    diff = [a[f"u_applied_{m}"] - b[f"u_applied_{m}"] for m in ("shoulder", "wrist")]
+    assert not np.array_equal(diff[0], diff[1])
+    for joint in ("elbow", "hand"):  # each passive joint's rate estimate is noisy
+        assert not np.array_equal(a[f"{joint}d_meas"][:10], b[f"{joint}d_meas"][:10])

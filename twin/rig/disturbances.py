@@ -48,7 +48,9 @@ def effect_generators(seed: int | None) -> Generators:
 class _Blocks:
     """Gaussian numbers of standard deviation ``std`` per variant, one simulated second at a time.
 
-    The scale is applied once per block when the numbers are drawn (not per sample).
+    ``width`` numbers per variant and sample (one per motor or joint), drawn in that order
+    within a sample; with one, the numbers are one draw of the whole run.  The scale is
+    applied once per block when the numbers are drawn (not per sample).
     """
 
     def __init__(
@@ -56,19 +58,22 @@ class _Blocks:
         std: Array,
         rngs: Sequence[np.random.Generator],
         rate: float,
+        width: int = 1,
     ) -> None:
         self.std, self.rngs = std, rngs
         self.active = np.flatnonzero(std > 0)
         self.block = max(1, round(rate))
-        self.table = np.zeros((self.block, std.size))
+        self.table = np.zeros((self.block, width, std.size))
 
     def row(self, k: int) -> Array:
-        """The (B,) numbers of sample k (zero for inactive variants)."""
+        """The (width, B) numbers of sample k (zero for inactive variants)."""
         j = k % self.block
         if j == 0:
+            width = self.table.shape[1]
             for i in self.active:  # once per simulated second
-                self.table[:, i] = self.rngs[i].standard_normal(self.block)
-                self.table[:, i] *= self.std[i]
+                draw = self.rngs[i].standard_normal(self.block * width)
+                self.table[:, :, i] = draw.reshape(self.block, width)
+                self.table[:, :, i] *= self.std[i]
         return self.table[j]
 
 
@@ -90,8 +95,8 @@ class MotorResponse:
         self.prev = np.zeros(np.shape(torque_max))
         self.lagged = bool((self.k != 1.0).any())
         noisy = bool((self.std > 0).any())
-        rate = configs[0].sample_rate_hz
-        self.noise = _Blocks(self.std, [g[0] for g in rngs], rate) if noisy else None
+        rate, motors = configs[0].sample_rate_hz, self.prev.shape[0]
+        self.noise = _Blocks(self.std, [g[0] for g in rngs], rate, motors) if noisy else None
 
     @staticmethod
     def needed(configs: Sequence[PlantConfig]) -> bool:
@@ -101,8 +106,7 @@ class MotorResponse:
     def apply(self, k: int, u: Array) -> None:
         """Turns the (r, B) D/A torques [N m] of sample k into the motors', in place.
 
-        The noise (one draw per variant and sample) is for one motor: an arm with several
-        refuses it (``twin.rig.io``).
+        The noise is one draw per motor, variant and sample, the motors' in joint order.
         """
         if self.lagged:
             u -= self.prev
@@ -116,20 +120,31 @@ class MotorResponse:
 
 
 class RateNoise:
-    """Gaussian noise on the elbow-rate estimate [rad/s], for B variants."""
+    """Gaussian noise on the passive joints' rate estimates [rad/s], for B variants.
 
-    def __init__(self, configs: Sequence[PlantConfig], rngs: Sequence[Generators]) -> None:
+    Args:
+        configs: B plant configs (``elbow_rate_noise_std``: every passive joint's).
+        rngs: B variants' :func:`effect_generators`.
+        rows: The measurement rows of the passive joints' rates (one draw each per sample,
+            in joint order; the paper's arm: the elbow's).
+    """
+
+    def __init__(
+        self, configs: Sequence[PlantConfig], rngs: Sequence[Generators], rows: Sequence[int]
+    ) -> None:
         std = np.array([c.elbow_rate_noise_std for c in configs])
-        self.noise = _Blocks(std, [g[1] for g in rngs], configs[0].sample_rate_hz)
+        self.rows = np.asarray(rows, dtype=np.intp)
+        rate = configs[0].sample_rate_hz
+        self.noise = _Blocks(std, [g[1] for g in rngs], rate, len(self.rows))
 
     @staticmethod
     def needed(configs: Sequence[PlantConfig]) -> bool:
         """Whether any variant has elbow-rate noise."""
         return any(c.elbow_rate_noise_std > 0 for c in configs)
 
-    def apply(self, k: int, rate: Array) -> None:
-        """Adds sample k's noise to the (B,) elbow-rate estimates, in place."""
-        rate += self.noise.row(k)
+    def apply(self, k: int, meas: Array) -> None:
+        """Adds sample k's noise to the passive joints' rate rows of ``meas`` (2n, B)."""
+        meas[self.rows] += self.noise.row(k)
 
 
 class TorquePulses:

@@ -153,7 +153,8 @@ class RigIO:
         self.motor = (
             MotorResponse(configs, torque_max, rngs) if MotorResponse.needed(configs) else None
         )
-        self.rate_noise = RateNoise(configs, rngs) if RateNoise.needed(configs) else None
+        rows = [self.arm.n + i for i in self.arm.passive_index]
+        self.rate_noise = RateNoise(configs, rngs, rows) if RateNoise.needed(configs) else None
         pulses = TorquePulses.needed(configs)
         self.pulses = TorquePulses(configs, rngs, self.arm.n) if pulses else None
         self._qfrc_t = self.v.qfrc_applied.T  # (nv, B)
@@ -257,8 +258,8 @@ class RigIO:
             true[: self.arm.n] = self.v.qpos[:, self._pos_idx].T
             true[self.arm.n :] = self.v.qvel[:, self._vel_idx].T
         self.sensors.read(k, true, self.frame.meas)
-        if self.rate_noise is not None:  # the first passive joint's rate (one on the arm)
-            self.rate_noise.apply(k, self.frame.meas[self.arm.n + self.h.q_index])
+        if self.rate_noise is not None:  # every passive joint's rate estimate
+            self.rate_noise.apply(k, self.frame.meas)
         if self.sensor_delay is not None:
             self.sensor_delay(k, self.frame.meas, self.frame.meas)
 
@@ -332,12 +333,6 @@ class RigIO:
 #: The options written for the paper's two-link arm: (field, is it on, what it needs).
 TWO_LINK_OPTIONS = (
     ("uncertainty", lambda c: c.uncertainty, "the Sec IV disturbance of eqs. (41)-(42)"),
-    ("torque_noise_std", lambda c: c.torque_noise_std > 0, "one motor's torque noise"),
-    (
-        "elbow_rate_noise_std",
-        lambda c: c.elbow_rate_noise_std > 0,
-        "one passive joint's rate noise",
-    ),
 )
 
 
@@ -352,8 +347,6 @@ def _refuse_two_link_options(configs: Sequence[PlantConfig], arm: Arm) -> None:
     where = f"arm {arm.name!r} (n = {arm.n}, r = {arm.r}, {len(arm.brake_index)} brakes)"
     for field, on, what in TWO_LINK_OPTIONS:
         if any(on(c) for c in configs):
-            if field == "elbow_rate_noise_std" and len(arm.passive_index) == 1:
-                continue
             raise ValueError(f"{where}: {field}: {what} is modelled on two-link arms only")
 
 
