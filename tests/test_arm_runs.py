@@ -203,14 +203,23 @@ def test_the_docs_any_arm_controller_runs_on_planar_3r():
         assert abs(r.log.arrays[s][-1]) < 0.1
 
 
-def test_calibrate_refuses_a_log_of_another_arm_in_one_line(tmp_path, capsys):
-    path = tmp_path / "3r.csv"
-    assert main(["export-log", "coupling", "--arm", "planar-3r", "--duration", "0.2",
-                 "--out", str(path)]) == 0  # fmt: skip
-    capsys.readouterr()
-    assert main(["calibrate", str(path), "--fit", "payload_mass"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "written for two-link arms" in err[0], err
+def test_calibrate_fits_a_log_of_another_arm(tmp_path, capsys):
+    """planar-3r's coupling with 0.3 kg and 0.6 N m on both drives: the fit finds them from
+    every joint's encoder and both tachometers (measured: 0.3057 kg, 0.5995 N m)."""
+    path, js = tmp_path / "3r.csv", tmp_path / "c.json"
+    argv = ["export-log", "coupling", "--arm", "planar-3r", "--duration", "1.0", "--set",
+            "payload_mass=0.3", "--set", "friction_coulomb=0.6", "--out", str(path)]  # fmt: skip
+    assert main(argv) == 0
+    assert main(["calibrate", str(path), "--fit", "payload_mass,friction_coulomb",
+                 "--json", str(js)]) == 0  # fmt: skip
+    body = json.loads(js.read_text())
+    fitted = body["parameters"]
+    # the paper arm's goals (docs/calibration.md): payload within 5 %, Coulomb within 10 %
+    assert fitted["payload_mass"]["value"] == pytest.approx(0.3, rel=0.05)
+    assert fitted["friction_coulomb"]["value"] == pytest.approx(0.6, rel=0.10)
+    assert set(body["after"]) == {"enc_shoulder", "enc_elbow", "enc_wrist", "tach_shoulder",
+                                  "tach_elbow"}  # fmt: skip
+    assert body["logs"][0]["arm"]["name"] == "planar-3r"
 
 
 def test_faults_act_on_the_joints_the_arm_names(tmp_path):

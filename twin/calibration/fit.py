@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,8 +31,9 @@ from numpy.typing import NDArray
 from twin.calibration.replay import replay_batch
 from twin.plant.config import JOINT_FIELDS, SAMPLE_RATE_HZ, TACH_RESOLUTION, PlantConfig
 from twin.plant.mjcf import shoulder_friction
-from twin.rig.logs import RigLog, format_constants
+from twin.rig.logs import RigLog
 from twin.sim.engine import variant_result
+from twin.sim.export import units
 
 Array = NDArray[np.float64]
 
@@ -91,107 +92,111 @@ def current_value(config: PlantConfig, name: str) -> float:
 
 @dataclasses.dataclass(frozen=True)
 class Target:
-    """One log's data for the residual (the first ``n`` samples).
+    """One log's data for the residual (the first ``n`` samples), for any arm.
 
     Attributes:
         log: The rig log cut to ``n`` samples.
         config: The plant before calibration.
-        state: Start state (z, q, zd, qd).
-        enc_active, enc_passive: Rig counts + 0.5 (the middle of the interval), (n,).
-        tach: Rig tachometer counts, (n,); ``tach_ok`` the samples not clipped, (n,) bool.
+        state: Start state (2n,): angles, then rates (the paper's: z, q, zd, qd).
+        counts: Each compared channel's rig counts, in the residual's order (every
+            ``enc_<joint>`` + 0.5, the middle of the interval; then every ``tach_<motor>``),
+            (n,) each.
+        ok: Per tachometer channel, the samples not clipped, (n,) bool.
     """
 
     log: RigLog
     config: PlantConfig
-    state: tuple[float, float, float, float]
-    enc_active: Array
-    enc_passive: Array
-    tach: Array
-    tach_ok: NDArray[np.bool_]
+    state: tuple[float, ...]
+    counts: dict[str, Array]
+    ok: dict[str, NDArray[np.bool_]]
+
+    @property
+    def size(self) -> int:
+        """The residual's length for this log."""
+        return sum(
+            int(self.ok[k].sum()) if k in self.ok else len(v) for k, v in self.counts.items()
+        )
 
 
 def target(log: RigLog, config: PlantConfig, state: Sequence[float], n: int) -> Target:
     """The residual's data of the first ``n`` samples of ``log``."""
-    c = format_constants()
     part = log.head(n)
-    tach = part.tach.astype(float)
-    return Target(
-        log=part,
-        config=config,
-        state=tuple(float(s) for s in state),  # type: ignore[arg-type]
-        enc_active=part.enc_active + 0.5,
-        enc_passive=part.enc_passive + 0.5,
-        tach=tach,
-        tach_ok=(tach > c["code_min"]) & (tach < c["code_max"]),
-    )
+    unit = units(log.arm)
+    counts: dict[str, Array] = {}
+    ok: dict[str, NDArray[np.bool_]] = {}
+    for key, values in part.counts.items():
+        if key.startswith("enc_"):
+            counts[key] = values + 0.5
+    for key, values in part.counts.items():
+        if key.startswith("tach_"):
+            counts[key] = values.astype(float)
+            _, lo, hi = unit[key]
+            ok[key] = (counts[key] > lo) & (counts[key] < hi)
+    return Target(part, config, tuple(float(s) for s in state), counts, ok)
 
 
 @dataclasses.dataclass(frozen=True)
 class Motion:
-    """A replay's true motion, (n,) each: angles from the start [rad] and shoulder rate."""
+    """A replay's true motion, (n,) each, by channel name.
 
-    z: Array
-    q: Array
-    zd: Array
+    ``enc_<joint>``: the joint's angle from the start [rad]; ``tach_<motor>``: the motor
+    joint's rate [rad/s].
+    """
+
+    values: dict[str, Array]
 
 
 def replay_motions(t: Target, configs: Sequence[PlantConfig]) -> list[Motion]:
     """Replays ``t.log`` on each config (one batch); a failed run holds its last value."""
-    batch = replay_batch(t.log, configs, t.state, channels=("z", "q", "zd"))
+    arm = t.log.arm
+    source = {f"enc_{j}": s for j, s in zip(arm.names, arm.symbols, strict=True)}
+    source |= {f"tach_{arm.names[i]}": f"{arm.symbols[i]}d" for i in arm.motor_index}
+    source = {k: v for k, v in source.items() if k in t.counts}
+    batch = replay_batch(t.log, configs, t.state, channels=tuple(source.values()))
     out = []
     n = len(t.log.t)
     for i in range(len(configs)):
         log = variant_result(batch, i).log
-        rows = []
-        for x in (log.z, log.q, log.zd):
-            x = np.array(x[:n], dtype=float)
+        values = {}
+        for key, channel in source.items():
+            x = np.array(log.arrays[channel][: log.length][:n], dtype=float)
             bad = ~np.isfinite(x)
             if bad.any():  # a failed replay: hold the last finite value (a large residual)
                 k = int(np.argmax(bad))
                 x[k:] = x[k - 1] if k > 0 else 0.0
             if len(x) < n:
                 x = np.concatenate([x, np.full(n - len(x), x[-1])])
-            rows.append(x)
-        out.append(Motion(rows[0] - rows[0][0], rows[1] - rows[1][0], rows[2]))
+            values[key] = x - x[0] if key.startswith("enc_") else x
+        out.append(Motion(values))
     return out
 
 
-@dataclasses.dataclass(frozen=True)
-class Weights:
+def weights(targets: Sequence[Target]) -> dict[str, float]:
     """Per channel: 1 / (pooled rig range x sqrt(pooled sample count)); 0 drops it."""
-
-    enc_active: float
-    enc_passive: float
-    tach: float
-
-
-def weights(targets: Sequence[Target]) -> Weights:
-    """The channel weights of :class:`Weights` over all targets (a constant channel: 0)."""
 
     def one(values: list[Array]) -> float:
         x = np.concatenate(values)
         span = float(np.ptp(x)) if x.size else 0.0
         return 0.0 if span == 0 or x.size == 0 else 1.0 / (span * math.sqrt(x.size))
 
-    return Weights(
-        one([t.enc_active for t in targets]),
-        one([t.enc_passive for t in targets]),
-        one([t.tach[t.tach_ok] for t in targets]),
-    )
+    return {
+        key: one([t.counts[key][t.ok[key]] if key in t.ok else t.counts[key] for t in targets])
+        for key in targets[0].counts
+    }
 
 
-def residual_of(t: Target, m: Motion, w: Weights, scale: float, bias: float) -> Array:
-    """The weighted residual of one log's replay (see the module docstring), (3n',)."""
-    c = format_constants()
-    res, tres = c["encoder_resolution"], c["tach_resolution"]
-    tach = (scale * m.zd[t.tach_ok] + bias) / tres - t.tach[t.tach_ok]
-    return np.concatenate(
-        [
-            w.enc_active * (m.z / res - t.enc_active),
-            w.enc_passive * (m.q / res - t.enc_passive),
-            w.tach * tach,
-        ]
-    )
+def residual_of(t: Target, m: Motion, w: Mapping[str, float], scale: float, bias: float) -> Array:
+    """The weighted residual of one log's replay (see the module docstring), (size,)."""
+    unit = units(t.log.arm)
+    parts = []
+    for key, rig in t.counts.items():
+        res = unit[key][0]
+        if key in t.ok:  # a tachometer: its gain and offset before the A/D
+            keep = t.ok[key]
+            parts.append(w[key] * ((scale * m.values[key][keep] + bias) / res - rig[keep]))
+        else:
+            parts.append(w[key] * (m.values[key] / res - rig))
+    return np.concatenate(parts)
 
 
 Progress = Callable[[str], None]
@@ -260,7 +265,7 @@ class Problem:
         jac = np.zeros((len(r), len(x)))
         row = 0
         for t in self.targets:
-            size = 2 * len(t.log.t) + int(t.tach_ok.sum())
+            size = t.size
             base = r[row : row + size]
             points = ([x] if sensor else []) + [x + steps[i] * np.eye(len(x))[i] for i in dyn]
             motions = replay_motions(t, [self._config(t, p) for p in points])
@@ -274,13 +279,19 @@ class Problem:
         return jac
 
     def _sensor_columns(self, t: Target, m: Motion, names: list[str], jac: Array) -> None:
-        """The exact columns of tach_scale and tach_bias (tach block only)."""
-        tres = format_constants()["tach_resolution"]
-        zd = m.zd[t.tach_ok]
-        start = 2 * len(t.log.t)
-        for name in names:
-            d = zd if name == "tach_scale" else np.ones_like(zd)
-            jac[start:, self.names.index(name)] = self.w.tach * d / tres
+        """The exact columns of tach_scale and tach_bias (the tachometers' blocks only)."""
+        unit = units(t.log.arm)
+        start = 0
+        for key, rig in t.counts.items():
+            if key not in t.ok:
+                start += len(rig)
+                continue
+            rate = m.values[key][t.ok[key]]
+            stop = start + len(rate)
+            for name in names:
+                d = rate if name == "tach_scale" else np.ones_like(rate)
+                jac[start:stop, self.names.index(name)] = self.w[key] * d / unit[key][0]
+            start = stop
 
 
 #: A parameter whose one step (FITTABLE) changes the residual's norm by less than this

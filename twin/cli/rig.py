@@ -206,13 +206,6 @@ def _prepare(args: argparse.Namespace, command: str) -> Prepared:
     """
     values = run_values(args)
     loaded = read_logs(args.logs, command, getattr(args, "arm", None))
-    arm = loaded[0].log.arm
-    if command == "calibrate" and not two_link(arm):
-        raise ValueError(
-            f"the logs are of {arm.name!r} (n = {arm.n}, r = {arm.r}): the fit's residual "
-            "is written for two-link arms (n = 2, one motor, one brake) so far; "
-            "twin replay compares them"
-        )
     if getattr(args, "rrd", None) is not None and not two_link(loaded[0].log.arm):
         raise ValueError(f"--rrd: the replay recording draws two-link arms only; the logs are "
                          f"of {loaded[0].log.arm.name!r}")  # fmt: skip
@@ -298,12 +291,13 @@ def _fit_names(text: str) -> list[str]:
 def _tails(replays: Sequence[Any], holdout: float) -> list[tuple[Any, Any]]:
     """(rig, twin) channels of each log's held-out end (the samples the fit did not see)."""
     from twin.calibration.fit import fit_length
-    from twin.rig.compare import COMPARED
+    from twin.rig.compare import channel_values, compared
 
     out = []
     for r in replays:
         k = fit_length(len(r.rig.t), holdout)
-        out.append(tuple({c: getattr(g, c)[k:] for c in COMPARED} for g in (r.rig, r.twin)))
+        names = compared(r.rig)
+        out.append(tuple({c: channel_values(g, c)[k:] for c in names} for g in (r.rig, r.twin)))
     return out  # type: ignore[return-value]
 
 

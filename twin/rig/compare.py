@@ -37,10 +37,12 @@ COMPARED = ("enc_active", "enc_passive", "tach")
 def compared(log: Channels) -> tuple[str, ...]:
     """A log's compared channels.
 
-    :data:`COMPARED` on a two-link arm of the paper's kind (and for a mapping), else every
-    ``enc_<joint>`` and ``tach_<motor>`` column.
+    :data:`COMPARED` on a two-link arm of the paper's kind, else every ``enc_<joint>`` and
+    ``tach_<motor>`` column; a mapping's own channels of either kind, in its order.
     """
-    if not isinstance(log, RigLog) or two_link(log.arm):
+    if not isinstance(log, RigLog):
+        return tuple(k for k in log if k in COMPARED or k.startswith(("enc_", "tach_")))
+    if two_link(log.arm):
         return COMPARED
     return tuple(k for k in log.counts if k.startswith(("enc_", "tach_")))
 
@@ -51,7 +53,7 @@ Channels = RigLog | Mapping[str, ArrayLike]
 Errors = dict[str, dict[str, float | None]]
 
 
-def _values(log: Channels, channel: str) -> np.ndarray:
+def channel_values(log: Channels, channel: str) -> np.ndarray:
     """One channel of a log as float64, (N,)."""
     if isinstance(log, RigLog):
         raw: Any = log.counts[channel] if channel in log.counts else getattr(log, channel)
@@ -62,7 +64,7 @@ def _values(log: Channels, channel: str) -> np.ndarray:
 
 def common_length(rig: Channels, twin: Channels) -> int:
     """Samples both logs have in every compared channel (the shorter log's length)."""
-    return min(len(_values(log, c)) for log in (rig, twin) for c in compared(rig))
+    return min(len(channel_values(log, c)) for log in (rig, twin) for c in compared(rig))
 
 
 def pooled_errors(pairs: Sequence[tuple[Channels, Channels]]) -> Errors:
@@ -87,8 +89,8 @@ def pooled_errors(pairs: Sequence[tuple[Channels, Channels]]) -> Errors:
         for (rig, twin), n in zip(pairs, lengths, strict=True):
             if n == 0:
                 continue
-            r = _values(rig, channel)[:n]
-            d = _values(twin, channel)[:n] - r
+            r = channel_values(rig, channel)[:n]
+            d = channel_values(twin, channel)[:n] - r
             count += n
             square += float(np.dot(d, d))
             largest = max(largest, float(np.max(np.abs(d))))

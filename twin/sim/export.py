@@ -6,6 +6,8 @@ and the writer) is the rig's, ``twin.rig.logs``.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from twin.plant.arm import Arm
@@ -65,12 +67,15 @@ def log_from_run(result: SimResult) -> RigLog:
     )
 
 
+@functools.lru_cache(maxsize=16)
 def units(arm: Arm) -> dict[str, tuple[float, float, float]]:
     """Each column's (SI value per count, lowest count, highest count), the description's.
 
     ``dac_<motor>``: N m per code (the rated torque over half the codes); ``enc_<joint>``:
     rad per count (2 pi / encoder_counts; no bounds: +-inf); ``tach_<motor>``: rad/s per
-    count.  On the paper's arm these are :func:`twin.rig.logs.format_constants`'.
+    count.  On the paper's arm these are :func:`twin.rig.logs.format_constants`'.  Computed
+    once per arm (a model build; the calibration's residual reads them at every
+    evaluation): do not change the dict returned.
     """
     from twin.plant.mjcf import build_model, resolve
 
