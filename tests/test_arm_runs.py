@@ -351,3 +351,55 @@ def test_noises_draw_one_number_per_motor_and_passive_joint():
     assert not np.array_equal(diff[0], diff[1])
     for joint in ("elbow", "hand"):  # each passive joint's rate estimate is noisy
         assert not np.array_equal(a[f"{joint}d_meas"][:10], b[f"{joint}d_meas"][:10])
+
+
+@pytest.mark.parametrize("arm_name", ["planar-3r", "planar-4r"])
+def test_the_sec_iv_disturbance_on_any_arm_is_eqs_41_42_on_eq_10(arm_name):
+    """The motors' tau_d makes MuJoCo's q'' = (1 + a_f s) f + (1 + a_b s) b u at random
+    states (q = [q_act; q_pas], eq. (10) from twin.plant.chain)."""
+    import mujoco
+
+    from twin.plant import chain
+    from twin.plant.mjcf import build_model, resolve
+    from twin.rig.uncertainty import ChainDisturbance
+
+    arm = load_arm(arm_name)
+    cfg = twin.ideal_config(uncertainty=True, payload_mass=0.2)  # no friction: eq. (1)
+    model = build_model(cfg, arm=arm)
+    h = resolve(model, arm)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(7)
+    dist = ChainDisturbance([cfg], arm, np.full((arm.r, 1), np.inf))
+    order = [list(arm.motor_index).index(i) for i in (*arm.steer_index, *arm.act_index)]
+    rows = [*arm.act_index, *arm.passive_index]  # q of eq. (10)
+    for _ in range(20):
+        theta, thetad = rng.uniform(-1.0, 1.0, arm.n), rng.uniform(-2.0, 2.0, arm.n)
+        u = rng.uniform(-5.0, 5.0, arm.r)  # motor torques at the joints, joint order
+        t = rng.uniform(0.0, 1.0)
+        tau = np.zeros((arm.r, 1))
+        dist.torque(t, np.concatenate([theta, thetad])[:, None], u[:, None],
+                    np.zeros((len(arm.brake_index), 1), bool), tau)  # fmt: skip
+        data.qpos[list(h.qpos)], data.qvel[list(h.dof)] = theta, thetad
+        data.ctrl[list(h.motors)] = u / np.array(h.gears)
+        data.qfrc_applied[:] = 0.0
+        data.qfrc_applied[[h.dof[i] for i in arm.motor_index]] = tau[:, 0]
+        mujoco.mj_forward(model, data)
+        f, b = chain.reduced(arm, theta, thetad, 0.2)
+        s = np.sin(2 * np.pi * cfg.uncertainty_hz * t)
+        want = (1 + cfg.uncertainty_f * s) * f + (1 + cfg.uncertainty_b * s) * (b @ u[order])
+        got = data.qacc[[h.dof[i] for i in rows]]
+        # chain and the generated model agree to 1e-9 relative (tests/test_chain.py)
+        np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-8)
+
+
+def test_the_disturbance_acts_while_the_brakes_are_released():
+    arm = load_arm("planar-3r")
+    cfg = twin.PlantConfig(uncertainty=True)
+    result = run_batch(controller=Pulse(arm.r), configs=[cfg], duration=1.0,
+                       initial_states=np.zeros((1, 6)), brake_engaged=np.zeros(1, bool),
+                       brake_schedule=((0.6, True),), seeds=[0], arm=arm)  # fmt: skip
+    log = variant_result(result, 0).log
+    tau = np.abs(np.column_stack([log.arrays["tau_dist_shoulder"], log.arrays["tau_dist_elbow"]]))
+    free, locked = ~log.arrays["brake"], log.arrays["brake"]
+    assert tau[free].max() > 0.1 and not tau[locked].any()
+    assert result.disturbance_capped[0] == 0  # far from H21's singular wrist angle

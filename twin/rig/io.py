@@ -41,7 +41,7 @@ from twin.rig.faults import Fault, FaultSchedule
 from twin.rig.frame import Event, Frame
 from twin.rig.sensors import Sensors
 from twin.rig.timing import DelayLine, Overruns
-from twin.rig.uncertainty import cap_torque, uncertainty_into
+from twin.rig.uncertainty import ChainDisturbance, cap_torque, uncertainty_into
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,7 +95,6 @@ class RigIO:
         arm: Arm | None = None,
     ) -> None:
         self.arm = arm = arm or paper_arm()
-        _refuse_two_link_options(configs, arm)
         self.h: Handles = resolve(models[0], arm)
         self.v, self.frame = views, frame
         self.rate = configs[0].sample_rate_hz
@@ -201,7 +200,15 @@ class RigIO:
         on = np.array([c.uncertainty for c in configs])
         self.any_uncertain = bool(on.any())
         self.disturbance_capped = np.zeros(len(configs), dtype=np.int64)
-        if self.any_uncertain:
+        self._chain: ChainDisturbance | None = None
+        if self.any_uncertain and not two_link(self.arm):  # eq. (10)'s f and b, any arm
+            tops = np.array([resolve(m, self.arm).torque_maxes for m in models]).T
+            caps = [c.uncertainty_cap for c in configs]
+            cap = np.where(np.array([x is None for x in caps]), tops,
+                           np.array([0.0 if x is None else x for x in caps]))  # fmt: skip
+            self._chain = ChainDisturbance(configs, self.arm, cap)
+            self._motor_dofs = np.array([self.h.dof[i] for i in self.arm.motor_index])
+        elif self.any_uncertain:
             self.plant = stack_params([arm_params(m) for m in models])
             self._arm = arm_rows(self.plant, len(configs))
             self._t = np.zeros(len(configs))
@@ -289,12 +296,23 @@ class RigIO:
         if self.pulses is not None:
             pulse = self.pulses.torques(self.k)
             self._qfrc_t[self._vel_idx] = pulse
-            if self.any_uncertain:
+            if self._chain is not None:
+                self._qfrc_t[self._motor_dofs] += fr.tau_dist
+            elif self.any_uncertain:
                 np.add(fr.tau_dist[0], pulse[0], out=self._qfrc)
 
     def _disturbance(self, t: float) -> None:
         """The Sec IV torque at time ``t`` [s] into the frame and ``qfrc_applied``."""
         fr = self.frame
+        if self._chain is not None:
+            bad = self._chain.torque(t, fr.true, fr.u_applied, self.brake.engaged, fr.tau_dist)
+            if bad.any():  # singular b, or beyond a motor's cap: clipped and counted
+                fr.tau_dist[~np.isfinite(fr.tau_dist)] = 0.0
+                over = np.abs(fr.tau_dist) > self._chain.cap
+                self.disturbance_capped += over.any(axis=0)
+                np.clip(fr.tau_dist, -self._chain.cap, self._chain.cap, out=fr.tau_dist)
+            self._qfrc_t[self._motor_dofs] = fr.tau_dist
+            return
         self._t.fill(t)
         tau = fr.tau_dist[0]
         if not uncertainty_into(self._arm, self._t, self.omega, self._amp, self._dist_state,
@@ -328,26 +346,6 @@ class RigIO:
         Each brake checks its rating and its slip (``twin.rig.brake.Brake.after_period``).
         """
         self.brake.after_period(t, self.frame.brake_torque)
-
-
-#: The options written for the paper's two-link arm: (field, is it on, what it needs).
-TWO_LINK_OPTIONS = (
-    ("uncertainty", lambda c: c.uncertainty, "the Sec IV disturbance of eqs. (41)-(42)"),
-)
-
-
-def _refuse_two_link_options(configs: Sequence[PlantConfig], arm: Arm) -> None:
-    """One line for an option that exists for the paper's two-link arm only (so far).
-
-    Raises:
-        ValueError: ``arm 'NAME' (n = .., r = ..): FIELD needs ...``.
-    """
-    if two_link(arm):
-        return
-    where = f"arm {arm.name!r} (n = {arm.n}, r = {arm.r}, {len(arm.brake_index)} brakes)"
-    for field, on, what in TWO_LINK_OPTIONS:
-        if any(on(c) for c in configs):
-            raise ValueError(f"{where}: {field}: {what} is modelled on two-link arms only")
 
 
 def sensor_delays(configs: Sequence[PlantConfig], arm: Arm, tach_rows: np.ndarray) -> np.ndarray:

@@ -22,12 +22,17 @@ envelope (eq. (45) for 4 s) abs(tau_d) stays below 2 N m and the cap never binds
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twin.kernel import kernel
+from twin.plant import chain
+from twin.plant.arm import Arm
+from twin.plant.config import SCALES, PlantConfig
 from twin.plant.dynamics import flat_inputs, reduced, torque_per_b1
 from twin.plant.params import ArmParams
 
@@ -144,3 +149,102 @@ def uncertain_reduced(
     f, b = reduced(p, q, zd, qd)
     s = np.sin(2.0 * np.pi * freq_hz * np.asarray(t))
     return (1.0 + amp_f * s) * f, (1.0 + amp_b * s) * b
+
+
+def plant_arm(arm: Arm, config: PlantConfig) -> Arm:
+    """The description with the config's link factors applied: the true plant's links.
+
+    The factors scale a link's mass, its inertia about its centre of mass and the centre's
+    distance from the joint, as ``twin.plant.mjcf.build_model`` scales the MJCF's bodies
+    (tip masses and the payload are bodies of their own, unscaled).
+    """
+    links = tuple(
+        dataclasses.replace(
+            link,
+            mass=link.mass * config.link_factor(i + 1, "mass"),
+            inertia=link.inertia * config.link_factor(i + 1, "inertia"),
+            com=link.com * config.link_factor(i + 1, "com"),
+        )
+        for i, link in enumerate(arm.links)
+    )
+    return dataclasses.replace(arm, links=links)
+
+
+class ChainDisturbance:
+    """The Sec IV uncertainty on any arm: eqs. (41)-(42) on the reduced dynamics of eq. (10).
+
+    With the passive joints free, q'' = f + b u (``twin.plant.chain.reduced``: q = [q_act;
+    q_pas], u the motors' torques in eq. (2)'s order [z; q_act], b r x r).  The paper's
+    uncertain plant q'' = (1 + a_f sin w t) f + (1 + a_b sin w t) b u is matched to the
+    input, so the motors' extra torque
+
+        tau_d = sin(w t) (a_b u + a_f b^-1 f)
+
+    gives it exactly: f + b (u + tau_d).  On the paper's arm (r = 1, b = 1 / H~) this is the
+    two-link formula of :func:`uncertainty_into`.  It acts only while every brake is
+    released (f and b describe the free passive joints).  Where b is singular (H21 singular:
+    the passive joints cannot be steered in some direction) b^-1 f is unbounded; each
+    motor's tau_d is capped at its bound and the capped samples counted, as on the paper's
+    arm.  f and b are the true plant's (payload and link factors included, numpy per
+    sample: this arm-general path is not a compiled kernel).
+
+    Args:
+        configs: B plant configs (``uncertainty_f``, ``uncertainty_b``, ``uncertainty_hz``,
+            the payload, the link factors).
+        arm: The description.
+        cap: (r, B) bounds on each motor's |tau_d| [N m].
+    """
+
+    def __init__(self, configs: Sequence[PlantConfig], arm: Arm, cap: np.ndarray) -> None:
+        on = np.array([c.uncertainty for c in configs])
+        self.amp_f = np.array([c.uncertainty_f for c in configs]) * on
+        self.amp_b = np.array([c.uncertainty_b for c in configs]) * on
+        self.omega = (2.0 * np.pi) * np.array([c.uncertainty_hz for c in configs])
+        self.payload = np.array([c.payload_mass for c in configs])
+        self.cap = cap
+        motors = list(arm.motor_index)
+        self.order = np.array([motors.index(i) for i in (*arm.steer_index, *arm.act_index)])
+        groups: dict[tuple, list[int]] = {}
+        for i, c in enumerate(configs):
+            groups.setdefault((c.link_scales, *(getattr(c, s) for s in SCALES)), []).append(i)
+        self.groups = [(plant_arm(arm, configs[ids[0]]), np.array(ids)) for ids in groups.values()]
+
+    def torque(
+        self, t: float, true: np.ndarray, u: np.ndarray, engaged: np.ndarray, out: np.ndarray
+    ) -> np.ndarray:
+        """tau_d at time ``t`` [s] into ``out`` (r, B) [N m], motors in joint order.
+
+        Args:
+            t: Sample time [s].
+            true: (2n, B) true angles, then rates.
+            u: (r, B) the motors' applied torques [N m], joint order.
+            engaged: (nb, B) the brakes' states.
+            out: (r, B), written (0 where a brake is engaged).
+
+        Returns:
+            (B,) bool: some motor's tau_d was not finite or beyond its cap.
+        """
+        n = true.shape[0] // 2
+        s = np.sin(self.omega * t)
+        for arm, ids in self.groups:
+            f, b = chain.reduced(arm, true[:n, ids].T, true[n:, ids].T, self.payload[ids])
+            with np.errstate(all="ignore"):
+                try:
+                    x = np.linalg.solve(b, f[..., None])[..., 0]  # b^-1 f, (k, r)
+                except np.linalg.LinAlgError:  # b singular for some variant: inf there
+                    x = np.stack([_solve(bi, fi) for bi, fi in zip(b, f, strict=True)])
+            mine = u[self.order][:, ids].T  # (k, r) in eq. (2)'s order
+            tau = s[ids, None] * (self.amp_b[ids, None] * mine + self.amp_f[ids, None] * x)
+            out[self.order[:, None], ids[None, :]] = tau.T
+        if engaged.size:
+            out[:, engaged.any(axis=0)] = 0.0
+        bad = ~np.isfinite(out) | (np.abs(out) > self.cap)
+        return bad.any(axis=0)
+
+
+def _solve(b: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """b^-1 f of one variant; inf where b is singular."""
+    try:
+        return np.linalg.solve(b, f)
+    except np.linalg.LinAlgError:
+        return np.full_like(f, np.inf)
