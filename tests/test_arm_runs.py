@@ -403,3 +403,12 @@ def test_the_disturbance_acts_while_the_brakes_are_released():
     free, locked = ~log.arrays["brake"], log.arrays["brake"]
     assert tau[free].max() > 0.1 and not tau[locked].any()
     assert result.disturbance_capped[0] == 0  # far from H21's singular wrist angle
+
+
+def test_score_takes_a_two_link_arm_and_refuses_another(tmp_path, capsys):
+    out = tmp_path / "card"
+    argv = ["score", "--quick", "--scenario", "step", "--out", str(out)]
+    assert main([*argv, "--arm", "planar-3r"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "runs on two-link arms" in err[0], err
+    assert not out.exists()

@@ -216,6 +216,7 @@ def _score_parser(sub: argparse._SubParsersAction) -> None:
         "--quick", action="store_true", help="fewer levels and repeats, same criteria (CI)"
     )
     plant_option(score)
+    arm_option(score)
     score.add_argument("--seed", type=args_t.seed, default=0, help="base seed (default 0)")
     score.add_argument(
         "--tolerance",

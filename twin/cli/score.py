@@ -38,6 +38,7 @@ def score_command(args: argparse.Namespace) -> int:
                 progress=bar,
                 plant=plant,
                 plant_path=None if plant is None else str(args.plant),
+                arm=args.arm,
             )
     except (ValueError, ControllerError) as err:
         return fail_usage("score", str(err))

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from twin.plant.arm import arm_record
 from twin.scenarios.controllers import check_unique, parse_controller
 from twin.scenarios.registry import get_scenario
 from twin.score.battery import (
@@ -102,6 +103,7 @@ def run_battery(
     progress: Callable[[float, float, str], None] | None = None,
     plant: Mapping[str, Any] | None = None,
     plant_path: str | None = None,
+    arm: str = "paper",
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Runs the battery for each controller SPEC; returns the scorecard and the rows.
 
@@ -116,6 +118,8 @@ def run_battery(
         plant: Plant values (a plant file's) under every run's (:func:`jobs`); the card
             then has ``plant_file``: ``{"path": plant_path, "values": plant}``.
         plant_path: The plant file's path, for the card.
+        arm: The arm (a shipped arm's name or a description's path): a two-link arm of
+            the paper's kind (the battery scores closed-loop laws); the card records it.
 
     Raises:
         ValueError: Unknown scenario or controller, or one that does not apply.
@@ -123,7 +127,9 @@ def run_battery(
     specs = check_battery(controllers, scenario, tolerance)
     sc = get_scenario(scenario)
     names = [s.name for s in specs]
-    sweep = SweepSpec(scenario=scenario, controllers=tuple(controllers), grid={"seed": (seed,)})
+    sweep = SweepSpec(
+        scenario=scenario, controllers=tuple(controllers), grid={"seed": (seed,)}, arm=arm
+    )
     todo = jobs(sc.kind, quick=quick, seed=seed, plant=plant)
     rule = success_rule(sc.kind, tolerance)
     rows: list[dict[str, Any]] = []
@@ -143,6 +149,7 @@ def run_battery(
             if progress is not None:
                 progress(done, total, cspec.name)
     card = scorecard(rows, names, scenario, rule.text, rule, quick=quick)
+    card["arm"] = arm_record(sweep.description)
     if plant:
         card["plant_file"] = {"path": plant_path, "values": dict(plant)}
     return card, rows
