@@ -30,8 +30,8 @@ import rerun.blueprint as rrb
 
 from twin.fileio import atomic_write
 from twin.sim.log import Event
-from twin.viz.recording import _events_view, _eye, data_range, recording_id
-from twin.viz.streams import DEG, _time, _zquat, log_events
+from twin.viz.recording import data_range, events_view, eye, recording_id
+from twin.viz.streams import DEG, log_events, time_columns, zquat
 
 #: Joint colours, base outwards (matplotlib's tab10; the n <= 6 of docs/arms.md).
 HUES = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
@@ -42,7 +42,7 @@ def _scalar(rec: rr.RecordingStream, path: str, t: np.ndarray, y: np.ndarray, na
             rgb: tuple[int, int, int], width: float = 1.0) -> None:  # fmt: skip
     """One scalar stream: its style (static), its values on the timeline."""
     rec.log(path, rr.SeriesLines(names=name, colors=[rgb], widths=width), static=True)
-    rec.send_columns(path, indexes=_time(t), columns=rr.Scalars.columns(scalars=y))
+    rec.send_columns(path, indexes=time_columns(t), columns=rr.Scalars.columns(scalars=y))
 
 
 def _log_joints(rec: rr.RecordingStream, run: str, log: Any) -> dict[str, np.ndarray]:
@@ -82,7 +82,7 @@ def _log_phase(rec: rr.RecordingStream, run: str, log: Any) -> list[str]:
         rec.log(f"{path}/path", rr.LineStrips2D([xy], colors=[hue], radii=0.5), static=True)
         rec.log(f"{path}/now", rr.Points2D.from_fields(radii=3.0, colors=[hue]), static=True)
         rec.send_columns(
-            f"{path}/now", indexes=_time(log.t), columns=rr.Points2D.columns(positions=xy)
+            f"{path}/now", indexes=time_columns(log.t), columns=rr.Points2D.columns(positions=xy)
         )
         names.append(name)
     return names
@@ -100,9 +100,9 @@ def _log_links(rec: rr.RecordingStream, run: str, log: Any, payload_mass: float)
         shift = [arm.links[i - 1].length, 0.0, 0.0] if i else [0.0, 0.0, 0.0]
         rec.send_columns(
             path,
-            indexes=_time(log.t),
+            indexes=time_columns(log.t),
             columns=rr.Transform3D.columns(
-                translation=np.tile(shift, (n, 1)), quaternion=_zquat(a[s][:n])
+                translation=np.tile(shift, (n, 1)), quaternion=zquat(a[s][:n])
             ),
         )
         geom = [[[0, 0, 0], [link.length, 0, 0]]]
@@ -120,7 +120,7 @@ def _log_links(rec: rr.RecordingStream, run: str, log: Any, payload_mass: float)
         step = link.length * np.column_stack([np.cos(heading), np.sin(heading)])
         points.append(points[-1] + step)
     trail = np.column_stack([points[-1], np.zeros(n)])
-    rec.send_columns(f"{base}/trail", indexes=_time(log.t),
+    rec.send_columns(f"{base}/trail", indexes=time_columns(log.t),
                      columns=rr.Points3D.columns(positions=trail))  # fmt: skip
     rec.log(f"{base}/trail", rr.Points3D.from_fields(radii=0.006), static=True)
     swept = np.vstack(points)
@@ -146,9 +146,9 @@ def _blueprint(runs: Mapping[str, dict[str, Any]]) -> rrb.Blueprint:
     ])  # fmt: skip
     left = rrb.Vertical(
         rrb.Spatial3DView(
-            name="arm", origin="/", contents=[f"/{r}/arm/**" for r in names], eye_controls=_eye(box)
+            name="arm", origin="/", contents=[f"/{r}/arm/**" for r in names], eye_controls=eye(box)
         ),
-        _events_view(),
+        events_view(),
         row_shares=[3, 1],
     )
     plots = []

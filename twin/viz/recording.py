@@ -141,7 +141,7 @@ def _plot(
     )
 
 
-def _events_view() -> rrb.TextLogView:
+def events_view() -> rrb.TextLogView:
     """The events of every run (the text names the run: no entity-path column)."""
     return rrb.TextLogView(
         name="events",
@@ -161,7 +161,7 @@ def _main_runs(streams: Mapping[str, RunStreams]) -> list[str]:
     return main or list(streams)
 
 
-def _eye(box: np.ndarray) -> rrb.EyeControls3D:
+def eye(box: np.ndarray) -> rrb.EyeControls3D:
     """A camera above the swept box, tilted 30 deg towards -y, far enough to see all of it."""
     centre = box.mean(axis=0)
     reach = max(float(np.max(box[1] - box[0])) / 2, 0.2)  # [m]; a still arm: its links
@@ -211,11 +211,11 @@ def _first_tab(streams: Mapping[str, RunStreams]) -> rrb.Container:
             name=f"arm, {r} (tip trail: last 1 s)" if not single else "arm (tip trail: last 1 s)",
             origin=f"/{r}/arm",
             time_ranges=[trail],
-            eye_controls=_eye(streams[r].arm_box),
+            eye_controls=eye(streams[r].arm_box),
         )
         for r in _main_runs(streams)
     ]
-    left = rrb.Vertical(*arms, _events_view(), row_shares=[3] * len(arms) + [2])
+    left = rrb.Vertical(*arms, events_view(), row_shares=[3] * len(arms) + [2])
     if len(plots) == 4:  # the position task: angles above, error and torque below
         right: rrb.Container = rrb.Grid(plots[0], plots[2], plots[1], plots[3], grid_columns=2)
     else:
@@ -295,7 +295,7 @@ def _brake_tab(streams: Mapping[str, RunStreams]) -> rrb.Container:
     return rrb.Vertical(
         _plot(streams, "brake state (1 = on)", state, fixed=(-0.1, 1.1)),
         _plot(streams, "brake torque on the elbow [N m]", _each(streams, "brake/torque")),
-        _events_view(),
+        events_view(),
         row_shares=[2, 2, 1],
         name="brake & events",
     )

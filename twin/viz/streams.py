@@ -155,7 +155,8 @@ SERIES: dict[str, Series] = {
 }
 
 
-def _time(t: np.ndarray) -> list[rr.TimeColumn]:
+def time_columns(t: np.ndarray) -> list[rr.TimeColumn]:
+    """The timeline column of sample times ``t`` [s], (N,), for ``send_columns``."""
     return [rr.TimeColumn(TIMELINE, duration=t)]
 
 
@@ -178,11 +179,11 @@ def _series(
         rr.SeriesLines(names=name, colors=[palette.hue(style.slot).rgb], widths=width),
         static=True,
     )
-    rec.send_columns(path, indexes=_time(t), columns=rr.Scalars.columns(scalars=values))
+    rec.send_columns(path, indexes=time_columns(t), columns=rr.Scalars.columns(scalars=values))
     out[key] = values
 
 
-def _zquat(angle: np.ndarray) -> np.ndarray:
+def zquat(angle: np.ndarray) -> np.ndarray:
     """Quaternions (x, y, z, w) of rotations by ``angle`` [rad] about the vertical axis."""
     half = 0.5 * np.asarray(angle)
     zeros = np.zeros_like(half)
@@ -328,7 +329,9 @@ def log_phase_portrait(
     lo, hi = _frame(x, y, target)
     base = f"{prefix}/phase"
     rec.send_columns(
-        f"{base}/trajectory", indexes=_time(log.t), columns=rr.Points2D.columns(positions=pts)
+        f"{base}/trajectory",
+        indexes=time_columns(log.t),
+        columns=rr.Points2D.columns(positions=pts),
     )
     rec.log(
         f"{base}/trajectory",
@@ -442,8 +445,8 @@ def log_arm(
     )
     rec.send_columns(
         f"{base}/link1",
-        indexes=_time(log.t),
-        columns=rr.Transform3D.columns(quaternion=_zquat(log.z)),
+        indexes=time_columns(log.t),
+        columns=rr.Transform3D.columns(quaternion=zquat(log.z)),
     )
     rec.log(
         f"{base}/link1/geom",
@@ -457,9 +460,9 @@ def log_arm(
     )
     rec.send_columns(
         f"{base}/link1/link2",
-        indexes=_time(log.t),
+        indexes=time_columns(log.t),
         columns=rr.Transform3D.columns(
-            translation=np.tile([params.l1, 0.0, 0.0], (log.length, 1)), quaternion=_zquat(log.q)
+            translation=np.tile([params.l1, 0.0, 0.0], (log.length, 1)), quaternion=zquat(log.q)
         ),
     )
     rec.log(
@@ -486,7 +489,7 @@ def log_arm(
         ]
     )
     rec.send_columns(
-        f"{base}/trail", indexes=_time(log.t), columns=rr.Points3D.columns(positions=tip)
+        f"{base}/trail", indexes=time_columns(log.t), columns=rr.Points3D.columns(positions=tip)
     )
     rec.log(
         f"{base}/trail",
@@ -548,5 +551,7 @@ def log_events(rec: rr.RecordingStream, prefix: str, events: Sequence[Event]) ->
         for e in events
     ]
     rec.send_columns(
-        f"{prefix}/events", indexes=_time(t), columns=rr.TextLog.columns(text=text, level=level)
+        f"{prefix}/events",
+        indexes=time_columns(t),
+        columns=rr.TextLog.columns(text=text, level=level),
     )
