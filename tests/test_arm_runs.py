@@ -412,3 +412,25 @@ def test_score_takes_a_two_link_arm_and_refuses_another(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "runs on two-link arms" in err[0], err
     assert not out.exists()
+
+
+def test_per_link_and_per_joint_parameters_are_fitted_and_written(tmp_path, capsys):
+    """link3's mass x1.5 and the elbow drive's Coulomb 0.8 N m on planar-3r: the fit finds
+    both (measured: 1.4988, 0.79989) and its plant file replays the log to the count."""
+    from twin.scenarios.plant_file import read_plant
+
+    log, plant, js = tmp_path / "e.csv", tmp_path / "e.toml", tmp_path / "r.json"
+    truth = ["--set", "link3.mass_scale=1.5", "--set", "elbow.friction_coulomb=0.8"]
+    argv = ["export-log", "coupling", "--arm", "planar-3r", "--duration", "1.0", *truth]
+    argv += ["--out", str(log)]
+    assert main(argv) == 0
+    fit = ["calibrate", str(log), "--arm", "planar-3r", "--fit",
+           "link3.mass_scale,elbow.friction_coulomb", "--out", str(plant)]  # fmt: skip
+    assert main(fit) == 0
+    values = read_plant(plant)
+    # the paper arm's calibration goals (docs/calibration.md): 5 % on a mass, 10 % on Coulomb
+    assert values["link3.mass_scale"] == pytest.approx(1.5, rel=0.05)
+    assert values["elbow.friction_coulomb"] == pytest.approx(0.8, rel=0.10)
+    assert main(["replay", str(log), "--plant", str(plant), "--json", str(js)]) == 0
+    errors = json.loads(js.read_text())["channels"]
+    assert max(e["max_abs"] for e in errors.values()) <= 1  # a count at most on every channel

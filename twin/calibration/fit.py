@@ -29,9 +29,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twin.calibration.replay import replay_batch
-from twin.plant.config import JOINT_FIELDS, SAMPLE_RATE_HZ, TACH_RESOLUTION, PlantConfig
+from twin.plant.arm import Arm, paper_arm
+from twin.plant.config import (
+    JOINT_FIELDS,
+    JOINT_FRICTION,
+    LINK_SCALE,
+    SAMPLE_RATE_HZ,
+    TACH_RESOLUTION,
+    PlantConfig,
+    per_part,
+)
 from twin.plant.mjcf import shoulder_friction
 from twin.rig.logs import RigLog
+from twin.scenarios.parameters import parts
 from twin.sim.engine import variant_result
 from twin.sim.export import units
 
@@ -79,8 +89,48 @@ FITTABLE: dict[str, Fittable] = {
 }
 
 
-def current_value(config: PlantConfig, name: str) -> float:
-    """A parameter's value in ``config`` (friction None: the MJCF's)."""
+#: What a per-link or per-joint parameter (``link3.mass_scale``, ``wrist.friction_coulomb``)
+#: steps and is bounded by: its two-link namesake's.
+PART_FITTABLE = {
+    "mass_scale": "m2_scale",
+    "inertia_scale": "I2_scale",
+    "com_scale": "lc2_scale",
+    "friction_coulomb": "friction_coulomb",
+    "friction_viscous": "friction_viscous",
+}
+
+
+def fittable(name: str) -> Fittable:
+    """A fitted parameter's step and bounds: :data:`FITTABLE`, or a part's namesake's.
+
+    Raises:
+        KeyError: Not a fitted parameter.
+    """
+    if name in FITTABLE:
+        return FITTABLE[name]
+    if per_part(name):
+        return FITTABLE[PART_FITTABLE[name.split(".", 1)[1]]]
+    raise KeyError(name)
+
+
+def with_values(config: PlantConfig, values: Mapping[str, float]) -> PlantConfig:
+    """``config`` with fitted values, the per-link and per-joint ones included."""
+    plain = {k: v for k, v in values.items() if not per_part(k)}
+    return config.replace(**plain, **parts(values, config)) if values else config
+
+
+def current_value(config: PlantConfig, name: str, arm: Arm | None = None) -> float:
+    """A parameter's value in ``config`` (friction None: the MJCF's) on ``arm``."""
+    if LINK_SCALE.fullmatch(name):
+        i, kind = LINK_SCALE.fullmatch(name).groups()  # type: ignore[union-attr]
+        return config.link_factor(int(i), kind)
+    if JOINT_FRICTION.fullmatch(name):
+        joint, kind = JOINT_FRICTION.fullmatch(name).groups()  # type: ignore[union-attr]
+        value = config.friction_of(joint, kind)
+        if value is None:  # the description's
+            j = (arm or paper_arm()).joints[(arm or paper_arm()).names.index(joint)]
+            value = j.friction_coulomb if kind == "friction_coulomb" else j.friction_viscous
+        return float(value)
     value = getattr(config, name)
     if value is None and name in JOINT_FIELDS:  # the description's (the paper's joint)
         value = config.of(name)
@@ -220,8 +270,8 @@ class Problem:
         return {n: float(v) for n, v in zip(self.names, x, strict=True)}
 
     def _config(self, t: Target, x: Array) -> PlantConfig:
-        dyn = {n: v for n, v in self._values(x).items() if FITTABLE[n].dynamics}
-        return t.config.replace(**dyn) if dyn else t.config
+        dyn = {n: v for n, v in self._values(x).items() if fittable(n).dynamics}
+        return with_values(t.config, dyn)
 
     def _sensor(self, t: Target, x: Array) -> tuple[float, float]:
         v = self._values(x)
@@ -257,10 +307,10 @@ class Problem:
         r = np.asarray(r, dtype=float).reshape(-1)
         if self.primed is not None and np.array_equal(self.primed[0], x):
             return self.primed[1].copy()
-        steps = np.array([FITTABLE[n].step for n in self.names])
-        upper = np.array([FITTABLE[n].upper for n in self.names])
+        steps = np.array([fittable(n).step for n in self.names])
+        upper = np.array([fittable(n).upper for n in self.names])
         steps = np.where(x + steps > upper, -steps, steps)
-        dyn = [i for i, n in enumerate(self.names) if FITTABLE[n].dynamics]
+        dyn = [i for i, n in enumerate(self.names) if fittable(n).dynamics]
         sensor = [n for n in ("tach_scale", "tach_bias") if n in self.names]
         jac = np.zeros((len(r), len(x)))
         row = 0
@@ -370,11 +420,11 @@ def statistics(problem: Problem, x: Array, r: Array, jac: Array) -> tuple[Array,
     (docs/calibration.md).
     """
     names, n = problem.names, len(problem.names)
-    steps = np.array([FITTABLE[k].step for k in names])
+    steps = np.array([fittable(k).step for k in names])
     norm = float(np.linalg.norm(r)) or 1.0
     sens = np.linalg.norm(jac, axis=0) * steps / norm
     warnings = [
-        f"{k}: the logs carry no information on it (one step of {FITTABLE[k].step:.3g} changes "
+        f"{k}: the logs carry no information on it (one step of {fittable(k).step:.3g} changes "
         f"the fit by {100 * s:.2g} %, under {100 * NO_INFORMATION:g} %); kept at its start value"
         for k, s in zip(names, sens, strict=True)
         if s < NO_INFORMATION
@@ -391,7 +441,7 @@ def statistics(problem: Problem, x: Array, r: Array, jac: Array) -> tuple[Array,
         sub = cov / np.outer(d, d) if (d > 0).all() else np.full_like(cov, np.nan)
         corr[np.ix_(idx, idx)] = sub
     for i, k in enumerate(names):
-        if ok[i] and std[i] > 0.5 * max(abs(x[i]), FITTABLE[k].typical):
+        if ok[i] and std[i] > 0.5 * max(abs(x[i]), fittable(k).typical):
             warnings.append(f"{k}: poorly determined (std {std[i]:.3g} for {x[i]:.4g})")
         for j2 in range(i + 1, n):
             if ok[i] and ok[j2] and abs(corr[i, j2]) > CORRELATED:
@@ -426,10 +476,10 @@ def fit(
     """
     rate = logs[0].sample_rate_hz
     lengths = [fit_length(len(log.t), holdout) for log in logs]
-    x0 = np.array([current_value(config, k) for k in names])
+    x0 = np.array([current_value(config, k, logs[0].arm) for k in names])
 
     def problem(names_: Sequence[str], x: Array, horizon: float) -> Problem:
-        cfg = config.replace(**dict(zip(names, x.tolist(), strict=True)))
+        cfg = with_values(config, dict(zip(names, x.tolist(), strict=True)))
         n = [min(k, round(horizon * rate)) for k in lengths]
         targets = [target(g, cfg, s, k) for g, s, k in zip(logs, states, n, strict=True)]
         return Problem(targets, names_)
@@ -467,7 +517,7 @@ def _stage(
     check = problem(names, x, horizon)
     r = check.residual(x)
     jac = check.jacobian(x, r)
-    steps = np.array([FITTABLE[k].step for k in names])
+    steps = np.array([fittable(k).step for k in names])
     sens = np.linalg.norm(jac, axis=0) * steps / (float(np.linalg.norm(r)) or 1.0)
     idx = np.flatnonzero(sens >= NO_INFORMATION)
     evaluations += check.evaluations
@@ -480,8 +530,8 @@ def _stage(
         x[idx],
         p.residual,
         bounds=[
-            np.array([FITTABLE[k].lower for k in free]),
-            np.array([FITTABLE[k].upper for k in free]),
+            np.array([fittable(k).lower for k in free]),
+            np.array([fittable(k).upper for k in free]),
         ],
         jacobian=p.jacobian,
         x_scale="jac",

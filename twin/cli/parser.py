@@ -329,11 +329,14 @@ def _calibrate_parser(sub: argparse._SubParsersAction) -> None:
 
     cal = sub.add_parser("calibrate", help="fit plant parameters to rig logs (simulation error)")
     _logs_argument(cal)
+    arm_option(cal, default=None)
     cal.add_argument(
         "--fit",
         required=True,
         metavar="NAME[,NAME...]",
-        help=f"parameters to fit: {', '.join(FITTABLE)}",
+        help=f"parameters to fit: {', '.join(FITTABLE)}, and any arm's link<i>.mass_scale, "
+        "link<i>.inertia_scale, link<i>.com_scale, <joint>.friction_coulomb, "
+        "<joint>.friction_viscous",
     )
     cal.add_argument(
         "--holdout",

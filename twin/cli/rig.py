@@ -275,14 +275,21 @@ def _write_outputs(args: argparse.Namespace, body: dict, pairs: list, title: str
 
 
 def _fit_names(text: str) -> list[str]:
-    from twin.calibration.fit import FITTABLE
+    from twin.calibration.fit import FITTABLE, fittable
 
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
         raise ValueError("--fit: give at least one parameter")
     for n in names:
-        if n not in FITTABLE:
-            raise ValueError(f"--fit {n}: not a fitted parameter; allowed: {', '.join(FITTABLE)}")
+        try:
+            fittable(n)
+        except KeyError:
+            allowed = ", ".join(FITTABLE)
+            raise ValueError(
+                f"--fit {n}: not a fitted parameter; allowed: {allowed}, link<i>.mass_scale, "
+                "link<i>.inertia_scale, link<i>.com_scale, <joint>.friction_coulomb, "
+                "<joint>.friction_viscous"
+            ) from None
         if names.count(n) > 1:
             raise ValueError(f"--fit {n} is given twice")
     return names
@@ -389,11 +396,12 @@ def _worse(before: Mapping[str, Any], after: Mapping[str, Any]) -> list[str]:
 
 
 def _write_plant(path: Path, values: Mapping[str, Any], found: Any, loaded: list) -> None:
+    from twin.plant.config import per_part
     from twin.scenarios.parameters import plant_only
     from twin.scenarios.plant_file import write_plant
     from twin.sweeps.manifest import versions
 
-    plant = plant_only(values)
+    plant = plant_only(values) | {k: v for k, v in values.items() if per_part(k)}
     v = versions()
     lines = [
         f"twin calibrate (twin {v['twin']}, mujoco {v['mujoco']}): fitted "

@@ -32,8 +32,8 @@ from pathlib import Path
 from typing import Any
 
 from twin.fileio import atomic_write
-from twin.plant.config import PlantConfig
-from twin.scenarios.parameters import INTEGER, PARAMETERS, check, is_ctrl
+from twin.plant.config import PlantConfig, per_part
+from twin.scenarios.parameters import INTEGER, PARAMETERS, check, is_ctrl, parts
 
 FORMAT = "twin plant v1"
 #: The text of a standard deviation that the calibration could not determine.
@@ -77,6 +77,14 @@ def plant_value(name: str, value: Any) -> float | int:
     """
     if is_ctrl(name):
         raise ValueError("a controller keyword, not a plant parameter (give it with --set)")
+    if per_part(name):  # link<i>.mass_scale, <joint>.friction_coulomb: any arm's parts
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ValueError(f"must be a number, got {value!r}")
+        try:
+            check(name, float(value))
+        except ValueError as err:
+            raise ValueError(_bare(name, err)) from None
+        return float(value)
     if name not in PARAMETERS:
         raise ValueError(f"unknown plant parameter; allowed: {', '.join(plant_names())}")
     group = PARAMETERS[name][0]
@@ -119,7 +127,7 @@ def plant_values(
         except ValueError as err:
             raise ValueError(f"{prefix} {name}: {err}") from None
     try:
-        PlantConfig(**out)
+        PlantConfig(**{k: v for k, v in out.items() if not per_part(k)}, **parts(out))
     except ValueError as err:
         raise ValueError(f"{together}: {err}") from None
     return out
@@ -128,9 +136,13 @@ def plant_values(
 def _plant_items(table: Mapping[str, Any], where: str) -> Iterator[tuple[str, Any]]:
     """The ``[plant]`` table's (name, value) pairs; a sub-table is ``ctrl.NAME`` or refused."""
     for key, value in table.items():
+        if isinstance(value, dict) and key != "ctrl":  # link3.mass_scale = 1.2 unquoted
+            for sub, inner in value.items():
+                if not per_part(f"{key}.{sub}"):
+                    raise ValueError(f"{where}: [plant] {key}: a table, expected a number")
+                yield f"{key}.{sub}", inner
+            continue
         if isinstance(value, dict):  # ctrl.kp = 1 is a sub-table in TOML
-            if key != "ctrl":
-                raise ValueError(f"{where}: [plant] {key}: a table, expected a number")
             key = f"{key}.{next(iter(value), '')}"
         yield key, value
 
@@ -257,7 +269,7 @@ def plant_text(
     unknown = set(calibration or {}) - set(checked)
     if unknown:
         raise ValueError(f"calibration of {sorted(unknown)[0]}: not a value of the plant")
-    order = [n for n in plant_names() if n in checked]
+    order = [n for n in plant_names() if n in checked] + sorted(n for n in checked if per_part(n))
     lines = [
         "# A plant of the passive-arm twin; read by --plant (format: docs/plant-file.md).",
         *_comment(comment_lines),
@@ -265,7 +277,7 @@ def plant_text(
         "",
         "[plant]",
     ]
-    lines += [f"{n} = {_number(checked[n])}  # {PARAMETERS[n][3]}" for n in order]
+    lines += [f"{_key(n)} = {_number(checked[n])}  # {_meaning(n)}" for n in order]
     for name in [n for n in order if n in (calibration or {})]:
         std = calibration[name].get("std")  # type: ignore[index]
         extra = set(calibration[name]) - set(CALIBRATION_KEYS)  # type: ignore[index]
@@ -274,10 +286,23 @@ def plant_text(
         if std is not None and not float(std) >= 0:  # NaN too
             raise ValueError(f"calibration of {name}: std must be >= 0, got {std!r}")
         known = std is not None and math.isfinite(float(std))
-        lines += ["", f"[calibration.{name}]"]
+        lines += ["", f"[calibration.{_key(name)}]"]
         text = repr(float(std)) if known else '"' + NOT_IDENTIFIABLE + '"'
         lines.append(f"std = {text}")
     return "\n".join(lines) + "\n"
+
+
+def _key(name: str) -> str:
+    """A TOML key: a per-part name quoted (``"link3.mass_scale"``), else bare."""
+    return f'"{name}"' if per_part(name) else name
+
+
+def _meaning(name: str) -> str:
+    """A plant value's comment: its parameter's meaning (a part's: its kind)."""
+    if not per_part(name):
+        return PARAMETERS[name][3]
+    part, kind = name.split(".", 1)
+    return f"{kind.replace('_', ' ')} of {part} (docs/arms.md)"
 
 
 def write_plant(
