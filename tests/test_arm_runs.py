@@ -434,3 +434,20 @@ def test_per_link_and_per_joint_parameters_are_fitted_and_written(tmp_path, caps
     assert main(["replay", str(log), "--plant", str(plant), "--json", str(js)]) == 0
     errors = json.loads(js.read_text())["channels"]
     assert max(e["max_abs"] for e in errors.values()) <= 1  # a count at most on every channel
+
+
+def test_a_users_description_exports_and_replays_with_a_channel_per_joint(tmp_path):
+    """A 6-joint vertical arm written outside the project: export-log, then replay with
+    --arm FILE (not shipped: the log's metadata alone cannot find it)."""
+    own = tmp_path / "six.toml"
+    shutil.copy(ARMS / "vertical-6.toml", own)
+    arm = load_arm(own)
+    log, js = tmp_path / "six.csv", tmp_path / "r.json"
+    assert main(["export-log", "coupling", "--arm", str(own), "--duration", "0.5",
+                 "--out", str(log)]) == 0  # fmt: skip
+    header = next(x for x in log.read_text().splitlines() if x.startswith("t,"))
+    assert [c for c in header.split(",") if c.startswith("enc_")] == [f"enc_{j}" for j in arm.names]
+    assert main(["replay", str(log), "--arm", str(own), "--json", str(js)]) == 0
+    channels = json.loads(js.read_text())["channels"]
+    assert {f"enc_{j}" for j in arm.names} <= set(channels)
+    assert all(c["max_abs"] == 0.0 for c in channels.values())  # its own log, same seed
