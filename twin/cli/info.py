@@ -29,11 +29,15 @@ def list_command(_: argparse.Namespace) -> int:
         print(f"  {name:{width}s} {b.summary} [{', '.join(b.factories)}]")
     print(
         f"faults (--fault {SYNTAX}, times in seconds, on for START <= t < START + DURATION, "
-        "no DURATION: to the end; JOINT: shoulder or elbow; repeatable):"
+        "no DURATION: to the end; JOINT: a joint of the run's arm, e.g. shoulder or elbow; "
+        "repeatable):"
     )
     for line in catalogue():
         print(f"  {line}")
-    print("arms (--arm is a later step; twin arm NAME|FILE describes one, docs/arms.md):")
+    print(
+        "arms (--arm NAME|FILE on run, export-log, replay, calibrate, sweep, score; "
+        "twin arm NAME|FILE describes one, docs/arms.md):"
+    )
     for line in arm_lines():
         print(f"  {line}")
     return 0

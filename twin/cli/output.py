@@ -10,7 +10,6 @@ the first failure stops: the files written before it are complete and stay.
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -188,11 +187,10 @@ def format_metrics(done: ScenarioRuns) -> str:
     runs = done.runs
     present = [k for k in keys if any(k in r.metrics for r in runs.values())]
     width = max([10, *(len(n) for n in runs)])
-    lines = [
-        f"scenario {done.scenario}",
-        f"{'controller':{width}s}  " + "  ".join(f"{k:>14s}" for k in present),
-    ]
-    for name, run in runs.items():
+    lines = [f"scenario {done.scenario}"]
+    if present:  # another arm's open-loop runs have no headline metrics: no table
+        lines.append(f"{'controller':{width}s}  " + "  ".join(f"{k:>14s}" for k in present))
+    for name, run in runs.items() if present else ():
         cells = []
         for k in present:
             v = run.metrics.get(k)
@@ -200,7 +198,7 @@ def format_metrics(done: ScenarioRuns) -> str:
         lines.append(f"{name:{width}s}  " + "  ".join(cells))
     for name, run in runs.items():
         if "shoulder_range_deg" not in run.metrics:  # an arm of another kind: its metrics
-            lines.append(f"{name}: " + json.dumps(run.metrics, default=str))
+            lines.append(f"{name}: {_arm_line(run.metrics)}")
             continue
         lo, hi = run.metrics["shoulder_range_deg"]
         first = run.metrics["first_stop_hit_s"]
@@ -241,6 +239,27 @@ def stop_hit_lines(done: ScenarioRuns) -> list[str]:
 #: A commanded torque beyond this [N m] is no motor's (the rated torque is 229.585 N m):
 #: the D/A clips it, and near float's range its scaling overflows; one warning line.
 ABSURD_TORQUE = 1e6
+
+
+def _arm_line(metrics: Mapping[str, Any]) -> str:
+    """Another arm's metrics on one line: ranges in degrees, a brake's catch by its joint."""
+
+    def cell(value: Any) -> str:
+        if isinstance(value, float):
+            return f"{value:.4g}"
+        if isinstance(value, list | tuple) and len(value) == 2:
+            return f"{value[0]:.1f} .. {value[1]:.1f}"
+        return str(value)
+
+    parts = []
+    for key, value in metrics.items():
+        if key == "brakes":
+            for joint, catch in value.items():
+                inner = ", ".join(f"{k} {cell(v)}" for k, v in catch.items())
+                parts.append(f"{joint} brake: {inner}")
+        elif key != "arm":
+            parts.append(f"{key} {cell(value)}")
+    return f"arm {metrics.get('arm')}: " + "; ".join(parts)
 
 
 def torque_lines(done: ScenarioRuns) -> list[str]:
