@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 
 def plant_values(args: argparse.Namespace) -> dict[str, float | int] | None:
@@ -60,7 +61,7 @@ def run_values(args: argparse.Namespace) -> dict[str, object]:
     return {**plant, **values} if plant else values
 
 
-def run_targets(args: argparse.Namespace) -> tuple[float | None, float | None]:
+def run_targets(args: argparse.Namespace, arm: Any = None) -> tuple[float | None, float | None]:
     """(elbow target q*, shoulder target z*) [rad] of ``--target JOINT=DEG`` and its aliases.
 
     The paper's arm's joints: the passive joint's target is q*, the steering joint's z*
@@ -72,7 +73,7 @@ def run_targets(args: argparse.Namespace) -> tuple[float | None, float | None]:
     """
     from twin.plant.arm import paper_arm
 
-    arm = paper_arm()
+    arm = arm or paper_arm()  # the run's arm: its joints' names
     aliases = [("elbow", args.target_elbow), ("shoulder", args.target_shoulder)]
     given = [*args.target, *((n, v) for n, v in aliases if v is not None)]
     found: dict[str, float] = {}

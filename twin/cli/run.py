@@ -29,7 +29,7 @@ def run_command(args: argparse.Namespace) -> int:
     try:
         arm = load_arm(args.arm)
         values = run_values(args)
-        q_target, z_target = run_targets(args)
+        q_target, z_target = run_targets(args, arm)
         warn_idle_faults("run", args.scenario, args.fault, values, args.duration)
         delay = 0.0 if span >= LONG_RUN_S else LONG_WALL_S  # a slow controller: by wall time
         with ProgressBar(f"twin run {args.scenario}", "s", delay=delay) as bar:
