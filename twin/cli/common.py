@@ -85,7 +85,7 @@ def run_targets(args: argparse.Namespace, arm: Any = None) -> tuple[float | None
         if name in found:
             raise ValueError(f"--target {name} is given twice (--target-{name} is the same)")
         found[name] = value
-    passive, steer = (arm.names[i] for i in (*arm.passive_index, *arm.steer_index))
+    passive, steer = arm.names[arm.passive_index[0]], arm.names[arm.steer_index[0]]
     return found.get(passive), found.get(steer)
 
 
