@@ -85,10 +85,13 @@ def test_every_shipped_arm_runs_with_a_channel_per_joint(name):
     assert set(layout_of(arm).channels) | set(layout_of(arm).flags) <= set(r.log.arrays)
     assert pulse.shapes == {((2, arm.n), (2, arm.n), (2, len(arm.brake_index)))}
     assert len(r.final_state) == 2 * arm.n
-    # the logged true angles are the simulation's: the last sample's rows match its state
-    # a period before the end within what one period of motion moves them (a bound, not 0)
+    # the logged true angles are the simulation's: the last sample's angles (the state at
+    # the last period's start) reach the final state at the logged rates within a period,
+    # to twice that motion (the rate changes within the period; a bound, not 0)
     last = np.array([r.log.arrays[s][-1] for s in arm.symbols])
-    assert np.all(np.abs(last - np.array(r.final_state[: arm.n])) < 0.01)
+    rate = np.array([r.log.arrays[f"{s}d"][-1] for s in arm.symbols])
+    moved = np.abs(np.array(r.final_state[: arm.n]) - last)
+    assert np.all(moved <= 2 * np.abs(rate) / 2900 + 1e-12)
     # every brake engaged at 0.6 s + its latency and says which joint it holds
     engages = [e for e in r.events if e.kind == "brake_engage"]
     assert sorted(e.detail.split(" at ")[0] for e in engages) == sorted(
@@ -282,20 +285,13 @@ def test_a_sweep_runs_another_arm_with_columns_per_joint(tmp_path):
 
 
 def test_a_recording_of_another_arm_draws_every_link_and_channel(tmp_path):
-    from rerun.chunk import RrdReader
-
+    from tests.test_viz import rows_by_entity
     from twin.viz.recording import recording_problem
 
     path = tmp_path / "c.rrd"
     assert main(["run", "coupling", "--arm", "planar-4r", "--rrd", str(path)]) == 0
     assert recording_problem(path) is None
-    rows: dict[str, int] = {}
-    static: set[str] = set()
-    for chunk in RrdReader(path).store().stream():
-        if chunk.is_static:
-            static.add(chunk.entity_path)
-        else:
-            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    rows, static = rows_by_entity(path)  # it also checks the one timeline
     n = 2 * 2900  # the coupling's 2 s
     link = "/pulse/arm"
     for i, joint in enumerate(["shoulder", "elbow", "wrist", "hand"]):

@@ -220,6 +220,14 @@ class Arm:
         return next(i for i, link in enumerate(self.links) if link.payload)
 
 
+def by_kind(arm: Arm, motor: float, passive: float) -> tuple[float, ...]:
+    """One value per joint, base outwards: ``motor`` at motor joints, ``passive`` elsewhere.
+
+    How a two-link scenario's z and q (states, targets) map onto any arm.
+    """
+    return tuple(motor if j.is_motor else passive for j in arm.joints)
+
+
 def two_link(arm: Arm) -> bool:
     """Whether ``arm`` is a two-link arm of the paper's kind (n = 2, one motor, one brake)."""
     return arm.n == 2 and arm.r == 1 and len(arm.brake_index) == 1

@@ -349,6 +349,23 @@ def joint_at(brake: Brake, i: int) -> str:
     return f"{brake.joint.name} at {brake.qpos[i, brake._qpos_i]:.6f}"
 
 
+class _Shared:
+    """An attribute every brake of :class:`Brakes` holds alike.
+
+    Set on each brake; read from the first (None without brakes).
+    """
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: Brakes, owner: type | None = None) -> object:
+        return getattr(obj.units[0], self.name) if obj.units else None
+
+    def __set__(self, obj: Brakes, value: object) -> None:
+        for unit in obj.units:
+            setattr(unit, self.name, value)
+
+
 class Brakes:
     """The brakes of an arm's braked passive joints (``Arm.brake_index``), one :class:`Brake` each.
 
@@ -364,6 +381,8 @@ class Brakes:
         arm: The description.
         engaged: (nb, B) bool buffer of the brake states.
         slipped: (nb, B) bool buffer of the slip flags.
+        torque: (nb, B) buffer of the brakes' torques after each period [N m] (written by
+            :meth:`after_period`).
     """
 
     def __init__(
@@ -380,6 +399,7 @@ class Brakes:
         *,
         engaged: Bools,
         slipped: Bools,
+        torque: np.ndarray,
     ) -> None:
         self.engaged = engaged
         self.units = [
@@ -399,26 +419,11 @@ class Brakes:
             for k, j in enumerate(arm.brake_index)
         ]
         self.one = self.units[0] if len(self.units) == 1 else None
+        self._torque_rows = list(zip(self.units, torque, strict=True))  # views, made once
 
-    @property
-    def stepper(self) -> Stepper | None:
-        """Repeats a period after a breakaway (set on every brake)."""
-        return self.units[0].stepper if self.units else None
-
-    @stepper.setter
-    def stepper(self, value: Stepper | None) -> None:
-        for unit in self.units:
-            unit.stepper = value
-
-    @property
-    def on_event(self) -> EventSink | None:
-        """Receives every brake's events."""
-        return self.units[0].on_event if self.units else None
-
-    @on_event.setter
-    def on_event(self, value: EventSink | None) -> None:
-        for unit in self.units:
-            unit.on_event = value
+    #: Repeats a period after a breakaway; receives every brake's events (each brake's own).
+    stepper = _Shared()
+    on_event = _Shared()
 
     @property
     def blocked(self) -> Bools | None:
@@ -464,9 +469,12 @@ class Brakes:
         for unit in self.units:
             unit.update(t)
 
-    def after_period(self, t: float, torque: np.ndarray) -> None:
-        """After the period that started at ``t`` [s]: (nb, B) brake torques, checks."""
-        for unit, row in zip(self.units, torque, strict=True):
+    def after_period(self, t: float) -> None:
+        """After the period that started at ``t`` [s]: each brake's torque, rating and slip.
+
+        Each brake writes its row of the ``torque`` buffer.
+        """
+        for unit, row in self._torque_rows:
             unit.after_period(t, row)
 
     def set_holding(self, holding: ArrayLike) -> None:

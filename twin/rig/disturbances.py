@@ -133,9 +133,12 @@ class RateNoise:
         self, configs: Sequence[PlantConfig], rngs: Sequence[Generators], rows: Sequence[int]
     ) -> None:
         std = np.array([c.elbow_rate_noise_std for c in configs])
-        self.rows = np.asarray(rows, dtype=np.intp)
+        rows = np.asarray(rows, dtype=np.intp)
+        # adjacent rows (the paper's one elbow row): a slice, a view; else an index array
+        adjacent = rows.size and np.array_equal(rows, np.arange(rows[0], rows[0] + rows.size))
+        self.rows: slice | np.ndarray = slice(rows[0], rows[-1] + 1) if adjacent else rows
         rate = configs[0].sample_rate_hz
-        self.noise = _Blocks(std, [g[1] for g in rngs], rate, len(self.rows))
+        self.noise = _Blocks(std, [g[1] for g in rngs], rate, rows.size)
 
     @staticmethod
     def needed(configs: Sequence[PlantConfig]) -> bool:

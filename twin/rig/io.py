@@ -116,6 +116,7 @@ class RigIO:
             models_changed,
             engaged=frame.brake,
             slipped=frame.brake_slip,
+            torque=frame.brake_torque,
         )
         self._uncertainty(configs, models)
         self._state_views(views, frame)
@@ -345,7 +346,7 @@ class RigIO:
 
         Each brake checks its rating and its slip (``twin.rig.brake.Brake.after_period``).
         """
-        self.brake.after_period(t, self.frame.brake_torque)
+        self.brake.after_period(t)
 
 
 def sensor_delays(configs: Sequence[PlantConfig], arm: Arm, tach_rows: np.ndarray) -> np.ndarray:

@@ -31,15 +31,21 @@ from twin.plant.config import PlantConfig
 FORMAT = "rig-log v2"
 #: The first version (the paper's arm only), still read as the paper's arm.
 FORMAT_V1 = "rig-log v1"
-#: Version 1's columns, in the order of its CSV header, and their v2 names on the paper's arm.
+#: Version 1's columns, in the order of its CSV header.
 COLUMNS_V1 = ("t", "dac", "enc_active", "enc_passive", "tach", "brake")
-V1_NAMES = {
-    "dac": "dac_shoulder",
-    "enc_active": "enc_shoulder",
-    "enc_passive": "enc_elbow",
-    "tach": "tach_shoulder",
-    "brake": "brake_elbow",
-}
+
+
+def v1_names(arm: Arm) -> dict[str, str]:
+    """The v1 names of a two-link arm's v2 columns: v1 name -> v2 column.
+
+    ``dac``, ``enc_active`` and ``tach`` are the steering joint z's, ``enc_passive`` and
+    ``brake`` the (first) passive joint q's.
+    """
+    z, q = arm.names[arm.steer_index[0]], arm.names[arm.passive_index[0]]
+    return {"dac": f"dac_{z}", "enc_active": f"enc_{z}", "enc_passive": f"enc_{q}",
+            "tach": f"tach_{z}", "brake": f"brake_{q}"}  # fmt: skip
+
+
 #: Allowed timing error of a sample: |t_k - (t_0 + k / sample_rate)| <= this fraction of
 #: the period.  The twin replays at its nominal rate, so a sample off by more than 1 % of
 #: a period (3.4 us at 2.9 kHz) is not a sample of a regular clock (a DAQ writing times with
@@ -105,12 +111,12 @@ class RigLog:
     start: dict[str, float] = dataclasses.field(default_factory=dict)
     metadata: dict[str, str] = dataclasses.field(default_factory=dict)
 
+    def v2_name(self, name: str) -> str:
+        """The v2 column a v1 name (``dac``, ``enc_active``, ...) is on this two-link arm."""
+        return v1_names(self.arm)[name]
+
     def _paper(self, name: str) -> NDArray[Any]:
-        arm = self.arm
-        z, q = arm.names[arm.steer_index[0]], arm.names[arm.passive_index[0]]
-        v2 = {"dac": f"dac_{z}", "enc_active": f"enc_{z}", "enc_passive": f"enc_{q}"}
-        v2 |= {"tach": f"tach_{z}", "brake": f"brake_{q}"}
-        return self.counts[v2[name]]
+        return self.counts[self.v2_name(name)]
 
     @property
     def dac(self) -> IntArray:
@@ -163,10 +169,7 @@ class RigLog:
         """A copy with some columns replaced (v2 names, or the v1 names on two-link arms)."""
         counts = dict(self.counts)
         for name, values in columns.items():
-            key = name
-            if name not in counts:
-                key = next(k for k in counts if self._paper(name) is self.counts[k])
-            counts[key] = np.asarray(values)
+            counts[name if name in counts else self.v2_name(name)] = np.asarray(values)
         return dataclasses.replace(self, counts=counts)
 
     def equals(self, other: RigLog) -> bool:
@@ -259,7 +262,7 @@ def validate(
     arm, columns, meta = _version(version, columns, meta, arm)
     names = columns_of(arm)
     # messages name the file's own columns (a v1 file's v1 names)
-    shown = {v: k for k, v in V1_NAMES.items()} if version == FORMAT_V1 else {}
+    shown = {v: k for k, v in v1_names(paper_arm()).items()} if version == FORMAT_V1 else {}
     for name in names:
         if name not in columns:
             raise _fail(None, name, f"missing column (expected {','.join(names)})")
@@ -305,7 +308,7 @@ def _version(
                 raise _fail(None, name, f"missing column (expected {','.join(COLUMNS_V1)})")
         if arm is not None and arm.sha256 != paper_arm().sha256:
             raise ValueError(f"a {FORMAT_V1} log is of the paper's arm, not of {arm.name!r}")
-        renamed = {V1_NAMES.get(k, k): v for k, v in columns.items()}
+        renamed = {v1_names(paper_arm()).get(k, k): v for k, v in columns.items()}
         meta = dict(meta)
         for old, joint in (("z0_rad", "shoulder"), ("q0_rad", "elbow")):
             if old in meta:

@@ -40,7 +40,7 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
-from twin.plant.arm import Arm, load_arm, paper_arm, two_link
+from twin.plant.arm import Arm, by_kind, load_arm, paper_arm, two_link
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model, resolve
 from twin.rig.disturbances import effect_generators
@@ -247,8 +247,7 @@ class Position(ArmTask):
 
     def _targets(self) -> np.ndarray:
         """Each joint's target [rad], base outwards."""
-        q, z = float(self.goal.q_target), float(self.goal.z_target)
-        return np.array([z if j.is_motor else q for j in self.arm.joints])
+        return np.array(by_kind(self.arm, float(self.goal.z_target), float(self.goal.q_target)))
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
         """(motor torques [N m], brake commands in [0, 1]), (r + nb,)."""

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.plant.arm import Arm, paper_arm, two_link
+from twin.plant.arm import Arm, by_kind, paper_arm, two_link
 from twin.plant.dynamics import elbow_inertia
 from twin.plant.mjcf import arm_params, build_model
 from twin.rig.faults import Fault, as_faults, fault_report
@@ -349,9 +349,7 @@ def arm_state(arm: Arm, state: Sequence[float]) -> np.ndarray:
     Every motor joint takes z's angle and rate, every passive joint q's.
     """
     z, q, zd, qd = state
-    motor = [j.is_motor for j in arm.joints]
-    angles = [z if m else q for m in motor]
-    return np.array([*angles, *(zd if m else qd for m in motor)], dtype=float)
+    return np.array([*by_kind(arm, z, q), *by_kind(arm, zd, qd)], dtype=float)
 
 
 def _outcome(

@@ -122,6 +122,7 @@ class _Parts:
     telemetry: list[tuple[np.ndarray, str]]
     shape: tuple[int, ...]
     brake_shape: tuple[int, ...]
+    first_brake: np.ndarray  # the two-step phase's brake row (a view, made once)
 
 
 def _wire(
@@ -173,7 +174,9 @@ def _wire(
         frame.ref[:] = np.nan
     view = read_only(obs)
     shapes = [(size,) if k == 1 else (size, k) for k in (arm.r, len(arm.brake_index))]
+    first = frame.brake[0] if frame.brake.shape[0] else np.zeros(size, dtype=bool)
     parts = (batch, rig.io, rig.monitor, frame, log, obs, view, ctrl, goal, telemetry, *shapes)
+    parts += (first,)
     return _Parts(*parts)
 
 
@@ -276,7 +279,7 @@ def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
             brake.command(t, cmd if cmd.ndim == 1 else cmd.T)
         brake.update(t)  # due switches apply (the brake reports them)
         if p.goal.two_step:
-            np.add(brake.engaged[0], 1.0, out=p.obs.phase)
+            np.add(p.first_brake, 1.0, out=p.obs.phase)
         u = ctrl.call(obs)
         if type(u) is not np.ndarray or u.shape != p.shape or u.dtype != F64:
             per = p.shape[-1] if len(p.shape) == 2 else 1

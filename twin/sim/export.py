@@ -11,7 +11,7 @@ import functools
 import numpy as np
 
 from twin.plant.arm import Arm
-from twin.rig.logs import RigLog, brake_commands, columns_of
+from twin.rig.logs import RigLog, brake_commands, code_limits, columns_of
 from twin.sim.log import SimResult
 
 
@@ -81,13 +81,13 @@ def units(arm: Arm) -> dict[str, tuple[float, float, float]]:
 
     out: dict[str, tuple[float, float, float]] = {}
     full_scale = resolve(build_model(arm=arm), arm).torque_maxes  # the MJCF's, to the bit
+    codes = code_limits(arm)  # the format's code ranges (the reader's)
     for i, full in zip(arm.motor_index, full_scale, strict=True):
         j = arm.joints[i]
-        half = 2.0 ** (j.dac_bits - 1)
-        out[f"dac_{j.name}"] = (full / half, -half, half - 1)
+        lo, hi = codes[f"dac_{j.name}"]
+        out[f"dac_{j.name}"] = (full / -lo, lo, hi)  # full scale over half the codes
         if j.tach_resolution:
-            half = 2.0 ** (j.tach_bits - 1)
-            out[f"tach_{j.name}"] = (j.tach_resolution, -half, half - 1)
+            out[f"tach_{j.name}"] = (j.tach_resolution, *codes[f"tach_{j.name}"])
     for j in arm.joints:
         out[f"enc_{j.name}"] = (2.0 * np.pi / j.encoder_counts, -np.inf, np.inf)
     return out
