@@ -34,6 +34,7 @@ LAYERS: dict[str, int] = {
     "sweeps": 6,
     "score": 7,
     "cli": 8,
+    "gym": 8,  # the Gymnasium environments (they judge episodes by the scorecard's rule)
     "twin": 9,  # the root: twin/__init__.py (lazy exports) and twin/__main__.py
 }
 

@@ -266,14 +266,21 @@ class RigBatch:
             self.owner[c.rows[c.local]] = j
         return cohort
 
-    def step(self, torques: np.ndarray, brakes: np.ndarray | None) -> None:
+    def step(
+        self, torques: np.ndarray, brakes: np.ndarray | None, skip: Cohort | None = None
+    ) -> list[Cohort]:
         """One control period of every owned row, in one batch step of the live ones.
 
         Args:
             torques: (r, N) torque commands [N m].
             brakes: (nb, N) bool brake commands, or None (the brakes are not commanded).
+            skip: A cohort that does not step (one just reset by a next-step autoreset).
+
+        Returns:
+            The cohorts that stepped.
         """
-        for c in self.cohorts:
+        moving = [c for c in self.cohorts if c is not skip]
+        for c in moving:
             owned = c.rows[c.local]
             u = np.zeros((torques.shape[0], len(c.rows)))
             u[:, c.local] = torques[:, owned]
@@ -282,15 +289,16 @@ class RigBatch:
                 b = np.zeros((brakes.shape[0], len(c.rows)), dtype=bool)
                 b[:, c.local] = brakes[:, owned]
             c.command(u, b)
-        live = [c.live_rows for c in self.cohorts]
+        live = [c.live_rows for c in moving]
         try:
-            self.batch.step(ids=np.concatenate(live), nstep=self.substeps)
+            self.batch.step(ids=np.concatenate(live or [np.zeros(0, np.intp)]), nstep=self.substeps)
         except mjbatch.SimulationError as err:
-            for c in self.cohorts:
+            for c in moving:
                 bad = np.isin(c.rows, err.ids)
                 if bad.any():
                     k = c.k + 1
                     why = f"MuJoCo error: {self.batch.error(int(err.ids[0]))}"
                     c.monitor.fail(bad, k / c.rate, why, k)
-        for c in self.cohorts:
+        for c in moving:
             c.after_step()
+        return moving

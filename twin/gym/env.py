@@ -20,7 +20,7 @@ N = 1, the code the vector environment (``twin.gym.vector``) runs for every N.
 * Terminated when the run monitor saw the simulation fail (diverged, a MuJoCo error);
   truncated at the episode length (the scenario's duration, or ``duration``).
 * ``info``: at reset ``seed`` (the rig's seed of the episode) and ``values`` (the plant
-  values drawn from ``randomize``); at the episode's end ``episode``: the scorecard's
+  values drawn from ``randomize``); at the episode's end ``result``: the scorecard's
   result row (``rms_error_deg``, ``hold_error_deg``, ``stop_hits``, ``failed``, ...)
   and ``success``, the scorecard's success rule over the samples a ``twin run`` of the
   same length logs.
@@ -122,8 +122,8 @@ class TwinEnv(gymnasium.Env):
         rewards, term, trunc = self.twins.step(np.asarray(action, dtype=float)[None, :])
         info: dict[str, Any] = {}
         if term[0] or trunc[0]:
-            out = self.twins.outcome(0, self.twins.core.cohorts[0])
-            info = {"episode": out, "success": out["success"]}
+            out = self.twins.outcome(0)
+            info = {"result": out, "success": out["success"]}
         return self.twins.obs[0].copy(), float(rewards[0]), bool(term[0]), bool(trunc[0]), info
 
     @property

@@ -215,12 +215,16 @@ class Twins:
 
     # -- one step --------------------------------------------------------------------
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def step(
+        self, actions: np.ndarray, skip: Any = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One control period of every row; returns (rewards, terminated, truncated), (N,).
 
         Args:
             actions: (N, r + nb) torques [N m] (or [-1, 1] when normalised), then the
                 brake commands in [0, 1] (>= 0.5 engages) of ``position``.
+            skip: A cohort that does not step (``twin.gym.core.RigBatch.step``); its
+                rows' entries are 0 and False.
 
         Raises:
             ValueError: An action of the wrong shape or not finite.
@@ -234,17 +238,19 @@ class Twins:
         r = self.opts.arm.r
         torques = a[:, :r].T * (self.torque_max[:, None] if self.opts.normalize_action else 1.0)
         brakes = (a[:, r:] >= 0.5).T if self.brakes else None
-        self.core.step(torques, brakes)
-        self.steps += 1
+        moving = self.core.step(torques, brakes, skip)
         rewards = np.zeros(self.size)
         terminated = np.zeros(self.size, dtype=bool)
-        for c in self.core.cohorts:
-            self._observe(c)
+        for c in moving:
             rows = c.rows[c.local]
+            self.steps[rows] += 1
+            self._observe(c)
             rewards[rows] = self._reward(c)
             terminated[rows] = ~c.monitor.alive[c.local]
             self._accumulate(c)
         truncated = (self.steps >= self.opts.steps) & ~terminated
+        if skip is not None:
+            truncated[skip.rows[skip.local]] = False
         return rewards, terminated, truncated
 
     def _observe(self, c: Any) -> None:
@@ -299,8 +305,9 @@ class Twins:
         z = self.opts.arm.steer_index[0]
         self._last[rows] = np.column_stack([e_target[:, self.p0], e_target[:, z], brake])
 
-    def outcome(self, row: int, cohort: Any) -> dict[str, Any]:
-        """The episode's result row for the success rule (``info['episode']``)."""
+    def outcome(self, row: int) -> dict[str, Any]:
+        """The episode's result row for the success rule (``info['result']``)."""
+        cohort = self.core.cohorts[self.core.owner[row]]
         i = int(np.flatnonzero(cohort.rows == row)[0])
         failure = cohort.monitor.failures[i]
         n = max(int(min(self.steps[row], self.opts.steps)), 1)
