@@ -4,7 +4,9 @@
     import twin.gym  # registers twin/Tracking-v0, Step-v0, Position-v0, PaperSim-v0
 
     env = gymnasium.make("twin/Tracking-v0", arm="paper", randomize={"payload_mass": (0, 1.5)})
-    envs = gymnasium.make_vec("twin/Tracking-v0", num_envs=64, vectorization_mode="vector_entry_point")
+    envs = gymnasium.make_vec(
+        "twin/Tracking-v0", num_envs=64, vectorization_mode="vector_entry_point"
+    )
 
 ``gymnasium.make("twin.gym:twin/Tracking-v0")`` imports it for you.  Gymnasium 1.0
 removed the loading of other packages' environments at its import (the ``gymnasium.envs``

@@ -150,7 +150,17 @@ class Cohort:
             self.rig.brake.command(t, brakes[0] if brakes.shape[0] == 1 else brakes)
             self.rig.brake.update(t)
         self.rig.command(t, torques[0] if torques.shape[0] == 1 else torques)
+        self._saturations(t)
         self.push(INPUTS)
+
+    def _saturations(self, t: float) -> None:
+        """A D/A or tachometer saturation episode starting: an event, as the engine reports."""
+        fr, mon = self.frame, self.monitor
+        if fr.dac_saturated.any():
+            mon.saturation(self.k, t, "dac", fr.dac_saturated.any(axis=0), self.rig.dac_in[0])
+        if fr.tach_saturated.any():
+            rate = fr.true[self.core.arm.n + self.rig.h.z_index]  # the rate it reports
+            mon.saturation(self.k, t, "tach", fr.tach_saturated.any(axis=0), rate)
 
     def after_step(self) -> None:
         """The period's end: outputs read, brake torque and rating, checks, next sample."""
@@ -291,7 +301,10 @@ class RigBatch:
             c.command(u, b)
         live = [c.live_rows for c in moving]
         try:
-            self.batch.step(ids=np.concatenate(live or [np.zeros(0, np.intp)]), nstep=self.substeps)
+            ids = np.sort(
+                np.concatenate(live or [np.zeros(0, np.intp)])
+            )  # the batch wants them sorted
+            self.batch.step(ids=ids, nstep=self.substeps)
         except mjbatch.SimulationError as err:
             for c in moving:
                 bad = np.isin(c.rows, err.ids)

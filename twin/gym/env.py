@@ -39,10 +39,10 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from twin.gym.twins import REWARD_WEIGHTS, Range, Twins, options
 from twin.plant.arm import Arm
 from twin.plant.config import PlantConfig
 from twin.rig.faults import Fault
-from twin.gym.twins import REWARD_WEIGHTS, Range, Twins, options
 
 
 def spaces_of(twins: Twins) -> tuple[spaces.Box, spaces.Box]:
@@ -96,7 +96,9 @@ class TwinEnv(gymnasium.Env):
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None:
-            raise ValueError(f"render_mode: the twin's environments do not render, got {render_mode!r}")
+            raise ValueError(
+                f"render_mode: the twin's environments do not render, got {render_mode!r}"
+            )
         opts = options(
             task, arm=arm, config=config, values=values, randomize=randomize, faults=faults,
             duration=duration, observe_goal=observe_goal, normalize_action=normalize_action,

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from twin.gym.core import Episode, RigBatch
 from twin.plant.arm import Arm, by_kind, load_arm, paper_arm, two_link
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import resolve
@@ -33,7 +34,6 @@ from twin.scenarios.registry import (
 )
 from twin.score.battery import success_rule
 from twin.sim.simulate import check_duration
-from twin.gym.core import Episode, RigBatch
 
 #: Gymnasium task name -> the scenario it runs.
 TASKS = {"tracking": "tracking", "step": "step", "position": "position", "paper-sim": "paper-sim"}
@@ -135,8 +135,10 @@ def _check_range(name: str, spec: Any) -> Range:
 
 
 def draw(ranges: Mapping[str, Range], rng: np.random.Generator) -> dict[str, Any]:
-    """One value per parameter (in name order): uniform in (low, high), whole numbers for
-    integer parameters, or a choice from a list."""
+    """One value per parameter, drawn in name order.
+
+    Uniform in (low, high), whole numbers for integer parameters, or a choice from a list.
+    """
     out: dict[str, Any] = {}
     for name in sorted(ranges):
         spec = ranges[name]

@@ -74,13 +74,11 @@ class TwinVectorEnv(VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
-        try:
-            self.autoreset_mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            modes = ", ".join(m.value for m in AutoresetMode)
-            raise ValueError(f"autoreset_mode: one of {modes}, got {autoreset_mode!r}") from None
+        self.autoreset_mode = _mode(autoreset_mode)
         if render_mode is not None:
-            raise ValueError(f"render_mode: the twin's environments do not render, got {render_mode!r}")
+            raise ValueError(
+                f"render_mode: the twin's environments do not render, got {render_mode!r}"
+            )
         opts = options(
             task, arm=arm, config=config, values=values, randomize=randomize, faults=faults,
             duration=duration, observe_goal=observe_goal, normalize_action=normalize_action,
@@ -162,13 +160,27 @@ class TwinVectorEnv(VectorEnv):
         obs = self.twins.obs.copy()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.size:
             for i in ended:
-                final = {"final_obs": obs[i].copy(), "final_info": {"result": self.twins.outcome(int(i))}}
+                final = {
+                    "final_obs": obs[i].copy(),
+                    "final_info": {"result": self.twins.outcome(int(i))},
+                }
                 infos = self._add_info(infos, final, int(i))
             infos = _merge(infos, self._start(ended, [None] * ended.size))
             obs = self.twins.obs.copy()
         next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
         self._autoreset = (term | trunc) if next_step else np.zeros(self.num_envs, dtype=bool)
         return obs, rewards, term, trunc, infos
+
+
+def _mode(mode: str | AutoresetMode) -> AutoresetMode:
+    """An autoreset mode: the enum, its value (``NextStep``) or its name (``next_step``)."""
+    if isinstance(mode, AutoresetMode):
+        return mode
+    for m in AutoresetMode:
+        if mode in (m.value, m.name.lower()):
+            return m
+    names = ", ".join(m.name.lower() for m in AutoresetMode)
+    raise ValueError(f"autoreset_mode: one of {names} (or the AutoresetMode), got {mode!r}")
 
 
 def _mask(mask: Any, n: int) -> np.ndarray:
