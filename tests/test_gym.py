@@ -56,7 +56,7 @@ def drive(env, torque, steps, brake_at=None, seed=5):
     for k in range(steps):
         t = k / RATE
         action = [torque(t)] if brake_at is None else [torque(t), float(t >= brake_at)]
-        obs, reward, term, trunc, info = env.step(np.array(action))
+        obs, reward, _, _, info = env.step(np.array(action))
         out.append(obs)
         rewards.append(reward)
     return np.array(out), np.array(rewards), info
@@ -155,8 +155,8 @@ def test_randomized_plant_is_the_simulated_plant():
     assert 0.0 <= values["payload_mass"] <= 1.5 and 0.0 <= values["tach_noise_std"] <= 0.005
     cfg = twin.PlantConfig(**values)
     log = simulated(cfg, lambda t: 2.0, 0.1, Goal(CosineTracking()), seed=4).log
-    np.testing.assert_array_equal(obs[:-1, :4], np.column_stack([log.z_meas, log.q_meas,
-                                                                 log.zd_meas, log.qd_meas]))  # fmt: skip
+    logged = np.column_stack([log.z_meas, log.q_meas, log.zd_meas, log.qd_meas])
+    np.testing.assert_array_equal(obs[:-1, :4], logged)
 
 
 def single_runs(n, actions, seed, **kwargs):
@@ -259,7 +259,7 @@ def test_same_step_autoreset_reports_the_final_observation():
     envs.reset(seed=0)
     for _ in range(5):
         envs.step(np.zeros((2, 1)))
-    obs, reward, term, trunc, info = envs.step(np.zeros((2, 1)))
+    obs, _, _, trunc, info = envs.step(np.zeros((2, 1)))
     assert trunc.all() and info["_final_obs"].all() and info["_seed"].all()
     assert obs[0, -1] != info["final_obs"][0][-1] or obs[0, 4] == 0  # obs is the new episode's
     np.testing.assert_array_equal(obs, envs.twins.obs)
