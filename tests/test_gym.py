@@ -261,7 +261,8 @@ def test_same_step_autoreset_reports_the_final_observation():
         envs.step(np.zeros((2, 1)))
     obs, _, _, trunc, info = envs.step(np.zeros((2, 1)))
     assert trunc.all() and info["_final_obs"].all() and info["_seed"].all()
-    assert obs[0, -1] != info["final_obs"][0][-1] or obs[0, 4] == 0  # obs is the new episode's
+    # obs is the new episode's sample 0 (q_ref(0) = 0), final_obs the ended one's last
+    assert (obs[:, 5] == 0.0).all() and all(f[5] < 0.0 for f in info["final_obs"])
     np.testing.assert_array_equal(obs, envs.twins.obs)
 
 
