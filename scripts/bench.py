@@ -25,6 +25,16 @@ noise).  Ratios:
   the twin's ideal ``paper-sim`` SMC run (same controller, rate and physics step).
 * ``logging_fraction``: writing the Rerun recording of the ``tracking`` scenario divided by
   running it.
+* ``vec_speedup``: aggregate environment steps per second of the Gymnasium vector
+  environment (``twin.gym.vector.TwinVectorEnv``, ``tracking``, N = 256 sub-environments,
+  realistic sensors, one ``mujoco.batch`` call per step on 2 threads) divided by the
+  single environment's (``twin.gym.env.TwinEnv``): the same steps, the same actions (a
+  fixed sinusoid), ``N x`` the single environment's time over the vector environment's;
+  the issue's goal >= 40.  ``vec_vs_rollout``: the vector environment's physics steps per
+  second over an open-loop ``mujoco.rollout`` of the same models, steps and threads at
+  the same torque (the physics alone: the ceiling of any environment on this model);
+  ``vec_speedup`` can reach at most the single environment's step time over that
+  rollout's time per environment step.
 
 Usage: python scripts/bench.py [--repeats 5] [--json bench.json] [--quick]
 """
@@ -213,6 +223,44 @@ def _peer(repeats: int, duration: float) -> dict[str, list[float]]:
     return paired_times({"twin_ideal": twin_ideal, "numpy_rk4": peer}, repeats)
 
 
+def _vec(repeats: int, steps: int, nvec: int) -> dict[str, list[float]]:
+    """The Gymnasium single environment's steps against the vector environment's."""
+    from twin.gym.env import TwinEnv
+    from twin.gym.vector import TwinVectorEnv
+
+    single, vector = TwinEnv("tracking"), TwinVectorEnv(nvec, "tracking")
+    actions = 3.0 * np.sin(5.0 * np.arange(steps) / 2900.0)
+    batched = np.repeat(actions[:, None, None], nvec, axis=1)
+    models = vector.twins.core.models
+    substeps = vector.twins.core.substeps
+    gear = twin.resolve(models[0]).gear
+    control = np.repeat(np.repeat(actions / gear, substeps)[None, :, None], nvec, axis=0)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.zeros((nvec, mujoco.mj_stateSize(models[0], spec)))
+    mujoco.mj_getState(models[0], mujoco.MjData(models[0]), state0[0], spec)
+    state0[1:] = state0[0]
+    datas = [mujoco.MjData(models[0]) for _ in range(2)]
+    state_out = np.zeros((nvec, steps * substeps, state0.shape[1]))
+
+    def gym_single() -> None:
+        single.reset(seed=0)
+        for a in actions[:, None]:
+            single.step(a)
+
+    def gym_vector() -> None:
+        vector.reset(seed=0)
+        for a in batched:
+            vector.step(a)
+
+    with rollout.Rollout(nthread=2) as pool:
+
+        def gym_rollout() -> None:
+            pool.rollout(models, datas, state0, control, state=state_out)
+
+        fns = {"gym_single": gym_single, "gym_vector": gym_vector, "gym_rollout": gym_rollout}
+        return paired_times(fns, repeats)
+
+
 def _logging(repeats: int, duration: float) -> dict[str, list[float]]:
     """Writing the tracking scenario's recording against running it."""
     runs: list[Any] = []
@@ -235,10 +283,14 @@ RATIOS = {
     "sweep_vs_rollout_3r": ("rollout_3r", "sweep_3r"),  # the same on planar-3r, MotorPD
     "vs_numpy_rk4": ("numpy_rk4", "twin_ideal"),
     "logging_fraction": ("tracking_rrd", "tracking_run"),
+    "vec_speedup": ("gym_single", "gym_vector"),  # x N: aggregate steps/s over the single's
+    "vec_vs_rollout": ("gym_rollout", "gym_vector"),  # steps/s over the physics alone
 }
 
 
-def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> dict[str, Any]:
+def bench(
+    repeats: int, duration: float, sweep_duration: float, nsweep: int, nvec: int = 256
+) -> dict[str, Any]:
     """Measures every figure; returns them with the settings used.
 
     ``seconds`` are medians; ``ratios`` are ratios of those medians; ``spread`` gives the
@@ -249,10 +301,13 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
     sweep, steps = _sweep(repeats, sweep_duration, nsweep)
     times |= sweep | _sweep(repeats, sweep_duration, nsweep, load_arm("planar-3r"))[0]
     times |= _peer(repeats, duration) | _logging(repeats, duration)
+    vec_steps = round(sweep_duration * twin.PlantConfig().sample_rate_hz)
+    times |= _vec(repeats, vec_steps, nvec)
+    scale = {"vec_speedup": nvec}  # the vector environment steps nvec at once
     sec = {name: statistics.median(values) for name, values in times.items()}
     spread = {}
     for key, (num, den) in RATIOS.items():
-        rounds = [a / b for a, b in zip(times[num], times[den], strict=True)]
+        rounds = [scale.get(key, 1) * a / b for a, b in zip(times[num], times[den], strict=True)]
         spread[key] = {
             "min": min(rounds),
             "median": statistics.median(rounds),
@@ -266,10 +321,14 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
             "duration_s": duration,
             "sweep_duration_s": sweep_duration,
             "sweep_variants": nsweep,
+            "vec_envs": nvec,
+            "vec_steps": vec_steps,
             "substeps": twin.PlantConfig().substeps,
         },
         "seconds": sec,
-        "ratios": {key: sec[num] / sec[den] for key, (num, den) in RATIOS.items()},
+        "ratios": {
+            key: scale.get(key, 1) * sec[num] / sec[den] for key, (num, den) in RATIOS.items()
+        },
         "spread": spread,
         "goals": {
             "single_vs_raw": "<= 2.5",
@@ -277,12 +336,15 @@ def bench(repeats: int, duration: float, sweep_duration: float, nsweep: int) -> 
             "sweep_vs_rollout_3r": ">= 0.7",
             "vs_numpy_rk4": ">= 5",
             "logging_fraction": "<= 0.1",
+            "vec_speedup": ">= 40",
         },
         "absolute": {
             "single_real_time_factor": duration / sec["single"],
             "sweep_real_time_factor": nsweep * sweep_duration / sec["sweep"],
             "sweep_physics_steps_per_s": steps / sec["sweep"],
             "rollout_physics_steps_per_s": steps / sec["rollout"],
+            "gym_single_steps_per_s": vec_steps / sec["gym_single"],
+            "gym_vector_steps_per_s": nvec * vec_steps / sec["gym_vector"],
             "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         },
     }
@@ -315,7 +377,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
     args = parser.parse_args()
     if args.quick:
-        result = bench(repeats=1, duration=0.1, sweep_duration=0.05, nsweep=8)
+        result = bench(repeats=1, duration=0.1, sweep_duration=0.05, nsweep=8, nvec=8)
     else:
         result = bench(repeats=args.repeats, duration=4.0, sweep_duration=1.0, nsweep=256)
     print(format_table(result))

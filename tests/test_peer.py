@@ -59,6 +59,8 @@ def test_bench_quick_mode_reports_every_ratio(tmp_path):
         "sweep_vs_rollout",
         "vs_numpy_rk4",
         "logging_fraction",
+        "vec_speedup",
+        "vec_vs_rollout",
     }
     assert all(v > 0 for v in result["ratios"].values())
     # No speed is asserted (timed tests are noise here); the ratios must be the ones the
@@ -68,3 +70,5 @@ def test_bench_quick_mode_reports_every_ratio(tmp_path):
     assert ratios["sweep_vs_rollout"] == pytest.approx(sec["rollout"] / sec["sweep"])
     assert ratios["vs_numpy_rk4"] == pytest.approx(sec["numpy_rk4"] / sec["twin_ideal"])
     assert ratios["logging_fraction"] == pytest.approx(sec["tracking_rrd"] / sec["tracking_run"])
+    # --quick steps 8 sub-environments: aggregate steps/s = 8 x the single's time / the vector's
+    assert ratios["vec_speedup"] == pytest.approx(8 * sec["gym_single"] / sec["gym_vector"])
