@@ -241,3 +241,21 @@ def test_exported_log_replays_to_the_count(venv, user):
     # the twin's own log, same seed: the replay gives back every count (test_calibration)
     for channel, numbers in body["channels"].items():
         assert numbers["max_abs"] == 0, channel
+
+
+def test_gymnasium_makes_the_envs_from_the_installed_package(venv, user):
+    """``gymnasium.make`` and ``make_vec`` from the wheel: the ids register on import."""
+    script = (
+        "import gymnasium, numpy\n"
+        "env = gymnasium.make('twin.gym:twin/Tracking-v0', duration=0.01)\n"
+        "obs, info = env.reset(seed=0)\n"
+        "obs, reward, term, trunc, _ = env.step(numpy.array([1.0]))\n"
+        "import twin.gym\n"
+        "envs = gymnasium.make_vec('twin/Position-v0', num_envs=3,\n"
+        "                          vectorization_mode='vector_entry_point', duration=0.01)\n"
+        "vobs, _ = envs.reset(seed=0)\n"
+        "print(obs.shape[0], vobs.shape, reward < 0, twin.gym.__file__)\n"
+    )
+    out = _call([venv / "python", "-c", script], cwd=user, timeout=300).split()
+    assert out[:4] == ["8", "(3,", "7)", "True"]
+    assert Path(out[4]).resolve().is_relative_to(venv.parent.resolve())
