@@ -34,7 +34,7 @@ VERSION = PROJECT["version"]
 #: Repository folder -> its place in the installed package (setup.py's ``LAYOUT``).
 FOLDERS = {"twin": "twin", "controllers": "twin/controllers", "models": "twin/models"}
 #: What the sdist carries beside the package folders (MANIFEST.in and setuptools' defaults).
-SDIST_EXTRA = ("tests", "docs", "scripts")
+SDIST_EXTRA = ("tests", "docs", "scripts", "examples")
 SDIST_FILES = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", ".ci/run")
 #: Left out of the copy the package is built from: build outputs, caches, version control.
 GENERATED = (".git", ".*_cache", "*.egg-info", "build", "dist", "__pycache__", "*.py[cod]")
