@@ -36,7 +36,7 @@ noise).  Ratios:
   ``vec_speedup`` can reach at most the single environment's step time over that
   rollout's time per environment step.
 
-Usage: python scripts/bench.py [--repeats 5] [--json bench.json] [--quick]
+Usage: python scripts/bench.py [--repeats 5] [--json bench.json] [--quick] [--only vec,...]
 """
 
 from __future__ import annotations
@@ -274,6 +274,9 @@ def _logging(repeats: int, duration: float) -> dict[str, list[float]]:
     )
 
 
+#: The figure groups of ``--only``, in the order they run.
+GROUPS = ("single", "sweep", "sweep_3r", "peer", "logging", "vec")
+
 #: Each ratio as (numerator, denominator) of the timed figures (a rate ratio inverts).
 RATIOS = {
     "single_vs_raw": ("single", "raw_replay"),
@@ -289,7 +292,12 @@ RATIOS = {
 
 
 def bench(
-    repeats: int, duration: float, sweep_duration: float, nsweep: int, nvec: int = 256
+    repeats: int,
+    duration: float,
+    sweep_duration: float,
+    nsweep: int,
+    nvec: int = 256,
+    only: list[str] | None = None,
 ) -> dict[str, Any]:
     """Measures every figure; returns them with the settings used.
 
@@ -297,16 +305,24 @@ def bench(
     min / median / max of each ratio over the rounds (numerator and denominator timed in
     the same round).
     """
-    times = _single(repeats, duration)
-    sweep, steps = _sweep(repeats, sweep_duration, nsweep)
-    times |= sweep | _sweep(repeats, sweep_duration, nsweep, load_arm("planar-3r"))[0]
-    times |= _peer(repeats, duration) | _logging(repeats, duration)
     vec_steps = round(sweep_duration * twin.PlantConfig().sample_rate_hz)
-    times |= _vec(repeats, vec_steps, nvec)
+    groups = {
+        "single": lambda: _single(repeats, duration),
+        "sweep": lambda: _sweep(repeats, sweep_duration, nsweep)[0],
+        "sweep_3r": lambda: _sweep(repeats, sweep_duration, nsweep, load_arm("planar-3r"))[0],
+        "peer": lambda: _peer(repeats, duration),
+        "logging": lambda: _logging(repeats, duration),
+        "vec": lambda: _vec(repeats, vec_steps, nvec),
+    }
+    times: dict[str, list[float]] = {}
+    for name in only or groups:
+        times |= groups[name]()
+    steps = nsweep * vec_steps * twin.PlantConfig().substeps  # the sweep's physics steps
     scale = {"vec_speedup": nvec}  # the vector environment steps nvec at once
     sec = {name: statistics.median(values) for name, values in times.items()}
     spread = {}
-    for key, (num, den) in RATIOS.items():
+    ratios = {k: v for k, v in RATIOS.items() if v[0] in times and v[1] in times}
+    for key, (num, den) in ratios.items():
         rounds = [scale.get(key, 1) * a / b for a, b in zip(times[num], times[den], strict=True)]
         spread[key] = {
             "min": min(rounds),
@@ -327,7 +343,7 @@ def bench(
         },
         "seconds": sec,
         "ratios": {
-            key: scale.get(key, 1) * sec[num] / sec[den] for key, (num, den) in RATIOS.items()
+            key: scale.get(key, 1) * sec[num] / sec[den] for key, (num, den) in ratios.items()
         },
         "spread": spread,
         "goals": {
@@ -338,16 +354,25 @@ def bench(
             "logging_fraction": "<= 0.1",
             "vec_speedup": ">= 40",
         },
-        "absolute": {
-            "single_real_time_factor": duration / sec["single"],
-            "sweep_real_time_factor": nsweep * sweep_duration / sec["sweep"],
-            "sweep_physics_steps_per_s": steps / sec["sweep"],
-            "rollout_physics_steps_per_s": steps / sec["rollout"],
-            "gym_single_steps_per_s": vec_steps / sec["gym_single"],
-            "gym_vector_steps_per_s": nvec * vec_steps / sec["gym_vector"],
-            "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        },
+        "absolute": _absolute(sec, duration, nsweep * sweep_duration, steps, nvec, vec_steps),
     }
+
+
+def _absolute(
+    sec: dict[str, float], duration: float, simulated: float, steps: int, nvec: int, vec_steps: int
+) -> dict[str, float]:
+    """Real-time factors and rates of the figures measured (those in ``sec``)."""
+    figures = {
+        "single_real_time_factor": ("single", duration),
+        "sweep_real_time_factor": ("sweep", simulated),
+        "sweep_physics_steps_per_s": ("sweep", steps),
+        "rollout_physics_steps_per_s": ("rollout", steps),
+        "gym_single_steps_per_s": ("gym_single", vec_steps),
+        "gym_vector_steps_per_s": ("gym_vector", nvec * vec_steps),
+    }
+    out = {key: amount / sec[name] for key, (name, amount) in figures.items() if name in sec}
+    out["peak_memory_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
 
 
 def format_table(result: dict[str, Any]) -> str:
@@ -375,11 +400,19 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="repeats per figure (median)")
     parser.add_argument("--json", type=Path, help="write the results as JSON")
     parser.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
+    parser.add_argument(
+        "--only",
+        type=lambda text: text.split(","),
+        help=f"figure groups, comma-separated (default all): {', '.join(GROUPS)}",
+    )
     args = parser.parse_args()
+    unknown = sorted(set(args.only or ()) - set(GROUPS))
+    if unknown:
+        parser.error(f"--only: unknown group(s) {', '.join(unknown)}; known: {', '.join(GROUPS)}")
     if args.quick:
-        result = bench(repeats=1, duration=0.1, sweep_duration=0.05, nsweep=8, nvec=8)
+        result = bench(1, 0.1, 0.05, 8, nvec=8, only=args.only)
     else:
-        result = bench(repeats=args.repeats, duration=4.0, sweep_duration=1.0, nsweep=256)
+        result = bench(args.repeats, 4.0, 1.0, 256, only=args.only)
     print(format_table(result))
     if args.json:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
