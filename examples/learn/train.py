@@ -1,11 +1,15 @@
-"""Augmented random search (ARS, Mania, Guy and Recht 2018, V2-t) of a linear tracking policy.
+"""The cross-entropy method (CEM) on a linear tracking policy, numpy only.
 
-numpy only, on the twin's Gymnasium vector environment: each iteration runs 2 x K
-episodes at once, one ``mujoco.batch`` call per control period, the policy's weights
-perturbed +- nu delta_k for K random directions (each pair on the same plant and seed);
-the b best directions move the weights.  Observations are normalised by running means and
-standard deviations (V2).  The policy is ``a = W (s - mu) / sd + b``, the torque ``a`` x
-the motor's rating (the environment's ``normalize_action``).
+On the twin's Gymnasium vector environment: each iteration runs one episode of every
+sub-environment at once, one ``mujoco.batch`` call per control period.  Sub-environment 0
+runs the current mean policy (its return is the training curve), the others policies drawn
+from a Gaussian around it; every sub-environment of an iteration has the same seed (the
+same plant and noise: the ranking compares policies, not plants), a new one each
+iteration.  The best ``--elite`` refit the Gaussian (mean, and standard deviation plus a
+decaying extra noise).  Observations are normalised by their running mean and standard
+deviation, frozen after ``--normalize`` iterations.  The policy is
+``a = W (s - mu) / sd + b``, the torque ``a`` x the motor's rating (the environment's
+``normalize_action``).
 
     python examples/learn/train.py --out examples/learn/randomized.npz --randomize
     python examples/learn/train.py --out examples/learn/nominal.npz
@@ -37,7 +41,7 @@ DIVERGED = -1e6
 
 
 class Stats:
-    """Running mean and variance of the observations (Welford, batched)."""
+    """Running mean and variance of the observations (Welford)."""
 
     def __init__(self, size: int) -> None:
         self.n, self.mean, self.m2 = 0, np.zeros(size), np.zeros(size)
@@ -77,34 +81,31 @@ def rollouts(env: TwinVectorEnv, thetas: np.ndarray, mu: np.ndarray, sd: np.ndar
 
 
 def train(args: argparse.Namespace) -> dict:
-    """ARS iterations; returns the weights, the settings and the curve."""
-    pairs = args.envs // 2
-    env = TwinVectorEnv(2 * pairs, "tracking", duration=args.duration, normalize_action=True,
+    """CEM iterations; returns the weights, the normaliser and the curve."""
+    env = TwinVectorEnv(args.envs, "tracking", duration=args.duration, normalize_action=True,
                         randomize=RANDOMIZE if args.randomize else None,
                         autoreset_mode="disabled")  # fmt: skip
-    size = env.single_observation_space.shape[0]
+    size = env.single_observation_space.shape[0] + 1  # weights and the bias
     rng = np.random.default_rng(args.seed)
-    theta, stats = np.zeros(size + 1), Stats(size)
-    mu, sd = np.zeros(size), np.ones(size)
+    mean, std = np.zeros(size), np.full(size, args.spread)
+    stats, mu, sd = Stats(size - 1), np.zeros(size - 1), np.ones(size - 1)
     curve, start = [], time.perf_counter()
     for it in range(args.iterations):
-        delta = rng.standard_normal((pairs, size + 1))
-        thetas = np.repeat(theta[None], 2 * pairs, axis=0)
-        thetas[0::2] += args.noise * delta
-        thetas[1::2] -= args.noise * delta
-        seeds = [int(s) for s in np.repeat(rng.integers(2**31, size=pairs), 2)]
-        returns = rollouts(env, thetas, mu, sd, seeds, stats)
-        plus, minus = returns[0::2], returns[1::2]
-        top = np.argsort(-np.maximum(plus, minus))[: args.top]
-        spread = np.concatenate([plus[top], minus[top]]).std() or 1.0
-        theta = theta + args.step / (args.top * spread) * ((plus[top] - minus[top]) @ delta[top])
-        mu, sd = stats.mean.copy(), stats.sd()
-        done = returns > DIVERGED
-        mean = float(np.mean(returns[done])) if done.any() else DIVERGED
-        curve.append((it, mean, time.perf_counter() - start, int((returns <= DIVERGED).sum())))
-        print(f"iteration {it:3d}  mean return {mean:12.2f}  diverged {curve[-1][3]:3d}  "
-              f"{curve[-1][2]:7.1f} s", flush=True)  # fmt: skip
-    return {"w": theta[:-1], "b": theta[-1], "mu": mu, "sd": sd, "curve": np.array(curve)}
+        thetas = mean + std * rng.standard_normal((args.envs, size))
+        thetas[0] = mean
+        seed = int(rng.integers(2**31))
+        returns = rollouts(env, thetas, mu, sd, [seed] * args.envs, stats)
+        elite = thetas[np.argsort(-returns)[: args.elite]]
+        extra = args.extra * max(0.0, 1.0 - it / (0.75 * args.iterations))
+        mean, std = elite.mean(axis=0), elite.std(axis=0) + extra
+        if it < args.normalize:
+            mu, sd = stats.mean.copy(), stats.sd()
+        diverged = int((returns <= DIVERGED).sum())
+        curve.append((it, float(returns[0]), time.perf_counter() - start, diverged))
+        print(f"iteration {it:3d}  mean policy's return {returns[0]:12.2f}  best "
+              f"{returns.max():12.2f}  diverged {diverged:3d}  {curve[-1][2]:7.1f} s",
+              flush=True)  # fmt: skip
+    return {"w": mean[:-1], "b": mean[-1], "mu": mu, "sd": sd, "curve": np.array(curve)}
 
 
 def main() -> None:
@@ -112,12 +113,13 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, required=True, help="the weights file (.npz)")
     p.add_argument("--randomize", action="store_true", help="randomise the plant per episode")
-    p.add_argument("--envs", type=int, default=64, help="sub-environments (2 per direction)")
-    p.add_argument("--top", type=int, default=16, help="best directions used per update")
-    p.add_argument("--iterations", type=int, default=25)
+    p.add_argument("--envs", type=int, default=64, help="sub-environments: the population")
+    p.add_argument("--elite", type=int, default=12, help="best policies that refit the mean")
+    p.add_argument("--iterations", type=int, default=20)
     p.add_argument("--duration", type=float, default=2.0, help="episode length [s]")
-    p.add_argument("--step", type=float, default=0.02, help="step size alpha")
-    p.add_argument("--noise", type=float, default=0.005, help="exploration noise nu")
+    p.add_argument("--spread", type=float, default=0.3, help="initial std of the weights")
+    p.add_argument("--extra", type=float, default=0.02, help="extra std, decaying to 0")
+    p.add_argument("--normalize", type=int, default=5, help="iterations updating mu, sd")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args()
     found = train(args)
