@@ -320,3 +320,32 @@ def test_bad_vector_options_are_one_line():
         envs.step(np.full((2, 1), np.nan))
     with pytest.raises(ValueError, match=r"seed: one per sub-environment \(2\), got 3"):
         envs.reset(seed=[1, 2, 3])
+
+
+def test_brake_slips_in_a_vector_env_after_a_partial_reset_equal_the_single_env():
+    """Position, full torque square waves on the locked elbows: breakaways re-step periods of
+    some rows of a cohort, and of two cohorts after a reset_mask split the batch."""
+    n, steps = 3, 500
+    torque = square(229.58517, 0.1)
+    actions = np.zeros((2 * steps, n, 2))
+    for k in range(2 * steps):
+        t = k / RATE
+        actions[k, :, 0] = [torque(t), -torque(t), 0.5 * torque(t)]
+        actions[k, :, 1] = t >= 0.02
+    envs = TwinVectorEnv(n, "position", duration=1.0, autoreset_mode="disabled")
+    envs.reset(seed=2)
+    got = [envs.step(a)[0] for a in actions[:steps]]
+    envs.reset(seed=[None, 9, None], options={"reset_mask": np.array([False, True, False])})
+    assert len(envs.twins.core.cohorts) == 2
+    got = np.array(got + [envs.step(a)[0] for a in actions[steps:]])
+    slips = [e for c in envs.twins.core.cohorts for ev in c.monitor.events for e in ev]
+    assert sum(e.kind == "brake_slip" for e in slips) > 2
+    for i, seed in enumerate((2, 9, 4)):
+        single = TwinEnv("position", duration=1.0)
+        single.reset(seed=seed)
+        start = steps if i == 1 else 0
+        if i != 1:
+            mine = [single.step(a)[0] for a in actions[:, i]]
+        else:
+            mine = [single.step(a)[0] for a in actions[steps:, i]]
+        np.testing.assert_array_equal(got[start:, i], np.array(mine))
