@@ -320,6 +320,10 @@ def test_bad_vector_options_are_one_line():
         envs.step(np.full((2, 1), np.nan))
     with pytest.raises(ValueError, match=r"seed: one per sub-environment \(2\), got 3"):
         envs.reset(seed=[1, 2, 3])
+    with pytest.raises(ValueError, match=r"reset options: only reset_mask, got \['walk'\]"):
+        envs.reset(options={"walk": 1})
+    with pytest.raises(ValueError, match="reset options: this environment takes none"):
+        TwinEnv(duration=0.01).reset(options={"reset_mask": np.ones(1, dtype=bool)})
 
 
 def test_brake_slips_in_a_vector_env_after_a_partial_reset_equal_the_single_env():

@@ -112,7 +112,13 @@ class TwinEnv(gymnasium.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """A new episode: seed ``seed`` (else drawn from the environment's generator)."""
+        """A new episode: seed ``seed`` (else drawn from the environment's generator).
+
+        Raises:
+            ValueError: An option (this environment takes none).
+        """
+        if options:
+            raise ValueError(f"reset options: this environment takes none, got {sorted(options)}")
         super().reset(seed=seed)
         episode, record = self.twins.episode(self.np_random, seed)
         self.twins.reset(np.zeros(1, dtype=np.intp), [episode])
