@@ -89,16 +89,23 @@ def train(args: argparse.Namespace) -> dict:
     rng = np.random.default_rng(args.seed)
     mean, std = np.zeros(size), np.full(size, args.spread)
     stats, mu, sd = Stats(size - 1), np.zeros(size - 1), np.ones(size - 1)
-    curve, start = [], time.perf_counter()
-    for it in range(args.iterations):
+    curve, start, first = [], time.perf_counter(), 0
+    if args.init is not None:  # go on from a saved policy: its mean, normaliser, curve
+        with np.load(args.init) as f:
+            mean = np.append(f["w"], f["b"])
+            mu, sd, old = f["mu"].copy(), f["sd"].copy(), f["curve"]
+        curve, first = [tuple(row) for row in old], len(old)
+        start -= old[-1, 2]
+        std = np.full(size, args.spread)
+    for it in range(first, first + args.iterations):
         thetas = mean + std * rng.standard_normal((args.envs, size))
         thetas[0] = mean
         seed = int(rng.integers(2**31))
         returns = rollouts(env, thetas, mu, sd, [seed] * args.envs, stats)
         elite = thetas[np.argsort(-returns)[: args.elite]]
-        extra = args.extra * max(0.0, 1.0 - it / (0.75 * args.iterations))
+        extra = args.extra * max(0.0, 1.0 - (it - first) / (0.75 * args.iterations))
         mean, std = elite.mean(axis=0), elite.std(axis=0) + extra
-        if it < args.normalize:
+        if it < args.normalize and args.init is None:
             mu, sd = stats.mean.copy(), stats.sd()
         diverged = int((returns <= DIVERGED).sum())
         curve.append((it, float(returns[0]), time.perf_counter() - start, diverged))
@@ -121,6 +128,7 @@ def main() -> None:
     p.add_argument("--extra", type=float, default=0.02, help="extra std, decaying to 0")
     p.add_argument("--normalize", type=int, default=5, help="iterations updating mu, sd")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--init", type=Path, help="go on from this weights file (--spread: its std)")
     args = p.parse_args()
     found = train(args)
     settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
