@@ -29,11 +29,15 @@ def main() -> None:
     for path in args.files:
         with np.load(path) as f:
             curve, settings = f["curve"], json.loads(str(f["settings"]))
-        rms = np.sqrt(np.maximum(-curve[:, 1], 1e-9) / (0.01 * settings["duration"] * 2900))
-        label = f"{path.stem} ({settings['envs']} envs, {settings['duration']:g} s episodes)"
+        if curve.shape[1] == 4:  # one phase: every episode of the settings' length
+            curve = np.column_stack([curve, np.full(len(curve), settings["duration"])])
+        length = curve[:, 4]  # each iteration's episode length [s]
+        rms = np.sqrt(np.maximum(-curve[:, 1], 1e-9) / (0.01 * length * 2900))
+        lengths = "/".join(f"{x:g}" for x in dict.fromkeys(length))
+        label = f"{path.stem} ({settings['envs']} envs, {lengths} s episodes)"
         ax.semilogy(curve[:, 2] / 60, rms, "o-", label=label)
     ax.set_xlabel("wall time [min] (2 cores, shared)")
-    ax.set_ylabel("mean policy: sqrt(-return / (0.01 N)) [deg]")
+    ax.set_ylabel("mean policy's RMS error [deg] (from its return)")
     ax.set_title("CEM of a linear policy on twin/Tracking-v0 (one episode per iteration)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()

@@ -14,8 +14,9 @@ deviation, frozen after ``--normalize`` iterations.  The policy is
     python examples/learn/train.py --out examples/learn/randomized.npz --randomize
     python examples/learn/train.py --out examples/learn/nominal.npz
 
-The file holds the weights (w, b, mu, sd), the settings and the training curve (mean
-return of each iteration's episodes, wall time); ``policy.py`` loads it as a controller.
+The file holds the weights (w, b, mu, sd), the settings and the training curve (per
+iteration: the mean policy's return, wall time, diverged episodes, episode length);
+``policy.py`` loads it as a controller.
 """
 
 from __future__ import annotations
@@ -94,6 +95,9 @@ def train(args: argparse.Namespace) -> dict:
         with np.load(args.init) as f:
             mean = np.append(f["w"], f["b"])
             mu, sd, old = f["mu"].copy(), f["sd"].copy(), f["curve"]
+            if old.shape[1] == 4:  # a file of one phase: its episodes' length added
+                length = json.loads(str(f["settings"]))["duration"]
+                old = np.column_stack([old, np.full(len(old), length)])
         curve, first = [tuple(row) for row in old], len(old)
         start -= old[-1, 2]
         std = np.full(size, args.spread)
@@ -108,7 +112,8 @@ def train(args: argparse.Namespace) -> dict:
         if it < args.normalize and args.init is None:
             mu, sd = stats.mean.copy(), stats.sd()
         diverged = int((returns <= DIVERGED).sum())
-        curve.append((it, float(returns[0]), time.perf_counter() - start, diverged))
+        row = (it, float(returns[0]), time.perf_counter() - start, diverged, args.duration)
+        curve.append(row)
         print(f"iteration {it:3d}  mean policy's return {returns[0]:12.2f}  best "
               f"{returns.max():12.2f}  diverged {diverged:3d}  {curve[-1][2]:7.1f} s",
               flush=True)  # fmt: skip
