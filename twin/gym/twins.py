@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.gym.core import Episode, RigBatch
+from twin.gym.core import Cohort, Episode, RigBatch
 from twin.plant.arm import Arm, by_kind, load_arm, paper_arm, two_link
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import resolve
@@ -218,7 +218,7 @@ class Twins:
     # -- one step --------------------------------------------------------------------
 
     def step(
-        self, actions: np.ndarray, skip: Any = None
+        self, actions: np.ndarray, skip: Cohort | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One control period of every row; returns (rewards, terminated, truncated), (N,).
 
@@ -255,7 +255,7 @@ class Twins:
             truncated[skip.rows[skip.local]] = False
         return rewards, terminated, truncated
 
-    def _observe(self, c: Any) -> None:
+    def _observe(self, c: Cohort) -> None:
         """The owned rows' observations: sensors, brakes, goal."""
         n, fr, local = self.opts.arm.n, c.frame, c.local
         out = self.obs[c.rows[local]]
@@ -270,14 +270,14 @@ class Twins:
                 out[:, 2 * n + nb :] = c.ref[:, local].T
         self.obs[c.rows[local]] = out
 
-    def _errors(self, c: Any) -> tuple[np.ndarray, np.ndarray]:
+    def _errors(self, c: Cohort) -> tuple[np.ndarray, np.ndarray]:
         """The owned rows' true elbow error to the reference and to the targets [rad]."""
         true, local = c.frame.true, c.local
         e_ref = true[self.p0, local] - c.ref[0, local]
         e_target = true[: self.opts.arm.n, local].T - self.targets
         return e_ref, e_target
 
-    def _reward(self, c: Any) -> np.ndarray:
+    def _reward(self, c: Cohort) -> np.ndarray:
         """-(w_e e_deg^2 + w_u (u / rating)^2) - w_stop x new stop hits, per owned row."""
         we, wu, ws = self.opts.reward_weights
         e_ref, e_target = self._errors(c)
@@ -293,7 +293,7 @@ class Twins:
         self._hits[rows] = hits
         return -(we * e2 + wu * (u * u).sum(axis=0)) - ws * new
 
-    def _accumulate(self, c: Any) -> None:
+    def _accumulate(self, c: Cohort) -> None:
         """The success rule's sums over the samples 0 to N - 1 (as ``twin run`` logs them)."""
         rows = c.rows[c.local]
         keep = self.steps[rows] < self.opts.steps
