@@ -132,6 +132,13 @@ def test_step_env_follows_the_step_reference():
     )
 
 
+def test_step_success_needs_the_holding_window():
+    """The step rule reads the elbow from 1.5 s on: a shorter episode has no hold error."""
+    short = TwinEnv("step", duration=0.01)
+    _, _, info = drive(short, lambda t: 0.0, round(0.01 * RATE))
+    assert info["result"]["hold_error_deg"] is None and not info["success"]
+
+
 def test_seeded_resets_are_reproducible_and_seeds_matter():
     env = TwinEnv("tracking", duration=0.01, randomize=RANDOM)
     first, _, _ = drive(env, lambda t: 1.0, 20, seed=11)

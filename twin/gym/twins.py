@@ -178,7 +178,7 @@ class Twins:
         self.steps = np.zeros(size, dtype=np.int64)
         self._hits = np.zeros(size, dtype=np.int64)
         self._sumsq = np.zeros(size)
-        self._hold = np.zeros(size)
+        self._hold = np.full(size, np.nan)  # NaN until a sample from STEP_HOLD_FROM on
         self._last = np.zeros((size, 3))  # elbow error, shoulder error [rad], brake at k
         self.seeds = np.zeros(size, dtype=np.int64)
 
@@ -210,7 +210,7 @@ class Twins:
         self.steps[rows] = 0
         self._hits[rows] = 0
         self._sumsq[rows] = 0.0
-        self._hold[rows] = 0.0
+        self._hold[rows] = np.nan
         self.seeds[rows] = [e.seed for e in episodes]
         self._observe(cohort)
         self._accumulate(cohort)
@@ -301,7 +301,7 @@ class Twins:
         rows, e_ref, e_target = rows[keep], e_ref[keep], e_target[keep]
         self._sumsq[rows] += e_ref * e_ref
         late = self.steps[rows] / self.core.rate >= STEP_HOLD_FROM - TIME_EPS
-        held = np.maximum(self._hold[rows], np.abs(e_target[:, self.p0]))
+        held = np.fmax(self._hold[rows], np.abs(e_target[:, self.p0]))  # fmax: NaN is none
         self._hold[rows] = np.where(late, held, self._hold[rows])
         brake = c.frame.brake[0, c.local][keep] if c.frame.brake.shape[0] else np.zeros(rows.size)
         z = self.opts.arm.steer_index[0]
@@ -313,12 +313,13 @@ class Twins:
         i = int(np.flatnonzero(cohort.rows == row)[0])
         failure = cohort.monitor.failures[i]
         n = max(int(min(self.steps[row], self.opts.steps)), 1)
+        hold = float(self._hold[row])
         out: dict[str, Any] = {
             "failed": failure is not None,
             "reason": None if failure is None else failure.reason,
             "stop_hits": int(cohort.monitor.limit_hits[i]),
             "rms_error_deg": math.degrees(math.sqrt(self._sumsq[row] / n)),
-            "hold_error_deg": math.degrees(self._hold[row]),
+            "hold_error_deg": None if math.isnan(hold) else math.degrees(hold),
             "steps": int(self.steps[row]),
             "seed": int(self.seeds[row]),
         }
