@@ -33,12 +33,15 @@ def main() -> None:
             curve = np.column_stack([curve, np.full(len(curve), settings["duration"])])
         length = curve[:, 4]  # each iteration's episode length [s]
         rms = np.sqrt(np.maximum(-curve[:, 1], 1e-9) / (0.01 * length * 2900))
-        lengths = "/".join(f"{x:g}" for x in dict.fromkeys(length))
-        label = f"{path.stem} ({settings['envs']} envs, {lengths} s episodes)"
-        ax.semilogy(curve[:, 2] / 60, rms, "o-", label=label)
+        lengths = " then ".join(f"{x:g}" for x in dict.fromkeys(length))
+        (line,) = ax.semilogy(
+            curve[:, 2] / 60, rms, "o-", label=f"{path.stem} ({lengths} s episodes)"
+        )
+        for k in np.flatnonzero(np.diff(length)) + 1:  # a phase with longer episodes starts
+            ax.axvline(curve[k, 2] / 60, color=line.get_color(), linestyle=":", alpha=0.7)
     ax.set_xlabel("wall time [min] (2 cores, shared)")
     ax.set_ylabel("mean policy's RMS error [deg] (from its return)")
-    ax.set_title("CEM of a linear policy on twin/Tracking-v0 (one episode per iteration)")
+    ax.set_title("CEM of a linear policy on twin/Tracking-v0 (a population per iteration)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
