@@ -48,6 +48,13 @@ OBSERVATION_FIELDS: dict[str, str] = {
     "thetad": "rad/s, (B, n): every joint's rate as the rig measures it (columns zd, qd)",
     "brakes": "bool, (B, nb): each braked joint's brake engaged, base outwards (the paper's "
     "arm: the column brake)",
+    "ref": "rad, (B, r): the reference of each joint of q = [q_act; q_pas] (eq. 2; the "
+    "arm's q_index order; the paper's arm: the column q_ref; NaN: none)",
+    "ref_rate": "rad/s, (B, r): the references' rates",
+    "ref_acc": "rad/s^2, (B, r): the references' accelerations",
+    "targets": "rad, (B, n): every joint's final target, base outwards (position: each "
+    "joint's; step: the joints of q; NaN otherwise; the paper's arm: columns z_target, "
+    "q_target)",
 }
 
 
@@ -74,8 +81,16 @@ class Observation:
         thetad: Every joint's measured rate [rad/s], shape (B, n) (``zd``, ``qd``).
         brakes: Each brake engaged, shape (B, nb), bool (nb brakes, their joints base
             outwards; the paper's arm: its one column is ``brake``).
+        ref: The reference of each joint of q = [q_act; q_pas] [rad], shape (B, r), in
+            the arm's ``q_index`` order (eq. 2: the r joints the motors control through
+            eq. (10); the paper's arm: its one column is ``q_ref``); NaN: none.
+        ref_rate: Their rates [rad/s], shape (B, r) (``qd_ref``).
+        ref_acc: Their accelerations [rad/s^2], shape (B, r) (``qdd_ref``).
+        targets: Every joint's final target [rad], shape (B, n), base outwards (NaN:
+            none; the paper's arm: columns ``z_target``, ``q_target``).
 
-    ``theta``, ``thetad`` and ``brakes`` are the arm-general form of the paper's named
+    ``theta``, ``thetad``, ``brakes``, ``ref``, ``ref_rate``, ``ref_acc`` and
+    ``targets`` are the arm-general form of the paper's named
     fields: a law written on them reads any arm's joints in one array (docs/controllers.md).
     On an arm that is not a two-link arm of the paper's kind (n = 2, one motor, one brake)
     the paper's named fields ``z`` ... ``z_target`` are None.  The controller returns
@@ -98,20 +113,27 @@ class Observation:
     theta: Array
     thetad: Array
     brakes: NDArray[np.bool_] | None = None
+    ref: Array | None = None
+    ref_rate: Array | None = None
+    ref_acc: Array | None = None
+    targets: Array | None = None
 
     @classmethod
     def zeros(cls, size: int) -> Observation:
         """An observation of B = ``size`` arms at rest at zero, brake released, no reference.
 
         Laid out as the twin lays it out: ``theta`` and ``thetad`` are (B, 2) views of the
-        rows ``z``, ``q`` and ``zd``, ``qd``.
+        rows ``z``, ``q`` and ``zd``, ``qd``; ``ref`` ... of ``q_ref`` ...; ``targets``
+        holds the columns ``z_target``, ``q_target``.
         """
         meas = np.zeros((4, size))
-        nan = [np.full(size, np.nan) for _ in range(5)]
+        ref = np.full((3, size), np.nan)
+        targets = np.full((size, 2), np.nan)
         brakes = np.zeros((1, size), dtype=bool)
         return cls(
-            np.zeros(size), *meas, brakes[0], *nan, np.zeros(size),
-            theta=meas[:2].T, thetad=meas[2:].T, brakes=brakes.T,
+            np.zeros(size), *meas, brakes[0], *ref, targets[:, 1], targets[:, 0],
+            np.zeros(size), theta=meas[:2].T, thetad=meas[2:].T, brakes=brakes.T,
+            ref=ref[0:1].T, ref_rate=ref[1:2].T, ref_acc=ref[2:3].T, targets=targets,
         )  # fmt: skip
 
 

@@ -210,6 +210,15 @@ class Arm:
         return tuple(i for i in self.motor_index if i not in self.steer_index)
 
     @property
+    def q_index(self) -> tuple[int, ...]:
+        """Indices of q = [q_act; q_pas] of eq. (2): the r joints eq. (10) controls.
+
+        The reduced dynamics q'' = f + b u steer these r joints with the r motor torques u
+        (``steer_index + act_index``); every reference and its log rows are in this order.
+        """
+        return self.act_index + self.passive_index
+
+    @property
     def brake_index(self) -> tuple[int, ...]:
         """Indices of the passive joints that have a brake."""
         return tuple(i for i in self.passive_index if self.joints[i].has_brake)

@@ -28,7 +28,7 @@ class Frame:
     The rig writes the true state, the sensor readings, the reference, the torques and the
     brakes' holding torques into the rows of ``values``; the brake and saturation flags go
     into ``flags``.  :meth:`twin.sim.log.Log.record` copies a frame into the log with one
-    call per dtype.  Each group of rows is one (k, B) block (n joints, p passive joints, r
+    call per dtype.  Each group of rows is one (k, B) block (n joints, r joints of q, r
     motors, nb brakes; ``twin.rig.layout``).
 
     Args:
@@ -38,7 +38,8 @@ class Frame:
     Attributes:
         true: (2n, B) true angles then rates.
         meas: (2n, B) encoder readings then measured rates.
-        ref: (3p, B) the passive joints' references, then their rates, then accelerations.
+        ref: (3r, B) the references of q = [q_act; q_pas] (``Arm.q_index``), then their
+            rates, then their accelerations.
         u_cmd, u_applied, tau_dist: (r, B) per motor [N m].
         brake_torque: (nb, B) per brake [N m].
         brake, brake_slip: (nb, B) bool flags; dac_saturated, tach_saturated: (r, B).
@@ -47,13 +48,13 @@ class Frame:
     def __init__(self, size: int, layout: Layout | None = None) -> None:
         self.layout = layout = layout or paper_layout()
         self.FLOAT_ROWS: tuple[str, ...] = layout.rows
-        n, p, r, nb = layout.n, layout.p, layout.r, layout.nb
+        n, r, nb = layout.n, layout.r, layout.nb
         self.values = np.zeros((len(self.FLOAT_ROWS), size))
         self.flags = np.zeros((len(layout.flags), size), dtype=bool)
         self.row = {name: j for j, name in enumerate(self.FLOAT_ROWS)}
         v = self.values
-        self.true, self.meas, self.ref = v[0 : 2 * n], v[2 * n : 4 * n], v[4 * n : 4 * n + 3 * p]
-        o = 4 * n + 3 * p
+        self.true, self.meas, self.ref = v[0 : 2 * n], v[2 * n : 4 * n], v[4 * n : 4 * n + 3 * r]
+        o = 4 * n + 3 * r
         self.u_cmd, self.u_applied = v[o : o + r], v[o + r : o + 2 * r]
         self.tau_dist, self.brake_torque = v[o + 2 * r : o + 3 * r], v[o + 3 * r : o + 3 * r + nb]
         self.flag_row = {name: j for j, name in enumerate(layout.flags)}

@@ -6,7 +6,9 @@ Every layer names an arm's signals by this table (the log, ``.npz``, JSON, recor
   arm: ``z`` shoulder, ``q`` elbow): ``s`` true angle, ``sd`` true rate, ``s_meas`` encoder,
   ``sd_meas`` measured rate (the tachometer on a motor that has one, else the filtered
   derivative of the encoder);
-* per passive joint: ``s_ref``, ``sd_ref``, ``sdd_ref``, the scenario's reference;
+* per joint of q = [q_act; q_pas] (eq. 2, ``Arm.q_index``, in that order: the r joints
+  the reduced dynamics (10) control; the paper's arm: the elbow): ``s_ref``, ``sd_ref``,
+  ``sdd_ref``, the scenario's reference;
 * per motor: ``u_cmd``, ``u_applied``, ``tau_dist`` and the flags ``dac_saturated``,
   ``tach_saturated``; per braked joint: ``brake_torque`` and the flags ``brake``,
   ``brake_slip``.  Where the arm has several motors (brakes), each of these names carries
@@ -94,12 +96,12 @@ def _joint_channels(arm: Arm) -> dict[str, str]:
         j = arm.joints[i]
         how = "tachometer reading" if j.is_motor and j.tach_resolution else "filtered rate estimate"
         out[f"{s}d_meas"] = f"rad/s, {name} {how}"
-    passive = [(symbols[i], names[i]) for i in arm.passive_index]
-    for s, name in passive:
+    tracked = [(symbols[i], names[i]) for i in arm.q_index]
+    for s, name in tracked:
         out[f"{s}_ref"] = f"rad, the scenario's {name} reference (NaN: none)"
-    for s, name in passive:
+    for s, name in tracked:
         out[f"{s}d_ref"] = f"rad/s, reference rate of the {name}"
-    for s, name in passive:
+    for s, name in tracked:
         out[f"{s}dd_ref"] = f"rad/s^2, reference acceleration of the {name}"
     return out
 

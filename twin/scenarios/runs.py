@@ -319,7 +319,7 @@ def run_variants(
         heartbeat=heartbeat,
         arm=arm,
     )
-    q_targets = goal.targets(len(runs))[0]
+    q_targets = goal.joint_targets(arm, len(runs))[:, arm.passive_index[0]]
     twin_of = n if scenario.payload else None
     return [_outcome(scenario, batch, j, twin_of, (q_targets[j], targets[1])) for j in range(n)]
 

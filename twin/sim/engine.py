@@ -123,6 +123,7 @@ class _Parts:
     shape: tuple[int, ...]
     brake_shape: tuple[int, ...]
     first_brake: np.ndarray  # the two-step phase's brake row (a view, made once)
+    references: tuple[Any, ...]  # the goal's reference per joint of q (None: none)
 
 
 def _wire(
@@ -170,27 +171,32 @@ def _wire(
     log = Log(n, size, channels, layout)
     telemetry = [(log.add_channel(name), name) for name in ctrl.telemetry_names]
     obs = _observation(arm, frame, goal, size)
-    if goal.reference is None:
-        frame.ref[:] = np.nan
+    references = goal.references(arm)
+    for j, reference in enumerate(references):
+        if reference is None:  # this joint has none: NaN rows
+            frame.ref[j :: arm.r] = np.nan
     view = read_only(obs)
     shapes = [(size,) if k == 1 else (size, k) for k in (arm.r, len(arm.brake_index))]
     first = frame.brake[0] if frame.brake.shape[0] else np.zeros(size, dtype=bool)
     parts = (batch, rig.io, rig.monitor, frame, log, obs, view, ctrl, goal, telemetry, *shapes)
-    parts += (first,)
+    parts += (first, references)
     return _Parts(*parts)
 
 
 def _observation(arm: Arm, frame: Frame, goal: Goal, size: int) -> Observation:
-    """The observation: (B, n) views of the frame's rows; the paper's fields on two-link arms."""
-    m, n = frame.meas, arm.n
+    """The observation: (B, k) views of the frame's rows; the paper's fields on two-link arms."""
+    m, n, r, ref = frame.meas, arm.n, arm.r, frame.ref
+    targets = goal.joint_targets(arm, size)
     general = {"theta": m[:n].T, "thetad": m[n:].T, "brakes": frame.brake.T}  # no copies
+    general |= {"ref": ref[:r].T, "ref_rate": ref[r : 2 * r].T, "ref_acc": ref[2 * r :].T}
+    general |= {"targets": targets}
     if not two_link(arm):
         paper = dict.fromkeys(("z", "q", "zd", "qd", "brake", "q_ref", "qd_ref", "qdd_ref"))
         paper |= {"q_target": None, "z_target": None}
         return Observation(np.zeros(size), **paper, phase=np.zeros(size), **general)
-    q_target, z_target = goal.targets(size)
+    z_target, q_target = targets[:, arm.motor_index[0]], targets[:, arm.passive_index[0]]
     return Observation(
-        np.zeros(size), m[0], m[1], m[2], m[3], frame.brake[0], *frame.ref, q_target, z_target,
+        np.zeros(size), m[0], m[1], m[2], m[3], frame.brake[0], *ref, q_target, z_target,
         np.zeros(size), **general,
     )  # fmt: skip
 
@@ -278,8 +284,9 @@ def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
                 raise ControllerError(output_problem(cmd, p.shape[0], "brake command", per))
             brake.command(t, cmd if cmd.ndim == 1 else cmd.T)
         brake.update(t)  # due switches apply (the brake reports them)
-        if p.goal.two_step:
-            np.add(p.first_brake, 1.0, out=p.obs.phase)
+        if p.goal.two_step:  # 2 once every brake is engaged
+            locked = p.first_brake if p.frame.layout.nb == 1 else p.frame.brake.all(axis=0)
+            np.add(locked, 1.0, out=p.obs.phase)
         u = ctrl.call(obs)
         if type(u) is not np.ndarray or u.shape != p.shape or u.dtype != F64:
             per = p.shape[-1] if len(p.shape) == 2 else 1
@@ -326,9 +333,9 @@ def _loop(
 ) -> None:
     """The samples: sense, command, step, record, check (see the module docstring)."""
     rig, mon, obs, batch, frame = p.rig, p.monitor, p.obs, p.batch, p.frame
-    rate, reference, next_cmd, per_second = rig.rate, p.goal.reference, 0, round(rig.rate)
-    npas = frame.layout.p  # the reference is the first passive joint's (its three rows)
-    ref_t, ref_rows = obs.t, (frame.ref[0], frame.ref[npas], frame.ref[2 * npas])
+    rate, next_cmd, per_second = rig.rate, 0, round(rig.rate)
+    r, ref_t = frame.layout.r, obs.t  # each joint of q: its reference's three rows
+    references = [(ref, tuple(frame.ref[j :: r])) for j, ref in enumerate(p.references) if ref]
     dac_sat, tach_sat, record = frame.dac_saturated, frame.tach_saturated, p.log.record
     sat_rows = frame.flags[2 * frame.layout.nb :]  # the D/A rows, then the tachometers'
     no_sat, no_sat_row = np.zeros_like(sat_rows).tobytes(), np.zeros_like(dac_sat).tobytes()
@@ -343,8 +350,8 @@ def _loop(
             mon.record(rig.events)
             rig.events.clear()
         ref_t[:] = t
-        if reference is not None:
-            reference(ref_t, *ref_rows)
+        for reference, rows in references:
+            reference(ref_t, *rows)
         while next_cmd < len(schedule) and schedule[next_cmd][0] <= t + TIME_EPS:
             rig.brake.command(t, schedule[next_cmd][1])
             next_cmd += 1
