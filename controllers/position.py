@@ -23,9 +23,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.controllers.active import MOVE_TIME, JointPD
+from twin.controllers.active import MOVE_TIME, JointPD, MultiJointPD
 from twin.controllers.base import ControllerBase, Observation
+from twin.controllers.multi_input import MultiComputedTorque, MultiSlidingMode
 from twin.controllers.passive import ComputedTorque, SlidingMode
+from twin.plant.arm import Arm, paper_arm
 from twin.plant.params import ArmParams
 
 Array = NDArray[np.float64]
@@ -134,3 +136,100 @@ class TwoStepPosition(ControllerBase):
         tm["s"][:] = self.steer.telemetry["s"]
         tm["z_ref"][:] = self.pd.telemetry["z_ref"]
         return np.where(mode == 2, u_move, u_steer)
+
+
+class MultiTwoStep(ControllerBase):
+    """Sec II's two-step positioning on any arm: steer every passive joint, lock, move.
+
+    1. Steer: every brake released, the joints q = [q_act; q_pas] follow the scenario's
+       references (minimum-jerk profiles to their targets) through the coupling, by the
+       multi-input sliding mode (default) or computed torque (``twin.controllers.multi_input``).
+    2. Lock: once the profiles have ended (``steer_time``) and every passive joint is within
+       ``q_tol`` of its target and slower than ``qd_tol`` (measured), every brake is
+       commanded on; the steering law holds until all report engaged.
+    3. Move: with the passive joints locked, :class:`twin.controllers.active.MultiJointPD`
+       drives every motor joint to its target (``obs.targets``).
+
+    ``mode`` telemetry per variant: 0 steer, 1 locking, 2 move.  On an arm with one brake
+    the brake command is (B,), else (B, nb).
+
+    Args:
+        arm: The controller's model (default: the paper's arm).
+        steer: ``"smc"`` or ``"ctc"``.
+        steer_time: When the references end [s] (locking is allowed from then on).
+        move_time: Duration of the motor joints' move [s].
+        q_tol: Passive-joint error that allows locking [rad].
+        qd_tol: Passive-joint rate that allows locking [rad/s].
+        **steer_gains: Keyword gains of the steering law.
+
+    Raises:
+        TypeError: A gain the steering law does not take (names its signature).
+    """
+
+    telemetry_names = ("mode",)
+
+    def __init__(
+        self,
+        arm: Arm | None = None,
+        *,
+        steer: str = "smc",
+        steer_time: float = STEER_TIME,
+        move_time: float = MOVE_TIME,
+        q_tol: float = math.radians(0.5),
+        qd_tol: float = 0.1,
+        **steer_gains: Any,
+    ) -> None:
+        super().__init__()
+        laws = {"smc": MultiSlidingMode, "ctc": MultiComputedTorque}
+        if steer not in laws:
+            raise ValueError(f"steer must be 'smc' or 'ctc', got {steer!r}")
+        law = laws[steer]
+        unknown = sorted(set(steer_gains) - (set(inspect.signature(law).parameters) - {"arm"}))
+        if unknown:
+            raise TypeError(f"unexpected keyword {unknown[0]!r} for {law.__name__}"
+                            f"{inspect.signature(law)}")  # fmt: skip
+        self.arm = arm or paper_arm()
+        self.passive = np.array(self.arm.passive_index)
+        self.q_tol, self.qd_tol, self.steer_time = q_tol, qd_tol, steer_time
+        self.steer = law(self.arm, **steer_gains)
+        self.pd = MultiJointPD(self.arm, move_time=move_time)
+        self.mode = np.zeros(0)
+        self._started = False
+
+    def reset(self) -> None:
+        """Back to mode 0 from the next observation."""
+        self._started = False
+        self.steer.reset()
+
+    def _start(self, obs: Observation) -> None:
+        size = obs.t.shape[0]
+        self.mode = np.zeros(size)
+        self.telemetry = {"mode": self.mode}
+        self.pd.hold(obs)
+        self._started = True
+
+    def brake_command(self, obs: Observation) -> NDArray[np.bool_]:
+        """Engage wanted (True) from the locking mode on: (B,), or (B, nb)."""
+        if not self._started:
+            self._start(obs)
+        want = self.mode >= 1
+        nb = len(self.arm.brake_index)
+        return want if nb == 1 else np.repeat(want[:, None], nb, axis=1)
+
+    def __call__(self, obs: Observation) -> Array:
+        """Motor torques [N m], (B,) or (B, r)."""
+        if not self._started:
+            self._start(obs)
+        mode, p = self.mode, self.passive
+        u_steer = self.steer(obs)
+        near = np.abs(obs.theta[:, p] - obs.targets[:, p]) < self.q_tol
+        slow = np.abs(obs.thetad[:, p]) < self.qd_tol
+        ready = (mode == 0) & (obs.t >= self.steer_time) & near.all(axis=1) & slow.all(axis=1)
+        mode[ready] = 1
+        locked = (mode == 1) & obs.brakes.all(axis=1)
+        if locked.any():
+            mode[locked] = 2
+            self.pd.plan(obs, locked)
+        u_move = self.pd(obs)
+        moving = mode == 2
+        return np.where(moving if u_move.ndim == 1 else moving[:, None], u_move, u_steer)
