@@ -16,13 +16,13 @@ Sliding mode, eqs. (21)-(36): s = q~' + Lambda q~, Lambda = diag(lambda_i),
 
 with the Euclidean vector norm and the matrix 2-norm of eqs. (13)-(20), sat per component
 with Phi_i (35), and the bounds of Sec IV made relative as the paper's scalar case makes
-them: Y1 = upsilon_f ||f|| and Y2 = upsilon_b ||b|| (``bound="norm"``, the default: eq.
-(31)'s inequality, the paper's).  ``bound="relative"`` bounds the product instead,
+them: Y1 = upsilon_f ||f|| and Y2 = upsilon_b ||b|| (the default: eq. (31)'s inequality,
+the paper's).  ``relative_bound=True`` bounds the product instead,
 ||Delta_b b^-1|| <= upsilon_b (b = (I + Delta) b_hat, ||Delta|| <= upsilon_b): then Y2 ||b^-1
 x|| becomes upsilon_b ||x|| and Y2 ||b^-1 sgn(s)|| becomes upsilon_b ||sgn(s)||.  With one
 motor both are the paper's eq. (49) exactly.  Where eq. (34)'s denominator falls below
 ``denominator_floor`` (the bound cannot guarantee the sliding condition: with "norm" this
-happens when upsilon_b cond(b) ||sgn s|| > 1), it is floored there and the sample counted
+happens when upsilon_b cond(b) ||sgn s|| >~ 1), it is floored there and the sample counted
 (``gain_floored_samples``).
 
 Singularity: b's singular values are floored at ``b_floor`` (default 5 % of the smallest
@@ -56,7 +56,6 @@ DENOMINATOR_FLOOR = 0.1
 #: A target or reference is refused where sigma_min(H21) < this fraction of its value at
 #: theta = 0 (the paper's arm: |q| >= 111.1 deg, the singular angle being 120.8 deg).
 SIGMA_FRACTION = 0.1
-BOUNDS = ("norm", "relative")
 
 
 def per_joint(name: str, value: ArrayLike, size: int, **rule: float | bool | None) -> Array:
@@ -157,6 +156,7 @@ class _MultiLaw(ControllerBase):
         self.singular_samples = np.zeros(1, dtype=np.int64)
         joints = [self.arm.names[i] for i in self.arm.q_index]
         self._s_names = ("s",) if self.r == 1 else tuple(f"s_{j}" for j in joints)
+        self._phi_names = ("phi",) if self.r == 1 else tuple(f"phi_{j}" for j in joints)
         self._size = 0
 
     def _ensure(self, size: int) -> None:
@@ -189,7 +189,8 @@ class MultiSlidingMode(_MultiLaw):
         upsilon_f: Relative bound on f: Y1 = upsilon_f ||f|| (Sec IV: 0.5).
         upsilon_b: Relative bound on b, < 1 (Sec IV: 0.2).
         b_floor: Floor on b's singular values (default 5 % of the smallest at theta = 0).
-        bound: ``"norm"`` (eq. 31, the paper's) or ``"relative"`` (module docstring).
+        relative_bound: Bound ||Delta_b b^-1|| by upsilon_b instead of eq. (31)'s
+            ||Delta_b|| ||b^-1 sgn(s)|| with ||Delta_b|| <= upsilon_b ||b|| (module docstring).
         denominator_floor: Floor on eq. (34)'s denominator, in (0, 1 - upsilon_b].
     """
 
@@ -205,12 +206,12 @@ class MultiSlidingMode(_MultiLaw):
         upsilon_f: float = UPSILON_F,
         upsilon_b: float = UPSILON_B,
         b_floor: float | None = None,
-        bound: str = "norm",
+        relative_bound: bool = False,
         denominator_floor: float = DENOMINATOR_FLOOR,
     ) -> None:
         super().__init__(arm, b_floor)
-        if bound not in BOUNDS:
-            raise ValueError(f"bound must be one of {', '.join(BOUNDS)}, got {bound!r}")
+        if not isinstance(relative_bound, bool | np.bool_):
+            raise ValueError(f"relative_bound must be True or False, got {relative_bound!r}")
         self.lam = per_joint("lambda", lam, self.r, positive=True)
         self.phi = per_joint("phi", phi, self.r, positive=True)
         self.eta = float(gain("eta", eta, positive=True))
@@ -220,14 +221,16 @@ class MultiSlidingMode(_MultiLaw):
         self.denominator_floor = float(gain("denominator_floor", denominator_floor, positive=True))
         if self.denominator_floor > top:
             raise ValueError(f"denominator_floor must be <= 1 - upsilon_b = {top:g}")
-        self.bound = bound
-        self.telemetry_names = (*self._s_names, "k")
+        self.relative_bound = bool(relative_bound)
+        self.telemetry_names = (*self._s_names, *self._phi_names, "k")
         self.gain_floored_samples = np.zeros(1, dtype=np.int64)
 
     def _ensure(self, size: int) -> None:
         if size != self._size:
             self.gain_floored_samples = np.zeros(size, dtype=np.int64)
-        super()._ensure(size)
+            super()._ensure(size)
+            for j, name in enumerate(self._phi_names):  # the (constant) boundary layers
+                self.telemetry[name][:] = self.phi[j]
 
     def reset(self) -> None:
         """Clears the counters."""
@@ -237,7 +240,7 @@ class MultiSlidingMode(_MultiLaw):
     def gain_k(self, f: Array, inverse: Array, norm_b: Array, x: Array, s: Array) -> Array:
         """Eq. (34)'s k (B,), its denominator floored (counted)."""
         sign = np.sign(s)
-        if self.bound == "norm":
+        if not self.relative_bound:
             y2 = self.upsilon_b * norm_b
             top = y2 * np.linalg.norm(_apply(inverse, x), axis=1)
             den = 1.0 - y2 * np.linalg.norm(_apply(inverse, sign), axis=1)

@@ -163,7 +163,9 @@ def test_the_paper_arm_json_records_its_file():
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["run", "tracking", "--arm", "planar-3r"], "runs on two-link arms"),
+        (["run", "position", "--arm", "planar-3r", "--target", "wrist=100"], "outside the wrist"),
+        (["run", "step", "--arm", "planar-3r", "--target", "elbow=10"], "has no elbow target"),
+        (["run", "position", "--target", "elbow=115"], "cannot be reached through the coupling"),
         (["run", "coupling", "--arm", "planar-3r", "--set", "uncertainty_f=0.5"], None),
         (["run", "coupling", "--arm", "no-such-arm"], "neither a shipped arm"),
         (
@@ -280,8 +282,8 @@ def test_a_sweep_runs_another_arm_with_columns_per_joint(tmp_path):
     spec_file.write_text('scenario = "brake-catch"\narm = "planar-3r"\n[grid]\nseed = [0]\n')
     assert read_sweep_file(spec_file).arm == "planar-3r"
     assert "arm" not in canonical(SweepSpec(scenario="coupling", grid={"seed": (0,)}))
-    with pytest.raises(ValueError, match="runs on two-link arms"):
-        SweepSpec(scenario="tracking", grid={"seed": (0,)}, arm="planar-3r")
+    # every scenario runs on every arm (Sec III's laws); positioning needs every brake
+    assert SweepSpec(scenario="tracking", grid={"seed": (0,)}, arm="planar-3r").arm == "planar-3r"
 
 
 def test_a_recording_of_another_arm_draws_every_link_and_channel(tmp_path):

@@ -58,7 +58,7 @@ def test_bad_usage_exits_2_with_one_line(argv):
         (["run", "step", "--set", "ctrl.kq=3"], "no controller of the run takes keyword 'kq'"),
         (["run", "step", "--set", "seed"], "expected NAME=VALUE"),
         (["run", "step", "--set", "q0=abc"], "not a number"),
-        (["run", "position", "--target-shoulder", "500"], "outside the shoulder's sweep"),
+        (["run", "position", "--target-shoulder", "500"], "outside the shoulder's range"),
         (["run", "tracking", "--payload-mass", "500"], "must be in [0, 8.36] kg, got 500"),
         (["run", "tracking", "--set", "payload_mass=1e30"], "a mass in grams?"),
         (["run", "tracking", "--target-elbow", "3"], "scenario 'tracking' has no elbow target"),

@@ -61,12 +61,11 @@ def run_values(args: argparse.Namespace) -> dict[str, object]:
     return {**plant, **values} if plant else values
 
 
-def run_targets(args: argparse.Namespace, arm: Any = None) -> tuple[float | None, float | None]:
-    """(elbow target q*, shoulder target z*) [rad] of ``--target JOINT=DEG`` and its aliases.
+def run_targets(args: argparse.Namespace, arm: Any = None) -> dict[str, float]:
+    """The final targets [rad] by joint name of ``--target JOINT=DEG`` and its aliases.
 
-    The paper's arm's joints: the passive joint's target is q*, the steering joint's z*
-    (eq. (2)); ``--target-elbow`` / ``--target-shoulder`` are ``--target elbow=`` /
-    ``--target shoulder=``.  None where not given (the scenario's default).
+    ``--target-elbow`` / ``--target-shoulder`` are ``--target elbow=`` / ``--target
+    shoulder=``.  Joints not given keep the scenario's defaults.
 
     Raises:
         ValueError: An unknown joint, or one joint given twice (one line).
@@ -85,8 +84,7 @@ def run_targets(args: argparse.Namespace, arm: Any = None) -> tuple[float | None
         if name in found:
             raise ValueError(f"--target {name} is given twice (--target-{name} is the same)")
         found[name] = value
-    passive, steer = arm.names[arm.passive_index[0]], arm.names[arm.steer_index[0]]
-    return found.get(passive), found.get(steer)
+    return found
 
 
 def warn_idle_faults(

@@ -22,14 +22,14 @@ def run_command(args: argparse.Namespace) -> int:
 
     start = time.perf_counter()
     scenario = get_scenario(args.scenario)
-    past = scenario.past_validated(args.duration)
-    if past is not None:
-        print(f"twin run: warning: --duration {past}", file=sys.stderr)
     span = scenario.duration if args.duration is None else args.duration
     try:
         arm = load_arm(args.arm)
+        past = scenario.past_validated(args.duration, arm)
+        if past is not None:
+            print(f"twin run: warning: --duration {past}", file=sys.stderr)
         values = run_values(args)
-        q_target, z_target = run_targets(args, arm)
+        targets = run_targets(args, arm)
         warn_idle_faults("run", args.scenario, args.fault, values, args.duration)
         delay = 0.0 if span >= LONG_RUN_S else LONG_WALL_S  # a slow controller: by wall time
         with ProgressBar(f"twin run {args.scenario}", "s", delay=delay) as bar:
@@ -40,8 +40,7 @@ def run_command(args: argparse.Namespace) -> int:
                 ideal=True if args.ideal else None,
                 seed=args.seed,
                 values=values,
-                q_target=q_target,
-                z_target=z_target,
+                targets=targets,
                 progress=bar,
                 faults=args.fault,
                 controller_timeout=args.controller_timeout,
@@ -73,12 +72,12 @@ def export_log_command(args: argparse.Namespace) -> int:
     from twin.sim.export import log_from_run
 
     scenario = get_scenario(args.scenario)
-    past = scenario.past_validated(args.duration)
-    if past is not None:
-        print(f"twin export-log: warning: --duration {past}", file=sys.stderr)
     controller = args.controller or scenario.controllers[0]
     try:
         arm = load_arm(args.arm)
+        past = scenario.past_validated(args.duration, arm)
+        if past is not None:
+            print(f"twin export-log: warning: --duration {past}", file=sys.stderr)
         values = run_values(args)
         warn_idle_faults("export-log", args.scenario, (), values, args.duration)
         done = run_scenario(

@@ -38,8 +38,16 @@ KINDS = ("motor", "passive")
 GRAVITY = 9.81  # m/s^2: a vertical arm's gravity, in its plane toward -y
 MAX_JOINTS = 6  # the largest n the twin is tested for (docs/arms.md)
 
-TOP_KEYS = ("format", "name", "model_name", "plane", "steer", "joint", "link")
-COMMON_JOINT_KEYS = ("name", "kind", "symbol", "range_deg", "encoder_counts")
+TOP_KEYS = ("format", "name", "model_name", "plane", "steer", "joint", "link", "validated")
+COMMON_JOINT_KEYS = (
+    "name",
+    "kind",
+    "symbol",
+    "range_deg",
+    "encoder_counts",
+    "reference_amplitude_deg",
+)
+VALIDATED_KEYS = ("seconds", "why")
 MOTOR_KEYS = (
     "gear",
     "rated_torque",
@@ -72,6 +80,9 @@ class Joint:
             ``<symbol>_meas``, ...); default: the name (the paper's arm: ``z`` and ``q``).
         range: (lower, upper) hard stops [rad], or None (no stops).
         encoder_counts: Encoder counts per revolution (positive integer).
+        reference_amplitude: The amplitude A [rad] of the tracking scenarios' cosine
+            q_d = -A (1 - cos pi t) for this joint (a joint of q = [q_act; q_pas]), or None
+            (the default rule of ``twin.scenarios.registry.tracking_reference``).
         gear: Motor only: gear ratio (joint torque per motor-shaft torque).
         rated_torque: Motor only: rated joint torque = the D/A's full scale [N m].
         dac_bits: Motor only: bits of the D/A.
@@ -94,6 +105,7 @@ class Joint:
     symbol: str = ""
     range: tuple[float, float] | None = None
     encoder_counts: int = 1000
+    reference_amplitude: float | None = None
     gear: float = 1.0
     rated_torque: float = 0.0
     dac_bits: int = 12
@@ -156,6 +168,9 @@ class Arm:
         joints: The n joints.
         links: The n links (link i carried by joint i).
         model_name: The MJCF model's name (default: ``name``).
+        validated: Scenario name -> (seconds, why): the longest run of that scenario that
+            still means what it says on this arm, measured at the default settings, and
+            what ends it (``[validated.SCENARIO]`` tables; none: not validated).
         source: The file read, or None (built in code).
         sha256: sha256 of the file's bytes ("" when built in code).
     """
@@ -166,6 +181,7 @@ class Arm:
     joints: tuple[Joint, ...]
     links: tuple[Link, ...]
     model_name: str = ""
+    validated: tuple[tuple[str, float, str], ...] = ()
     source: Path | None = None
     sha256: str = ""
 
@@ -380,6 +396,9 @@ def _joint(where: _Where, i: int, table: Any) -> Joint:
         values["encoder_counts"] = int(
             _positive(where, f"{key}.encoder_counts", table["encoder_counts"], integer=True)
         )
+    if "reference_amplitude_deg" in table:
+        amp = _positive(where, f"{key}.reference_amplitude_deg", table["reference_amplitude_deg"])
+        values["reference_amplitude"] = math.radians(amp)
     values |= (_motor if kind == "motor" else _passive)(where, key, name, table)
     return Joint(**values)
 
@@ -498,11 +517,29 @@ def parse_arm(table: dict[str, Any], *, source: Path | None = None, sha256: str 
         steer=_steer(where, table.get("steer")),
         joints=tuple(_joint(where, i, t) for i, t in enumerate(joints)),
         links=tuple(_link(where, i, t) for i, t in enumerate(links)),
+        validated=_validated(where, table.get("validated", {})),
         source=source,
         sha256=sha256,
     )
     _check_whole(where, arm)
     return arm
+
+
+def _validated(where: _Where, table: Any) -> tuple[tuple[str, float, str], ...]:
+    """The ``[validated.SCENARIO]`` tables: (scenario, seconds, why) each."""
+    if not isinstance(table, dict):
+        raise where.fail("validated", "must be a table of [validated.SCENARIO] tables")
+    out = []
+    for name, entry in table.items():
+        key = f"validated.{name}"
+        if not isinstance(entry, dict):
+            raise where.fail(key, "must be a table with seconds and why")
+        _unknown(where, f"{key}.", entry, VALIDATED_KEYS)
+        if "seconds" not in entry or "why" not in entry:
+            raise where.fail(key, "needs seconds and why")
+        seconds = float(_positive(where, f"{key}.seconds", entry["seconds"]))
+        out.append((str(name), seconds, _text(where, f"{key}.why", entry["why"])))
+    return tuple(out)
 
 
 def _steer(where: _Where, value: Any) -> tuple[str, ...]:

@@ -25,8 +25,9 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from twin.controllers.active import JointPD
+from twin.controllers.active import JointPD, MultiJointPD
 from twin.controllers.base import NoControl
+from twin.controllers.multi_input import MultiComputedTorque, MultiCouplingPD, MultiSlidingMode
 from twin.controllers.open_loop import CosinePulse
 from twin.controllers.passive import (
     ETA,
@@ -38,17 +39,28 @@ from twin.controllers.passive import (
     CouplingPD,
     SlidingMode,
 )
-from twin.controllers.position import TwoStepPosition
+from twin.controllers.position import MultiTwoStep, TwoStepPosition
+from twin.plant.arm import Arm, paper_arm
 
 _STEER = ("tracking", "step")
 
 
 @dataclasses.dataclass(frozen=True)
 class Builtin:
-    """A built-in controller: its line for ``twin list`` and its class per scenario kind."""
+    """A built-in controller: its line for ``twin list`` and its class per scenario kind.
+
+    Attributes:
+        summary: The line for ``twin list``.
+        factories: Its class per kind on the paper's arm (the paper's scalar laws, whose
+            runs are pinned to the bit).
+        general: Its class per kind on any other arm, built with ``arm=`` (Sec III's
+            multi-input laws, ``twin.controllers.multi_input``); kinds missing here use
+            ``factories``.
+    """
 
     summary: str
     factories: Mapping[str, Callable[..., Any]]
+    general: Mapping[str, Callable[..., Any]] = dataclasses.field(default_factory=dict)
 
 
 BUILTINS: dict[str, Builtin] = {
@@ -59,6 +71,10 @@ BUILTINS: dict[str, Builtin] = {
             **dict.fromkeys(_STEER, SlidingMode),
             "position": functools.partial(TwoStepPosition, steer="smc"),
         },
+        {
+            **dict.fromkeys(_STEER, MultiSlidingMode),
+            "position": functools.partial(MultiTwoStep, steer="smc"),
+        },
     ),
     "ctc": Builtin(
         f"computed torque on eq. (39): Kp = lambda^2 = {KP:g}, Kd = 2 lambda = {KD:g}",
@@ -66,11 +82,16 @@ BUILTINS: dict[str, Builtin] = {
             **dict.fromkeys(_STEER, ComputedTorque),
             "position": functools.partial(TwoStepPosition, steer="ctc"),
         },
+        {
+            **dict.fromkeys(_STEER, MultiComputedTorque),
+            "position": functools.partial(MultiTwoStep, steer="ctc"),
+        },
     ),
     "pd": Builtin(
         "PD without model terms: tracking/step, the elbow error through the constant coupling "
         "gain b(0); position, a shoulder PD scaled by H11 with the elbow locked from the start",
         {**dict.fromkeys(_STEER, CouplingPD), "position": JointPD},
+        {**dict.fromkeys(_STEER, MultiCouplingPD), "position": MultiJointPD},
     ),
     "none": Builtin("zero torque", dict.fromkeys((*_STEER, "catch"), NoControl)),
     "pulse": Builtin("open-loop 1.5 N m cosine torque pulse of 1 s", {"open-loop": CosinePulse}),
@@ -90,11 +111,18 @@ class ControllerSpec:
         text: The SPEC as given.
         name: Key of its results: the built-in name or the class name.
         target: The class (or factory) for user controllers; None for built-ins.
+        arm: The run's arm (None: the paper's): a built-in on another arm is its general
+            class built with ``arm=``; a user's constructor taking ``arm`` receives it.
     """
 
     text: str
     name: str
     target: Callable[..., Any] | None = None
+    arm: Arm | None = None
+
+    def for_arm(self, arm: Arm | None) -> ControllerSpec:
+        """The same SPEC for a run on ``arm`` (None: the paper's)."""
+        return dataclasses.replace(self, arm=arm)
 
     @property
     def builtin(self) -> bool:
@@ -108,8 +136,13 @@ class ControllerSpec:
             ValueError: A built-in that does not apply to the kind.
         """
         if self.target is not None:
+            if "arm" in _parameters(self.target):
+                return functools.partial(self.target, arm=self.arm or paper_arm())
             return self.target
-        factories = BUILTINS[self.name].factories
+        builtin = BUILTINS[self.name]
+        if self.arm not in (None, paper_arm()) and kind in builtin.general:
+            return functools.partial(builtin.general[kind], arm=self.arm)
+        factories = builtin.factories
         if kind not in factories:
             raise ValueError(
                 f"controller {self.name!r} does not apply to {kind} scenarios; built-ins "

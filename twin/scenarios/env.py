@@ -40,7 +40,7 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
-from twin.plant.arm import Arm, by_kind, load_arm, paper_arm, two_link
+from twin.plant.arm import Arm, load_arm, paper_arm, two_link
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model, resolve
 from twin.rig.disturbances import effect_generators
@@ -115,7 +115,8 @@ class ArmTask(base.Task):
         )
         self.frame, self.rig, self.monitor = rig.frame, rig.io, rig.monitor
         self.rig.reset(np.zeros((1, 2 * self.arm.n)), np.zeros(1, dtype=bool))
-        self._ref = np.zeros((3, 1))
+        self._references = self.goal.references(self.arm)  # one per joint of q
+        self._ref = np.full((3, self.arm.r), np.nan)  # rows q_d, q_d', q_d''; a column each
         self._t = np.zeros(1)
         self._k = 0
 
@@ -170,9 +171,10 @@ class ArmTask(base.Task):
             self.monitor.record(self.rig.events)
             self.rig.events.clear()
         self._t[0] = self._time()
-        if self.goal.reference is not None:
-            r = self._ref
-            self.goal.reference(self._t, r[0], r[1], r[2])
+        for j, reference in enumerate(self._references):
+            if reference is not None:
+                r = self._ref[:, j : j + 1]
+                reference(self._t, r[0], r[1], r[2])
 
     def _observation(self) -> collections.OrderedDict:
         m, n = self.frame.meas, self.arm.n
@@ -201,7 +203,9 @@ class ArmTask(base.Task):
 class Tracking(ArmTask):
     """Track eq. (45) with the free elbow; action = the motors' torques.
 
-    On any arm the tracked joint is its first passive joint (the paper's elbow).
+    On any arm the tracked joints are q = [q_act; q_pas] (``Arm.q_index``; the paper's
+    elbow), each with its reference; the observation's ``reference`` is (q_d, q_d', q_d'')
+    of each, rows after rows ((3r,); the paper's arm: (3,)).
     """
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
@@ -209,6 +213,9 @@ class Tracking(ArmTask):
         low, high = self._torque_spec(physics)
         name = "shoulder_torque" if self.paper else "motor_torques"
         return specs.BoundedArray((self.arm.r,), float, low, high, name=name)
+
+    def _extra(self) -> tuple[str, int]:
+        return ("reference", 3 * self.arm.r)
 
     def initialize_episode(self, physics: Physics) -> None:
         """As :class:`ArmTask`, then the first sample."""
@@ -222,14 +229,16 @@ class Tracking(ArmTask):
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         """Sensor readings and the reference at this sample."""
         obs = self._observation()
-        obs["reference"] = self._ref[:, 0].copy()
+        obs["reference"] = self._ref.ravel()  # a copy: rows q_d, q_d', q_d'' of each joint
         return obs
 
     def get_reward(self, physics: Physics) -> float:
-        """1 within 0.5 deg of the reference, Gaussian fall-off over 5 deg."""
-        tracked = self.arm.names[self.arm.passive_index[0]]  # the paper's elbow
-        err = physics.named.data.qpos[tracked][0] - self._ref[0, 0]
-        return float(rewards.tolerance(err, bounds=(-_TOL, _TOL), margin=_MARGIN))
+        """1 within 0.5 deg of the references, Gaussian fall-off over 5 deg (a product)."""
+        reward = 1.0
+        for j, i in enumerate(self.arm.q_index):
+            err = physics.named.data.qpos[self.arm.names[i]][0] - self._ref[0, j]
+            reward *= rewards.tolerance(err, bounds=(-_TOL, _TOL), margin=_MARGIN)
+        return float(reward)
 
 
 class Position(ArmTask):
@@ -247,7 +256,7 @@ class Position(ArmTask):
 
     def _targets(self) -> np.ndarray:
         """Each joint's target [rad], base outwards."""
-        return np.array(by_kind(self.arm, float(self.goal.z_target), float(self.goal.q_target)))
+        return self.goal.joint_targets(self.arm, 1)[0]
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
         """(motor torques [N m], brake commands in [0, 1]), (r + nb,)."""
@@ -273,10 +282,8 @@ class Position(ArmTask):
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         """Sensor readings and the targets ((q*, z*), or one per joint)."""
         obs = self._observation()
-        if self.paper:
-            obs["targets"] = np.array([self.goal.q_target, self.goal.z_target], dtype=float)
-        else:
-            obs["targets"] = self._targets()
+        targets = self._targets()
+        obs["targets"] = targets[::-1].copy() if self.paper else targets  # paper: (q*, z*)
         return obs
 
     def get_reward(self, physics: Physics) -> float:
@@ -325,7 +332,7 @@ def load(
     if not (isinstance(limit, int | float) and math.isfinite(limit) and limit > 0):
         raise ValueError(f"time_limit must be a finite number of seconds > 0, got {limit!r}")
     physics = Physics.from_model(dm_mujoco.wrapper.MjModel(build_model(config, arm=arm)))
-    goal = scenario.goal(np.zeros(1), *scenario.targets())
+    goal = scenario.goal(arm, np.zeros((1, arm.n)), scenario.joint_targets(arm))
     cls = Tracking if task == "tracking" else Position
     # dm_control ends an episode after time_limit / control_timestep steps (rounded up);
     # half a period below the limit makes that exactly round(limit * rate) steps.

@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
-from twin.controllers.position import STEER_TIME, check_passive_target
+from twin.controllers.multi_input import check_steerable
+from twin.controllers.position import STEER_TIME
 from twin.controllers.references import CosineTracking, MinimumJerk, Step
+from twin.plant.arm import Arm, by_kind, paper_arm
 from twin.plant.config import PlantConfig
-from twin.plant.nominal import NOMINAL, SHOULDER_RANGE, nominal_params
+from twin.plant.nominal import nominal_params
 from twin.sim.goal import Goal
 
 PAYLOAD_FACTOR = 1.08  # Sec V.D: "increased by 108 % on the mass of the second link"
@@ -90,75 +93,135 @@ class Scenario:
     validated_s: float = math.inf
     validated_why: str = ""
 
-    def past_validated(self, duration: float | None) -> str | None:
-        """The warning for a run of ``duration`` [s] past ``validated_s``; None if within."""
-        if duration is None or duration <= self.validated_s:
+    def validated_for(self, arm: Arm | None = None) -> tuple[float, str]:
+        """(seconds, why) of the validated length on ``arm`` (default: the paper's).
+
+        The paper's arm: :attr:`validated_s`; another: its description's
+        ``[validated.NAME]`` (the paper's kinds that need no reference: any length), or
+        (inf, "") where it has none (not measured on that arm).
+        """
+        if arm is None or arm == paper_arm() or self.kind in ("open-loop", "catch"):
+            return self.validated_s, self.validated_why
+        for name, seconds, why in arm.validated:
+            if name == self.name:
+                return seconds, why
+        return math.inf, ""
+
+    def past_validated(self, duration: float | None, arm: Arm | None = None) -> str | None:
+        """The warning for a run of ``duration`` [s] past the validated length on ``arm``."""
+        seconds, why = self.validated_for(arm)
+        if duration is None or duration <= seconds:
             return None
-        return (
-            f"{duration:g} s is past {self.name}'s validated {self.validated_s:g} s: "
-            f"{self.validated_why}"
-        )
+        where = "" if arm is None or arm == paper_arm() else f" on arm {arm.name!r}"
+        return f"{duration:g} s is past {self.name}'s validated {seconds:g} s{where}: {why}"
 
     initial_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
-    def targets(
-        self, q_target: float | None = None, z_target: float | None = None
-    ) -> tuple[float, float]:
-        """(q*, z*) [rad] with command-line overrides; NaN where the kind has none.
+    def joint_targets(self, arm: Arm, given: Mapping[str, float] | None = None) -> np.ndarray:
+        """Every joint's final target [rad], (n,) base outwards; NaN where the kind has none.
+
+        ``step``: the joints of q = [q_act; q_pas] (passive ones :data:`STEP_TARGET`, the
+        others 0: held).  ``position``: every joint (passive :data:`POSITION_Q_TARGET`,
+        motor :data:`POSITION_Z_TARGET`).  ``given`` (joint name -> rad, ``--target``)
+        overrides these; the paper's arm: ``elbow`` is q*, ``shoulder`` z*.
 
         Raises:
-            ValueError: A position target the coupling cannot reach, or a target given to a
-                scenario kind that has none.
+            ValueError: A target the kind does not have, outside the joint's range, or where
+                the coupling cannot steer (``check_steerable``), in one line.
         """
-        if self.kind not in ("step", "position") and q_target is not None:
-            raise ValueError(f"scenario {self.name!r} has no elbow target")
-        if self.kind != "position" and z_target is not None:
-            raise ValueError(f"scenario {self.name!r} has no shoulder target")
+        given = dict(given or {})
         if self.kind == "step":
-            return (STEP_TARGET if q_target is None else q_target), math.nan
-        if self.kind == "position":
-            qt = POSITION_Q_TARGET if q_target is None else q_target
-            check_passive_target(NOMINAL, qt)
-            zt = POSITION_Z_TARGET if z_target is None else z_target
-            low, high = SHOULDER_RANGE
-            if not low <= zt <= high:
-                raise ValueError(
-                    f"shoulder target {math.degrees(zt):.1f} deg is outside the shoulder's "
-                    f"sweep [{math.degrees(low):.1f}, {math.degrees(high):.1f}] deg"
-                )
-            return qt, zt
-        return math.nan, math.nan
+            defaults = {i: STEP_TARGET if i in arm.passive_index else 0.0 for i in arm.q_index}
+        elif self.kind == "position":
+            defaults = dict(enumerate(by_kind(arm, POSITION_Z_TARGET, POSITION_Q_TARGET)))
+        else:
+            defaults = {}
+        out = np.full(arm.n, np.nan)
+        for i, value in defaults.items():
+            out[i] = value
+        for name, value in given.items():
+            i = arm.names.index(name)
+            if i not in defaults:
+                what = {"step": "the joints of q (" + ", ".join(
+                    arm.names[j] for j in arm.q_index) + ")"}.get(self.kind, "no joint")
+                raise ValueError(f"scenario {self.name!r} has no {name} target: it takes "
+                                 f"targets of {what}")  # fmt: skip
+            out[i] = value
+        for i in defaults:
+            _check_range(arm, i, out[i])
+        if self.kind in ("step", "position"):  # the steering joints at their start (0)
+            pose = np.where(np.isnan(out), 0.0, out)
+            pose[list(arm.steer_index)] = 0.0
+            check_steerable(arm, pose, f"{self.name} target")
+        return out
 
-    def goal(
-        self, q0: np.ndarray, q_target: float, z_target: float, *, elbow_locked: bool = False
-    ) -> Goal:
-        """The goal for B runs starting at elbow angles ``q0`` (B,) [rad].
+    def goal(self, arm: Arm, start: np.ndarray, targets: np.ndarray, *, locked: bool = False):
+        """The goal for B runs starting at angles ``start`` (B, n) [rad], targets (n,).
 
-        With the elbow locked from the start (a shoulder-only controller in ``position``)
-        the elbow's target is its lock angle.
+        With every passive joint locked from the start (a motor-only controller in
+        ``position``) the passive joints' targets are their lock angles.
         """
+        q = list(arm.q_index)
         if self.kind == "tracking":
-            return Goal(CosineTracking())
+            return Goal([tracking_reference(arm, i) for i in q])
         if self.kind == "step":
-            return Goal(Step(q_target), q_target=q_target)
+            return Goal([Step(targets[i]) for i in q], targets=targets)
         if self.kind == "position":
-            if elbow_locked:
-                return Goal(Step(q0.copy()), q_target=q0.copy(), z_target=z_target, two_step=True)
-            profile = MinimumJerk(q0.copy(), q_target, STEER_TIME)
-            return Goal(profile, q_target=q_target, z_target=z_target, two_step=True)
+            full = np.broadcast_to(targets, start.shape).copy()
+            if locked:
+                full[:, list(arm.passive_index)] = start[:, list(arm.passive_index)]
+                return Goal([Step(start[:, i].copy()) for i in q], targets=full, two_step=True)
+            refs = [MinimumJerk(start[:, i].copy(), targets[i], STEER_TIME) for i in q]
+            return Goal(refs, targets=full, two_step=True)
         return Goal()
 
     def plant_config(
-        self, *, ideal: bool | None = None, payload_mass: float | None = None
+        self,
+        *,
+        ideal: bool | None = None,
+        payload_mass: float | None = None,
+        arm: Arm | None = None,
     ) -> PlantConfig:
-        """The plant options of the scenario, with command-line overrides."""
+        """The plant options of the scenario, with command-line overrides.
+
+        The payload scenario's mass is :data:`PAYLOAD_FACTOR` times the arm's payload
+        link's (the paper's: link 2, 0.836 kg).
+        """
         mass = payload_mass
         if mass is None:
-            mass = PAYLOAD_FACTOR * NOMINAL.m2 if self.payload else 0.0
+            link = (arm or paper_arm()).links[(arm or paper_arm()).payload_link]
+            mass = PAYLOAD_FACTOR * link.mass if self.payload else 0.0
         return PlantConfig(
             ideal=self.ideal if ideal is None else ideal,
             uncertainty=self.uncertainty,
             payload_mass=mass,
+        )
+
+
+def tracking_reference(arm: Arm, joint: int) -> CosineTracking:
+    """Eq. (45)'s cosine for one joint of q: q_d = -A (1 - cos w t), w = pi rad/s.
+
+    A is the joint's ``reference_amplitude_deg`` (its description), else pi/4 (the
+    paper's) limited to 40 % of the way from 0 to the joint's lower stop, so the cosine's
+    trough -2A stays inside its range.
+    """
+    j = arm.joints[joint]
+    if j.reference_amplitude is not None:
+        return CosineTracking(j.reference_amplitude)
+    amplitude = math.pi / 4
+    if j.range is not None:
+        amplitude = min(amplitude, 0.4 * -j.range[0])
+    return CosineTracking(amplitude)
+
+
+def _check_range(arm: Arm, i: int, value: float) -> None:
+    """Refuses a target that is not finite or outside joint ``i``'s range (one line)."""
+    joint = arm.joints[i]
+    low, high = joint.range if joint.range is not None else (-math.inf, math.inf)
+    if not math.isfinite(value) or not low <= value <= high:
+        raise ValueError(
+            f"{joint.name} target {math.degrees(value):.1f} deg is outside the {joint.name}'s "
+            f"range [{math.degrees(low):.1f}, {math.degrees(high):.1f}] deg"
         )
 
 

@@ -25,6 +25,7 @@ from twin.plant.dynamics import elbow_inertia
 from twin.plant.mjcf import arm_params, build_model
 from twin.rig.faults import Fault, as_faults, fault_report
 from twin.rig.timing import TIME_EPS
+from twin.scenarios.arm_metrics import hold_errors, motion_metrics, position_success, q_errors
 from twin.scenarios.controllers import (
     ControllerSpec,
     check_unique,
@@ -43,7 +44,6 @@ from twin.scenarios.parameters import CTRL_PREFIX, is_ctrl, setup, stack
 from twin.scenarios.registry import (
     POSITION_Q_TOL,
     POSITION_Z_TOL,
-    SCENARIOS,
     STEP_HOLD_FROM,
     Scenario,
     get_scenario,
@@ -156,7 +156,7 @@ def scenario_metrics(
     *,
     targets: tuple[float, float] = (math.nan, math.nan),
 ) -> dict[str, Any]:
-    """The METRICS block of one run (and, for the payload scenario, its nominal twin).
+    """The METRICS block of one run on a two-link arm (and the payload scenario's twin).
 
     Errors are against the reference the engine logged (``q_ref``); ``targets`` (q*, z*)
     [rad] are the run's final targets (position).
@@ -174,6 +174,17 @@ def scenario_metrics(
         metrics["brake_events"] = brake_events(result)
     if scenario.kind == "catch":
         metrics.update(brake_catch_metrics(result))
+    common_metrics(metrics, result)
+    if nominal is not None:
+        err, base = log.q - log.q_ref, nominal.log.q - nominal.log.q_ref
+        metrics["error_change_deg"] = math.degrees(error_change(err, base))
+        metrics["nominal_rms_error_deg"] = tracking_metrics(nominal.log)["rms_error_deg"]
+        metrics["payload_mass_kg"] = result.config.payload_mass
+    return metrics
+
+
+def common_metrics(metrics: dict[str, Any], result: SimResult) -> None:
+    """Adds what every run reports: stop hits, the disturbance's cap, faults, overruns."""
     metrics["limit_hits"] = result.limit_hits  # the old name of stop_hits, kept (docs/changes.md)
     metrics.update(stop_metrics(result.stop_hits))
     if result.config is not None and result.config.uncertainty:
@@ -183,12 +194,6 @@ def scenario_metrics(
     overruns = result.config is not None and result.config.overrun_probability > 0
     if overruns or any(f.name == "loop_overrun" for f in result.faults):
         metrics["missed_samples"] = result.missed_samples
-    if nominal is not None:
-        err, base = log.q - log.q_ref, nominal.log.q - nominal.log.q_ref
-        metrics["error_change_deg"] = math.degrees(error_change(err, base))
-        metrics["nominal_rms_error_deg"] = tracking_metrics(nominal.log)["rms_error_deg"]
-        metrics["payload_mass_kg"] = result.config.payload_mass
-    return metrics
 
 
 #: The log channels the metrics read (a sweep keeps only these; a ``twin run`` keeps all).
@@ -242,7 +247,7 @@ def run_variants(
     duration: float,
     ideal: bool | None = None,
     faults: Sequence[Fault | str] = (),
-    targets: tuple[float, float] | None = None,
+    targets: np.ndarray | None = None,
     channels: Collection[str] | None = None,
     progress: Callable[[float, float], None] | None = None,
     controller_timeout: float | None = None,
@@ -267,15 +272,17 @@ def run_variants(
         ideal: Override the scenario's ideal switch.
         faults: Scheduled faults of every variant, ``Fault`` or text (the ``fault``
             parameter adds one).
-        targets: (q*, z*) [rad] (default: the scenario's, ``Scenario.targets``).
+        targets: Every joint's final target [rad], (n,) base outwards (default: the
+            scenario's, ``Scenario.joint_targets``).
         channels: Log channels to keep (None: all; a sweep keeps :data:`METRIC_CHANNELS`).
         progress: ``progress(simulated, total)`` [s], the engine's, once per simulated second.
         controller_timeout: Wall-time limit [s] per controller call (None: none).
         heartbeat: The engine's thread-safe ``heartbeat(simulated, total)``, about once
             per wall-clock second (``twin.sim.heartbeat``).
-        arm: The arm (default: the paper's); another arm runs the open-loop scenarios
-            (:data:`ANY_ARM_KINDS`), its state :func:`arm_state`, a controller taking
-            ``motors`` gets the arm's motor count.
+        arm: The arm (default: the paper's).  On another arm the built-ins are Sec III's
+            multi-input laws (``ControllerSpec.for_arm``), the state is :func:`arm_state`,
+            a controller taking ``motors`` gets the arm's motor count and one taking
+            ``arm`` the description.
 
     Raises:
         ValueError: Bad duration, seed, parameter values or controller keywords, or a
@@ -283,8 +290,9 @@ def run_variants(
         ControllerError: The controller breaks the contract before the first step.
     """
     arm = arm or paper_arm()
+    spec = spec.for_arm(arm)
     check_arm(scenario, arm)
-    base = scenario.plant_config(ideal=ideal)
+    base = scenario.plant_config(ideal=ideal, arm=arm)
     check_duration(duration, base.sample_rate_hz)
     for seed in seeds:
         check_seed(seed)
@@ -300,9 +308,9 @@ def run_variants(
         keywords["motors"] = arm.r
     controller = spec.build(scenario.kind, keywords)
     states = np.array([arm_state(arm, r.initial_state) for r in runs])
-    targets = scenario.targets() if targets is None else targets
+    targets = scenario.joint_targets(arm) if targets is None else targets
     locked = bind(controller).elbow_locked_at_start
-    goal = scenario.goal(states[:, 1], *targets, elbow_locked=locked)
+    goal = scenario.goal(arm, states[:, : arm.n], targets, locked=locked)
     batch = run_batch(
         controller=controller,
         configs=[r.config for r in runs],
@@ -319,28 +327,23 @@ def run_variants(
         heartbeat=heartbeat,
         arm=arm,
     )
-    q_targets = goal.joint_targets(arm, len(runs))[:, arm.passive_index[0]]
+    joint_targets = goal.joint_targets(arm, len(runs))
     twin_of = n if scenario.payload else None
-    return [_outcome(scenario, batch, j, twin_of, (q_targets[j], targets[1])) for j in range(n)]
-
-
-#: The scenario kinds every arm runs (the closed-loop ones need a two-link arm).
-ANY_ARM_KINDS = ("open-loop", "catch")
+    return [_outcome(scenario, batch, j, twin_of, joint_targets[j]) for j in range(n)]
 
 
 def check_arm(scenario: Scenario, arm: Arm) -> None:
-    """Refuses a closed-loop scenario on an arm that is not of the paper's two-link kind.
+    """Refuses a scenario the arm cannot run: positioning needs a brake on every passive joint.
 
     Raises:
-        ValueError: ``scenario 'NAME' runs on two-link arms only ...``.
+        ValueError: ``scenario 'position' locks every passive joint: ...`` (one line).
     """
-    if two_link(arm) or scenario.kind in ANY_ARM_KINDS:
-        return
-    names = ", ".join(n for n, s in SCENARIOS.items() if s.kind in ANY_ARM_KINDS)
-    raise ValueError(
-        f"scenario {scenario.name!r} runs on two-link arms (n = 2, one motor, one brake) "
-        f"only; arm {arm.name!r} has n = {arm.n}, r = {arm.r}: on it run {names}"
-    )
+    free = [arm.names[i] for i in arm.passive_index if i not in arm.brake_index]
+    if scenario.kind == "position" and free:
+        raise ValueError(
+            f"scenario {scenario.name!r} locks every passive joint, and arm {arm.name!r} has "
+            f"no brake on {', '.join(free)}"
+        )
 
 
 def arm_state(arm: Arm, state: Sequence[float]) -> np.ndarray:
@@ -357,30 +360,50 @@ def _outcome(
     batch: BatchResult,
     j: int,
     n: int | None,
-    targets: tuple[float, float],
+    targets: np.ndarray,
 ) -> Outcome:
-    """Variant ``j`` of a batch, with its nominal twin at ``j + n`` (None: no twin)."""
+    """Variant ``j`` of a batch, with its nominal twin at ``j + n`` (None: no twin).
+
+    ``targets``: the variant's final target per joint [rad], (n,).
+    """
     result = variant_result(batch, j)
     nominal = None if n is None else variant_result(batch, j + n)
     if batch.failures[j] is not None:
         return Outcome(result, nominal, {}, batch.failures[j], result)
     if nominal is not None and batch.failures[j + n] is not None:
         return Outcome(result, nominal, {}, batch.failures[j + n], nominal)
-    if not two_link(result.log.layout.arm):
-        return Outcome(result, nominal, arm_metrics(scenario, result))
-    resolved = (float(targets[0]), targets[1])
-    return Outcome(result, nominal, scenario_metrics(scenario, result, nominal, targets=resolved))
+    arm = result.log.layout.arm
+    if not two_link(arm):
+        return Outcome(result, nominal, arm_metrics(scenario, result, nominal, targets))
+    pair = (float(targets[arm.passive_index[0]]), float(targets[arm.motor_index[0]]))
+    return Outcome(result, nominal, scenario_metrics(scenario, result, nominal, targets=pair))
 
 
-def arm_metrics(scenario: Scenario, result: SimResult) -> dict[str, Any]:
-    """The METRICS block of an open-loop scenario on any arm: per passive joint and brake.
+def arm_metrics(
+    scenario: Scenario,
+    result: SimResult,
+    nominal: SimResult | None = None,
+    targets: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """The METRICS block of a run on an arm that is not of the paper's two-link kind.
 
-    ``coupling``: each passive joint's range [deg] and the brake events; ``brake-catch``:
+    Closed-loop kinds: per joint of q and overall (``twin.scenarios.arm_metrics``), the
+    step's ``hold_error_deg``, the position's success per joint; ``coupling``: each
+    passive joint's range [deg] and the brake events; ``brake-catch``:
     :func:`twin.scenarios.metrics.catch_metrics` of each brake (``brakes``: joint ->
-    metrics); both: the stop hits (of the steering joint ``z``).
+    metrics); all: the stop hits of every joint, and the payload's error change.
     """
     log, arm = result.log, result.log.layout.arm
+    targets = np.full(arm.n, np.nan) if targets is None else targets
     metrics: dict[str, Any] = {"arm": arm.name}
+    if scenario.kind in ("tracking", "step", "position"):
+        metrics.update(motion_metrics(log, arm))
+    if scenario.kind == "step":
+        metrics["hold_error_deg"] = hold_errors(log, arm, targets)
+    if scenario.kind == "position":
+        tols = (POSITION_Q_TOL, POSITION_Z_TOL)
+        metrics.update(position_success(log, arm, targets, tols, len(result.stop_hits)))
+        metrics["brake_events"] = brake_events(result)
     if scenario.kind == "open-loop":
         for i in arm.passive_index:
             x = log.arrays[arm.symbols[i]][: log.length]
@@ -393,8 +416,14 @@ def arm_metrics(scenario: Scenario, result: SimResult) -> dict[str, Any]:
         }
         metrics["brake_slips"] = len(result.events_of("brake_slip"))
         metrics["brake_holds"] = len(result.events_of("brake_hold"))
-    metrics["limit_hits"] = result.limit_hits
-    metrics.update(stop_metrics(result.stop_hits))
+    common_metrics(metrics, result)
+    if nominal is not None:
+        base = arm_metrics(scenario, nominal)
+        err = np.array(list(q_errors(log, arm).values()))
+        nominal_err = np.array(list(q_errors(nominal.log, arm).values()))
+        metrics["error_change_deg"] = math.degrees(error_change(err.ravel(), nominal_err.ravel()))
+        metrics["nominal_rms_error_deg"] = base["rms_error_deg"]
+        metrics["payload_mass_kg"] = result.config.payload_mass
     return metrics
 
 
@@ -426,6 +455,7 @@ def run_scenario(
     controller_timeout: float | None = None,
     heartbeat: bool = False,
     arm: Arm | None = None,
+    targets: Mapping[str, float] | None = None,
 ) -> ScenarioRuns:
     """Runs a scenario for the given controller SPECs (default: its comparison set).
 
@@ -439,8 +469,8 @@ def run_scenario(
         ideal: Override the scenario's ideal switch.
         seed: Seed of each run (unless ``values`` has a ``seed``).
         values: Parameter values (``twin.scenarios.parameters``), ``ctrl.*`` included.
-        q_target: Elbow target override [rad] (step and position).
-        z_target: Shoulder target override [rad] (position).
+        q_target: The paper's elbow target [rad]: ``targets`` of the first passive joint.
+        z_target: The paper's shoulder target [rad]: ``targets`` of the first steering joint.
         progress: Called as ``progress(done, total, "NAME: CONTROLLER")`` [s] with the
             simulated time run so far of :func:`simulated_seconds`, once per simulated
             second and at the end of each controller's run.
@@ -450,15 +480,18 @@ def run_scenario(
         heartbeat: ``progress`` is thread-safe: call it also about once per wall-clock
             second from a watcher thread (a run slowed by its controller shows life).
         arm: The arm (default: the paper's; :func:`run_variants`).
+        targets: Final targets [rad] by joint name (step: the joints of q; position: any
+            joint), over the scenario's defaults (``Scenario.joint_targets``).
 
     Raises:
         ValueError: Unknown scenario or controller, bad values, targets or faults (one line).
         ControllerError: A controller breaks the contract before its run starts.
     """
-    scenario = get_scenario(name)
-    specs = [parse_controller(c) for c in (controllers or scenario.controllers)]
-    targets = scenario.targets(q_target, z_target)
-    values, faults = dict(values or {}), as_faults(faults, arm or paper_arm())
+    scenario, arm = get_scenario(name), arm or paper_arm()
+    specs = [parse_controller(c).for_arm(arm) for c in (controllers or scenario.controllers)]
+    given = named_targets(arm, targets, q_target, z_target)
+    joint_targets = scenario.joint_targets(arm, given)
+    values, faults = dict(values or {}), as_faults(faults, arm)
     check_controllers(specs, scenario, values, ideal=ideal, faults=faults)
     span = scenario.duration if duration is None else duration
     total = simulated_seconds(name, controllers, duration=duration)
@@ -469,7 +502,7 @@ def run_scenario(
         if progress is not None:
             tick = lambda done, _, b=base, n=note: progress(b + done, total, n)  # noqa: E731
         mine = values_for(spec, scenario, values)
-        kwargs = dict(ideal=ideal, faults=faults, targets=targets, progress=tick)
+        kwargs = dict(ideal=ideal, faults=faults, targets=joint_targets, progress=tick)
         kwargs.update(controller_timeout=controller_timeout, heartbeat=tick if heartbeat else None)
         kwargs.update(arm=arm)
         (run,) = run_variants(scenario, spec, [mine], [seed], duration=span, **kwargs)
@@ -479,6 +512,31 @@ def run_scenario(
         if progress is not None:
             progress(base + span, total, note)
         out.runs[spec.name] = Run(name, spec.name, run.result, run.metrics, run.nominal)
+    return out
+
+
+def named_targets(
+    arm: Arm,
+    targets: Mapping[str, float] | None,
+    q_target: float | None = None,
+    z_target: float | None = None,
+) -> dict[str, float]:
+    """The targets by joint name, the paper's shorthand q*, z* folded in.
+
+    Raises:
+        ValueError: An unknown joint, or a joint given twice (one line).
+    """
+    out = dict(targets or {})
+    for name in out:
+        if name not in arm.names:
+            raise ValueError(f"target {name}: unknown joint; arm {arm.name!r} has "
+                             f"{', '.join(arm.names)}")  # fmt: skip
+    short = ((q_target, arm.passive_index[0]), (z_target, arm.steer_index[0]))
+    for value, i in short:
+        if value is not None:
+            if arm.names[i] in out:
+                raise ValueError(f"target {arm.names[i]} is given twice")
+            out[arm.names[i]] = value
     return out
 
 
@@ -500,7 +558,8 @@ def check_controllers(
     check_ctrl_keywords(specs, scenario, values)
     for spec in specs:
         mine = values_for(spec, scenario, values)
-        run = setup(scenario.plant_config(ideal=ideal), mine, 0, faults, scenario.initial_state)
+        base = scenario.plant_config(ideal=ideal, arm=spec.arm)
+        run = setup(base, mine, 0, faults, scenario.initial_state)
         spec.build(scenario.kind, run.ctrl)
 
 

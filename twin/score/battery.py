@@ -15,6 +15,7 @@ changes the plant, its sensors or its actuator, never what the controller was to
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -23,6 +24,7 @@ import numpy as np
 
 from twin.plant.config import CONVERTER_BITS, SAMPLE_RATE_HZ, PlantConfig
 from twin.plant.config import TACH_RESOLUTION as TACH_RES
+from twin.plant.arm import Arm, paper_arm
 from twin.plant.nominal import NOMINAL
 from twin.scenarios.registry import POSITION_Q_TOL, POSITION_Z_TOL, STEP_HOLD_FROM
 
@@ -176,6 +178,53 @@ CRITERIA: tuple[Criterion, ...] = (
 QUICK_REPEATS = 1  # --quick: one seed per level (the full battery: Criterion.repeats)
 
 
+def arm_criteria(arm: Arm | None = None) -> tuple[Criterion, ...]:
+    """The battery for ``arm``: :data:`CRITERIA`, its model and payload on the arm's parts.
+
+    The paper's arm keeps the paper's names (``m1_scale`` ...; its cards are pinned).
+    Another arm's ``model`` criterion has one part per link's mass, inertia and centre of
+    mass (``link<i>.mass_scale`` ...) and per motor's friction (``<joint>.friction_*``,
+    from the description's values); its ``payload`` is in units of the payload link's
+    mass.  The other criteria act on every sensor, motor and brake of the arm already.
+    """
+    if arm is None or arm == paper_arm():
+        return CRITERIA
+    link = arm.payload_link
+    mass = arm.links[link].mass
+    out = []
+    for c in CRITERIA:
+        if c.name == "model":
+            c = dataclasses.replace(
+                c,
+                title="model inaccuracies: every link's mass, inertia and centre of mass, every "
+                "motor's viscous and Coulomb friction, one at a time",
+                values=functools.partial(_arm_model, arm),
+            )
+        if c.name == "payload":
+            c = dataclasses.replace(
+                c,
+                title=f"payload at the tip of link {link + 1}, unknown to the controller",
+                unit=f"x link {link + 1} mass",
+                values=_one("payload_mass", mass),
+            )
+        out.append(c)
+    return tuple(out)
+
+
+def _arm_model(arm: Arm, factor: float) -> dict[str, dict[str, Any]]:
+    """One part per link parameter and motor friction of ``arm``, at ``factor`` x nominal."""
+    parts: dict[str, dict[str, Any]] = {}
+    for i in range(arm.n):
+        for what in ("mass", "inertia", "com"):
+            key = f"link{i + 1}.{what}_scale"
+            parts[key.removesuffix("_scale")] = {key: factor}
+    for i in arm.motor_index:
+        j = arm.joints[i]
+        for what in ("friction_viscous", "friction_coulomb"):
+            parts[f"{j.name}.{what}"] = {f"{j.name}.{what}": factor * getattr(j, what)}
+    return parts
+
+
 @dataclasses.dataclass(frozen=True)
 class Success:
     """A scenario's success rule, declared before any run and printed with the card.
@@ -203,8 +252,8 @@ class Success:
         """The row's metric [deg] (NaN for a failed run)."""
         if row.get("failed"):
             return math.nan
-        if self.metric == "position_error_deg":
-            v = row.get("final_elbow_error_deg")
+        if self.metric == "position_error_deg":  # any arm: its largest passive-joint error
+            v = row.get("position_error_deg", row.get("final_elbow_error_deg"))
         else:
             v = row.get(self.metric)
         return math.nan if v is None else abs(float(v))

@@ -15,14 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from twin.plant.arm import arm_record
+from twin.plant.arm import Arm, arm_record
 from twin.scenarios.controllers import check_unique, parse_controller
 from twin.scenarios.registry import get_scenario
 from twin.score.battery import (
-    CRITERIA,
     QUICK_REPEATS,
     TOLERANCE_DEG,
     Criterion,
+    arm_criteria,
     success_rule,
     wilson,
 )
@@ -45,12 +45,19 @@ class Job:
     values: dict[str, Any]
 
 
-def criteria_for(kind: str) -> list[Criterion]:
-    """The criteria that apply to a scenario kind."""
-    return [c for c in CRITERIA if kind in c.kinds]
+def criteria_for(kind: str, arm: Arm | None = None) -> list[Criterion]:
+    """The criteria that apply to a scenario kind on ``arm`` (default: the paper's)."""
+    return [c for c in arm_criteria(arm) if kind in c.kinds]
 
 
-def jobs(kind: str, *, quick: bool, seed: int, plant: Mapping[str, Any] | None = None) -> list[Job]:
+def jobs(
+    kind: str,
+    *,
+    quick: bool,
+    seed: int,
+    plant: Mapping[str, Any] | None = None,
+    arm: Arm | None = None,
+) -> list[Job]:
     """Every run of the battery for a scenario kind, in a fixed order.
 
     Args:
@@ -59,10 +66,11 @@ def jobs(kind: str, *, quick: bool, seed: int, plant: Mapping[str, Any] | None =
         seed: Base seed (repeat r runs with seed + r).
         plant: Plant values under every job's (a plant file's): a criterion's own values
             override them (the payload criterion sets ``payload_mass``).
+        arm: The arm (default: the paper's; :func:`twin.score.battery.arm_criteria`).
     """
     base = dict(plant or {})
     out = []
-    for c in criteria_for(kind):
+    for c in criteria_for(kind, arm):
         repeats = QUICK_REPEATS if quick else c.repeats
         for level in c.quick if quick else c.levels:
             for part, values in c.values(level).items():
@@ -118,8 +126,7 @@ def run_battery(
         plant: Plant values (a plant file's) under every run's (:func:`jobs`); the card
             then has ``plant_file``: ``{"path": plant_path, "values": plant}``.
         plant_path: The plant file's path, for the card.
-        arm: The arm (a shipped arm's name or a description's path): a two-link arm of
-            the paper's kind (the battery scores closed-loop laws); the card records it.
+        arm: The arm (a shipped arm's name or a description's path); the card records it.
 
     Raises:
         ValueError: Unknown scenario or controller, or one that does not apply.
@@ -130,7 +137,7 @@ def run_battery(
     sweep = SweepSpec(
         scenario=scenario, controllers=tuple(controllers), grid={"seed": (seed,)}, arm=arm
     )
-    todo = jobs(sc.kind, quick=quick, seed=seed, plant=plant)
+    todo = jobs(sc.kind, quick=quick, seed=seed, plant=plant, arm=sweep.description)
     rule = success_rule(sc.kind, tolerance)
     rows: list[dict[str, Any]] = []
     total, done = len(todo) * len(specs), 0
@@ -148,7 +155,7 @@ def run_battery(
             done += len(part)
             if progress is not None:
                 progress(done, total, cspec.name)
-    card = scorecard(rows, names, scenario, rule.text, rule, quick=quick)
+    card = scorecard(rows, names, scenario, rule.text, rule, quick=quick, arm=sweep.description)
     card["arm"] = arm_record(sweep.description)
     if plant:
         card["plant_file"] = {"path": plant_path, "values": dict(plant)}
@@ -177,6 +184,7 @@ def scorecard(
     rule: Any,
     *,
     quick: bool,
+    arm: Arm | None = None,
 ) -> dict[str, Any]:
     """The scorecard (the JSON contract of ``twin score``) from the result rows.
 
@@ -197,7 +205,7 @@ def scorecard(
         mine = [r for r in rows if r["controller"] == name]
         crit = {
             c.name: _criterion(c, [r for r in mine if r["criterion"] == c.name], rule)
-            for c in criteria_for(kind)
+            for c in criteria_for(kind, arm)
         }
         overall = float(np.mean([v["score"] for v in crit.values()]))
         out["controllers"][name] = {"overall": overall, "criteria": crit}
