@@ -142,8 +142,9 @@ class Scenario:
         for name, value in given.items():
             i = arm.names.index(name)
             if i not in defaults:
-                what = {"step": "the joints of q (" + ", ".join(
-                    arm.names[j] for j in arm.q_index) + ")"}.get(self.kind, "no joint")
+                what = {
+                    "step": "the joints of q (" + ", ".join(arm.names[j] for j in arm.q_index) + ")"
+                }.get(self.kind, "no joint")
                 raise ValueError(f"scenario {self.name!r} has no {name} target: it takes "
                                  f"targets of {what}")  # fmt: skip
             out[i] = value

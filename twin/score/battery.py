@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from twin.plant.arm import Arm, paper_arm
 from twin.plant.config import CONVERTER_BITS, SAMPLE_RATE_HZ, PlantConfig
 from twin.plant.config import TACH_RESOLUTION as TACH_RES
-from twin.plant.arm import Arm, paper_arm
 from twin.plant.nominal import NOMINAL
 from twin.scenarios.registry import POSITION_Q_TOL, POSITION_Z_TOL, STEP_HOLD_FROM
 

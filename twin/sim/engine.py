@@ -335,7 +335,7 @@ def _loop(
     rig, mon, obs, batch, frame = p.rig, p.monitor, p.obs, p.batch, p.frame
     rate, next_cmd, per_second = rig.rate, 0, round(rig.rate)
     r, ref_t = frame.layout.r, obs.t  # each joint of q: its reference's three rows
-    references = [(ref, tuple(frame.ref[j :: r])) for j, ref in enumerate(p.references) if ref]
+    references = [(ref, tuple(frame.ref[j::r])) for j, ref in enumerate(p.references) if ref]
     dac_sat, tach_sat, record = frame.dac_saturated, frame.tach_saturated, p.log.record
     sat_rows = frame.flags[2 * frame.layout.nb :]  # the D/A rows, then the tachometers'
     no_sat, no_sat_row = np.zeros_like(sat_rows).tobytes(), np.zeros_like(dac_sat).tobytes()
