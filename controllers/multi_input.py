@@ -16,13 +16,17 @@ Sliding mode, eqs. (21)-(36): s = q~' + Lambda q~, Lambda = diag(lambda_i),
 
 with the Euclidean vector norm and the matrix 2-norm of eqs. (13)-(20), sat per component
 with Phi_i (35), and the bounds of Sec IV made relative as the paper's scalar case makes
-them: Y1 = upsilon_f ||f|| and Y2 = upsilon_b ||b|| (the default: eq. (31)'s inequality,
-the paper's).  ``relative_bound=True`` bounds the product instead,
-||Delta_b b^-1|| <= upsilon_b (b = (I + Delta) b_hat, ||Delta|| <= upsilon_b): then Y2 ||b^-1
-x|| becomes upsilon_b ||x|| and Y2 ||b^-1 sgn(s)|| becomes upsilon_b ||sgn(s)||.  With one
-motor both are the paper's eq. (49) exactly.  Where eq. (34)'s denominator falls below
-``denominator_floor`` (the bound cannot guarantee the sliding condition: with "norm" this
-happens when upsilon_b cond(b) ||sgn s|| >~ 1), it is floored there and the sample counted
+them: Y1 = upsilon_f ||f|| and Y2 = upsilon_b ||b|| (eq. (31)'s inequality, the paper's).
+Then Y2 ||b^-1 sgn(s)|| >= upsilon_b ||sgn s||, and it reaches upsilon_b cond(b) ||sgn s||:
+where it leaves eq. (34)'s denominator below ``denominator_floor`` (0.1: k would be more
+than ten times its numerator, or negative) the paper's bound has no usable k, and the law
+uses the bound of the uncertainty's own structure there, b = (I + Delta) b_hat with
+||Delta|| <= upsilon_b (the Sec IV disturbance generalised, tau_d = sin(wt)(a_b u + a_f
+b^-1 f), is exactly of this kind): ||Delta_b b^-1|| <= upsilon_b, so Y2 ||b^-1 x|| becomes
+upsilon_b ||x|| and Y2 ||b^-1 sgn(s)|| becomes upsilon_b ||sgn(s)||.  Those samples are
+counted (``relative_samples``); ``relative_bound=True`` uses the structured bound at
+every sample.  With one motor the two coincide: eq. (49) exactly.  A denominator still
+below the floor (upsilon_b ||sgn s|| > 0.9) is floored and counted
 (``gain_floored_samples``).
 
 Singularity: b's singular values are floored at ``b_floor`` (default 5 % of the smallest
@@ -189,8 +193,8 @@ class MultiSlidingMode(_MultiLaw):
         upsilon_f: Relative bound on f: Y1 = upsilon_f ||f|| (Sec IV: 0.5).
         upsilon_b: Relative bound on b, < 1 (Sec IV: 0.2).
         b_floor: Floor on b's singular values (default 5 % of the smallest at theta = 0).
-        relative_bound: Bound ||Delta_b b^-1|| by upsilon_b instead of eq. (31)'s
-            ||Delta_b|| ||b^-1 sgn(s)|| with ||Delta_b|| <= upsilon_b ||b|| (module docstring).
+        relative_bound: Bound ||Delta_b b^-1|| by upsilon_b at every sample, not only where
+            eq. (31)'s ||Delta_b|| ||b^-1 sgn(s)|| leaves no usable k (module docstring).
         denominator_floor: Floor on eq. (34)'s denominator, in (0, 1 - upsilon_b].
     """
 
@@ -224,10 +228,12 @@ class MultiSlidingMode(_MultiLaw):
         self.relative_bound = bool(relative_bound)
         self.telemetry_names = (*self._s_names, *self._phi_names, "k")
         self.gain_floored_samples = np.zeros(1, dtype=np.int64)
+        self.relative_samples = np.zeros(1, dtype=np.int64)
 
     def _ensure(self, size: int) -> None:
         if size != self._size:
             self.gain_floored_samples = np.zeros(size, dtype=np.int64)
+            self.relative_samples = np.zeros(size, dtype=np.int64)
             super()._ensure(size)
             for j, name in enumerate(self._phi_names):  # the (constant) boundary layers
                 self.telemetry[name][:] = self.phi[j]
@@ -236,17 +242,20 @@ class MultiSlidingMode(_MultiLaw):
         """Clears the counters."""
         super().reset()
         self.gain_floored_samples[:] = 0
+        self.relative_samples[:] = 0
 
     def gain_k(self, f: Array, inverse: Array, norm_b: Array, x: Array, s: Array) -> Array:
-        """Eq. (34)'s k (B,), its denominator floored (counted)."""
+        """Eq. (34)'s k (B,): the paper's bound where usable, else the structured one."""
         sign = np.sign(s)
+        top = self.upsilon_b * np.linalg.norm(x, axis=1)
+        den = 1.0 - self.upsilon_b * np.linalg.norm(sign, axis=1)
         if not self.relative_bound:
             y2 = self.upsilon_b * norm_b
-            top = y2 * np.linalg.norm(_apply(inverse, x), axis=1)
-            den = 1.0 - y2 * np.linalg.norm(_apply(inverse, sign), axis=1)
-        else:
-            top = self.upsilon_b * np.linalg.norm(x, axis=1)
-            den = 1.0 - self.upsilon_b * np.linalg.norm(sign, axis=1)
+            paper_den = 1.0 - y2 * np.linalg.norm(_apply(inverse, sign), axis=1)
+            usable = paper_den >= self.denominator_floor
+            self.relative_samples += ~usable
+            top = np.where(usable, y2 * np.linalg.norm(_apply(inverse, x), axis=1), top)
+            den = np.where(usable, paper_den, den)
         low = den < self.denominator_floor
         self.gain_floored_samples += low
         den = np.where(low, self.denominator_floor, den)

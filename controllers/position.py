@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from twin.controllers.active import MOVE_TIME, JointPD, MultiJointPD
 from twin.controllers.base import ControllerBase, Observation
-from twin.controllers.multi_input import MultiComputedTorque, MultiSlidingMode
+from twin.controllers.multi_input import LAMBDA, MultiComputedTorque, MultiSlidingMode
 from twin.controllers.passive import ComputedTorque, SlidingMode
 from twin.plant.arm import Arm, paper_arm
 from twin.plant.params import ArmParams
@@ -37,6 +37,8 @@ SINGULAR_MARGIN = math.radians(10.0)
 #: Duration of the elbow's steering profile [s] (the position scenario's reference).
 STEER_TIME = 2.0
 STEER_LAWS = {"smc": SlidingMode, "ctc": ComputedTorque}
+#: The second step's move may load each brake with half its holding torque (nominal).
+BRAKE_MARGIN = 0.5
 
 
 def check_passive_target(params: ArmParams, q_target: float) -> None:
@@ -148,7 +150,12 @@ class MultiTwoStep(ControllerBase):
        ``q_tol`` of its target and slower than ``qd_tol`` (measured), every brake is
        commanded on; the steering law holds until all report engaged.
     3. Move: with the passive joints locked, :class:`twin.controllers.active.MultiJointPD`
-       drives every motor joint to its target (``obs.targets``).
+       drives every motor joint to its target (``obs.targets``) with integral action,
+       all three poles at -lambda (Kp = 3 lambda^2, Kd = 3 lambda, Ki = lambda^3: the
+       drives' Coulomb friction leaves a PD 0.69 deg off on planar-3r's elbow, more than
+       the 0.5 deg rule), from the joints' rates at the lock, over at least
+       ``move_time`` and as long as keeps each brake's nominal reaction within half its
+       holding torque (``BRAKE_MARGIN``).
 
     ``mode`` telemetry per variant: 0 steer, 1 locking, 2 move.  On an arm with one brake
     the brake command is (B,), else (B, nb).
@@ -192,7 +199,11 @@ class MultiTwoStep(ControllerBase):
         self.passive = np.array(self.arm.passive_index)
         self.q_tol, self.qd_tol, self.steer_time = q_tol, qd_tol, steer_time
         self.steer = law(self.arm, **steer_gains)
-        self.pd = MultiJointPD(self.arm, move_time=move_time)
+        lam = LAMBDA
+        gains = {"kp": 3 * lam**2, "kd": 3 * lam, "ki": lam**3}
+        self.pd = MultiJointPD(
+            self.arm, move_time=move_time, brake_margin=BRAKE_MARGIN, carry_rate=True, **gains
+        )
         self.mode = np.zeros(0)
         self._started = False
 

@@ -403,13 +403,16 @@ def test_the_disturbance_acts_while_the_brakes_are_released():
     assert result.disturbance_capped[0] == 0  # far from H21's singular wrist angle
 
 
-def test_score_takes_a_two_link_arm_and_refuses_another(tmp_path, capsys):
+def test_score_runs_on_another_arm_with_its_parts(tmp_path):
+    """planar-3r's battery: the model criterion per link and motor, payload per link 3's mass."""
     out = tmp_path / "card"
-    argv = ["score", "--quick", "--scenario", "step", "--out", str(out)]
-    assert main([*argv, "--arm", "planar-3r"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "runs on two-link arms" in err[0], err
-    assert not out.exists()
+    argv = ["score", "--quick", "--scenario", "step", "--controller", "ctc", "--out", str(out)]
+    assert main([*argv, "--arm", "planar-3r"]) == 0
+    card = json.loads((out / "scorecard.json").read_text())
+    assert card["arm"]["name"] == "planar-3r"
+    model = card["controllers"]["ctc"]["criteria"]["model"]
+    assert {"link3.mass", "link1.com", "elbow.friction_coulomb"} <= set(model["parts"])
+    assert 0.0 <= card["controllers"]["ctc"]["overall"] <= 1.0
 
 
 def test_per_link_and_per_joint_parameters_are_fitted_and_written(tmp_path, capsys):

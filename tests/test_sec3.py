@@ -63,18 +63,23 @@ def test_general_laws_give_the_scalar_torques_on_the_paper_arm(scalar, general):
     np.testing.assert_allclose(got, expected, rtol=RTOL, atol=0)
 
 
-def test_sliding_mode_bounds_coincide_with_one_motor_and_differ_with_two():
+def test_sliding_mode_bounds_coincide_with_one_motor_and_fall_back_with_two():
     obs = random_observation(200, seed=5)
-    norm, relative = MultiSlidingMode(), MultiSlidingMode(relative_bound=True)
-    np.testing.assert_allclose(relative(obs), norm(obs), rtol=RTOL, atol=0)
+    paper, structured = MultiSlidingMode(), MultiSlidingMode(relative_bound=True)
+    np.testing.assert_allclose(structured(obs), paper(obs), rtol=RTOL, atol=0)
+    assert paper.relative_samples.sum() == 0  # one motor: eq. (34)'s denominator is 0.8
     arm = load_arm("planar-4r")
     o4 = _obs_of(arm, 100, seed=6)
-    literal, product = MultiSlidingMode(arm), MultiSlidingMode(arm, relative_bound=True)
-    u1, u2 = literal(o4), product(o4)
+    paper, structured = MultiSlidingMode(arm), MultiSlidingMode(arm, relative_bound=True)
+    u1, u2 = paper(o4), structured(o4)
     assert u1.shape == u2.shape == (100, 2)
-    # cond(b) ~ 6 on this arm: eq. (34)'s denominator 1 - Y2 ||b^-1 sgn s|| is floored
-    assert literal.gain_floored_samples.sum() > 0 and product.gain_floored_samples.sum() == 0
-    assert not np.allclose(u1, u2)
+    # cond(b) ~ 6 on this arm: eq. (34)'s denominator 1 - Y2 ||b^-1 sgn s|| is below 0.1
+    # at some states (there the structured bound is used: equal torques) and not at others
+    used = paper.relative_samples.astype(bool)
+    assert 0 < used.sum() < 100
+    np.testing.assert_allclose(u1[used], u2[used], rtol=RTOL, atol=0)
+    assert not np.allclose(u1[~used], u2[~used])
+    assert paper.gain_floored_samples.sum() == structured.gain_floored_samples.sum() == 0
 
 
 def _obs_of(arm, size: int, seed: int) -> Observation:
