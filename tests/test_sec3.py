@@ -158,3 +158,27 @@ def test_a_users_arm_and_controller_run_tracking(tmp_path, capsys):
     assert main([*argv, "--duration", "0.5", "--json", str(tmp_path / "r.json")]) == 0
     text = capsys.readouterr().out
     assert "wrist_rms_error_deg" in text and "shoulder_rms_error_deg" in text
+
+
+@pytest.mark.parametrize("name", ["planar-3r", "planar-4r"])
+def test_position_reaches_every_target_on_n_links(name):
+    """Measured (6 s, smc): planar-3r final errors shoulder 0.16, elbow 0.14, wrist -0.41
+    deg; planar-4r elbow -0.49, hand 0.05 deg: within the paper's rule (1 deg passive,
+    0.5 deg motor), every brake engaged, no stop hit."""
+    arm = load_arm(name)
+    m = run_scenario("position", ["smc"], arm=arm).runs["smc"].metrics
+    assert m["success"] is True and m["stop_hits"] == 0
+    for i, joint in enumerate(arm.names):
+        tol = 0.5 if arm.joints[i].is_motor else 1.0
+        assert abs(m[f"final_{joint}_error_deg"]) <= tol
+
+
+def test_the_rules_and_the_list_name_another_arms_joints(capsys):
+    from twin.score.battery import success_rule
+
+    arm = load_arm("planar-3r")
+    assert "joints of q (shoulder, wrist)" in success_rule("tracking", 1.0, arm).text
+    assert success_rule("tracking").text.startswith("RMS elbow error")  # the paper's card
+    assert main(["list"]) == 0
+    lines = [x for x in capsys.readouterr().out.splitlines() if x.strip().startswith("planar-3r")]
+    assert len(lines) == 1 and "validated: paper-sim" in lines[0] and "tracking up to" in lines[0]

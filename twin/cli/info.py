@@ -44,12 +44,29 @@ def list_command(_: argparse.Namespace) -> int:
 
 
 def arm_lines() -> list[str]:
-    """One line per shipped arm: name, n, r, plane."""
-    from twin.plant.arm import arm_names, load_arm
+    """One line per shipped arm: name, n, r, plane, its closed-loop scenarios' validated length.
+
+    The paper's arm: the scenarios' own (above); another: its description's
+    ``[validated.NAME]`` tables, "not measured" for a scenario without one.
+    """
+    from twin.plant.arm import arm_names, load_arm, paper_arm
+    from twin.scenarios.registry import SCENARIOS
 
     arms = [load_arm(name) for name in arm_names()]
     width = max(len(a.name) for a in arms)
-    return [f"{a.name:{width}s} n = {a.n}, r = {a.r}, {a.plane}" for a in arms]
+    out = []
+    for a in arms:
+        line = f"{a.name:{width}s} n = {a.n}, r = {a.r}, {a.plane}"
+        if a != paper_arm():
+            parts = []
+            for s in SCENARIOS.values():
+                if s.kind in ("tracking", "step"):
+                    seconds, _ = s.validated_for(a)
+                    valid = "not measured" if seconds == math.inf else f"up to {seconds:g} s"
+                    parts.append(f"{s.name} {valid}")
+            line += "; validated: " + ", ".join(parts)
+        out.append(line)
+    return out
 
 
 def view_command(args: argparse.Namespace) -> int:

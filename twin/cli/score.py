@@ -12,6 +12,7 @@ from twin.cli.exits import fail_usage
 def score_command(args: argparse.Namespace) -> int:
     """``twin score``: runs the battery, prints and writes the scorecard."""
     from twin.cli.progress import ProgressBar
+    from twin.plant.arm import load_arm
     from twin.scenarios.registry import get_scenario
     from twin.score.battery import success_rule
     from twin.score.card import markdown, write_card
@@ -23,9 +24,11 @@ def score_command(args: argparse.Namespace) -> int:
     try:
         check_battery(controllers, args.scenario, args.tolerance)
         plant = plant_values(args)
+        arm = load_arm(args.arm)
     except ValueError as err:
         return fail_usage("score", str(err))
-    print(f"success ({args.scenario}): {success_rule(kind, args.tolerance).text}", flush=True)
+    rule = success_rule(kind, args.tolerance, arm)
+    print(f"success ({args.scenario}): {rule.text}", flush=True)
     start = time.perf_counter()
     try:
         with ProgressBar(f"twin score {args.scenario}", "run") as bar:

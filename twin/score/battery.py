@@ -259,29 +259,35 @@ class Success:
         return math.nan if v is None else abs(float(v))
 
 
-def success_rule(kind: str, tolerance: float = TOLERANCE_DEG) -> Success:
-    """The success rule of a scenario kind (tracking, step, position).
+def success_rule(kind: str, tolerance: float = TOLERANCE_DEG, arm: Arm | None = None) -> Success:
+    """The success rule of a scenario kind (tracking, step, position) on ``arm``.
+
+    The paper's arm: its elbow and shoulder; another arm: the joints of q = [q_act; q_pas]
+    (tracking: the RMS over them; step: each), every joint (position), any stop.
 
     Raises:
         ValueError: A kind the scorecard does not judge.
     """
+    paper = arm is None or arm == paper_arm()
+    q = "elbow" if paper else "joints of q (" + ", ".join(arm.names[i] for i in arm.q_index) + ")"
+    stop = "shoulder stop hit" if paper else "stop hit"
     if kind == "tracking":
+        what = "RMS elbow error" if paper else f"RMS error over the {q}"
         return Success(
-            f"RMS elbow error <= {tolerance:g} deg over the run and no shoulder stop hit",
-            "rms_error_deg",
-            tolerance,
+            f"{what} <= {tolerance:g} deg over the run and no {stop}", "rms_error_deg", tolerance
         )
     if kind == "step":
         return Success(
-            f"elbow within {tolerance:g} deg of the target from {STEP_HOLD_FROM:g} s on and no "
-            "shoulder stop hit",
+            f"{'elbow' if paper else 'each of the ' + q} within {tolerance:g} deg of the target "
+            f"from {STEP_HOLD_FROM:g} s on and no {stop}",
             "hold_error_deg",
             tolerance,
         )
     if kind == "position":
+        passive, motor = ("elbow", "shoulder") if paper else ("every passive joint", "every motor")
         return Success(
-            "the two-step rule: brake engaged at the end, elbow within "
-            f"{math.degrees(POSITION_Q_TOL):g} deg, shoulder within "
+            f"the two-step rule: {'brake' if paper else 'every brake'} engaged at the end, "
+            f"{passive} within {math.degrees(POSITION_Q_TOL):g} deg, {motor} within "
             f"{math.degrees(POSITION_Z_TOL):g} deg, no stop hit",
             "position_error_deg",
             math.degrees(POSITION_Q_TOL),

@@ -138,7 +138,7 @@ def run_battery(
         scenario=scenario, controllers=tuple(controllers), grid={"seed": (seed,)}, arm=arm
     )
     todo = jobs(sc.kind, quick=quick, seed=seed, plant=plant, arm=sweep.description)
-    rule = success_rule(sc.kind, tolerance)
+    rule = success_rule(sc.kind, tolerance, sweep.description)
     rows: list[dict[str, Any]] = []
     total, done = len(todo) * len(specs), 0
     for cspec in specs:

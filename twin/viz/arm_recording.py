@@ -5,6 +5,8 @@ error, sliding variable, the elbow's phase portrait); every other arm gets this 
 from the arm's channel table (``twin.rig.layout``).  Entity layout, per run ``C``::
 
     /C/joints/<joint>, /C/joints/<joint>_meas   angle: true, encoder [deg]
+    /C/joints/<joint>_ref, /C/errors/<joint>    a tracked joint's reference and its error
+                                                (the joints of q with a reference) [deg]
     /C/torque/<motor>                           torque applied at the joint [N m]
     /C/brake/<joint>, /C/brake/<joint>_torque   brake engaged (0/1), its torque [N m]
     /C/phase/<joint>                            a passive joint's phase portrait (2D):
@@ -56,6 +58,13 @@ def _log_joints(rec: rr.RecordingStream, run: str, log: Any) -> dict[str, np.nda
         _scalar(rec, f"{run}/joints/{name}", t, out[f"joints/{name}"], f"{name} true", hue)
         meas = a[f"{s}_meas"][:n] * DEG
         _scalar(rec, f"{run}/joints/{name}_meas", t, meas, f"{name} encoder", hue, 0.5)
+        ref = a.get(f"{s}_ref")
+        if ref is not None and n and np.isfinite(ref[:n]).all():  # a joint of q, tracked
+            out[f"joints/{name}_ref"] = ref[:n] * DEG
+            _scalar(rec, f"{run}/joints/{name}_ref", t, ref[:n] * DEG, f"{name} reference",
+                    (90, 90, 90), 0.75)  # fmt: skip
+            out[f"errors/{name}"] = out[f"joints/{name}"] - ref[:n] * DEG
+            _scalar(rec, f"{run}/errors/{name}", t, out[f"errors/{name}"], f"{name} error", hue)
     for i, channel in zip(arm.motor_index, layout.group("u_applied"), strict=True):
         out[f"torque/{arm.names[i]}"] = a[channel][:n]
         name = arm.names[i]
@@ -154,6 +163,7 @@ def _blueprint(runs: Mapping[str, dict[str, Any]]) -> rrb.Blueprint:
     plots = []
     groups = (
         ("joints/", "joint angles [deg]", lambda k: True),
+        ("errors/", "tracking errors [deg]", lambda k: True),
         ("torque/", "motor torques at the joints [N m]", lambda k: True),
         ("brake/", "brakes engaged (0/1)", lambda k: not k.endswith("_torque")),
         ("brake/", "brake torques [N m]", lambda k: k.endswith("_torque")),
