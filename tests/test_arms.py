@@ -264,7 +264,9 @@ def test_twin_arm_unknown_name_exits_2(capsys):
 def test_twin_list_lists_the_arms(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    assert "  planar-4r      n = 4, r = 2, horizontal" in out.splitlines()
+    lines = out.splitlines()
+    assert "  paper          n = 2, r = 1, horizontal" in lines  # its scenarios' own lengths
+    assert any(x.startswith("  planar-4r      n = 4, r = 2, horizontal; validated:") for x in lines)
     for name in arm_names():
         assert sum(line.split()[0] == name for line in out.splitlines() if line.strip()) == 1
 

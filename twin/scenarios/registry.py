@@ -142,11 +142,13 @@ class Scenario:
         for name, value in given.items():
             i = arm.names.index(name)
             if i not in defaults:
-                what = {
-                    "step": "the joints of q (" + ", ".join(arm.names[j] for j in arm.q_index) + ")"
-                }.get(self.kind, "no joint")
+                if not defaults:
+                    raise ValueError(
+                        f"scenario {self.name!r} has no {name} target (it has no targets)"
+                    )
+                takes = ", ".join(arm.names[j] for j in defaults)
                 raise ValueError(f"scenario {self.name!r} has no {name} target: it takes "
-                                 f"targets of {what}")  # fmt: skip
+                                 f"targets of {takes}")  # fmt: skip
             out[i] = value
         for i in defaults:
             _check_range(arm, i, out[i])
