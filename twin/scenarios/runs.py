@@ -24,7 +24,6 @@ from twin.plant.arm import Arm, by_kind, paper_arm, two_link
 from twin.plant.dynamics import elbow_inertia
 from twin.plant.mjcf import arm_params, build_model
 from twin.rig.faults import Fault, as_faults, fault_report
-from twin.rig.timing import TIME_EPS
 from twin.scenarios.arm_metrics import hold_errors, motion_metrics, position_success, q_errors
 from twin.scenarios.controllers import (
     ControllerSpec,
@@ -35,8 +34,6 @@ from twin.scenarios.controllers import (
 from twin.scenarios.metrics import (
     catch_metrics,
     error_change,
-    max_abs,
-    settle_time,
     stop_metrics,
     tracking_metrics,
 )
@@ -44,7 +41,6 @@ from twin.scenarios.parameters import CTRL_PREFIX, is_ctrl, setup, stack
 from twin.scenarios.registry import (
     POSITION_Q_TOL,
     POSITION_Z_TOL,
-    STEP_HOLD_FROM,
     Scenario,
     get_scenario,
 )
@@ -93,37 +89,26 @@ def brake_events(result: SimResult) -> int:
     return len(result.events_of("brake_engage")) + len(result.events_of("brake_release"))
 
 
-def position_metrics(result: SimResult, q_target: float, z_target: float) -> dict[str, Any]:
-    """Success, final errors and time to finish of a position run."""
-    log = result.log
-    eq, ez = log.q - q_target, log.z - z_target
+def position_metrics(result: SimResult, targets: np.ndarray) -> dict[str, Any]:
+    """Success, final errors and time to finish of a two-link position run (the paper's keys).
+
+    The rule is :func:`twin.scenarios.arm_metrics.position_success`'s, every arm's.
+    """
+    log, arm = result.log, result.log.layout.arm
     metrics = tracking_metrics(log)
-    done = settle_time(log.t, ez, POSITION_Z_TOL) if log.brake[-1] else None
-    success = bool(
-        log.brake[-1]
-        and abs(eq[-1]) <= POSITION_Q_TOL
-        and abs(ez[-1]) <= POSITION_Z_TOL
-        and result.limit_hits == 0
-    )
+    tols = (POSITION_Q_TOL, POSITION_Z_TOL)
+    rule = position_success(log, arm, targets, tols, len(result.stop_hits))
+    q, z = arm.names[arm.passive_index[0]], arm.names[arm.motor_index[0]]
     metrics.update(
         {
-            "success": success,
-            "final_elbow_error_deg": math.degrees(float(eq[-1])),
-            "final_shoulder_error_deg": math.degrees(float(ez[-1])),
-            "time_s": done if success else None,
+            "success": rule["success"],
+            "final_elbow_error_deg": rule[f"final_{q}_error_deg"],
+            "final_shoulder_error_deg": rule[f"final_{z}_error_deg"],
+            "time_s": rule["time_s"],
             "brake_events": brake_events(result),
         }
     )
     return metrics
-
-
-def hold_error(log: Any, q_target: float) -> float | None:
-    """Largest abs elbow error [deg] from ``STEP_HOLD_FROM`` on (None: shorter run or NaN)."""
-    late = log.t >= STEP_HOLD_FROM - TIME_EPS
-    if not late.any() or not math.isfinite(q_target):
-        return None
-    value = math.degrees(max_abs(log.q[late] - q_target))
-    return value if math.isfinite(value) else None
 
 
 def brake_catch_metrics(result: SimResult) -> dict[str, Any]:
@@ -154,20 +139,21 @@ def scenario_metrics(
     result: SimResult,
     nominal: SimResult | None = None,
     *,
-    targets: tuple[float, float] = (math.nan, math.nan),
+    targets: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """The METRICS block of one run on a two-link arm (and the payload scenario's twin).
 
-    Errors are against the reference the engine logged (``q_ref``); ``targets`` (q*, z*)
-    [rad] are the run's final targets (position).
+    Errors are against the reference the engine logged (``q_ref``); ``targets`` [rad],
+    (n,), are the run's final targets per joint (step, position; default none).
     """
     log = result.log
+    targets = np.full(log.layout.arm.n, np.nan) if targets is None else targets
     if scenario.kind == "position":
-        metrics = position_metrics(result, *targets)
+        metrics = position_metrics(result, targets)
     else:
         metrics = tracking_metrics(log)
     if scenario.kind == "step":
-        metrics["hold_error_deg"] = hold_error(log, targets[0])
+        metrics["hold_error_deg"] = hold_errors(log, log.layout.arm, targets)
     if scenario.kind == "open-loop":  # no reference: how far the coupling swung the elbow
         q = log.q
         metrics["elbow_range_deg"] = [math.degrees(float(q.min())), math.degrees(float(q.max()))]
@@ -375,8 +361,7 @@ def _outcome(
     arm = result.log.layout.arm
     if not two_link(arm):
         return Outcome(result, nominal, arm_metrics(scenario, result, nominal, targets))
-    pair = (float(targets[arm.passive_index[0]]), float(targets[arm.motor_index[0]]))
-    return Outcome(result, nominal, scenario_metrics(scenario, result, nominal, targets=pair))
+    return Outcome(result, nominal, scenario_metrics(scenario, result, nominal, targets=targets))
 
 
 def arm_metrics(
