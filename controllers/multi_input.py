@@ -45,14 +45,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twin.controllers.base import ControllerBase, Observation, gain
+from twin.controllers.passive import ETA, KD, KP, LAMBDA, PHI, UPSILON_B, UPSILON_F
 from twin.plant import chain
 from twin.plant.arm import Arm, paper_arm
 
 Array = NDArray[np.float64]
 
-# The paper's Sec IV values, as twin.controllers.passive has them (eq. 49's scalar case).
-LAMBDA, PHI, ETA, UPSILON_F, UPSILON_B = 10.0, 2.0, 40.0, 0.5, 0.2
-KP, KD = LAMBDA**2, 2.0 * LAMBDA
 #: b's singular values are floored at this fraction of the smallest at theta = 0.
 B_FLOOR_FRACTION = 0.05
 #: Eq. (34)'s denominator is floored here (k at most 10 times its numerator).

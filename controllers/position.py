@@ -25,8 +25,8 @@ from numpy.typing import NDArray
 
 from twin.controllers.active import MOVE_TIME, JointPD, MultiJointPD
 from twin.controllers.base import ControllerBase, Observation
-from twin.controllers.multi_input import LAMBDA, MultiComputedTorque, MultiSlidingMode
-from twin.controllers.passive import ComputedTorque, SlidingMode
+from twin.controllers.multi_input import MultiComputedTorque, MultiSlidingMode
+from twin.controllers.passive import LAMBDA, ComputedTorque, SlidingMode
 from twin.plant.arm import Arm, paper_arm
 from twin.plant.params import ArmParams
 

@@ -182,3 +182,15 @@ def test_the_rules_and_the_list_name_another_arms_joints(capsys):
     assert main(["list"]) == 0
     lines = [x for x in capsys.readouterr().out.splitlines() if x.strip().startswith("planar-3r")]
     assert len(lines) == 1 and "validated: paper-sim" in lines[0] and "tracking up to" in lines[0]
+
+
+def test_a_reference_through_the_singularity_is_refused(tmp_path, capsys):
+    """The paper's arm with a 60 deg amplitude: eq. (45)'s trough -120 deg is 0.8 deg from
+    H21 = 0 (120.8 deg); tracking refuses it before running, exit 2, one line."""
+    desc = tmp_path / "deep.toml"
+    text = (ROOT / "models" / "paper.toml").read_text().replace('name = "paper"', 'name = "deep"')
+    text = text.replace('symbol = "q"', 'symbol = "q"\nreference_amplitude_deg = 60', 1)
+    desc.write_text(text)
+    assert main(["run", "tracking", "--arm", str(desc), "--duration", "1.0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "tracking's reference cannot be reached" in err[0], err

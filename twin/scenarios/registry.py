@@ -158,6 +158,26 @@ class Scenario:
             check_steerable(arm, pose, f"{self.name} target")
         return out
 
+    def check_reference(self, arm: Arm, duration: float) -> None:
+        """Refuses a tracking reference that passes where the coupling cannot steer.
+
+        The references of the joints of q are sampled every 10 ms over ``duration`` with
+        the steering joints at their start angles (0), and ``check_steerable`` judges the
+        poses (the paper's arm: |q_d| <= 111.1 deg; eq. (45)'s trough is -90 deg).
+
+        Raises:
+            ValueError: A pose of the reference below the threshold (one line).
+        """
+        if self.kind != "tracking":
+            return
+        t = np.arange(0.0, duration + 0.01, 0.01)
+        poses = np.zeros((t.size, arm.n))
+        for i in arm.q_index:
+            q, rate, acc = (np.zeros_like(t) for _ in range(3))
+            tracking_reference(arm, i)(t, q, rate, acc)
+            poses[:, i] = q
+        check_steerable(arm, poses, f"{self.name}'s reference")
+
     def goal(self, arm: Arm, start: np.ndarray, targets: np.ndarray, *, locked: bool = False):
         """The goal for B runs starting at angles ``start`` (B, n) [rad], targets (n,).
 

@@ -280,6 +280,7 @@ def run_variants(
     check_arm(scenario, arm)
     base = scenario.plant_config(ideal=ideal, arm=arm)
     check_duration(duration, base.sample_rate_hz)
+    scenario.check_reference(arm, duration)
     for seed in seeds:
         check_seed(seed)
     runs = [
