@@ -194,3 +194,16 @@ def test_a_reference_through_the_singularity_is_refused(tmp_path, capsys):
     assert main(["run", "tracking", "--arm", str(desc), "--duration", "1.0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "tracking's reference cannot be reached" in err[0], err
+
+
+def test_a_sweep_runs_tracking_on_planar_4r_with_metrics_per_joint(tmp_path):
+    import csv
+
+    out = tmp_path / "sw"
+    argv = ["sweep", "tracking", "--arm", "planar-4r", "--grid", "payload_mass=0,1.0"]
+    assert main([*argv, "--duration", "0.5", "--out", str(out)]) == 0
+    rows = [r for r in csv.DictReader((out / "variants.csv").open()) if r["controller"] == "smc"]
+    assert [float(r["payload_mass"]) for r in rows] == [0.0, 1.0]
+    for r in rows:
+        assert float(r["hand_rms_error_deg"]) >= 0 and float(r["rms_error_deg"]) >= 0
+    assert rows[0]["hand_rms_error_deg"] != rows[1]["hand_rms_error_deg"]
