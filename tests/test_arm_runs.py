@@ -163,7 +163,9 @@ def test_the_paper_arm_json_records_its_file():
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["run", "tracking", "--arm", "planar-3r"], "runs on two-link arms"),
+        (["run", "position", "--arm", "planar-3r", "--target", "wrist=100"], "outside the wrist"),
+        (["run", "step", "--arm", "planar-3r", "--target", "elbow=10"], "has no elbow target"),
+        (["run", "position", "--target", "elbow=115"], "cannot be reached through the coupling"),
         (["run", "coupling", "--arm", "planar-3r", "--set", "uncertainty_f=0.5"], None),
         (["run", "coupling", "--arm", "no-such-arm"], "neither a shipped arm"),
         (
@@ -280,8 +282,8 @@ def test_a_sweep_runs_another_arm_with_columns_per_joint(tmp_path):
     spec_file.write_text('scenario = "brake-catch"\narm = "planar-3r"\n[grid]\nseed = [0]\n')
     assert read_sweep_file(spec_file).arm == "planar-3r"
     assert "arm" not in canonical(SweepSpec(scenario="coupling", grid={"seed": (0,)}))
-    with pytest.raises(ValueError, match="runs on two-link arms"):
-        SweepSpec(scenario="tracking", grid={"seed": (0,)}, arm="planar-3r")
+    # every scenario runs on every arm (Sec III's laws); positioning needs every brake
+    assert SweepSpec(scenario="tracking", grid={"seed": (0,)}, arm="planar-3r").arm == "planar-3r"
 
 
 def test_a_recording_of_another_arm_draws_every_link_and_channel(tmp_path):
@@ -401,13 +403,16 @@ def test_the_disturbance_acts_while_the_brakes_are_released():
     assert result.disturbance_capped[0] == 0  # far from H21's singular wrist angle
 
 
-def test_score_takes_a_two_link_arm_and_refuses_another(tmp_path, capsys):
+def test_score_runs_on_another_arm_with_its_parts(tmp_path):
+    """planar-3r's battery: the model criterion per link and motor, payload per link 3's mass."""
     out = tmp_path / "card"
-    argv = ["score", "--quick", "--scenario", "step", "--out", str(out)]
-    assert main([*argv, "--arm", "planar-3r"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "runs on two-link arms" in err[0], err
-    assert not out.exists()
+    argv = ["score", "--quick", "--scenario", "step", "--controller", "ctc", "--out", str(out)]
+    assert main([*argv, "--arm", "planar-3r"]) == 0
+    card = json.loads((out / "scorecard.json").read_text())
+    assert card["arm"]["name"] == "planar-3r"
+    model = card["controllers"]["ctc"]["criteria"]["model"]
+    assert {"link3.mass", "link1.com", "elbow.friction_coulomb"} <= set(model["parts"])
+    assert 0.0 <= card["controllers"]["ctc"]["overall"] <= 1.0
 
 
 def test_per_link_and_per_joint_parameters_are_fitted_and_written(tmp_path, capsys):

@@ -103,7 +103,8 @@ class Cohort:
         )
         self.frame, self.rig, self.monitor = rig.frame, rig.io, rig.monitor
         self.rate = configs[0].sample_rate_hz
-        self.ref = np.zeros((3, len(rows)))
+        # rows q_d, q_d', q_d'' of each joint of q = [q_act; q_pas] (NaN: it has none)
+        self.ref = np.full((3, core.arm.r, len(rows)), np.nan)
         self._t = np.zeros(len(rows))
         states = np.array([e.initial_state for e in episodes], dtype=float)
         self.rig.reset(states, np.zeros(len(rows), dtype=bool))
@@ -179,9 +180,9 @@ class Cohort:
             self.monitor.record(self.rig.events)
             self.rig.events.clear()
         self._t[:] = self.time
-        goal: Goal = self.core.goal
-        if goal.reference is not None:
-            goal.reference(self._t, self.ref[0], self.ref[1], self.ref[2])
+        for j, reference in enumerate(self.core.references):
+            if reference is not None:
+                reference(self._t, self.ref[0, j], self.ref[1, j], self.ref[2, j])
 
 
 class CohortRestep:
@@ -239,6 +240,7 @@ class RigBatch:
         self, arm: Arm, goal: Goal, size: int, config: PlantConfig, nthread: int | None = None
     ) -> None:
         self.arm, self.goal, self.size = arm, goal, size
+        self.references = goal.references(arm)  # one per joint of q (None: none)
         self.substeps, self.rate = config.substeps, config.sample_rate_hz
         model = build_model(config, arm=arm)
         self._built: dict[PlantConfig, mujoco.MjModel] = {config: model}

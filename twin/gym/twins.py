@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from twin.gym.core import Cohort, Episode, RigBatch
-from twin.plant.arm import Arm, by_kind, load_arm, paper_arm, two_link
+from twin.plant.arm import Arm, load_arm, paper_arm, two_link
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import resolve
 from twin.rig.faults import Fault, as_faults
@@ -99,7 +99,7 @@ def options(
         raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
     scenario = get_scenario(TASKS[task])
     arm = load_arm(arm) if isinstance(arm, str) else (arm or paper_arm())
-    base = config or scenario.plant_config()
+    base = config or scenario.plant_config(arm=arm)
     values = dict(values or {})
     for name, value in values.items():
         check(name, value)
@@ -163,16 +163,18 @@ class Twins:
     def __init__(self, opts: Options, size: int, nthread: int | None = None) -> None:
         self.opts, self.size = opts, size
         arm, scenario = opts.arm, get_scenario(TASKS[opts.task])
-        self.goal = scenario.goal(np.zeros(1), *scenario.targets())
+        self.goal = scenario.goal(arm, np.zeros((1, arm.n)), scenario.joint_targets(arm))
         self.core = RigBatch(arm, self.goal, size, opts.config, nthread)
         h = resolve(self.core.models[0], arm)
         self.torque_max = np.array(h.torque_maxes, dtype=float)  # (r,) [N m]
         self.brakes = len(arm.brake_index) if opts.kind == "position" else 0
         self.action_size = arm.r + self.brakes
-        self.p0 = arm.passive_index[0]  # the tracked joint (the paper's elbow)
-        q_t, z_t = self.goal.targets(1)
-        self.targets = np.array(by_kind(arm, float(z_t[0]), float(q_t[0])))  # (n,) [rad]
-        goal = 0 if not opts.observe_goal else (3 if opts.kind != "position" else self._nt())
+        self.p0 = arm.passive_index[0]  # the paper's elbow
+        self.q = list(arm.q_index)  # the joints with references, q = [q_act; q_pas]
+        self.targets = self.goal.joint_targets(arm, 1)[0]  # (n,) [rad] (NaN: none)
+        goal = (
+            0 if not opts.observe_goal else (3 * arm.r if opts.kind != "position" else self._nt())
+        )
         self.obs_size = 2 * arm.n + len(arm.brake_index) + goal
         self.obs = np.zeros((size, self.obs_size))
         self.steps = np.zeros(size, dtype=np.int64)
@@ -263,29 +265,33 @@ class Twins:
         nb = fr.brake.shape[0]
         out[:, 2 * n : 2 * n + nb] = fr.brake[:, local].T
         if self.opts.observe_goal:
-            if self.opts.kind == "position":
-                goal = self.targets[[self.p0, self.opts.arm.steer_index[0]]]
-                out[:, 2 * n + nb :] = goal if two_link(self.opts.arm) else self.targets
-            else:
-                out[:, 2 * n + nb :] = c.ref[:, local].T
+            if self.opts.kind == "position":  # the paper's arm: (q*, z*)
+                two = two_link(self.opts.arm)
+                out[:, 2 * n + nb :] = self.targets[::-1] if two else self.targets
+            else:  # (q_d, q_d', q_d'') of each joint of q in turn
+                out[:, 2 * n + nb :] = c.ref[:, :, local].transpose(2, 1, 0).reshape(len(local), -1)
         self.obs[c.rows[local]] = out
 
     def _errors(self, c: Cohort) -> tuple[np.ndarray, np.ndarray]:
-        """The owned rows' true elbow error to the reference and to the targets [rad]."""
+        """The owned rows' true errors: to the references and to the targets.
+
+        Returns:
+            The mean square error over the joints of q [rad^2], (B,); the errors to the
+            targets [rad], (B, n).
+        """
         true, local = c.frame.true, c.local
-        e_ref = true[self.p0, local] - c.ref[0, local]
+        e_ref = true[self.q][:, local] - c.ref[0][:, local]  # (r, B)
         e_target = true[: self.opts.arm.n, local].T - self.targets
-        return e_ref, e_target
+        return np.mean(e_ref * e_ref, axis=0), e_target
 
     def _reward(self, c: Cohort) -> np.ndarray:
         """-(w_e e_deg^2 + w_u (u / rating)^2) - w_stop x new stop hits, per owned row."""
         we, wu, ws = self.opts.reward_weights
         e_ref, e_target = self._errors(c)
         if self.opts.kind == "position":
-            err2 = np.degrees(e_target) ** 2
-            e2 = err2.sum(axis=1)
+            e2 = (np.degrees(e_target) ** 2).sum(axis=1)
         else:
-            e2 = np.degrees(e_ref) ** 2
+            e2 = np.degrees(np.degrees(e_ref))  # e_ref is a square [rad^2]: twice to deg^2
         u = c.frame.u_applied[:, c.local] / self.torque_max[:, None]
         hits = c.monitor.limit_hits[c.local]
         rows = c.rows[c.local]
@@ -299,9 +305,10 @@ class Twins:
         keep = self.steps[rows] < self.opts.steps
         e_ref, e_target = self._errors(c)
         rows, e_ref, e_target = rows[keep], e_ref[keep], e_target[keep]
-        self._sumsq[rows] += e_ref * e_ref
+        self._sumsq[rows] += e_ref
         late = self.steps[rows] / self.core.rate >= STEP_HOLD_FROM - TIME_EPS
-        held = np.fmax(self._hold[rows], np.abs(e_target[:, self.p0]))  # fmax: NaN is none
+        worst = np.abs(e_target[:, self.q]).max(axis=1)  # the joints of q (step: their targets)
+        held = np.fmax(self._hold[rows], worst)  # fmax: NaN is none
         self._hold[rows] = np.where(late, held, self._hold[rows])
         brake = c.frame.brake[0, c.local][keep] if c.frame.brake.shape[0] else np.zeros(rows.size)
         z = self.opts.arm.steer_index[0]
@@ -326,5 +333,5 @@ class Twins:
         eq, ez, brake = self._last[row]
         # the position rule's own part (runs.position_metrics); the rule adds stops, failure
         out["success"] = bool(brake) and abs(eq) <= POSITION_Q_TOL and abs(ez) <= POSITION_Z_TOL
-        out["success"] = success_rule(self.opts.kind).judge(out)
+        out["success"] = success_rule(self.opts.kind, arm=self.opts.arm).judge(out)
         return out
