@@ -9,7 +9,8 @@ N = 1, the code the vector environment (``twin.gym.vector``) runs for every N.
 * Observation (float64): encoder angles (n,) [rad], rates (n,) [rad/s] (the paper's arm:
   z, q, tachometer zd, filtered elbow rate qd), brake states (nb,) (1 engaged), then the
   goal (``observe_goal``): the reference (q_d [rad], q_d' [rad/s], q_d'' [rad/s^2]) of
-  ``tracking``, ``step``, ``paper-sim``; the targets (q*, z*) [rad] of ``position``.
+  ``tracking``, ``step``, ``paper-sim`` (another arm: those of each joint of q = [q_act;
+  q_pas] in turn); the targets (q*, z*) [rad] of ``position`` (another arm: every joint's).
 * Action: the r motor torques [N m] (``normalize_action``: in [-1, 1] x the motor's
   rating at the joint, +-229.585 N m), then in ``position`` one brake command per brake
   in [0, 1] (>= 0.5 engages, after the brake's latency).
