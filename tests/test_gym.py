@@ -47,6 +47,12 @@ def test_module_prefix_imports_and_another_arm_passes_check_env():
     quiet_check(env.unwrapped)
     # 3 encoders, 3 rates, 1 brake, 3 targets; 2 motor torques and 1 brake command
     assert env.observation_space.shape == (10,) and env.action_space.shape == (3,)
+    tracking = gymnasium.make("twin/Tracking-v0", arm="planar-3r", duration=0.02)
+    quiet_check(tracking.unwrapped)
+    # 3 encoders, 3 rates, 1 brake, (q_d, q_d', q_d'') of both joints of q; 2 torques
+    assert tracking.observation_space.shape == (13,) and tracking.action_space.shape == (2,)
+    obs, _ = tracking.reset(seed=0)
+    assert np.isfinite(obs).all()
 
 
 def drive(env, torque, steps, brake_at=None, seed=5):
