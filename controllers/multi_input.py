@@ -45,14 +45,21 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twin.controllers.base import ControllerBase, Observation, gain
-from twin.controllers.passive import ETA, KD, KP, LAMBDA, PHI, UPSILON_B, UPSILON_F
+from twin.controllers.passive import (
+    B_FLOOR_FRACTION,
+    ETA,
+    KD,
+    KP,
+    LAMBDA,
+    PHI,
+    UPSILON_B,
+    UPSILON_F,
+)
 from twin.plant import chain
 from twin.plant.arm import Arm, paper_arm
 
 Array = NDArray[np.float64]
 
-#: b's singular values are floored at this fraction of the smallest at theta = 0.
-B_FLOOR_FRACTION = 0.05
 #: Eq. (34)'s denominator is floored here (k at most 10 times its numerator).
 DENOMINATOR_FLOOR = 0.1
 #: A target or reference is refused where sigma_min(H21) < this fraction of its value at

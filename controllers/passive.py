@@ -33,6 +33,9 @@ Array = NDArray[np.float64]
 # lambda^2 and Kd = 2 lambda put both poles at -lambda (the sliding surface's bandwidth).
 LAMBDA, PHI, ETA, UPSILON_F, UPSILON_B = 10.0, 2.0, 40.0, 0.5, 0.2
 KP, KD = LAMBDA**2, 2.0 * LAMBDA
+#: The nominal |b| is floored at this fraction of |b(q = 0)| near the singularity (any arm:
+#: b's singular values, of the smallest at theta = 0; ``twin.controllers.multi_input``).
+B_FLOOR_FRACTION = 0.05
 
 
 @kernel
@@ -75,7 +78,7 @@ class _PassiveLaw(ControllerBase):
         self.params = NOMINAL if params is None else params
         self.lam = gain("lambda", lam, positive=True)
         b0 = abs(float(reduced(self.params, 0.0, 0.0, 0.0)[1]))
-        self.b_floor = 0.05 * b0 if b_floor is None else float(b_floor)
+        self.b_floor = B_FLOOR_FRACTION * b0 if b_floor is None else float(b_floor)
         self.singular_samples = np.zeros(1, dtype=np.int64)
         self._size = 0
 

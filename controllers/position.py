@@ -37,8 +37,36 @@ SINGULAR_MARGIN = math.radians(10.0)
 #: Duration of the elbow's steering profile [s] (the position scenario's reference).
 STEER_TIME = 2.0
 STEER_LAWS = {"smc": SlidingMode, "ctc": ComputedTorque}
+#: Any arm's steering laws (Sec III, ``twin.controllers.multi_input``).
+MULTI_STEER_LAWS = {"smc": MultiSlidingMode, "ctc": MultiComputedTorque}
+#: Locking is allowed once the passive joints are within this error [rad] and rate [rad/s].
+LOCK_Q_TOL = math.radians(0.5)
+LOCK_QD_TOL = 0.1
 #: The second step's move may load each brake with half its holding torque (nominal).
 BRAKE_MARGIN = 0.5
+
+
+def steer_law(laws: dict[str, Any], steer: str, gains: dict[str, Any], model: str) -> Any:
+    """The steering law ``steer`` of ``laws``, its keyword ``gains`` checked.
+
+    Args:
+        laws: Name -> class (:data:`STEER_LAWS` or :data:`MULTI_STEER_LAWS`).
+        steer: ``"smc"`` or ``"ctc"``.
+        gains: The keywords the supervisor passes on.
+        model: The class's model argument (``params`` or ``arm``), not a gain.
+
+    Raises:
+        ValueError: An unknown law.
+        TypeError: A gain the law does not take (names its signature).
+    """
+    if steer not in laws:
+        raise ValueError(f"steer must be 'smc' or 'ctc', got {steer!r}")
+    law = laws[steer]
+    sig = inspect.signature(law)
+    unknown = sorted(set(gains) - (set(sig.parameters) - {model}))
+    if unknown:
+        raise TypeError(f"unexpected keyword {unknown[0]!r} for {law.__name__}{sig}")
+    return law
 
 
 def check_passive_target(params: ArmParams, q_target: float) -> None:
@@ -78,19 +106,12 @@ class TwoStepPosition(ControllerBase):
         steer: str = "smc",
         steer_time: float = STEER_TIME,
         move_time: float = MOVE_TIME,
-        q_tol: float = math.radians(0.5),
-        qd_tol: float = 0.1,
+        q_tol: float = LOCK_Q_TOL,
+        qd_tol: float = LOCK_QD_TOL,
         **steer_gains: Any,
     ) -> None:
         super().__init__()
-        if steer not in STEER_LAWS:
-            raise ValueError(f"steer must be 'smc' or 'ctc', got {steer!r}")
-        law = STEER_LAWS[steer]
-        accepted = set(inspect.signature(law).parameters) - {"params"}
-        unknown = sorted(set(steer_gains) - accepted)
-        if unknown:
-            sig = inspect.signature(law)
-            raise TypeError(f"unexpected keyword {unknown[0]!r} for {law.__name__}{sig}")
+        law = steer_law(STEER_LAWS, steer, steer_gains, "params")
         self.q_tol, self.qd_tol, self.steer_time = q_tol, qd_tol, steer_time
         self.steer = law(params, **steer_gains)
         self.pd = JointPD(params, move_time=move_time)
@@ -182,19 +203,12 @@ class MultiTwoStep(ControllerBase):
         steer: str = "smc",
         steer_time: float = STEER_TIME,
         move_time: float = MOVE_TIME,
-        q_tol: float = math.radians(0.5),
-        qd_tol: float = 0.1,
+        q_tol: float = LOCK_Q_TOL,
+        qd_tol: float = LOCK_QD_TOL,
         **steer_gains: Any,
     ) -> None:
         super().__init__()
-        laws = {"smc": MultiSlidingMode, "ctc": MultiComputedTorque}
-        if steer not in laws:
-            raise ValueError(f"steer must be 'smc' or 'ctc', got {steer!r}")
-        law = laws[steer]
-        unknown = sorted(set(steer_gains) - (set(inspect.signature(law).parameters) - {"arm"}))
-        if unknown:
-            raise TypeError(f"unexpected keyword {unknown[0]!r} for {law.__name__}"
-                            f"{inspect.signature(law)}")  # fmt: skip
+        law = steer_law(MULTI_STEER_LAWS, steer, steer_gains, "arm")
         self.arm = arm or paper_arm()
         self.passive = np.array(self.arm.passive_index)
         self.q_tol, self.qd_tol, self.steer_time = q_tol, qd_tol, steer_time
@@ -211,6 +225,7 @@ class MultiTwoStep(ControllerBase):
         """Back to mode 0 from the next observation."""
         self._started = False
         self.steer.reset()
+        self.pd.reset()
 
     def _start(self, obs: Observation) -> None:
         size = obs.t.shape[0]
@@ -232,7 +247,8 @@ class MultiTwoStep(ControllerBase):
         if not self._started:
             self._start(obs)
         mode, p = self.mode, self.passive
-        u_steer = self.steer(obs)
+        # each law only while some variant uses it: the model's solve and SVD per sample
+        u_steer = self.steer(obs) if (mode < 2).any() else 0.0
         near = np.abs(obs.theta[:, p] - obs.targets[:, p]) < self.q_tol
         slow = np.abs(obs.thetad[:, p]) < self.qd_tol
         ready = (mode == 0) & (obs.t >= self.steer_time) & near.all(axis=1) & slow.all(axis=1)
@@ -241,6 +257,8 @@ class MultiTwoStep(ControllerBase):
         if locked.any():
             mode[locked] = 2
             self.pd.plan(obs, locked)
-        u_move = self.pd(obs)
         moving = mode == 2
+        if not moving.any():
+            return u_steer
+        u_move = self.pd(obs)
         return np.where(moving if u_move.ndim == 1 else moving[:, None], u_move, u_steer)

@@ -26,6 +26,10 @@ class Reference(Protocol):
         ...
 
 
+#: Eq. (45)'s amplitude A [rad] and frequency w [rad/s] (Sec IV and V.C).
+EQ45_AMPLITUDE, EQ45_OMEGA = math.pi / 4, math.pi
+
+
 class CosineTracking:
     """Eq. (45): q_d = -A (1 - cos w t), A = pi/4, w = pi rad/s (Sec IV and V.C).
 
@@ -34,7 +38,7 @@ class CosineTracking:
         omega: w [rad/s].
     """
 
-    def __init__(self, amplitude: float = math.pi / 4, omega: float = math.pi) -> None:
+    def __init__(self, amplitude: float = EQ45_AMPLITUDE, omega: float = EQ45_OMEGA) -> None:
         self.a, self.w = amplitude, omega
         self._rate_gain, self._acc_gain = -amplitude * omega, -amplitude * omega * omega
 

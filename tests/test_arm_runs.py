@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import shutil
 from pathlib import Path
@@ -410,9 +411,15 @@ def test_score_runs_on_another_arm_with_its_parts(tmp_path):
     assert main([*argv, "--arm", "planar-3r"]) == 0
     card = json.loads((out / "scorecard.json").read_text())
     assert card["arm"]["name"] == "planar-3r"
-    model = card["controllers"]["ctc"]["criteria"]["model"]
-    assert {"link3.mass", "link1.com", "elbow.friction_coulomb"} <= set(model["parts"])
-    assert 0.0 <= card["controllers"]["ctc"]["overall"] <= 1.0
+    criteria = card["controllers"]["ctc"]["criteria"]
+    links = {f"link{i}.{k}" for i in (1, 2, 3) for k in ("mass", "inertia", "com")}
+    motors = {f"{j}.friction_{k}" for j in ("shoulder", "elbow") for k in ("viscous", "coulomb")}
+    assert set(criteria["model"]["parts"]) == links | motors  # every part of this arm, only
+    assert criteria["payload"]["unit"] == "x link 3 mass"
+    assert criteria["payload"]["levels"] == [0.0, 1.04, 2.08]
+    rows = [r for r in csv.DictReader((out / "variants.csv").open()) if r["criterion"] == "payload"]
+    masses = [float(r["payload_mass"]) for r in rows]
+    assert masses == pytest.approx([0.0, 1.04 * 0.836, 2.08 * 0.836], rel=1e-12)  # link 3's mass
 
 
 def test_per_link_and_per_joint_parameters_are_fitted_and_written(tmp_path, capsys):

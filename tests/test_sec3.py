@@ -107,7 +107,9 @@ def test_torques_come_per_motor_base_outwards_on_planar_3r():
     f, b = chain.reduced(arm, obs.theta, obs.thetad)
     e, ed = law.model.errors(obs)
     want = np.linalg.solve(b, (obs.ref_acc - f - law.kd * ed - law.kp * e)[..., None])[..., 0]
-    np.testing.assert_allclose(u, want[:, ::-1], rtol=1e-10)  # reason: b is well conditioned
+    # the law inverts b by its SVD, the check by an LU solve: they differ by about
+    # cond(b) eps (cond(b) <= 9 at these states; measured worst 6.8e-14 over 50 seeds)
+    np.testing.assert_allclose(u, want[:, ::-1], rtol=RTOL)
 
 
 def test_a_singular_target_is_refused_in_one_line():

@@ -33,17 +33,13 @@ randomised plant values, from that generator.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from twin.gym.twins import REWARD_WEIGHTS, Range, Twins, options
-from twin.plant.arm import Arm
-from twin.plant.config import PlantConfig
-from twin.rig.faults import Fault
+from twin.gym.twins import Twins, options
 
 
 def spaces_of(twins: Twins) -> tuple[spaces.Box, spaces.Box]:
@@ -54,6 +50,12 @@ def spaces_of(twins: Twins) -> tuple[spaces.Box, spaces.Box]:
     low = np.concatenate([-top, np.zeros(twins.brakes)])
     high = np.concatenate([top, np.ones(twins.brakes)])
     return obs, spaces.Box(low, high, dtype=np.float64)
+
+
+def check_render_mode(render_mode: str | None) -> None:
+    """Refuses a render mode (the twin's environments do not render; one line)."""
+    if render_mode is not None:
+        raise ValueError(f"render_mode: the twin's environments do not render, got {render_mode!r}")
 
 
 class TwinEnv(gymnasium.Env):
@@ -75,6 +77,9 @@ class TwinEnv(gymnasium.Env):
         reward_weights: (per deg^2 of error, per (u / rating)^2, per stop hit).
         render_mode: None (the environment does not render).
 
+    The options after ``task`` are :func:`twin.gym.twins.options`'s keywords, its
+    signature their one source (names and defaults), as the vector environment's.
+
     Raises:
         ValueError: A bad option (one line naming it).
     """
@@ -85,26 +90,11 @@ class TwinEnv(gymnasium.Env):
         self,
         task: str = "tracking",
         *,
-        arm: Arm | str | None = None,
-        config: PlantConfig | None = None,
-        values: Mapping[str, Any] | None = None,
-        randomize: Mapping[str, Range] | None = None,
-        faults: Sequence[Fault | str] = (),
-        duration: float | None = None,
-        observe_goal: bool = True,
-        normalize_action: bool = False,
-        reward_weights: Sequence[float] = REWARD_WEIGHTS,
         render_mode: str | None = None,
+        **opts: Any,
     ) -> None:
-        if render_mode is not None:
-            raise ValueError(
-                f"render_mode: the twin's environments do not render, got {render_mode!r}"
-            )
-        opts = options(
-            task, arm=arm, config=config, values=values, randomize=randomize, faults=faults,
-            duration=duration, observe_goal=observe_goal, normalize_action=normalize_action,
-            reward_weights=reward_weights,
-        )  # fmt: skip
+        check_render_mode(render_mode)
+        opts = options(task, **opts)
         self.twins = Twins(opts, 1)
         self.observation_space, self.action_space = spaces_of(self.twins)
         self.render_mode = None

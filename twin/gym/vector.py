@@ -21,7 +21,7 @@ with the same plant and seed bit for bit (tested for N = 1, 7, 64).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -29,11 +29,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from twin.gym.env import spaces_of
-from twin.gym.twins import REWARD_WEIGHTS, Range, Twins, options
-from twin.plant.arm import Arm
-from twin.plant.config import PlantConfig
-from twin.rig.faults import Fault
+from twin.gym.env import check_render_mode, spaces_of
+from twin.gym.twins import Twins, options
 
 
 class TwinVectorEnv(VectorEnv):
@@ -44,9 +41,10 @@ class TwinVectorEnv(VectorEnv):
         task: The task.
         autoreset_mode: ``next_step``, ``same_step`` or ``disabled`` (or the enum).
         nthread: Threads of the batch (default 2, 1 for N = 1).
-        **kwargs: The single environment's options (``arm``, ``config``, ``values``,
-            ``randomize``, ``faults``, ``duration``, ``observe_goal``,
-            ``normalize_action``, ``reward_weights``).
+        render_mode: None (the environments do not render).
+        **opts: The single environment's options, :func:`twin.gym.twins.options`'s
+            keywords (``arm``, ``config``, ``values``, ``randomize``, ``faults``,
+            ``duration``, ``observe_goal``, ``normalize_action``, ``reward_weights``).
 
     Raises:
         ValueError: A bad option (one line naming it).
@@ -61,29 +59,14 @@ class TwinVectorEnv(VectorEnv):
         *,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         nthread: int | None = None,
-        arm: Arm | str | None = None,
-        config: PlantConfig | None = None,
-        values: Mapping[str, Any] | None = None,
-        randomize: Mapping[str, Range] | None = None,
-        faults: Sequence[Fault | str] = (),
-        duration: float | None = None,
-        observe_goal: bool = True,
-        normalize_action: bool = False,
-        reward_weights: Sequence[float] = REWARD_WEIGHTS,
         render_mode: str | None = None,
+        **opts: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
         self.autoreset_mode = _mode(autoreset_mode)
-        if render_mode is not None:
-            raise ValueError(
-                f"render_mode: the twin's environments do not render, got {render_mode!r}"
-            )
-        opts = options(
-            task, arm=arm, config=config, values=values, randomize=randomize, faults=faults,
-            duration=duration, observe_goal=observe_goal, normalize_action=normalize_action,
-            reward_weights=reward_weights,
-        )  # fmt: skip
+        check_render_mode(render_mode)
+        opts = options(task, **opts)
         self.num_envs = num_envs
         self.twins = Twins(opts, num_envs, nthread)
         self.single_observation_space, self.single_action_space = spaces_of(self.twins)

@@ -64,8 +64,10 @@ SCALES = ("m1_scale", "m2_scale", "I1_scale", "I2_scale", "lc1_scale", "lc2_scal
 #: Any arm's per-link factors (``link<i>.<kind>_scale``, i from 1; the paper's names above
 #: are aliases of links 1 and 2's) and per-joint friction (``<joint>.friction_coulomb``,
 #: ``<joint>.friction_viscous``; the bare names set every motor joint's).
-LINK_SCALE = re.compile(r"link([1-9][0-9]*)\.(mass|inertia|com)_scale")
-JOINT_FRICTION = re.compile(r"([A-Za-z][A-Za-z0-9_-]*)\.(friction_coulomb|friction_viscous)")
+LINK_KINDS = ("mass", "inertia", "com")
+FRICTION_KINDS = ("friction_viscous", "friction_coulomb")  # the cards' order of parts
+LINK_SCALE = re.compile(rf"link([1-9][0-9]*)\.({'|'.join(LINK_KINDS)})_scale")
+JOINT_FRICTION = re.compile(rf"([A-Za-z][A-Za-z0-9_-]*)\.({'|'.join(FRICTION_KINDS)})")
 _ALIAS = {"mass": "m", "inertia": "I", "com": "lc"}
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from twin.controllers.multi_input import check_steerable
 from twin.controllers.position import STEER_TIME
-from twin.controllers.references import CosineTracking, MinimumJerk, Step
+from twin.controllers.references import EQ45_AMPLITUDE, CosineTracking, MinimumJerk, Step
 from twin.plant.arm import Arm, by_kind, paper_arm
 from twin.plant.config import PlantConfig
 from twin.plant.nominal import nominal_params
@@ -221,6 +221,10 @@ class Scenario:
         )
 
 
+#: A default tracking amplitude reaches at most this fraction of the way to the lower stop.
+REFERENCE_STOP_FRACTION = 0.4
+
+
 def tracking_reference(arm: Arm, joint: int) -> CosineTracking:
     """Eq. (45)'s cosine for one joint of q: q_d = -A (1 - cos w t), w = pi rad/s.
 
@@ -231,9 +235,9 @@ def tracking_reference(arm: Arm, joint: int) -> CosineTracking:
     j = arm.joints[joint]
     if j.reference_amplitude is not None:
         return CosineTracking(j.reference_amplitude)
-    amplitude = math.pi / 4
+    amplitude = EQ45_AMPLITUDE
     if j.range is not None:
-        amplitude = min(amplitude, 0.4 * -j.range[0])
+        amplitude = min(amplitude, REFERENCE_STOP_FRACTION * -j.range[0])
     return CosineTracking(amplitude)
 
 

@@ -24,7 +24,13 @@ from twin.plant.arm import Arm, by_kind, paper_arm, two_link
 from twin.plant.dynamics import elbow_inertia
 from twin.plant.mjcf import arm_params, build_model
 from twin.rig.faults import Fault, as_faults, fault_report
-from twin.scenarios.arm_metrics import hold_errors, motion_metrics, position_success, q_errors
+from twin.scenarios.arm_metrics import (
+    channel,
+    hold_errors,
+    motion_metrics,
+    position_success,
+    q_errors,
+)
 from twin.scenarios.controllers import (
     ControllerSpec,
     check_unique,
@@ -392,7 +398,7 @@ def arm_metrics(
         metrics["brake_events"] = brake_events(result)
     if scenario.kind == "open-loop":
         for i in arm.passive_index:
-            x = log.arrays[arm.symbols[i]][: log.length]
+            x = channel(log, arm.symbols[i])
             span = [math.degrees(float(x.min())), math.degrees(float(x.max()))]
             metrics[f"{arm.names[i]}_range_deg"] = span
         metrics["brake_events"] = brake_events(result)

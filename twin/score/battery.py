@@ -23,7 +23,13 @@ from typing import Any
 import numpy as np
 
 from twin.plant.arm import Arm, paper_arm
-from twin.plant.config import CONVERTER_BITS, SAMPLE_RATE_HZ, PlantConfig
+from twin.plant.config import (
+    CONVERTER_BITS,
+    FRICTION_KINDS,
+    LINK_KINDS,
+    SAMPLE_RATE_HZ,
+    PlantConfig,
+)
 from twin.plant.config import TACH_RESOLUTION as TACH_RES
 from twin.plant.nominal import NOMINAL
 from twin.scenarios.registry import POSITION_Q_TOL, POSITION_Z_TOL, STEP_HOLD_FROM
@@ -215,12 +221,12 @@ def _arm_model(arm: Arm, factor: float) -> dict[str, dict[str, Any]]:
     """One part per link parameter and motor friction of ``arm``, at ``factor`` x nominal."""
     parts: dict[str, dict[str, Any]] = {}
     for i in range(arm.n):
-        for what in ("mass", "inertia", "com"):
+        for what in LINK_KINDS:
             key = f"link{i + 1}.{what}_scale"
             parts[key.removesuffix("_scale")] = {key: factor}
     for i in arm.motor_index:
         j = arm.joints[i]
-        for what in ("friction_viscous", "friction_coulomb"):
+        for what in FRICTION_KINDS:
             parts[f"{j.name}.{what}"] = {f"{j.name}.{what}": factor * getattr(j, what)}
     return parts
 

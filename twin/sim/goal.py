@@ -86,16 +86,14 @@ class Goal:
             if value.shape[-1:] != (arm.n,) or value.ndim > 2:
                 raise ValueError(f"goal: targets need shape (n,) or (B, n), n = {arm.n}")
             return np.broadcast_to(value, (size, arm.n)).copy()
-        out = np.full((size, arm.n), np.nan)
-        if shorthand:
-            if not two_link(arm):
-                raise ValueError(f"goal: q_target/z_target are the two-link shorthand; arm "
-                                 f"{arm.name!r} takes targets (one per joint)")  # fmt: skip
-            q = np.broadcast_to(np.asarray(self.q_target, dtype=float), (size,))
-            z = np.broadcast_to(np.asarray(self.z_target, dtype=float), (size,))
-            for j, value in enumerate(by_kind(arm, 0.0, 1.0)):
-                out[:, j] = q if value else z
-        return out
+        if not shorthand:
+            return np.full((size, arm.n), np.nan)
+        if not two_link(arm):
+            raise ValueError(f"goal: q_target/z_target are the two-link shorthand; arm "
+                             f"{arm.name!r} takes targets (one per joint)")  # fmt: skip
+        q = np.broadcast_to(np.asarray(self.q_target, dtype=float), (size,))
+        z = np.broadcast_to(np.asarray(self.z_target, dtype=float), (size,))
+        return np.stack(by_kind(arm, z, q), axis=1)  # z at the motor, q at the passive joint
 
 
 def _is_nan(value: ArrayLike) -> bool:
