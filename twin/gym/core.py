@@ -11,11 +11,11 @@ some rows wires a new cohort for them; the old cohort keeps its other rows (the 
 ones are detached from it: never scattered, stepped or read again) and is dropped when
 it owns none.
 
-One environment step is one 2.9 kHz control period, in the dm_control environment's
-order (``twin.scenarios.env.ArmTask``), which is the engine's: brake command and due
-switches, torque through the rig (``RigIO.command``), the physics steps, the brake's
-torque and rating (``RigIO.after_step``), the monitor's checks, then the next sample
-(faults, sensors, reference) and the brake's due switch.  ``mujoco.batch`` is
+One environment step is one 2.9 kHz control period in the order of
+``twin.sim.period.Period``, the one the engine and the dm_control environment step:
+brake command and due switches, torque through the rig, the physics steps (here: the
+cohort's share of one batch step), the brake's torque and rating, the monitor's checks,
+then the next sample (faults, sensors, references, due brake switches).  ``mujoco.batch`` is
 bit-identical to one ``MjData`` per simulation, and the rig is element-wise over the
 batch, so every row is bit-identical to ``twin.simulate`` with the same plant, seed and
 torques, whatever N and however its episodes interleave.
@@ -39,6 +39,7 @@ from twin.rig.faults import Fault
 from twin.rig.io import StateViews
 from twin.sim.goal import Goal
 from twin.sim.monitor import RunMonitor
+from twin.sim.period import Period
 from twin.sim.restep import BatchRestep
 from twin.sim.wiring import VIEW_FIELDS, wire_rig
 
@@ -103,9 +104,9 @@ class Cohort:
         )
         self.frame, self.rig, self.monitor = rig.frame, rig.io, rig.monitor
         self.rate = configs[0].sample_rate_hz
+        self.period = Period(rig, core.references)
         # rows q_d, q_d', q_d'' of each joint of q = [q_act; q_pas] (NaN: it has none)
-        self.ref = np.full((3, core.arm.r, len(rows)), np.nan)
-        self._t = np.zeros(len(rows))
+        self.ref = self.period.ref
         states = np.array([e.initial_state for e in episodes], dtype=float)
         self.rig.reset(states, np.zeros(len(rows), dtype=bool))
         self.push(("qpos", "qvel", *INPUTS))
@@ -148,41 +149,20 @@ class Cohort:
         """Brake commands (``brakes`` (nb, B) bool, or None) and torques (r, B) [N m]."""
         t = self.time
         if brakes is not None:
-            self.rig.brake.command(t, brakes[0] if brakes.shape[0] == 1 else brakes)
-            self.rig.brake.update(t)
-        self.rig.command(t, torques[0] if torques.shape[0] == 1 else torques)
-        self._saturations(t)
+            self.period.brakes(t, brakes[0] if brakes.shape[0] == 1 else brakes)
+        self.period.command(self.k, t, torques[0] if torques.shape[0] == 1 else torques)
         self.push(INPUTS)
-
-    def _saturations(self, t: float) -> None:
-        """A D/A or tachometer saturation episode starting: an event, as the engine reports."""
-        fr, mon = self.frame, self.monitor
-        if fr.dac_saturated.any():
-            mon.saturation(self.k, t, "dac", fr.dac_saturated.any(axis=0), self.rig.dac_in[0])
-        if fr.tach_saturated.any():
-            rate = fr.true[self.core.arm.n + self.rig.h.z_index]  # the rate it reports
-            mon.saturation(self.k, t, "tach", fr.tach_saturated.any(axis=0), rate)
 
     def after_step(self) -> None:
         """The period's end: outputs read, brake torque and rating, checks, next sample."""
         self.pull()
-        t = self.time
-        self.rig.after_step(t)
-        self.monitor.check(self.k, (self.k + 1) / self.rate)
+        self.period.finish(self.k)
         self.k += 1
         self.sample()
-        self.rig.brake.update(self.time)  # a due switch applies (the brake reports it)
 
     def sample(self) -> None:
-        """Sample k: faults due, the sensors, the reference (its events to the monitor)."""
-        self.rig.sample(self.k)
-        if self.rig.events:
-            self.monitor.record(self.rig.events)
-            self.rig.events.clear()
-        self._t[:] = self.time
-        for j, reference in enumerate(self.core.references):
-            if reference is not None:
-                reference(self._t, self.ref[0, j], self.ref[1, j], self.ref[2, j])
+        """Sample k (``twin.sim.period.Period.sample``)."""
+        self.period.sample(self.k)
 
 
 class CohortRestep:

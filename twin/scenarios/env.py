@@ -49,6 +49,7 @@ from twin.rig.io import StateViews
 from twin.scenarios.registry import SCENARIOS
 from twin.sim.goal import Goal
 from twin.sim.monitor import BAD_QACC
+from twin.sim.period import Period
 from twin.sim.restep import DataRestep
 from twin.sim.wiring import VIEW_FIELDS, wire_rig
 
@@ -115,9 +116,14 @@ class ArmTask(base.Task):
         )
         self.frame, self.rig, self.monitor = rig.frame, rig.io, rig.monitor
         self.rig.reset(np.zeros((1, 2 * self.arm.n)), np.zeros(1, dtype=bool))
-        self._references = self.goal.references(self.arm)  # one per joint of q
-        self._ref = np.full((3, self.arm.r), np.nan)  # rows q_d, q_d', q_d''; a column each
-        self._t = np.zeros(1)
+        refs = self.goal.references(self.arm)  # one per joint of q
+
+        def refresh() -> None:  # the warning the monitor checks, after a re-step too
+            self._warnings[0, BAD_QACC, 1] = data.warning[BAD_QACC].number
+
+        self.period = Period(rig, refs, refresh)
+        self._ref = self.period.ref[:, :, 0]  # rows q_d, q_d', q_d''; a column each
+        self._t = self.period.t
         self._k = 0
 
     @property
@@ -149,32 +155,19 @@ class ArmTask(base.Task):
         """Torques (the action's first r entries) through the D/A for this period."""
         r = self.arm.r
         torque = np.asarray(action[:r], dtype=float)
-        self.rig.command(self._time(), torque if r == 1 else torque[:, None])
+        self.period.command(self._k, self._time(), torque if r == 1 else torque[:, None])
 
     def after_step(self, physics: Physics) -> None:
-        """Brake torque, monitor checks, next sample: faults, sensors, reference, brake switch.
+        """The period's end (``twin.sim.period.Period.finish``), then the next sample.
 
-        The order within the sample is the simulation's: the rig's sample (faults due
-        start or end) before the brake's due switch.
+        ``physics`` is the one the episode was initialised with (its warnings are read).
         """
-        self.rig.after_step(self._time())
-        self._warnings[0, BAD_QACC, 1] = physics.data.ptr.warning[BAD_QACC].number
-        self.monitor.check(self._k, (self._k + 1) / self.config.sample_rate_hz)
+        self.period.finish(self._k)
         self._k += 1
-        t = self._time()
         self._sample()
-        self.rig.brake.update(t)  # a due switch applies (the brake reports it)
 
     def _sample(self) -> None:
-        self.rig.sample(self._k)
-        if self.rig.events:
-            self.monitor.record(self.rig.events)
-            self.rig.events.clear()
-        self._t[0] = self._time()
-        for j, reference in enumerate(self._references):
-            if reference is not None:
-                r = self._ref[:, j : j + 1]
-                reference(self._t, r[0], r[1], r[2])
+        self.period.sample(self._k)
 
     def _observation(self) -> collections.OrderedDict:
         m, n = self.frame.meas, self.arm.n
@@ -275,8 +268,7 @@ class Position(ArmTask):
         """A brake command >= 0.5 engages (after latency); D/A the torques."""
         t = self._time()
         engage = np.asarray(action[self.arm.r :]) >= 0.5
-        self.rig.brake.command(t, engage[:1] if self.paper else engage[:, None])
-        self.rig.brake.update(t)
+        self.period.brakes(t, engage[:1] if self.paper else engage[:, None])
         self._command(action)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:

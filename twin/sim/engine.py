@@ -57,6 +57,7 @@ from twin.sim.goal import Goal
 from twin.sim.heartbeat import watch
 from twin.sim.log import Failure, Log, SimResult, StopHit
 from twin.sim.monitor import RunMonitor
+from twin.sim.period import Period
 from twin.sim.restep import BatchRestep
 from twin.sim.wiring import VIEW_FIELDS, wire_rig
 
@@ -123,7 +124,7 @@ class _Parts:
     shape: tuple[int, ...]
     brake_shape: tuple[int, ...]
     first_brake: np.ndarray  # the two-step phase's brake row (a view, made once)
-    references: tuple[Any, ...]  # the goal's reference per joint of q (None: none)
+    period: Period
 
 
 def _wire(
@@ -170,22 +171,22 @@ def _wire(
     frame = rig.frame
     log = Log(n, size, channels, layout)
     telemetry = [(log.add_channel(name), name) for name in ctrl.telemetry_names]
-    obs = _observation(arm, frame, goal, size)
-    references = goal.references(arm)
-    for j, reference in enumerate(references):
-        if reference is None:  # this joint has none: NaN rows
-            frame.ref[j :: arm.r] = np.nan
+    period = Period(rig, goal.references(arm))
+    obs = _observation(arm, frame, goal, period.t)
     view = read_only(obs)
     shapes = [(size,) if k == 1 else (size, k) for k in (arm.r, len(arm.brake_index))]
     first = frame.brake[0] if frame.brake.shape[0] else np.zeros(size, dtype=bool)
     parts = (batch, rig.io, rig.monitor, frame, log, obs, view, ctrl, goal, telemetry, *shapes)
-    parts += (first, references)
+    parts += (first, period)
     return _Parts(*parts)
 
 
-def _observation(arm: Arm, frame: Frame, goal: Goal, size: int) -> Observation:
-    """The observation: (B, k) views of the frame's rows; the paper's fields on two-link arms."""
-    m, n, r, ref = frame.meas, arm.n, arm.r, frame.ref
+def _observation(arm: Arm, frame: Frame, goal: Goal, t: np.ndarray) -> Observation:
+    """The observation: (B, k) views of the frame's rows; the paper's fields on two-link arms.
+
+    ``t`` is the period's (B,) time array (the observation's ``t``, written each sample).
+    """
+    m, n, r, ref, size = frame.meas, arm.n, arm.r, frame.ref, len(t)
     targets = goal.joint_targets(arm, size)
     general = {"theta": m[:n].T, "thetad": m[n:].T, "brakes": frame.brake.T}  # no copies
     general |= {"ref": ref[:r].T, "ref_rate": ref[r : 2 * r].T, "ref_acc": ref[2 * r :].T}
@@ -193,10 +194,10 @@ def _observation(arm: Arm, frame: Frame, goal: Goal, size: int) -> Observation:
     if not two_link(arm):
         paper = dict.fromkeys(("z", "q", "zd", "qd", "brake", "q_ref", "qd_ref", "qdd_ref"))
         paper |= {"q_target": None, "z_target": None}
-        return Observation(np.zeros(size), **paper, phase=np.zeros(size), **general)
+        return Observation(t, **paper, phase=np.zeros(size), **general)
     z_target, q_target = targets[:, arm.motor_index[0]], targets[:, arm.passive_index[0]]
     return Observation(
-        np.zeros(size), m[0], m[1], m[2], m[3], frame.brake[0], *ref, q_target, z_target,
+        t, m[0], m[1], m[2], m[3], frame.brake[0], *ref, q_target, z_target,
         np.zeros(size), **general,
     )  # fmt: skip
 
@@ -274,7 +275,7 @@ F64 = np.dtype(np.float64)
 
 def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
     """The controller's brake command and torque at sample k; None if it broke the contract."""
-    obs, ctrl, brake = p.view, p.ctrl, p.rig.brake
+    obs, ctrl, cmd = p.view, p.ctrl, None
     stage = "call"
     try:
         if ctrl.brake_command is not None:
@@ -282,8 +283,7 @@ def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
             if type(cmd) is not np.ndarray or cmd.shape != p.brake_shape:
                 per = p.brake_shape[-1] if len(p.brake_shape) == 2 else 1
                 raise ControllerError(output_problem(cmd, p.shape[0], "brake command", per))
-            brake.command(t, cmd if cmd.ndim == 1 else cmd.T)
-        brake.update(t)  # due switches apply (the brake reports them)
+        p.period.brakes(t, None if cmd is None else cmd if cmd.ndim == 1 else cmd.T)
         if p.goal.two_step:  # 2 once every brake is engaged
             locked = p.first_brake if p.frame.layout.nb == 1 else p.frame.brake.all(axis=0)
             np.add(locked, 1.0, out=p.obs.phase)
@@ -331,52 +331,34 @@ def _loop(
     schedule: list[tuple[float, bool]],
     progress: Callable[[float, float], None] | None,
 ) -> None:
-    """The samples: sense, command, step, record, check (see the module docstring)."""
-    rig, mon, obs, batch, frame = p.rig, p.monitor, p.obs, p.batch, p.frame
-    rate, next_cmd, per_second = rig.rate, 0, round(rig.rate)
-    r, ref_t = frame.layout.r, obs.t  # each joint of q: its reference's three rows
-    references = [(ref, tuple(frame.ref[j::r])) for j, ref in enumerate(p.references) if ref]
-    dac_sat, tach_sat, record = frame.dac_saturated, frame.tach_saturated, p.log.record
-    sat_rows = frame.flags[2 * frame.layout.nb :]  # the D/A rows, then the tachometers'
-    no_sat, no_sat_row = np.zeros_like(sat_rows).tobytes(), np.zeros_like(dac_sat).tobytes()
+    """The samples: the rig's period (``twin.sim.period``) around the controller and the log."""
+    rig, mon, batch, period = p.rig, p.monitor, p.batch, p.period
+    rate, next_cmd, per_second, record = rig.rate, 0, round(rig.rate), p.log.record
     isfinite, finite = np.isfinite, np.zeros(p.shape, dtype=bool)
     all_finite = np.ones(p.shape, dtype=bool).tobytes()
-    tach_rate = frame.true[frame.layout.n + rig.h.z_index]  # the rate a saturation reports
     u_of = (lambda u: u) if len(p.shape) == 1 else (lambda u: u.T)  # (B, r) -> (r, B)
     for k in range(n):
         t = k / rate
-        rig.sample(k)
-        if rig.events:  # a fault started or ended
-            mon.record(rig.events)
-            rig.events.clear()
-        ref_t[:] = t
-        for reference, rows in references:
-            reference(ref_t, *rows)
+        period.sample(k)
         while next_cmd < len(schedule) and schedule[next_cmd][0] <= t + TIME_EPS:
             rig.brake.command(t, schedule[next_cmd][1])
             next_cmd += 1
         u = _control(p, k, t)
         if u is None:
             break
-        # bool buffers tested by their bytes: cheaper than any ufunc reduction or count
+        # a bool buffer tested by its bytes: cheaper than any ufunc reduction or count
         if isfinite(u, out=finite).tobytes() != all_finite:  # a NaN or inf anywhere
             bad = ~finite if finite.ndim == 1 else ~finite.all(axis=1)
             mon.fail(bad, t, f"controller {p.ctrl.name} returned a non-finite torque", k)
-        rig.command(t, u_of(u), mon.stopped)
-        if sat_rows.tobytes() != no_sat:  # a D/A or a tachometer saturated
-            if dac_sat.tobytes() != no_sat_row:
-                mon.saturation(k, t, "dac", dac_sat.any(axis=0), rig.dac_in[0])
-            if tach_sat.tobytes() != no_sat_row:
-                mon.saturation(k, t, "tach", tach_sat.any(axis=0), tach_rate)
+        period.command(k, t, u_of(u))
         try:
             batch.step(ids=mon.ids, nstep=substeps)
         except mjbatch.SimulationError as err:
             bad = np.zeros(len(mon.alive), dtype=bool)
             bad[err.ids] = True
             mon.fail(bad, t + 1 / rate, f"MuJoCo error: {batch.error(int(err.ids[0]))}", k + 1)
-        rig.after_step(t)
-        record(k, frame)
-        mon.check(k, t + 1 / rate)
+        period.finish(k)
+        record(k, p.frame)
         if not mon.any_alive:
             break
         if progress is not None and (k + 1) % per_second == 0:
