@@ -32,6 +32,7 @@ LAYERS: dict[str, int] = {
     "viz": 5,
     "calibration": 6,
     "sweeps": 6,
+    "sil": 6,  # software in the loop: the wire protocol, `twin serve`, the SIL client
     "score": 7,
     "cli": 8,
     "gym": 8,  # the Gymnasium environments (they judge episodes by the scorecard's rule)
