@@ -315,7 +315,11 @@ int main(int argc, char **argv) {
         }
         if (twin_sil_unpack_frame(in, (size_t)got, &frame) != TWIN_SIL_OK) continue; /* not a
                                                                  frame: ignored, as the twin */
-        if (answered && frame.k <= last_k) { /* a repeat: the same answer again; older: none */
+        /* A repeated frame gets the same answer again, an older one none.  A frame after a
+         * gap (a lost datagram) is computed as the next sample, as the rig's computer would:
+         * the backward difference then spans the gap.  TWIN_SIL_FLAG_MISSED changes
+         * nothing here: the twin's D/A held the previous code, the law keeps its state. */
+        if (answered && frame.k <= last_k) {
             if (frame.k == last_k && send_all(fd, out, out_size) != 0) return 1;
             continue;
         }
