@@ -200,7 +200,7 @@ def test_constants_are_the_python_sources(client):
     from twin.plant.arm import paper_arm
     from twin.plant.config import PlantConfig
     from twin.plant.nominal import NOMINAL
-    from twin.rig.sensors import butterworth2
+    from twin.rig.computer import butterworth2
     from twin.scenarios.registry import tracking_reference
 
     out = subprocess.run([client, "--constants"], capture_output=True, text=True, check=True)

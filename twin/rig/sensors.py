@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from twin.kernel import kernel
 from twin.plant.arm import Joint, paper_arm
 from twin.plant.config import PlantConfig
+from twin.rig.computer import RateFilter
 
 if TYPE_CHECKING:
     from twin.plant.arm import Arm
@@ -44,21 +45,6 @@ def quantize_floor(x: Array, resolution: float, out: Array) -> Array:
     np.floor(out, out=out)
     out *= resolution
     return out
-
-
-def butterworth2(
-    cutoff_hz: float, sample_rate_hz: float
-) -> tuple[float, float, float, float, float]:
-    """Discrete 2nd-order Butterworth low-pass by the pre-warped bilinear transform.
-
-    Returns:
-        (b0, b1, b2, a1, a2) of y_k = b0 x_k + b1 x_{k-1} + b2 x_{k-2} - a1 y_{k-1} - a2 y_{k-2};
-        unit gain at DC.
-    """
-    k = math.tan(math.pi * cutoff_hz / sample_rate_hz)
-    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
-    b0 = k * k * norm
-    return b0, 2.0 * b0, b0, 2.0 * (k * k - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k * k) * norm
 
 
 def filter_lag(cutoff_hz: float, sample_rate_hz: float) -> float:
@@ -127,22 +113,15 @@ class Sensors:
         self.rate = configs[0].sample_rate_hz
         self.block = max(1, round(self.rate))  # noise samples drawn per variant at a time
         self.noise = np.zeros((self.block, len(tach), size))
-        coef = np.array([butterworth2(c.velocity_filter_hz, c.sample_rate_hz) for c in configs])
-        self.b0, self.b1, self.b2, self.a1, self.a2 = (coef[:, j].copy() for j in range(5))
-        self.b0_rate = self.b0 * self.rate
-        nf = len(self.filter_rows)
-        self.prev = np.zeros((nf, size))
-        # each filter's biquad states as rows of one (2, nf, B) array:
-        # [s1; s2] = [2 x + s2; x] - qd [a1; a2]
-        self._state = np.zeros((2, nf, size))
-        self.s1, self.s2 = self._state
-        self._a12 = np.stack([self.a1, self.a2])
+        # the computer's rate estimate of every joint without a tachometer
+        self.filter = RateFilter(configs, self.filter_rows, self.encoder_res)
         self._conv = np.array([self.tach_res, self.tach_lo, self.tach_hi]).reshape(3, -1, size)
         self.tmp = np.zeros((len(tach), size))  # the tachometers' signals before the A/D
         self.tach_saturated = np.zeros(size, dtype=np.int64)  # samples, all tachometers
         r = len(motors)
         self._sat = np.zeros((r, size), dtype=bool) if saturated is None else saturated
         self._off = ~self.enabled
+        self._off_any = bool(self._off.any())
         self._where = None if self.all_on else self.enabled
         self.faults: FaultSchedule | None = None  # sensor faults (twin.rig.faults), if any
 
@@ -153,10 +132,7 @@ class Sensors:
             angles: (n, B) joint angles [rad].
             rates: (n, B) joint rates [rad/s].
         """
-        f = self.filter_rows
-        self.prev[:] = np.floor(angles[f] / self.encoder_res[f]) * self.encoder_res[f]
-        np.multiply(rates[f], 1.0 - self.b0, out=self.s1)
-        np.multiply(rates[f], self.b2 - self.a2, out=self.s2)
+        self.filter.reset(angles, rates)
         self.tach_saturated[:] = 0
 
     def read(self, k: int, true: Array, meas: Array) -> NDArray[np.bool_]:
@@ -185,10 +161,11 @@ class Sensors:
         if faults is not None:  # encoder faults before the rates are differentiated;
             faults.apply("encoder", meas, k, self._where)  # tach faults on the signal before
             faults.apply("tach", self.tmp, k, self._where)  # the A/D
-        _converter_and_filter(self.tmp, true, meas, self._conv, self.b0_rate, self.prev,
-                              self._state, self._a12, self.enabled, self._sat,
-                              self.tach_saturated, self.tach_rows, self.tach_slot,
-                              self.filter_rows)  # fmt: skip
+        _converter(self.tmp, meas, self._conv, self.enabled, self._sat,
+                   self.tach_saturated, self.tach_rows, self.tach_slot)  # fmt: skip
+        self.filter(meas)  # the computer's side (twin.rig.computer)
+        if self._off_any:  # ideal variants read the true state
+            np.copyto(meas, true, where=self._off)
         if faults is not None and not self.all_on:  # ideal variants: the true state, faulted
             faults.apply("encoder", meas, k, self._off)
             self._true_rate_faults(faults, meas, k, self._off)
@@ -262,50 +239,34 @@ def _encoders_and_signal(
 
 
 @kernel
-def _converter_and_filter(
+def _converter(
     signal: Array,
-    true: Array,
     meas: Array,
     conv: Array,
-    b0_rate: Array,
-    prev: Array,
-    state: Array,
-    a12: Array,
     enabled: NDArray[np.bool_],
     sat: NDArray[np.bool_],
     saturated: NDArray[np.int64],
     tach_rows: NDArray[np.intp],
     tach_slot: NDArray[np.intp],
-    filter_rows: NDArray[np.intp],
 ) -> None:
-    """The tachometers' A/Ds into their rate rows; the other joints' filtered rates.
+    """The tachometers' A/Ds into their rate rows: the code times the resolution.
 
-    A/D: round to the nearest count, clip, flag and count saturation.  Rate filter:
-    backward difference of the joint's encoder, then the biquad (DF2T, states ``state``
-    (2, nf, B)); a Butterworth low-pass has b1 = 2 b0 and b2 = b0, and the rate is folded
-    into b0.  Variants with the sensors off read the true state (never saturated).
+    Round to the nearest code, clip to the converter's range, flag and count saturation
+    (variants with the sensors off are never saturated).
 
     Args:
         signal: The tachometers' signals (nt, B) [rad/s].
-        true: True state rows (2n, B).
-        meas: Measurement rows (2n, B): rows :n hold the encoders; the rate rows are
-            written.
+        meas: Measurement rows (2n, B): the tachometers' rate rows are written.
         conv: (3, nt, B): tachometer resolution [rad/s], A/D low and high ends [rad/s]
             (nonzero).
-        b0_rate: (B,) b0 times the sample rate.
-        prev: The filtered joints' encoders at the previous sample (nf, B) [rad], updated.
-        state: The biquads' states (2, nf, B), updated.
-        a12: The biquad's (a1, a2) rows (2, B).
         enabled: (B,) the variant has realistic sensors.
         sat: (r, B) bool, written at the tachometers' motor rows: saturated at this sample.
         saturated: (B,) saturated-sample counts (all tachometers), incremented.
         tach_rows: Each tachometer's joint.
         tach_slot: Each tachometer's motor row (of ``sat``).
-        filter_rows: The joints whose rate is filtered.
     """
-    n = true.shape[0] // 2
+    n = meas.shape[0] // 2
     for i in range(signal.shape[1]):
-        hit_any = False
         for t in range(tach_rows.shape[0]):
             res = conv[0, t, i]
             x = np.rint(signal[t, i] / res) * res
@@ -315,15 +276,3 @@ def _converter_and_filter(
             sat[tach_slot[t], i] = hit
             if hit:
                 saturated[i] += 1
-            hit_any = hit_any or hit
-        for f in range(filter_rows.shape[0]):
-            j = filter_rows[f]
-            d = (meas[j, i] - prev[f, i]) * b0_rate[i]  # b0 * rate * (q_k - q_k-1)
-            prev[f, i] = meas[j, i]
-            qd = d + state[0, f, i]
-            meas[n + j, i] = qd
-            state[0, f, i] = (d * 2.0 + state[1, f, i]) - qd * a12[0, i]  # [s1; s2] =
-            state[1, f, i] = d - qd * a12[1, i]  # [2 d + s2; d] - qd [a1; a2]
-        if not enabled[i]:
-            for j in range(2 * n):
-                meas[j, i] = true[j, i]

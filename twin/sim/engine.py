@@ -45,14 +45,10 @@ from twin.rig.timing import TIME_EPS
 from twin.sim.contract import (
     Bound,
     ControllerError,
-    TimedOut,
     bind,
-    is_signal,
-    output_problem,
     read_only,
-    telemetry_problem,
-    written_field,
 )
+from twin.sim.control import ControllerFailed, ControlStep
 from twin.sim.goal import Goal
 from twin.sim.heartbeat import watch
 from twin.sim.log import Failure, Log, SimResult, StopHit
@@ -122,9 +118,8 @@ class _Parts:
     goal: Goal
     telemetry: list[tuple[np.ndarray, str]]
     shape: tuple[int, ...]
-    brake_shape: tuple[int, ...]
-    first_brake: np.ndarray  # the two-step phase's brake row (a view, made once)
     period: Period
+    control: ControlStep
 
 
 def _wire(
@@ -174,11 +169,9 @@ def _wire(
     period = Period(rig, goal.references(arm))
     obs = _observation(arm, frame, goal, period.t)
     view = read_only(obs)
-    shapes = [(size,) if k == 1 else (size, k) for k in (arm.r, len(arm.brake_index))]
-    first = frame.brake[0] if frame.brake.shape[0] else np.zeros(size, dtype=bool)
-    parts = (batch, rig.io, rig.monitor, frame, log, obs, view, ctrl, goal, telemetry, *shapes)
-    parts += (first, period)
-    return _Parts(*parts)
+    control = ControlStep(ctrl, obs, view, frame, goal.two_step, telemetry, period.brakes)
+    parts = (batch, rig.io, rig.monitor, frame, log, obs, view, ctrl, goal, telemetry)
+    return _Parts(*parts, control.shape, period, control)
 
 
 def _observation(arm: Arm, frame: Frame, goal: Goal, t: np.ndarray) -> Observation:
@@ -270,60 +263,6 @@ def run_batch(
     return _result(p, n, configs, faults)
 
 
-F64 = np.dtype(np.float64)
-
-
-def _control(p: _Parts, k: int, t: float) -> np.ndarray | None:
-    """The controller's brake command and torque at sample k; None if it broke the contract."""
-    obs, ctrl, cmd = p.view, p.ctrl, None
-    stage = "call"
-    try:
-        if ctrl.brake_command is not None:
-            cmd = ctrl.brake_command(obs)
-            if type(cmd) is not np.ndarray or cmd.shape != p.brake_shape:
-                per = p.brake_shape[-1] if len(p.brake_shape) == 2 else 1
-                raise ControllerError(output_problem(cmd, p.shape[0], "brake command", per))
-        p.period.brakes(t, None if cmd is None else cmd if cmd.ndim == 1 else cmd.T)
-        if p.goal.two_step:  # 2 once every brake is engaged
-            locked = p.first_brake if p.frame.layout.nb == 1 else p.frame.brake.all(axis=0)
-            np.add(locked, 1.0, out=p.obs.phase)
-        u = ctrl.call(obs)
-        if type(u) is not np.ndarray or u.shape != p.shape or u.dtype != F64:
-            per = p.shape[-1] if len(p.shape) == 2 else 1
-            raise ControllerError(output_problem(u, p.shape[0], "torque", per))
-        if p.telemetry:
-            stage = "telemetry"
-            tele = ctrl.controller.telemetry
-            for row, name in p.telemetry:
-                row[k] = tele[name]
-        return u
-    except BaseException as err:  # a user's controller may raise anything: contain it
-        if is_signal(err):
-            raise  # a real Ctrl-C or SIGTERM stays one
-        message = f"controller {ctrl.name}: {_problem(p, err, stage)}"
-        if k == 0:
-            raise ControllerError(f"{message} (at the first sample)") from None
-        p.monitor.fail(p.monitor.alive, t, f"{message} (sample {k})", k)
-        return None
-
-
-def _problem(p: _Parts, err: BaseException, stage: str) -> str:
-    """What a controller's exception means, in one line (without the controller's name)."""
-    if stage == "telemetry":
-        problem = telemetry_problem(p.ctrl.controller, p.ctrl.telemetry_names)
-        if problem is not None:
-            return problem
-    if isinstance(err, ControllerError):
-        return str(err)
-    if isinstance(err, TimedOut):
-        return f"a call took longer than --controller-timeout {p.ctrl.timeout:g} s"
-    field = written_field(err, p.view)
-    if field is not None:
-        return f"wrote into the observation's {field} (read-only: copy it to change it)"
-    text = " ".join(str(err).split())
-    return f"raised {type(err).__name__}" + (f": {text}" if text else "")
-
-
 def _loop(
     p: _Parts,
     n: int,
@@ -343,8 +282,12 @@ def _loop(
         while next_cmd < len(schedule) and schedule[next_cmd][0] <= t + TIME_EPS:
             rig.brake.command(t, schedule[next_cmd][1])
             next_cmd += 1
-        u = _control(p, k, t)
-        if u is None:
+        try:
+            u = p.control(k, t)
+        except ControllerFailed as err:
+            if k == 0:
+                raise ControllerError(f"{err} (at the first sample)") from None
+            mon.fail(mon.alive, t, f"{err} (sample {k})", k)
             break
         # a bool buffer tested by its bytes: cheaper than any ufunc reduction or count
         if isfinite(u, out=finite).tobytes() != all_finite:  # a NaN or inf anywhere
