@@ -43,7 +43,7 @@ from twin.scenarios.metrics import (
     stop_metrics,
     tracking_metrics,
 )
-from twin.scenarios.parameters import CTRL_PREFIX, is_ctrl, setup, stack
+from twin.scenarios.parameters import CTRL_PREFIX, RunSetup, is_ctrl, setup, stack
 from twin.scenarios.registry import (
     POSITION_Q_TOL,
     POSITION_Z_TOL,
@@ -52,6 +52,7 @@ from twin.scenarios.registry import (
 )
 from twin.sim.contract import bind
 from twin.sim.engine import BatchResult, run_batch, variant_result
+from twin.sim.goal import Goal
 from twin.sim.log import Failure, PhysicsError, SimResult, joint_log
 from twin.sim.simulate import check_duration, check_seed
 
@@ -281,6 +282,71 @@ def run_variants(
             scenario the arm cannot run (one line).
         ControllerError: The controller breaks the contract before the first step.
     """
+    a = assemble(scenario, spec, values, seeds, duration=duration, ideal=ideal,
+                 faults=faults, targets=targets, arm=arm)  # fmt: skip
+    batch = run_batch(
+        controller=a.controller,
+        configs=[r.config for r in a.runs],
+        duration=duration,
+        initial_states=a.states,
+        brake_engaged=np.zeros(len(a.runs), dtype=bool),
+        brake_schedule=scenario.brake_schedule,
+        seeds=[r.seed for r in a.runs],
+        goal=a.goal,
+        channels=channels,
+        faults=[r.faults for r in a.runs],
+        progress=progress,
+        controller_timeout=controller_timeout,
+        heartbeat=heartbeat,
+        arm=a.arm,
+    )
+    joint_targets = a.goal.joint_targets(a.arm, len(a.runs))
+    n = len(values)
+    twin_of = n if scenario.payload else None
+    return [_outcome(scenario, batch, j, twin_of, joint_targets[j]) for j in range(n)]
+
+
+@dataclasses.dataclass(frozen=True)
+class Assembly:
+    """What a batch of a scenario runs on, before it runs (:func:`assemble`).
+
+    Attributes:
+        arm: The arm.
+        runs: Each variant's setup (the payload scenario: then each one's nominal twin).
+        controller: The controller, built once for the batch.
+        states: (B, 2n) initial states (angles, then rates).
+        goal: The scenario's goal (references and targets).
+    """
+
+    arm: Arm
+    runs: list[RunSetup]
+    controller: Any
+    states: np.ndarray
+    goal: Goal
+
+
+def assemble(
+    scenario: Scenario,
+    spec: ControllerSpec,
+    values: Sequence[Mapping[str, Any]],
+    seeds: Sequence[int],
+    *,
+    duration: float,
+    ideal: bool | None = None,
+    faults: Sequence[Fault | str] = (),
+    targets: np.ndarray | None = None,
+    arm: Arm | None = None,
+) -> Assembly:
+    """Checks a batch's inputs and builds its plants, states, controller and goal.
+
+    :func:`run_variants` runs the result; the software-in-the-loop server and client
+    (``twin.sil``) assemble the same run, each for its side of the wire.  Arguments as
+    :func:`run_variants`'.
+
+    Raises:
+        ValueError: Bad duration, seed, parameter values or controller keywords, or a
+            scenario the arm cannot run (one line).
+    """
     arm = arm or paper_arm()
     spec = spec.for_arm(arm)
     check_arm(scenario, arm)
@@ -293,7 +359,6 @@ def run_variants(
         setup(base, v, s, faults, scenario.initial_state)
         for v, s in zip(values, seeds, strict=True)
     ]
-    n = len(runs)
     if scenario.payload:  # each variant's nominal twin: its values with payload 0
         runs += [dataclasses.replace(r, config=r.config.replace(payload_mass=0.0)) for r in runs]
     keywords = {k: stack([r.ctrl[k] for r in runs]) for k in runs[0].ctrl}
@@ -304,25 +369,7 @@ def run_variants(
     targets = scenario.joint_targets(arm) if targets is None else targets
     locked = bind(controller).elbow_locked_at_start
     goal = scenario.goal(arm, states[:, : arm.n], targets, locked=locked)
-    batch = run_batch(
-        controller=controller,
-        configs=[r.config for r in runs],
-        duration=duration,
-        initial_states=states,
-        brake_engaged=np.zeros(len(runs), dtype=bool),
-        brake_schedule=scenario.brake_schedule,
-        seeds=[r.seed for r in runs],
-        goal=goal,
-        channels=channels,
-        faults=[r.faults for r in runs],
-        progress=progress,
-        controller_timeout=controller_timeout,
-        heartbeat=heartbeat,
-        arm=arm,
-    )
-    joint_targets = goal.joint_targets(arm, len(runs))
-    twin_of = n if scenario.payload else None
-    return [_outcome(scenario, batch, j, twin_of, joint_targets[j]) for j in range(n)]
+    return Assembly(arm, runs, controller, states, goal)
 
 
 def check_arm(scenario: Scenario, arm: Arm) -> None:
@@ -434,7 +481,7 @@ def simulated_seconds(
 
 def run_scenario(
     name: str,
-    controllers: Sequence[str] | None = None,
+    controllers: Sequence[str | ControllerSpec] | None = None,
     *,
     duration: float | None = None,
     ideal: bool | None = None,
@@ -480,7 +527,8 @@ def run_scenario(
         ControllerError: A controller breaks the contract before its run starts.
     """
     scenario, arm = get_scenario(name), arm or paper_arm()
-    specs = [parse_controller(c).for_arm(arm) for c in (controllers or scenario.controllers)]
+    given_specs = controllers or scenario.controllers
+    specs = [_spec(c).for_arm(arm) for c in given_specs]
     given = named_targets(arm, targets, q_target, z_target)
     joint_targets = scenario.joint_targets(arm, given)
     values, faults = dict(values or {}), as_faults(faults, arm)
@@ -505,6 +553,11 @@ def run_scenario(
             progress(base + span, total, note)
         out.runs[spec.name] = Run(name, spec.name, run.result, run.metrics, run.nominal)
     return out
+
+
+def _spec(controller: str | ControllerSpec) -> ControllerSpec:
+    """A SPEC's :class:`ControllerSpec` (a spec object, e.g. ``twin.sil``'s remote, as given)."""
+    return controller if isinstance(controller, ControllerSpec) else parse_controller(controller)
 
 
 def named_targets(

@@ -28,10 +28,39 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from twin.rig.frame import Frame
 from twin.sim.wiring import Rig
 
 #: A reference: ``reference(t, q_d, q_d', q_d'')`` writes (B,) rows at times t (B,) [s].
 Reference = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
+
+
+class References:
+    """The goal's references of B arms written into a frame's reference rows each sample.
+
+    Args:
+        frame: The frame whose ``ref`` rows receive q_d, q_d', q_d'' per joint of q.
+        references: One per joint of q (None: that joint has none; its rows stay NaN).
+
+    Attributes:
+        t: (B,) the current sample's time [s].
+        ref: (3, r, B) view of the frame's reference rows.
+    """
+
+    def __init__(self, frame: Frame, references: Sequence[Reference | None]) -> None:
+        size, r = frame.values.shape[1], frame.layout.r
+        self.t = np.zeros(size)
+        self.ref = frame.ref.reshape(3, r, size)  # a view: the frame's rows
+        self._each = [(f, tuple(self.ref[:, j])) for j, f in enumerate(references) if f]
+        for j, f in enumerate(references):
+            if f is None:
+                self.ref[:, j] = np.nan
+
+    def at(self, t: float) -> None:
+        """Every reference at ``t`` [s] into the rows (and ``t`` into :attr:`t`)."""
+        self.t[:] = t
+        for reference, rows in self._each:
+            reference(self.t, *rows)
 
 
 class Period:
@@ -57,15 +86,9 @@ class Period:
         refresh: Callable[[], None] | None = None,
     ) -> None:
         self.io, self.monitor, self.frame, self._refresh = rig.io, rig.monitor, rig.frame, refresh
-        frame, r = rig.frame, rig.frame.layout.r
-        size = frame.values.shape[1]
-        self.rate = rig.io.rate
-        self.t = np.zeros(size)
-        self.ref = frame.ref.reshape(3, r, size)  # a view: the frame's rows
-        self._references = [(f, tuple(self.ref[:, j])) for j, f in enumerate(references) if f]
-        for j, f in enumerate(references):
-            if f is None:
-                self.ref[:, j] = np.nan
+        frame, self.rate = rig.frame, rig.io.rate
+        self.references = References(frame, references)
+        self.t, self.ref = self.references.t, self.references.ref
         sat = frame.flags[2 * frame.layout.nb :]  # the D/A rows, then the tachometers'
         self._sat_rows, self._no_sat = sat, np.zeros_like(sat).tobytes()
         self._no_row = np.zeros_like(frame.dac_saturated).tobytes()
@@ -78,9 +101,7 @@ class Period:
         if io.events:  # a fault started or ended
             self.monitor.record(io.events)
             io.events.clear()
-        self.t[:] = t
-        for reference, rows in self._references:
-            reference(self.t, *rows)
+        self.references.at(t)
         io.brake.update(t)  # a due switch applies (the brake reports it)
 
     def brakes(self, t: float, command: np.ndarray | bool | None = None) -> None:
