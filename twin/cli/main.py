@@ -18,7 +18,7 @@ import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from twin.cli import arm, info, reproduce, rig, run, score, sweep
+from twin.cli import arm, info, reproduce, rig, run, score, sil, sweep
 from twin.cli.exits import NamedStdout, fail_usage, failed, on_sigterm
 from twin.cli.parser import build_parser
 from twin.fileio import check_file, check_writable, folder_contents
@@ -37,6 +37,8 @@ HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "replay": rig.replay_command,
     "calibrate": rig.calibrate_command,
     "arm": arm.arm_command,
+    "serve": sil.serve_command,
+    "sil-client": sil.sil_client_command,
 }
 
 

@@ -138,16 +138,18 @@ def write_run(
     npz_path: Path | None,
     rrd_path: Path | None = None,
     plant_file: Mapping[str, Any] | None = None,
+    extra: Mapping[str, Any] | None = None,
 ) -> None:
     """Writes a ``twin run``: the JSON, the logs (.npz) and the recording (.rrd), in order.
 
-    ``plant_file`` (``{"path", "values"}``, from ``--plant``) goes into the JSON.
+    ``plant_file`` (``{"path", "values"}``, from ``--plant``) goes into the JSON, and so do
+    the ``extra`` blocks (``twin serve``'s ``sil`` figures).
 
     Raises:
         twin.fileio.OutputError: A file cannot be written (those before it are written).
     """
     if json_path is not None:
-        write_json(json_path, run_body(done, plant_file))
+        write_json(json_path, run_body(done, plant_file) | dict(extra or {}))
     if npz_path is not None:
         write_npz(npz_path, run_arrays(done))
     if rrd_path is not None:

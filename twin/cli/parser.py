@@ -33,6 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     _calibrate_parser(sub)
     _report_parser(sub)
     _arm_parser(sub)
+    from twin.cli.sil import add_parsers
+
+    add_parsers(sub)
     view = sub.add_parser("view", help="open a recording (native viewer, or how to serve it)")
     view.add_argument("file", type=args_t.rrd_file, help="a .rrd file")
     return parser

@@ -6,9 +6,15 @@ import argparse
 import dataclasses
 import sys
 import time
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from twin.cli.common import plant_record, run_targets, run_values, warn_idle_faults
 from twin.cli.exits import fail_usage
+
+if TYPE_CHECKING:
+    from twin.rig.logs import RigLog
+    from twin.sim.log import SimResult
 
 
 def run_command(args: argparse.Namespace) -> int:
@@ -62,14 +68,26 @@ def run_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def write_rig_log(path: Path, result: SimResult, metadata: dict[str, str]) -> RigLog:
+    """Writes a run's log as a rig log (v2, ``twin.sim.export``) with its metadata.
+
+    Raises:
+        twin.fileio.OutputError: The file cannot be written (one line).
+    """
+    from twin.rig.logs import write_log
+    from twin.sim.export import log_from_run
+
+    log = dataclasses.replace(log_from_run(result), metadata=metadata)
+    write_log(path, log)
+    return log
+
+
 def export_log_command(args: argparse.Namespace) -> int:
     """``twin export-log SCENARIO --out FILE``: one run as a rig log (v2)."""
     from twin.plant.arm import load_arm
-    from twin.rig.logs import write_log
     from twin.scenarios.registry import get_scenario
     from twin.scenarios.runs import run_scenario
     from twin.sim.contract import ControllerError
-    from twin.sim.export import log_from_run
 
     scenario = get_scenario(args.scenario)
     controller = args.controller or scenario.controllers[0]
@@ -92,11 +110,10 @@ def export_log_command(args: argparse.Namespace) -> int:
         return fail_usage("export-log", str(err))
     failed = done.failure is not None
     result = done.failure.error.result if failed else next(iter(done.runs.values())).result
-    log = log_from_run(result)
     meta = {"scenario": args.scenario, "controller": controller, "seed": str(args.seed)}
     if args.plant is not None:
         meta["plant"] = str(args.plant)
-    write_log(args.log_out, dataclasses.replace(log, metadata=meta))
+    log = write_rig_log(args.log_out, result, meta)
     if failed:
         print(f"twin export-log: simulation failed: {done.failure.error}", file=sys.stderr)
         return 1

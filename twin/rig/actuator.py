@@ -83,7 +83,9 @@ def _convert(
     """The D/A per motor and variant, saturation flagged in ``sat`` and counted.
 
     A variant with the D/A gets its code (rounded to the nearest, clipped) times the torque
-    per code; one without gets the exact command clipped to the rated torque.
+    per code (+ 0.0: a converter's code 0 is zero volts, so a small negative command gives
+    +0.0, not numpy's -0.0, as a code received over the wire does); one without gets the
+    exact command clipped to the rated torque.
 
     Args:
         command: Commanded joint torques (r, B) [N m].
@@ -102,7 +104,7 @@ def _convert(
                 code = np.rint(c / limits[0, m, i])
                 clipped = np.minimum(np.maximum(code, limits[1, m, i]), limits[2, m, i])
                 hit = code != clipped
-                out[m, i] = clipped * limits[0, m, i]
+                out[m, i] = clipped * limits[0, m, i] + 0.0  # code 0 is +0 V, never -0
             else:
                 clipped = np.minimum(np.maximum(c, -limits[3, m, i]), limits[3, m, i])
                 hit = c != clipped

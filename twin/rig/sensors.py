@@ -269,7 +269,7 @@ def _converter(
     for i in range(signal.shape[1]):
         for t in range(tach_rows.shape[0]):
             res = conv[0, t, i]
-            x = np.rint(signal[t, i] / res) * res
+            x = np.rint(signal[t, i] / res) * res + 0.0  # code 0 reads +0, never -0
             zd = np.minimum(np.maximum(x, conv[1, t, i]), conv[2, t, i])  # numpy's NaN rule
             meas[n + tach_rows[t], i] = zd
             hit = x != zd and enabled[i]

@@ -1,0 +1,223 @@
+"""The rig's computer outside the twin: any twin controller against a ``twin serve``.
+
+:class:`Client` is what the 80486 did each sample, in another process: it receives the
+sensor frame (encoder counts, tachometer codes, brake states), turns them into the
+observation with the rig computer's own code (``twin.rig.computer``: counts to radians,
+the filtered rate, the references of ``twin.sim.period.References``), calls the controller
+through the engine's own call (``twin.sim.control.ControlStep``: brake command, two-step
+phase, torque, telemetry, the contract), and sends the D/A codes (``dac_codes``) and the
+brake bits.  The run it serves is assembled as ``twin run`` assembles it
+(``twin.scenarios.runs.assemble``), so with the same scenario, arm and plant values the
+controller sees the bits it sees in-process.
+
+The brake schedule of a scenario is the computer's program: the client keeps each brake's
+commanded level (the schedule's, then the controller's ``brake_command``) and sends it
+with every command.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import socket
+from typing import Any
+
+import numpy as np
+
+from twin.rig.computer import dac_codes, readings
+from twin.rig.frame import Frame
+from twin.rig.layout import layout_of
+from twin.rig.sensors import Sensors
+from twin.rig.timing import TIME_EPS
+from twin.scenarios.registry import Scenario
+from twin.scenarios.runs import Assembly
+from twin.sil.protocol import (
+    FLAG_LAST,
+    MAGIC_COMMAND,
+    VERSION,
+    FrameError,
+    command_struct,
+    pack_hello,
+    unpack_frame,
+)
+from twin.sil.remote import MAX_DATAGRAM, wire_for
+from twin.sim.contract import bind, read_only
+from twin.sim.control import ControllerFailed, ControlStep
+from twin.sim.engine import _observation
+from twin.sim.log import Log
+from twin.sim.period import References
+
+#: The int16 range of a D/A code on the wire (the twin clips to its converter's).
+CODE_RANGE = (-(2**15), 2**15 - 1)
+
+
+class ClientError(Exception):
+    """The client stops: ``str`` is its one line (the exit status is 1)."""
+
+
+@dataclasses.dataclass
+class ClientResult:
+    """What the client computed.
+
+    Attributes:
+        samples: Commands sent.
+        log: The computer's channels per sample (``t``, ``u_cmd``, the readings, the
+            references and the telemetry, named as in the twin's log).
+    """
+
+    samples: int
+    log: dict[str, np.ndarray]
+
+
+class Client:
+    """The rig's computer of one run, across a UDP socket from ``twin serve``.
+
+    Args:
+        address: The server's (host, port).
+        scenario: The scenario (its brake schedule is the computer's).
+        assembly: The run, assembled for this side (B = 1: the controller, goal, states).
+        n: The run's samples (the serve's duration times the rate): the log's length.
+        timeout: s; silence of the server that ends the client.
+    """
+
+    def __init__(
+        self,
+        address: tuple[str, int],
+        scenario: Scenario,
+        assembly: Assembly,
+        n: int,
+        timeout: float = 1.0,
+    ) -> None:
+        arm, run = assembly.arm, assembly.runs[0]
+        self.address, self.timeout, self.arm = address, timeout, arm
+        layout = layout_of(arm)
+        self.frame = frame = Frame(1, layout)
+        self.wire = wire_for(run.config, arm, assembly.states[0, : arm.n])
+        self.computer = Sensors([run.config], [np.random.default_rng(0)], arm=arm)
+        state = assembly.states.T  # (2n, 1)
+        self.computer.filter.reset(state[: arm.n], state[arm.n :])
+        self.references = References(frame, assembly.goal.references(arm))
+        obs = _observation(arm, frame, assembly.goal, self.references.t)
+        view = read_only(obs)
+        self.controller = assembly.controller
+        self.ctrl = bind(self.controller, reserved={*layout.channels, *layout.flags})
+        n_, r_ = layout.n, layout.r
+        kept = [*layout.group("u_cmd"), *layout.rows[2 * n_ : 4 * n_ + 3 * r_]]  # readings, refs
+        self.log = Log(n, 1, kept, layout)
+        self.telemetry = [(self.log.add_channel(name), name) for name in self.ctrl.telemetry_names]
+        two_step = assembly.goal.two_step
+        self.step = ControlStep(self.ctrl, obs, view, frame, two_step, self.telemetry,
+                                self._brakes)  # fmt: skip
+        self.schedule = sorted((float(t), bool(e)) for t, e in scenario.brake_schedule)
+        self.level = np.full(self.wire.nb, self.ctrl.elbow_locked_at_start, dtype=bool)
+        self._commands = self.ctrl.brake_command is not None or bool(self.schedule)
+        self._command = command_struct(len(self.wire.torque_per_code), self.wire.nb)
+        self._bare = command_struct(len(self.wire.torque_per_code), 0)
+        self._counts = (arm.n, len(self.wire.tach_rows), self.wire.nb, arm.r)
+
+    def _brakes(self, t: float, command: np.ndarray | None) -> None:
+        """The controller's brake command becomes the commanded level (the wire's bits)."""
+        if command is not None:
+            self.level[:] = np.asarray(command).reshape(-1)[: self.wire.nb]
+
+    def run(self) -> ClientResult:
+        """Hello, then a command per frame until the last frame.
+
+        Raises:
+            ClientError: The server fell silent, served another arm, or the controller
+                failed (one line each).
+        """
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.settimeout(self.timeout)
+            sock.sendto(pack_hello(), self.address)
+            return self._loop(sock)
+        finally:
+            sock.close()
+
+    def _loop(self, sock: socket.socket) -> ClientResult:
+        self.controller.reset()
+        log, k_next, next_cmd, last = self.log, 0, 0, False
+        while not last:
+            frame = self._receive(sock, k_next)
+            k, last = frame.k, bool(frame.flags & FLAG_LAST)
+            if last and frame.n_dac == 0:  # the run stopped early: no command is wanted
+                break
+            if k >= log.n:
+                raise ClientError(f"the twin runs past this client's {log.n} samples: give "
+                                  "the serve's --duration")  # fmt: skip
+            t = k / self.wire.rate
+            while next_cmd < len(self.schedule) and self.schedule[next_cmd][0] <= t + TIME_EPS:
+                self.level[:] = self.schedule[next_cmd][1]
+                next_cmd += 1
+            codes = self._compute(frame, k, t)
+            bits = self.level.astype(np.uint8).tolist() if self._commands else []
+            fmt = self._command if bits else self._bare
+            sock.sendto(fmt.pack(MAGIC_COMMAND, VERSION, 0, k, len(codes), len(bits), 0,
+                                 *codes, *bits), self.address)  # fmt: skip
+            log.record(k, self.frame)
+            log.arrays["t"][k] = t
+            log.length = k_next = k + 1
+        log.lengths[0] = log.length
+        return ClientResult(log.length, log.variant(0).as_dict())
+
+    def _receive(self, sock: socket.socket, k: int) -> Any:
+        """The frame of sample ``k`` (older or foreign datagrams are skipped)."""
+        while True:
+            try:
+                data, addr = sock.recvfrom(MAX_DATAGRAM)
+            except TimeoutError:
+                raise ClientError(f"server silent for {self.timeout:g} s at sample {k}") from None
+            except ConnectionError:
+                raise ClientError(f"no server at {self.address[0]}:{self.address[1]}") from None
+            if addr[1] != self.address[1]:
+                continue
+            try:
+                frame = unpack_frame(data)
+            except FrameError:
+                continue
+            if frame.k < k:
+                continue
+            if frame.flags & FLAG_LAST and frame.n_dac == 0:
+                return frame
+            if (len(frame.enc), len(frame.tach), len(frame.brake), frame.n_dac) != self._counts:
+                raise ClientError(
+                    f"the server's arm has {len(frame.enc)} joints, {frame.n_dac} motors and "
+                    f"{len(frame.brake)} brakes; this client's {self.arm.name} has "
+                    f"{self.arm.n}, {self.arm.r} and {self.wire.nb} (give the same --arm)"
+                )
+            if k == 0 and frame.brake and bool(frame.brake[0]) != bool(self.level[:1].any()):
+                raise ClientError(self._locked_mismatch(bool(frame.brake[0])))
+            return frame
+
+    def _locked_mismatch(self, engaged: bool) -> str:
+        if self.ctrl.elbow_locked_at_start:
+            return (f"controller {self.ctrl.name} starts with the brakes engaged: start "
+                    "twin serve with --locked-at-start")  # fmt: skip
+        return (
+            "twin serve starts with the brakes engaged (--locked-at-start): "
+            f"controller {self.ctrl.name} does not"
+        )
+
+    def _compute(self, frame: Any, k: int, t: float) -> list[int]:
+        """The observation of ``frame``, the controller's call, the D/A codes."""
+        fr, w = self.frame, self.wire
+        if frame.brake:
+            fr.brake[:, 0] = np.array(frame.brake, dtype=bool)
+        counts = np.array(frame.enc, dtype=float) + w.origin
+        codes = np.array(frame.tach, dtype=float)
+        readings(counts[:, None], codes[:, None], w.encoder_res[:, None], w.tach_res[:, None],
+                 w.tach_rows, fr.meas)  # fmt: skip
+        self.computer.filter(fr.meas)
+        self.references.at(t)
+        try:
+            u = self.step(k, t)
+        except ControllerFailed as err:
+            raise ClientError(f"{err} (sample {k})") from None
+        u = np.asarray(u, dtype=float).reshape(-1)
+        if not np.isfinite(u).all():
+            raise ClientError(
+                f"controller {self.ctrl.name} returned a non-finite torque (sample {k})"
+            )
+        fr.u_cmd[:, 0] = u
+        code = np.clip(dac_codes(u, w.torque_per_code), *CODE_RANGE)
+        return [int(c) for c in code]

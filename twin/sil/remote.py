@@ -1,0 +1,370 @@
+"""The twin's side of the wire: a controller in another process, seen as a twin controller.
+
+``twin serve`` runs the scenario exactly as ``twin run`` does (``twin.scenarios.runs``, the
+one engine and its one period order), with :class:`Remote` as the controller.  At each
+sample the engine hands :class:`Remote` the observation, which holds the rig computer's
+readings (``twin.rig.computer``: encoder counts times the resolution, tachometer codes
+times theirs); :class:`Remote` turns them back into the hardware's whole numbers (exact:
+they are integers times the resolution), sends the sensor frame, receives the command,
+and returns its D/A codes as torques (code x torque per code, which the D/A converts back
+into the same code, clipping and counting as in-process) and its brake bits as the brake
+command.  Lockstep waits for each command; real time paces the frames by the wall clock.
+
+See docs/sil.md for the protocol, the modes and what is measured.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import socket
+import time
+from typing import Any
+
+import numpy as np
+
+from twin.plant.arm import Arm
+from twin.plant.config import PlantConfig
+from twin.plant.mjcf import build_model, resolve
+from twin.rig.actuator import CommandPath
+from twin.rig.sensors import Sensors
+from twin.sil.protocol import (
+    FLAG_LAST,
+    FLAG_MISSED,
+    MAGIC_FRAME,
+    REASONS,
+    VERSION,
+    frame_struct,
+    is_hello,
+    parse_command,
+)
+
+#: Modes of ``twin serve``.
+MODES = ("lockstep", "realtime")
+#: s; the twin's own share of a real-time period: a command must arrive this long before
+#: the next frame is due, so the twin can step the period and send that frame on time.
+RESERVE_S = 100e-6
+#: s; in real time the server sleeps until this long before a frame is due, then spins.
+SPIN_S = 300e-6
+#: µs; the width of a histogram bin (cyclictest's is 1 µs; 10 µs keeps the JSON short).
+BIN_US = 10
+#: Histogram bins (0 ... BIN_US * BINS µs; later values are counted as overflow).
+BINS = 200
+#: Bytes; larger than any datagram of the protocol (a longer one is cut and rejected).
+MAX_DATAGRAM = 2048
+
+
+class Silent(Exception):  # noqa: N818 - the controller's state, raised to end the run
+    """The controller sent no valid command for the timeout (its one line is ``str``)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Wire:
+    """What turns the computer's readings into the hardware's numbers, and codes back.
+
+    Attributes:
+        encoder_res: (n,) [rad per count].
+        origin: (n,) the counts at the start angle (a frame's counts are relative to it).
+        tach_rows: Joints with a tachometer (their rates are A/D codes on the wire).
+        tach_res: (nt,) [rad/s per code].
+        torque_per_code: (r,) [N m per D/A code].
+        nb: Brakes.
+        rate: Sample rate [Hz].
+    """
+
+    encoder_res: np.ndarray
+    origin: np.ndarray
+    tach_rows: np.ndarray
+    tach_res: np.ndarray
+    torque_per_code: np.ndarray
+    nb: int
+    rate: float
+
+
+def wire_for(config: PlantConfig, arm: Arm, start: np.ndarray) -> Wire:
+    """The wire of one run: its rig's sensors and D/A (the same objects the rig builds).
+
+    Args:
+        config: The run's plant config.
+        arm: The arm.
+        start: (n,) the start angles [rad].
+    """
+    sensors = Sensors([config], [np.random.default_rng(0)], arm=arm)
+    res = sensors.encoder_res[:, 0]
+    model = build_model(config, arm=arm)
+    top = np.array(resolve(model, arm).torque_maxes)[:, None]
+    bits = [[config.of("dac_bits", arm.joints[i])] for i in arm.motor_index]
+    dac = CommandPath([config], top, bits=bits)
+    return Wire(
+        encoder_res=res,
+        origin=np.floor(np.asarray(start, dtype=float) / res),
+        tach_rows=sensors.tach_rows,
+        tach_res=sensors.tach_res[:, 0],
+        torque_per_code=dac.torque_per_code[:, 0],
+        nb=len(arm.brake_index),
+        rate=config.sample_rate_hz,
+    )
+
+
+def over_sil(config: PlantConfig) -> str | None:
+    """Why a plant cannot run over the wire (None: it can).
+
+    The wire carries counts, A/D codes and D/A codes: ideal sensors or an ideal D/A have
+    none, and the rate-estimate noise acts inside the rig's computer, which is remote.
+    """
+    if not config.use_sensors:
+        return "ideal sensors (use_sensors = false) have no counts to send"
+    if not config.use_dac:
+        return "an ideal D/A (use_dac = false) has no codes to receive"
+    if getattr(config, "rate_noise_std", 0.0):
+        return "rate_noise_std acts on the computer's rate estimate, which is the client's"
+    return None
+
+
+class Link:
+    """The server's UDP socket and the one controller it serves.
+
+    Args:
+        sock: A bound UDP socket.
+        mode: ``lockstep`` or ``realtime``.
+        timeout: s; silence that ends the run.
+        connect_timeout: s; how long to wait for the hello.
+    """
+
+    def __init__(self, sock: socket.socket, mode: str, timeout: float, connect_timeout: float):
+        self.sock, self.mode = sock, mode
+        self.timeout, self.connect_timeout = timeout, connect_timeout
+        self.peer: Any = None
+        self.rejected = dict.fromkeys((*REASONS, "address"), 0)
+
+    def receive(self, until: float) -> tuple[bytes, Any] | None:
+        """One datagram before ``until`` (perf_counter [s]), or None when none came."""
+        left = until - time.perf_counter()
+        if left <= 0:
+            self.sock.settimeout(0.0)
+        else:
+            self.sock.settimeout(left)
+        try:
+            return self.sock.recvfrom(MAX_DATAGRAM)
+        except (TimeoutError, BlockingIOError, InterruptedError):
+            return None
+        except ConnectionError:  # an ICMP error of an earlier send: the peer went away
+            return None
+
+    def wait_hello(self) -> None:
+        """Waits for a hello; its sender is the controller from then on.
+
+        Raises:
+            Silent: No hello within the connect timeout.
+        """
+        until = time.perf_counter() + self.connect_timeout
+        while True:
+            got = self.receive(until)
+            if got is None:
+                if time.perf_counter() >= until:
+                    raise Silent(f"no controller said hello within {self.connect_timeout:g} s")
+                continue
+            data, addr = got
+            if is_hello(data):
+                self.peer = addr
+                return
+            self.rejected["counts" if data[:4] == b"TWC1" else "magic"] += 1
+
+    def send(self, data: bytes) -> None:
+        """Sends to the controller (a vanished peer is the receive side's to notice)."""
+        try:
+            self.sock.sendto(data, self.peer)
+        except OSError:
+            pass
+
+
+class Remote:
+    """A controller across the wire, as a controller of the twin (B = 1).
+
+    Args:
+        link: The socket and the controller's address.
+        wire: The conversions of the run.
+        n: Samples of the run (the last frame carries :data:`FLAG_LAST`).
+        locked: The run starts with the brakes engaged (``--locked-at-start``).
+    """
+
+    telemetry_names = ("sil_latency_us", "sil_missed")
+
+    def __init__(self, link: Link, wire: Wire, n: int, locked: bool = False) -> None:
+        self.link, self.wire, self.n = link, wire, n
+        self.elbow_locked_at_start = locked
+        self.telemetry: dict[str, float] = {"sil_latency_us": 0.0, "sil_missed": 0.0}
+        if wire.nb:  # the engine asks for the brake command first: the exchange is there
+            self.brake_command = self._brake_command
+        n_enc, nt = len(wire.encoder_res), len(wire.tach_rows)
+        self._frame = frame_struct(n_enc, nt, wire.nb)
+        self._counts = (n_enc, nt, wire.nb, len(wire.torque_per_code))
+        self.reset()
+
+    def reset(self) -> None:
+        """Before the run: sample 0 next, no command yet (torque 0, the start brakes)."""
+        self.k, self.flags = 0, 0
+        r, nb = len(self.wire.torque_per_code), self.wire.nb
+        self._u = np.zeros(r)
+        self._level = np.full(nb, self.elbow_locked_at_start, dtype=bool)
+        self.latency_us: list[float] = []
+        self.pacing_us: list[float] = []
+        self.misses = 0
+        self.ended = False
+        self._t0: float | None = None
+        self._last_heard = time.perf_counter()
+
+    # -- what the engine calls ---------------------------------------------------
+
+    def _brake_command(self, obs: Any) -> np.ndarray:
+        """Sample k's exchange (the engine asks for the brake first); the brake bits."""
+        self._exchange(obs)
+        return self._level[None, :] if self.wire.nb > 1 else self._level[:1].copy()
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        """The torque of sample k's command [N m], (1,) or (1, r)."""
+        if not self.wire.nb:
+            self._exchange(obs)
+        u = self._u * self.wire.torque_per_code
+        return u[None, :] if len(u) > 1 else u
+
+    # -- the exchange ------------------------------------------------------------
+
+    def _exchange(self, obs: Any) -> None:
+        w, k = self.wire, self.k
+        if k == 0:
+            self.link.wait_hello()
+            self._t0 = time.perf_counter() + 1e-3  # frame 0 leaves 1 ms after the hello
+            self._last_heard = time.perf_counter()
+        enc = np.rint(obs.theta[0] / w.encoder_res) - w.origin
+        tach = np.rint(obs.thetad[0, w.tach_rows] / w.tach_res)
+        brakes = obs.brakes[0].astype(np.uint8)
+        flags = self.flags | (FLAG_LAST if k == self.n - 1 else 0)
+        data = self._frame.pack(MAGIC_FRAME, VERSION, flags, k, k / w.rate, *self._counts,
+                                *enc.astype(np.int64).tolist(), *tach.astype(np.int64).tolist(),
+                                *brakes.tolist())  # fmt: skip
+        if self.link.mode == "realtime":
+            self._realtime(data)
+        else:
+            self._lockstep(data)
+        self.k += 1
+
+    def _lockstep(self, data: bytes) -> None:
+        sent = time.perf_counter()
+        self.link.send(data)
+        command = self._await(sent + self.link.timeout)
+        if command is None:
+            raise Silent(self._silent())
+        self._take(command, sent)
+
+    def _realtime(self, data: bytes) -> None:
+        rate, k = self.wire.rate, self.k
+        due = self._t0 + k / rate  # type: ignore[operator]
+        _wait_until(due)
+        sent = time.perf_counter()
+        self.link.send(data)
+        self.pacing_us.append((sent - due) * 1e6)
+        command = self._await(self._t0 + (k + 1) / rate - RESERVE_S)  # type: ignore[operator]
+        if command is not None:
+            self._take(command, sent)
+            self.flags = 0
+            return
+        self.misses += 1  # the D/A and the brake hold the previous command
+        self.flags = FLAG_MISSED
+        self.telemetry["sil_missed"] = 1.0
+        self.telemetry["sil_latency_us"] = 0.0
+        if time.perf_counter() - self._last_heard > self.link.timeout:
+            raise Silent(self._silent())
+
+    def _await(self, until: float) -> Any:
+        """The command answering sample k, or None at ``until``; the rest rejected, counted."""
+        link, w = self.link, self.wire
+        while True:
+            got = link.receive(until)
+            if got is None:
+                if time.perf_counter() >= until:
+                    return None
+                continue
+            data, addr = got
+            if addr != link.peer:
+                link.rejected["address"] += 1
+                continue
+            parsed = parse_command(data, self.k, len(w.torque_per_code), w.nb)
+            if isinstance(parsed, str):
+                link.rejected[parsed] += 1
+                continue
+            return parsed
+
+    def _take(self, command: Any, sent: float) -> None:
+        now = time.perf_counter()
+        self._last_heard = now
+        latency = (now - sent) * 1e6
+        self.latency_us.append(latency)
+        self.telemetry["sil_latency_us"] = latency
+        self.telemetry["sil_missed"] = 0.0
+        self._u = np.array(command.dac, dtype=float)
+        if command.brake:
+            self._level = np.array(command.brake, dtype=bool)
+
+    def _silent(self) -> str:
+        return f"controller silent for {float(self.link.timeout)} s at sample {self.k}"
+
+    def close(self) -> None:
+        """After the run: a run that ended early tells the controller with a last frame."""
+        if self.ended or self.link.peer is None:
+            return
+        self.ended = True
+        if self.k < self.n:  # the run stopped early: a last frame that wants no command
+            w = self.wire
+            zeros = [0] * (len(w.encoder_res) + len(w.tach_rows) + w.nb)
+            counts = (*self._counts[:3], 0)  # n_dac = 0
+            data = self._frame.pack(MAGIC_FRAME, VERSION, FLAG_LAST | self.flags, self.k,
+                                    self.k / w.rate, *counts, *zeros)  # fmt: skip
+            self.link.send(data)
+
+    def stats(self) -> dict[str, Any]:
+        """The exchange's figures for the JSON (see docs/sil.md)."""
+        out: dict[str, Any] = {
+            "mode": self.link.mode,
+            "samples": self.k,
+            "misses": self.misses,
+            "rejected": dict(self.link.rejected),
+            "latency_us": summary(self.latency_us),
+        }
+        if self.link.mode == "realtime":
+            out["pacing_us"] = summary(self.pacing_us)
+            out["histogram"] = {
+                "bin_us": BIN_US,
+                "latency": histogram(self.latency_us),
+                "pacing": histogram(np.abs(self.pacing_us)),
+            }
+        return out
+
+
+def _wait_until(due: float) -> None:
+    """Sleeps until shortly before ``due`` (perf_counter [s]), then spins to it."""
+    left = due - time.perf_counter() - SPIN_S
+    if left > 0:
+        time.sleep(left)
+    while time.perf_counter() < due:
+        pass
+
+
+def summary(values: Any) -> dict[str, float]:
+    """p50, p99 and max of µs values (0 for none), rounded to 0.1 µs."""
+    x = np.asarray(values, dtype=float)
+    if not x.size:
+        return {"p50": 0.0, "p99": 0.0, "max": 0.0}
+    p50, p99 = np.percentile(x, [50, 99])
+    return {
+        "p50": round(float(p50), 1),
+        "p99": round(float(p99), 1),
+        "max": round(float(x.max()), 1),
+    }
+
+
+def histogram(values: Any) -> dict[str, Any]:
+    """Counts per :data:`BIN_US` bin from 0 (cyclictest's layout), and the overflow."""
+    x = np.asarray(values, dtype=float)
+    idx = np.floor(x / BIN_US).astype(np.int64) if x.size else np.zeros(0, np.int64)
+    counts = np.bincount(np.clip(idx, 0, BINS), minlength=BINS + 1)
+    return {"counts": counts[:BINS].tolist(), "overflow": int(counts[BINS])}
