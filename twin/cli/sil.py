@@ -78,7 +78,7 @@ def serve_command(args: argparse.Namespace) -> int:
     if not _loopback(args.listen[0]):
         print(f"twin serve: warning: {host} is reachable from other machines", file=sys.stderr)
     n = round(span * a.runs[0].config.sample_rate_hz)
-    link = Link(sock, args.mode, args.timeout, args.connect_timeout)
+    link = Link(sock, args.mode, args.timeout, args.connect_timeout, args.spin_us * 1e-6)
     remote = Remote(
         link, wire_for(a.runs[0].config, arm, a.states[0, : arm.n]), n, locked=args.locked_at_start
     )
@@ -178,7 +178,7 @@ def sil_client_command(args: argparse.Namespace) -> int:
         values = values_for(spec, scenario, run_values(args))
         a = assemble(scenario, spec, [values], [0], duration=span, arm=arm)
         n = round(span * a.runs[0].config.sample_rate_hz)
-        client = Client(args.address, scenario, a, n, timeout=args.timeout)
+        client = Client(args.address, scenario, a, n, args.timeout, args.spin_us * 1e-6)
     except (ValueError, ControllerError) as err:
         return fail_usage("sil-client", str(err))
     try:
@@ -242,6 +242,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="the brakes start engaged (a controller declaring elbow_locked_at_start, e.g. pd)",
     )
+    _spin_option(serve)
     serve.add_argument("--json", type=args_t.json_out, help="metrics and SIL figures as JSON")
     serve.add_argument("--npz", type=args_t.npz_out, help="the full log as .npz")
     serve.add_argument("--rrd", type=args_t.rrd_out, help="a Rerun recording (.rrd)")
@@ -281,11 +282,31 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="silence of the twin that ends the client (default 1 s)",
     )
+    _spin_option(client)
     client.add_argument(
         "--npz",
         type=args_t.npz_out,
         help="the computer's channels (readings, references, u_cmd, telemetry)",
     )
+
+
+def _spin_option(parser: argparse.ArgumentParser) -> None:
+    from twin.sil.remote import SPIN_S_DEFAULT
+
+    parser.add_argument(
+        "--spin-us",
+        type=_micros,
+        default=round(SPIN_S_DEFAULT * 1e6),
+        metavar="US",
+        help="poll the socket this long before blocking (default %(default)s us: no "
+        "wake-up delay, a busy core while waiting; 0 on a loaded machine)",
+    )
+
+
+def _micros(text: str) -> int:
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"expected a whole number of microseconds, got {text!r}")
+    return int(text)
 
 
 def _set_option(parser: argparse.ArgumentParser, what: str) -> None:

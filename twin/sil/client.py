@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import socket
+import time
 from typing import Any
 
 import numpy as np
@@ -39,7 +40,7 @@ from twin.sil.protocol import (
     pack_hello,
     unpack_frame,
 )
-from twin.sil.remote import MAX_DATAGRAM, wire_for
+from twin.sil.remote import SPIN_S_DEFAULT, receive, wire_for
 from twin.sim.contract import bind, read_only
 from twin.sim.control import ControllerFailed, ControlStep
 from twin.sim.engine import _observation
@@ -77,6 +78,7 @@ class Client:
         assembly: The run, assembled for this side (B = 1: the controller, goal, states).
         n: The run's samples (the serve's duration times the rate): the log's length.
         timeout: s; silence of the server that ends the client.
+        spin: s; how long a receive polls before it blocks (``twin.sil.remote``).
     """
 
     def __init__(
@@ -86,9 +88,10 @@ class Client:
         assembly: Assembly,
         n: int,
         timeout: float = 1.0,
+        spin: float = SPIN_S_DEFAULT,
     ) -> None:
         arm, run = assembly.arm, assembly.runs[0]
-        self.address, self.timeout, self.arm = address, timeout, arm
+        self.address, self.timeout, self.arm, self.spin = address, timeout, arm, spin
         layout = layout_of(arm)
         self.frame = frame = Frame(1, layout)
         self.wire = wire_for(run.config, arm, assembly.states[0, : arm.n])
@@ -128,7 +131,7 @@ class Client:
         """
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            sock.settimeout(self.timeout)
+            sock.setblocking(False)
             sock.sendto(pack_hello(), self.address)
             return self._loop(sock)
         finally:
@@ -162,13 +165,15 @@ class Client:
 
     def _receive(self, sock: socket.socket, k: int) -> Any:
         """The frame of sample ``k`` (older or foreign datagrams are skipped)."""
+        until = time.perf_counter() + self.timeout
         while True:
-            try:
-                data, addr = sock.recvfrom(MAX_DATAGRAM)
-            except TimeoutError:
-                raise ClientError(f"server silent for {self.timeout:g} s at sample {k}") from None
-            except ConnectionError:
-                raise ClientError(f"no server at {self.address[0]}:{self.address[1]}") from None
+            got = receive(sock, until, self.spin)
+            if got is None:
+                if time.perf_counter() < until:  # an ICMP error: nothing listens there
+                    host, port = self.address
+                    raise ClientError(f"no twin serve at {host}:{port}")
+                raise ClientError(f"server silent for {float(self.timeout)} s at sample {k}")
+            data, addr = got
             if addr[1] != self.address[1]:
                 continue
             try:

@@ -16,6 +16,7 @@ See docs/sil.md for the protocol, the modes and what is measured.
 from __future__ import annotations
 
 import dataclasses
+import select
 import socket
 import time
 from typing import Any
@@ -51,6 +52,41 @@ BIN_US = 10
 BINS = 200
 #: Bytes; larger than any datagram of the protocol (a longer one is cut and rejected).
 MAX_DATAGRAM = 2048
+#: s; a receiver polls its socket this long before it blocks (``--spin-us``): the other
+#: side's answer then costs no scheduler wake-up (20-100 µs on a 2-core machine), at the
+#: price of a busy core while it waits.  0 on a loaded machine (docs/sil.md).
+SPIN_S_DEFAULT = 1e-3
+
+
+def receive(sock: socket.socket, until: float, spin: float) -> tuple[bytes, Any] | None:
+    """One datagram from a non-blocking ``sock`` before ``until`` (perf_counter [s]).
+
+    Polls for ``spin`` seconds, then waits in ``select``.  None when nothing came in time
+    (or the socket reported an earlier send's ICMP error: the peer is gone).
+    """
+    now = time.perf_counter()
+    polls = min(until, now + spin)
+    while True:
+        try:
+            return sock.recvfrom(MAX_DATAGRAM)
+        except (BlockingIOError, InterruptedError):
+            pass
+        except ConnectionError:
+            return None
+        now = time.perf_counter()
+        if now >= polls:
+            break
+    while now < until:
+        ready, _, _ = select.select([sock], [], [], until - now)
+        if ready:
+            try:
+                return sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                pass
+            except ConnectionError:
+                return None
+        now = time.perf_counter()
+    return None
 
 
 class Silent(Exception):  # noqa: N818 - the controller's state, raised to end the run
@@ -115,8 +151,11 @@ def over_sil(config: PlantConfig) -> str | None:
         return "ideal sensors (use_sensors = false) have no counts to send"
     if not config.use_dac:
         return "an ideal D/A (use_dac = false) has no codes to receive"
-    if getattr(config, "rate_noise_std", 0.0):
-        return "rate_noise_std acts on the computer's rate estimate, which is the client's"
+    if config.elbow_rate_noise_std:
+        return (
+            "elbow_rate_noise_std acts on the computer's rate estimate, which is the "
+            "client's: leave it 0"
+        )
     return None
 
 
@@ -128,27 +167,26 @@ class Link:
         mode: ``lockstep`` or ``realtime``.
         timeout: s; silence that ends the run.
         connect_timeout: s; how long to wait for the hello.
+        spin: s; how long a receive polls before it blocks (:data:`SPIN_S_DEFAULT`).
     """
 
-    def __init__(self, sock: socket.socket, mode: str, timeout: float, connect_timeout: float):
-        self.sock, self.mode = sock, mode
+    def __init__(
+        self,
+        sock: socket.socket,
+        mode: str,
+        timeout: float,
+        connect_timeout: float,
+        spin: float = SPIN_S_DEFAULT,
+    ) -> None:
+        self.sock, self.mode, self.spin = sock, mode, spin
+        sock.setblocking(False)
         self.timeout, self.connect_timeout = timeout, connect_timeout
         self.peer: Any = None
         self.rejected = dict.fromkeys((*REASONS, "address"), 0)
 
     def receive(self, until: float) -> tuple[bytes, Any] | None:
         """One datagram before ``until`` (perf_counter [s]), or None when none came."""
-        left = until - time.perf_counter()
-        if left <= 0:
-            self.sock.settimeout(0.0)
-        else:
-            self.sock.settimeout(left)
-        try:
-            return self.sock.recvfrom(MAX_DATAGRAM)
-        except (TimeoutError, BlockingIOError, InterruptedError):
-            return None
-        except ConnectionError:  # an ICMP error of an earlier send: the peer went away
-            return None
+        return receive(self.sock, until, self.spin)
 
     def wait_hello(self) -> None:
         """Waits for a hello; its sender is the controller from then on.
@@ -202,7 +240,7 @@ class Remote:
 
     def reset(self) -> None:
         """Before the run: sample 0 next, no command yet (torque 0, the start brakes)."""
-        self.k, self.flags = 0, 0
+        self.k, self.flags, self.sent = 0, 0, 0  # sent: the frames of samples sent
         r, nb = len(self.wire.torque_per_code), self.wire.nb
         self._u = np.zeros(r)
         self._level = np.full(nb, self.elbow_locked_at_start, dtype=bool)
@@ -251,6 +289,7 @@ class Remote:
     def _lockstep(self, data: bytes) -> None:
         sent = time.perf_counter()
         self.link.send(data)
+        self.sent += 1
         command = self._await(sent + self.link.timeout)
         if command is None:
             raise Silent(self._silent())
@@ -262,6 +301,7 @@ class Remote:
         _wait_until(due)
         sent = time.perf_counter()
         self.link.send(data)
+        self.sent += 1
         self.pacing_us.append((sent - due) * 1e6)
         command = self._await(self._t0 + (k + 1) / rate - RESERVE_S)  # type: ignore[operator]
         if command is not None:
@@ -325,7 +365,7 @@ class Remote:
         """The exchange's figures for the JSON (see docs/sil.md)."""
         out: dict[str, Any] = {
             "mode": self.link.mode,
-            "samples": self.k,
+            "samples": self.sent,
             "misses": self.misses,
             "rejected": dict(self.link.rejected),
             "latency_us": summary(self.latency_us),
