@@ -55,7 +55,7 @@ MAX_DATAGRAM = 2048
 #: s; a receiver polls its socket this long before it blocks (``--spin-us``): the other
 #: side's answer then costs no scheduler wake-up (20-100 µs on a 2-core machine), at the
 #: price of a busy core while it waits.  0 on a loaded machine (docs/sil.md).
-SPIN_S_DEFAULT = 1e-3
+SPIN_S_DEFAULT = 300e-6
 
 
 def receive(sock: socket.socket, until: float, spin: float) -> tuple[bytes, Any] | None:

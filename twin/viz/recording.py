@@ -47,6 +47,7 @@ from twin.viz.streams import (
     log_events,
     log_joint_motion,
     log_phase_portrait,
+    log_sil,
     log_sliding,
     log_torque,
     palettes,
@@ -301,9 +302,25 @@ def _brake_tab(streams: Mapping[str, RunStreams]) -> rrb.Container:
     )
 
 
+def _sil_tab(streams: Mapping[str, RunStreams]) -> rrb.Container | None:
+    """A remote controller's round trip per sample and its missed samples (None: none)."""
+    latency = _each(streams, "sil/latency")
+    if not latency:
+        return None
+    return rrb.Vertical(
+        _plot(streams, "round trip frame -> command [us]", latency),
+        _plot(
+            streams, "missed sample (1 = D/A held)", _each(streams, "sil/missed"), fixed=(-0.1, 1.1)
+        ),
+        row_shares=[3, 1],
+        name="SIL timing",
+    )
+
+
 def blueprint(streams: Mapping[str, RunStreams]) -> rrb.Blueprint:
     """The default layout of a recording: tabs, the first one active, side panels collapsed."""
     tabs = [_first_tab(streams), _sensor_tab(streams), _sliding_tab(streams), _brake_tab(streams)]
+    tabs.append(_sil_tab(streams))
     return rrb.Blueprint(
         rrb.Tabs(*[t for t in tabs if t is not None], active_tab=0),
         rrb.BlueprintPanel(state="collapsed"),
@@ -373,6 +390,7 @@ def write_recording(
         series |= log_torque(rec, name, log, palette)
         series |= log_sliding(rec, name, log, phi, palette)
         series |= log_brake(rec, name, log, palette)
+        series |= log_sil(rec, name, log, palette)
         frame = log_phase_portrait(rec, name, log, lam, phi, palette)
         box = log_arm(rec, name, log, params, payload_mass, palette)
         log_events(rec, name, events)

@@ -12,12 +12,14 @@ of the recording (a controller; the payload scenario adds ``C_nominal``)::
     /C/torque/{command, applied} shoulder torque [N m]
     /C/sliding/{s, phi_plus, phi_minus}  sliding variable and the layer +-Phi [rad/s]
     /C/brake/{engaged, slipping, torque}  brake state and slip (0/1), its torque [N m]
+    /C/sil/{latency, missed}     ``twin serve``: each sample's round trip [us], missed (0/1)
     /C/phase/{trajectory, path, target, layer, axes, labels}   phase portrait (2D)
     /C/arm/...                   the arm in 3D: links, brake mass, payload, end-effector trail
     /C/events                    brake engage/release/slip/hold, stop hits, saturation, faults
 
 ``q_ref`` only with an elbow reference, ``z_ref`` only when the controller logs one (the
-position task), ``sliding/*`` only when the controller logs ``s``.  Every angle in an event
+position task), ``sliding/*`` only when the controller logs ``s``, ``sil/*`` only for a
+controller across the wire (``twin.sil.remote``).  Every angle in an event
 text is in degrees (the events of the run itself keep the engine's radians).
 
 Colours: each series kind has its slot in a :class:`Palette` (``main``: true values,
@@ -152,6 +154,8 @@ SERIES: dict[str, Series] = {
     "brake/engaged": Series("engaged", "main"),
     "brake/slipping": Series("slipping", "second", 0.8),
     "brake/torque": Series("brake torque", "main"),
+    "sil/latency": Series("round trip", "main"),
+    "sil/missed": Series("missed", "second", 0.8),
 }
 
 
@@ -255,6 +259,16 @@ def log_sliding(
     band = log.phi if "phi" in log.arrays else np.full(log.length, phi)  # the run's own Phi
     _series(rec, prefix, "sliding/phi_plus", log.t, band, palette, out)
     _series(rec, prefix, "sliding/phi_minus", log.t, -band, palette, out)
+    return out
+
+
+def log_sil(rec: rr.RecordingStream, prefix: str, log: Any, palette: Palette) -> dict:
+    """A remote controller's round trip per sample [us] and its missed samples (0/1)."""
+    out: dict[str, np.ndarray] = {}
+    if "sil_latency_us" not in log.arrays:
+        return out
+    _series(rec, prefix, "sil/latency", log.t, log.sil_latency_us, palette, out)
+    _series(rec, prefix, "sil/missed", log.t, log.sil_missed, palette, out)
     return out
 
 
