@@ -308,6 +308,8 @@ def test_success_is_the_scorecards_rule():
         ({"reward_weights": (1.0, 2.0)}, "reward_weights must be 3 finite numbers"),
         ({"faults": ["motorloss@1"]}, "unknown fault 'motorloss'"),
         ({"render_mode": "human"}, "render_mode: the twin's environments do not render"),
+        ({"action": "volts"}, "action must be one of torque, normalized, dac"),
+        ({"action": "dac", "randomize": {"converter_bits": [10, 12]}}, "randomize no conv"),
     ],
 )
 def test_bad_options_are_one_line(kwargs, message):
@@ -366,3 +368,20 @@ def test_brake_slips_in_a_vector_env_after_a_partial_reset_equal_the_single_env(
         else:
             mine = [single.step(a)[0] for a in actions[steps:, i]]
         np.testing.assert_array_equal(got[start:, i], np.array(mine))
+
+
+def test_dac_and_normalized_actions_are_the_torque_action_in_other_units():
+    """A D/A-code action k is the torque action k x torque per code, bit for bit, and the
+    D/A converts it back to code k; a normalized action x is x times the rating."""
+    steps = 400
+    codes = np.rint(40.0 * np.sin(np.arange(steps) / 30.0))  # whole codes, +-40 (4.5 N m)
+    dac, torque = TwinEnv("tracking", action="dac"), TwinEnv("tracking")
+    lsb = dac.twins.torque_per_code[0]
+    assert (dac.action_space.low[0], dac.action_space.high[0]) == (-2048.0, 2047.0)
+    assert lsb == 229.5851712 / 2048  # models/paper.toml's rated torque over 2^11 codes
+    a, _, _ = drive(dac, lambda t: codes[round(t * RATE)] + 0.3, steps)  # rounded to codes
+    b, _, _ = drive(torque, lambda t: codes[round(t * RATE)] * lsb, steps)
+    assert a.tobytes() == b.tobytes()
+    norm = TwinEnv("tracking", action="normalized")  # x rating, then the D/A's code again
+    c, _, _ = drive(norm, lambda t: codes[round(t * RATE)] * lsb / 229.5851712, steps)
+    assert c.tobytes() == b.tobytes()

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -315,3 +316,20 @@ def test_client_of_another_arm_is_one_line(tmp_path):
     serve.finish()
     assert done.returncode == 1
     assert done.stderr.startswith("twin sil-client: the server's arm has 3 joints"), done.stderr
+
+
+@pytest.mark.skipif(shutil.which("unshare") is None or shutil.which("ip") is None,
+                    reason="no unshare/ip: no network namespace to listen outward in")  # fmt: skip
+def test_an_outward_address_only_when_given_with_one_warning(tmp_path):
+    """Inside a network namespace of its own (loopback only), so nothing outside can reach it."""
+    script = (f"ip link set lo up && exec {sys.executable} -m twin serve tracking "
+              "--listen 0.0.0.0:0 --connect-timeout 0.2")  # fmt: skip
+    done = subprocess.run(["unshare", "-n", "sh", "-c", script], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=TIMEOUT_S)  # fmt: skip
+    if done.returncode != 1 and "unshare" in done.stderr:
+        pytest.skip(f"no network namespace here: {done.stderr.strip()}")
+    assert done.stdout.startswith("listening on 0.0.0.0:"), done.stdout + done.stderr
+    assert done.stderr.splitlines() == [
+        "twin serve: warning: 0.0.0.0 is reachable from other machines",
+        "twin serve: no controller said hello within 0.2 s",
+    ]

@@ -10,7 +10,7 @@ they become a controller of the twin's contract (docs/controllers.md), so ``twin
 
 The policy is the environment's: ``a = W (s - mu) / sd + b`` on the observation s = (z, q,
 zd, qd, brake, q_d, q_d', q_d'') of ``twin/Tracking-v0``, the torque ``a`` x the motor's
-rating (229.585 N m, the environment's ``normalize_action``).  numpy only.
+rating (229.585 N m, the environment's ``action="normalized"``).  numpy only.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ import gymnasium
 
 import twin.gym  # noqa: F401  (registers the ids)
 
-KWARGS = {"duration": 2.0, "normalize_action": True}
+KWARGS = {"duration": 2.0, "action": "normalized"}
 
 
 def main() -> None:

@@ -9,7 +9,7 @@ iteration.  The best ``--elite`` refit the Gaussian (mean, and standard deviatio
 decaying extra noise).  Observations are normalised by their running mean and standard
 deviation, frozen after ``--normalize`` iterations.  The policy is
 ``a = W (s - mu) / sd + b``, the torque ``a`` x the motor's rating (the environment's
-``normalize_action``).
+``action="normalized"``).
 
     python examples/learn/train.py --out examples/learn/randomized.npz --randomize
     python examples/learn/train.py --out examples/learn/nominal.npz
@@ -83,7 +83,7 @@ def rollouts(env: TwinVectorEnv, thetas: np.ndarray, mu: np.ndarray, sd: np.ndar
 
 def train(args: argparse.Namespace) -> dict:
     """CEM iterations; returns the weights, the normaliser and the curve."""
-    env = TwinVectorEnv(args.envs, "tracking", duration=args.duration, normalize_action=True,
+    env = TwinVectorEnv(args.envs, "tracking", duration=args.duration, action="normalized",
                         randomize=RANDOMIZE if args.randomize else None,
                         autoreset_mode="disabled")  # fmt: skip
     size = env.single_observation_space.shape[0] + 1  # weights and the bias

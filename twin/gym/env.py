@@ -11,9 +11,10 @@ N = 1, the code the vector environment (``twin.gym.vector``) runs for every N.
   goal (``observe_goal``): the reference (q_d [rad], q_d' [rad/s], q_d'' [rad/s^2]) of
   ``tracking``, ``step``, ``paper-sim`` (another arm: those of each joint of q = [q_act;
   q_pas] in turn); the targets (q*, z*) [rad] of ``position`` (another arm: every joint's).
-* Action: the r motor torques [N m] (``normalize_action``: in [-1, 1] x the motor's
-  rating at the joint, +-229.585 N m), then in ``position`` one brake command per brake
-  in [0, 1] (>= 0.5 engages, after the brake's latency).
+* Action: the r motor torques [N m] (``action="normalized"``: in [-1, 1] x the motor's
+  rating at the joint, +-229.585 N m; ``action="dac"``: the D/A codes the rig's computer
+  writes, -2048 ... 2047, rounded to whole codes), then in ``position`` one brake command
+  per brake in [0, 1] (>= 0.5 engages, after the brake's latency).
 * Reward per step, at the sample after it: ``-(w_e e^2 + w_u (u / rating)^2) - w_s hits``,
   e the true elbow error to the reference [deg] (``position``: to both targets, summed
   squares), u the applied torque, hits the new stop hits; ``reward_weights`` (w_e, w_u,
@@ -46,9 +47,14 @@ def spaces_of(twins: Twins) -> tuple[spaces.Box, spaces.Box]:
     """The (observation, action) spaces of one environment."""
     opts = twins.opts
     obs = spaces.Box(-np.inf, np.inf, (twins.obs_size,), np.float64)
-    top = np.ones(opts.arm.r) if opts.normalize_action else twins.torque_max
-    low = np.concatenate([-top, np.zeros(twins.brakes)])
-    high = np.concatenate([top, np.ones(twins.brakes)])
+    if opts.action == "dac":  # the D/A's codes, -2^(bits-1) ... 2^(bits-1) - 1
+        half = 2.0 ** (twins.dac_bits - 1)
+        lo, hi = -half, half - 1
+    else:
+        hi = np.ones(opts.arm.r) if opts.action == "normalized" else twins.torque_max
+        lo = -hi
+    low = np.concatenate([lo, np.zeros(twins.brakes)])
+    high = np.concatenate([hi, np.ones(twins.brakes)])
     return obs, spaces.Box(low, high, dtype=np.float64)
 
 
@@ -73,7 +79,8 @@ class TwinEnv(gymnasium.Env):
         faults: Scheduled faults of every episode (``"motor_loss@2.0"``, ...).
         duration: Episode length [s] (default: the scenario's).
         observe_goal: End the observation with the reference or the targets.
-        normalize_action: Torques in [-1, 1] x the rating instead of N m.
+        action: ``torque`` [N m] (default), ``normalized`` ([-1, 1] x the rating) or
+            ``dac`` (D/A codes).
         reward_weights: (per deg^2 of error, per (u / rating)^2, per stop hit).
         render_mode: None (the environment does not render).
 

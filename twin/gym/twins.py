@@ -23,6 +23,7 @@ from twin.gym.core import Cohort, Episode, RigBatch
 from twin.plant.arm import Arm, load_arm, paper_arm, two_link
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import resolve
+from twin.rig.actuator import torque_per_code
 from twin.rig.faults import Fault, as_faults
 from twin.rig.timing import TIME_EPS
 from twin.scenarios.parameters import INTEGER, SEED_MAX, TEXT, check, setup
@@ -39,6 +40,10 @@ from twin.sim.simulate import check_duration
 TASKS = {"tracking": "tracking", "step": "step", "position": "position", "paper-sim": "paper-sim"}
 #: Default reward weights: per (deg)^2 of error, per (torque / rating)^2, per stop hit.
 REWARD_WEIGHTS = (0.01, 0.001, 10.0)
+#: An action's motor entries: ``torque`` [N m] at the joint, ``normalized`` in [-1, 1] x
+#: the motor's rating, ``dac`` the D/A code the rig's computer writes (rounded to the
+#: nearest whole code; the D/A clips it to its range, as on the rig).
+ACTIONS = ("torque", "normalized", "dac")
 
 Range = tuple[float, float] | Sequence[Any]
 
@@ -58,7 +63,7 @@ class Options:
         steps: Episode length in control periods.
         initial_state: (2n,) initial angles then rates, where no value overrides them.
         observe_goal: Whether the observation ends with the goal.
-        normalize_action: Torque actions in [-1, 1] (x the rating) instead of N m.
+        action: What an action's motor entries are (:data:`ACTIONS`).
         reward_weights: (error per deg^2, torque per (u / rating)^2, per stop hit).
     """
 
@@ -72,7 +77,7 @@ class Options:
     steps: int
     initial_state: tuple[float, ...]
     observe_goal: bool = True
-    normalize_action: bool = False
+    action: str = "torque"
     reward_weights: tuple[float, float, float] = REWARD_WEIGHTS
 
 
@@ -86,7 +91,7 @@ def options(
     faults: Sequence[Fault | str] = (),
     duration: float | None = None,
     observe_goal: bool = True,
-    normalize_action: bool = False,
+    action: str = "torque",
     reward_weights: Sequence[float] = REWARD_WEIGHTS,
 ) -> Options:
     """Validates an environment's options (every error one line, naming the option).
@@ -109,10 +114,14 @@ def options(
     weights = tuple(float(w) for w in reward_weights)
     if len(weights) != 3 or not all(math.isfinite(w) and w >= 0 for w in weights):
         raise ValueError(f"reward_weights must be 3 finite numbers >= 0, got {reward_weights!r}")
+    if action not in ACTIONS:
+        raise ValueError(f"action must be one of {', '.join(ACTIONS)}, got {action!r}")
+    if action == "dac" and "converter_bits" in draws:
+        raise ValueError("action 'dac': the D/A's codes are fixed, randomize no converter_bits")
     state = scenario.initial_state if two_link(arm) else (0.0,) * (2 * arm.n)
     return Options(
         task, scenario.kind, arm, base, values, draws, as_faults(faults, arm), steps,
-        tuple(state), bool(observe_goal), bool(normalize_action), weights,  # type: ignore[arg-type]
+        tuple(state), bool(observe_goal), action, weights,  # type: ignore[arg-type]
     )  # fmt: skip
 
 
@@ -167,6 +176,12 @@ class Twins:
         self.core = RigBatch(arm, self.goal, size, opts.config, nthread)
         h = resolve(self.core.models[0], arm)
         self.torque_max = np.array(h.torque_maxes, dtype=float)  # (r,) [N m]
+        bits = [opts.config.of("dac_bits", arm.joints[i]) for i in arm.motor_index]
+        self.dac_bits = np.array(bits)
+        self.torque_per_code = torque_per_code(opts.config, self.torque_max, bits)
+        #: (r,) an action's unit in N m: 1, the rating, or the torque per D/A code
+        self.action_unit = {"torque": np.ones(arm.r), "normalized": self.torque_max,
+                            "dac": self.torque_per_code}[opts.action]  # fmt: skip
         self.brakes = len(arm.brake_index) if opts.kind == "position" else 0
         self.action_size = arm.r + self.brakes
         self.p0 = arm.passive_index[0]  # the paper's elbow
@@ -225,8 +240,9 @@ class Twins:
         """One control period of every row; returns (rewards, terminated, truncated), (N,).
 
         Args:
-            actions: (N, r + nb) torques [N m] (or [-1, 1] when normalised), then the
-                brake commands in [0, 1] (>= 0.5 engages) of ``position``.
+            actions: (N, r + nb) torques in the options' ``action`` unit (N m, [-1, 1] x
+                the rating, or D/A codes, rounded to whole codes), then the brake commands
+                in [0, 1] (>= 0.5 engages) of ``position``.
             skip: A cohort that does not step (``twin.gym.core.RigBatch.step``); its
                 rows' entries are 0 and False.
 
@@ -240,7 +256,10 @@ class Twins:
                 f"got shape {a.shape}" + ("" if np.isfinite(a).all() else " with NaN or inf")
             )
         r = self.opts.arm.r
-        torques = a[:, :r].T * (self.torque_max[:, None] if self.opts.normalize_action else 1.0)
+        u = a[:, :r].T
+        if self.opts.action == "dac":  # a whole code times the torque per code
+            u = np.rint(u)
+        torques = u * self.action_unit[:, None]
         brakes = (a[:, r:] >= 0.5).T if self.brakes else None
         moving = self.core.step(torques, brakes, skip)
         rewards = np.zeros(self.size)

@@ -44,7 +44,7 @@ class TwinVectorEnv(VectorEnv):
         render_mode: None (the environments do not render).
         **opts: The single environment's options, :func:`twin.gym.twins.options`'s
             keywords (``arm``, ``config``, ``values``, ``randomize``, ``faults``,
-            ``duration``, ``observe_goal``, ``normalize_action``, ``reward_weights``).
+            ``duration``, ``observe_goal``, ``action``, ``reward_weights``).
 
     Raises:
         ValueError: A bad option (one line naming it).

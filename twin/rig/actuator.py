@@ -22,6 +22,18 @@ from twin.plant.config import PlantConfig
 Array = NDArray[np.float64]
 
 
+def torque_per_code(config: PlantConfig, torque_max: ArrayLike, bits: ArrayLike) -> Array:
+    """Each motor's torque per D/A code at the joint [N m], (r,): its D/A's, as the rig's.
+
+    Args:
+        config: The plant config.
+        torque_max: (r,) the motors' rated joint torques [N m].
+        bits: (r,) their D/A's bits.
+    """
+    top = np.asarray(torque_max, dtype=float)[:, None]
+    return CommandPath([config], top, bits=np.asarray(bits)[:, None]).torque_per_code[:, 0]
+
+
 class CommandPath:
     """Quantizes and saturates the r motors' torque commands for a batch of B arms.
 

@@ -26,7 +26,7 @@ import numpy as np
 from twin.plant.arm import Arm
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import build_model, resolve
-from twin.rig.actuator import CommandPath
+from twin.rig.actuator import torque_per_code
 from twin.rig.sensors import Sensors
 from twin.sil.protocol import (
     FLAG_LAST,
@@ -126,16 +126,14 @@ def wire_for(config: PlantConfig, arm: Arm, start: np.ndarray) -> Wire:
     """
     sensors = Sensors([config], [np.random.default_rng(0)], arm=arm)
     res = sensors.encoder_res[:, 0]
-    model = build_model(config, arm=arm)
-    top = np.array(resolve(model, arm).torque_maxes)[:, None]
-    bits = [[config.of("dac_bits", arm.joints[i])] for i in arm.motor_index]
-    dac = CommandPath([config], top, bits=bits)
+    top = resolve(build_model(config, arm=arm), arm).torque_maxes
+    bits = [config.of("dac_bits", arm.joints[i]) for i in arm.motor_index]
     return Wire(
         encoder_res=res,
         origin=np.floor(np.asarray(start, dtype=float) / res),
         tach_rows=sensors.tach_rows,
         tach_res=sensors.tach_res[:, 0],
-        torque_per_code=dac.torque_per_code[:, 0],
+        torque_per_code=torque_per_code(config, top, bits),
         nb=len(arm.brake_index),
         rate=config.sample_rate_hz,
     )
