@@ -10,8 +10,9 @@
  * encoder through the 25 Hz 2nd-order Butterworth, eq. (45)'s reference, eqs. (48)-(49) on
  * the nominal model of eq. (39), the torque to a D/A code.  No brake command (n_brake = 0):
  * the `tracking` scenario never commands the brake and `smc` has no brake_command.  It
- * prints nothing per sample; after answering the frame flagged last it exits 0; after 1 s
- * without a frame it prints one line and exits 1.
+ * prints nothing per sample; after answering the frame flagged last it exits 0; a frame
+ * flagged last with n_dac = 0 (the run ended early) it does not answer and exits 0; after
+ * 1 s without a frame it prints one line and exits 1.
  *
  * Bit for bit.  The aim is the same D/A code as the twin's in-process `smc` on the paper's
  * arm in `tracking` (tests/test_sil_c.py checks it sample by sample), so every expression
@@ -315,6 +316,9 @@ int main(int argc, char **argv) {
         }
         if (twin_sil_unpack_frame(in, (size_t)got, &frame) != TWIN_SIL_OK) continue; /* not a
                                                                  frame: ignored, as the twin */
+        /* The run ended early (the simulation failed): a last frame with n_dac = 0 wants no
+         * command.  Stop without answering. */
+        if ((frame.flags & TWIN_SIL_FLAG_LAST) && frame.n_dac == 0) return 0;
         /* A repeated frame gets the same answer again, an older one none.  A frame after a
          * gap (a lost datagram) is computed as the next sample, as the rig's computer would:
          * the backward difference then spans the gap.  TWIN_SIL_FLAG_MISSED changes

@@ -16,6 +16,11 @@
  *   twin -> controller   frame 1  (after the physics of period 0 with command 0's codes)
  *   ...                  until a frame with TWIN_SIL_FLAG_LAST: answer it, then stop.
  *
+ * A run that ends early (the simulation failed) ends with a frame flagged
+ * TWIN_SIL_FLAG_LAST whose n_dac is 0: it wants no command; the controller stops without
+ * answering it (its arrays carry no readings).  A last frame with the arm's n_dac is
+ * answered.
+ *
  * Sensor frame, twin -> controller (TWIN_SIL_FRAME_HEADER_SIZE = 28 bytes, then arrays):
  *   offset  size  field    type   meaning
  *    0       4    magic    4 x u8 "TWS1"

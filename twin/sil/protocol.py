@@ -40,6 +40,11 @@ offset    field               meaning
 ..        brake ``u8 x n``    brake command per passive joint (1 engage)
 ========  ==================  ===================================================
 
+The last frame of a run carries :data:`FLAG_LAST`; the controller answers it, then stops.
+A run that ends early (the simulation failed) ends with a last frame whose n_dac is 0: it
+wants no command, and the controller stops without answering it (its arrays carry no
+readings).
+
 A hello (:func:`pack_hello`) is a command header with k = :data:`HELLO_K`, no arrays.  The
 server checks each command with :func:`parse_command`, which returns the command or one of
 :data:`REASONS`, the keys of the ``rejected`` counts (the server adds its own, such as a
@@ -60,7 +65,8 @@ MAGIC_COMMAND = b"TWC1"
 VERSION = 1
 #: The k of a hello: the largest u64, 2^64 - 1.
 HELLO_K = 2**64 - 1
-#: Frame flag bit 0: the last frame of the run (the controller answers it, then stops).
+#: Frame flag bit 0: the last frame of the run (the controller answers it, then stops; with
+#: n_dac = 0 the run ended early and the frame wants no answer).
 FLAG_LAST = 1
 #: Frame flag bit 1: the previous command missed its deadline (real time; the D/A held).
 FLAG_MISSED = 2
