@@ -7,16 +7,25 @@
   frames of an in-process ``twin run tracking --controller smc`` (4 s, the paper's arm) and
   answers each with the D/A code the in-process ``smc`` commanded, rint(u_cmd /
   torque_per_code), on every one of the 11600 samples.
+* A last frame with n_dac = 0 (a run that ended early) ends the client, unanswered, exit 0.
+* Closed loop: ``twin serve tracking`` (lockstep, 4 s) with ``smc_client`` tracks as the
+  in-process ``smc`` does: the same RMS error (the issue asks within 1 %), the same log.
 
 Skipped, with the reason, where there is no C compiler ``cc`` (or no ``make``).
 """
 
 from __future__ import annotations
 
+import json
+import os
+import re
+import selectors
 import shutil
+import signal
 import socket
 import struct
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -47,12 +56,12 @@ def client(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def tracking():
-    """The in-process run: ``twin run tracking --controller smc --duration 4``."""
+    """The in-process run: ``twin run tracking --controller smc --duration 4`` (its Run)."""
     from twin.scenarios.runs import run_scenario
 
     runs = run_scenario("tracking", ["smc"], duration=SECONDS)
     assert runs.failure is None
-    return runs.runs["smc"].result
+    return runs.runs["smc"]
 
 
 def units() -> dict[str, float]:
@@ -294,7 +303,7 @@ def drive(client: Path, frames: list[bytes]) -> tuple[list[int], int]:
 
 
 def test_smc_client_commands_the_in_process_codes(client, tracking):
-    frames, expect = sensor_frames(tracking)
+    frames, expect = sensor_frames(tracking.result)
     assert len(frames) == round(SECONDS * 2900) == 11600
     codes, status = drive(client, frames)
     assert status == 0  # exits 0 after answering the last frame
@@ -360,3 +369,118 @@ def test_smc_client_refuses_another_arm(client):
     assert err.decode().splitlines() == [
         "smc_client: frame 0 has 3 encoders, 2 tachometers, 2 D/As; the paper's arm has 2, 1, 1"
     ]
+
+
+def test_smc_client_ends_without_answer_on_an_early_last_frame(client):
+    """A last frame with n_dac = 0 (the run ended early) wants no command: exit 0, silent.
+
+    A last frame with the arm's n_dac is answered, then the client exits 0 (the tests
+    above); this one is not, even when it repeats the sample last answered.
+    """
+    frame = p.SensorFrame(0, 0.0, 0, (0, 0), (0,), (0,), 1)
+    for k in (0, 1):  # the failure at the sample answered, or at the next one
+        early = p.SensorFrame(k, k / 2900, p.FLAG_LAST, (0, 0), (0,), (0,), 0)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.bind(("127.0.0.1", 0))
+            sock.settimeout(5.0)
+            proc = subprocess.Popen(
+                [client, "127.0.0.1", str(sock.getsockname()[1])],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+            )
+            try:
+                _, peer = sock.recvfrom(64)
+                sock.sendto(p.pack_frame(frame), peer)
+                assert p.unpack_command(sock.recv(64)).k == 0
+                sock.sendto(p.pack_frame(early), peer)
+                out, err = proc.communicate(timeout=5.0)
+                sock.settimeout(0.2)
+                with pytest.raises(TimeoutError):
+                    sock.recv(64)  # no answer to the early last frame
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
+        assert proc.returncode == 0, k
+        assert out == err == b"", (out, err)
+
+
+# ---- closed loop against `twin serve` ----
+
+
+def serve_with(client: Path, tmp_path: Path, *extra: str) -> tuple[dict, Path, str]:
+    """``twin serve tracking --duration 4`` with smc_client: its JSON, npz and stderr.
+
+    The server runs in its own process group; whatever is left of it at the end (a failed
+    assertion, a timeout) is killed by its group id, the client by its pid.
+    """
+    out_json, out_npz = tmp_path / "serve.json", tmp_path / "serve.npz"
+    command = [sys.executable, "-m", "twin", "serve", "tracking", "--duration", str(SECONDS)]
+    command += ["--json", str(out_json), "--npz", str(out_npz), *extra]
+    server = subprocess.Popen(
+        command,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    smc = None
+    try:
+        with selectors.DefaultSelector() as sel:
+            sel.register(server.stdout, selectors.EVENT_READ)
+            ready = sel.select(timeout=120.0)  # the twin's imports on a loaded machine
+        assert ready, "twin serve printed no first line within 120 s"
+        first = server.stdout.readline()
+        host, port = re.fullmatch(r"listening on (127\.0\.0\.1):(\d+)\n", first).groups()
+        smc = subprocess.Popen(
+            [client, host, port], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        smc_out, smc_err = smc.communicate(timeout=120.0)
+        rest, serve_err = server.communicate(timeout=120.0)
+    finally:
+        if smc is not None and smc.poll() is None:
+            os.kill(smc.pid, signal.SIGKILL)
+            smc.wait()
+        if server.poll() is None:
+            os.killpg(server.pid, signal.SIGKILL)
+            server.wait()
+    assert smc.returncode == 0, smc_err
+    assert smc_out == smc_err == "", (smc_out, smc_err)
+    assert server.returncode == 0, serve_err
+    assert "remote" in rest  # the metrics table, as `twin run` prints it
+    return json.loads(out_json.read_text()), out_npz, serve_err
+
+
+def test_smc_client_tracks_against_twin_serve(client, tracking, tmp_path):
+    """Closed loop: ``twin serve tracking`` (lockstep, 4 s) with the C smc_client.
+
+    Measured (x86_64, GCC, 2 cores): bit-identical to the in-process ``smc``: the RMS error
+    is the same double (0.6148 deg), and every channel the serve's npz shares with
+    ``twin run --npz`` (``remote/q`` = ``smc/q``, the D/A's ``u_applied``, the sensors, the
+    brake, ...) is equal bit for bit, except ``u_cmd``: over the wire the command is a D/A
+    code, so the serve logs code x torque per code where the in-process law logs its
+    unrounded torque.  No sample missed, no datagram rejected.
+    """
+    report, npz, err = serve_with(client, tmp_path)
+    want = tracking.metrics["rms_error_deg"]
+    got = report["results"]["remote"]["rms_error_deg"]
+    assert got == pytest.approx(want, rel=0.01)  # the issue's bound
+    sil = report["sil"]
+    assert sil["mode"] == "lockstep"
+    assert sil["samples"] == round(SECONDS * 2900) and sil["misses"] == 0
+    assert sum(sil["rejected"].values()) == 0, sil["rejected"]
+    assert "lockstep: 11600 samples, 0 missed, 0 rejected" in err
+    # bit for bit: the C client reproduces the in-process codes (see above)
+    assert got == want
+    local = {k: np.asarray(v) for k, v in tracking.result.log.as_dict().items()}
+    with np.load(npz) as served:
+        assert bits(served["remote/q"]) == bits(local["q"])
+        shared = sorted(k for k in local if f"remote/{k}" in served.files and k != "u_cmd")
+        assert {"q", "z", "qd", "zd", "u_applied", "q_meas", "zd_meas"} <= set(shared)
+        differ = [k for k in shared if bits(served[f"remote/{k}"]) != bits(local[k])]
+    assert differ == [], differ
+
+
+def bits(a: np.ndarray) -> tuple:
+    """An array's dtype, shape and bytes: equal only when bit for bit (NaN, -0 too)."""
+    return a.dtype.str, a.shape, a.tobytes()
