@@ -36,6 +36,25 @@ noise).  Ratios:
   ``vec_speedup`` can reach at most the single environment's step time over that
   rollout's time per environment step.
 
+SIL figures (issue 20), each from one ``twin serve tracking`` run of 10 s (0.2 s with
+``--quick``), not timed rounds: a run is a whole session, its figures are its own.
+
+* ``sil_lockstep_py``: lockstep with the Python client ``twin sil-client --controller smc``:
+  simulated seconds over the wall seconds of the exchange, as a multiple of real time; the
+  issue's goal >= 1.5.  The client's process starts first and is warm (its imports and the
+  law's compiled kernels loaded, about 2 s) before it is handed the serve's address; the
+  wall time is its ``Client.run``, from the hello to the answer to the last frame.  The
+  serve's own figure (its summary line, which also counts the serve's set-up, the wait for
+  the hello, so the client's assembly, and writing the JSON) is printed beside it.
+* ``sil_lockstep_c``: the same with ``examples/sil/smc_client`` (built with its Makefile into
+  a temporary folder; skipped, with the reason, where there is no ``cc`` or ``make``); the
+  wall time runs from its start to its exit, after the answer to the last frame.
+* ``sil_realtime_c``: ``--mode realtime`` with the C client: missed samples as % of the
+  samples, the frames' pacing error p99 and the round trip p99 [µs] from the serve's JSON;
+  the issue's goals: misses <= 0.1 %, frames within 50 µs p99.
+
+Round trips (p50 / p99) are printed for every SIL run.  A missed goal is marked ``MISSED``.
+
 Usage: python scripts/bench.py [--repeats 5] [--json bench.json] [--quick] [--only vec,...]
 """
 
@@ -43,10 +62,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
+import re
 import resource
+import selectors
+import shutil
+import signal
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -274,8 +300,163 @@ def _logging(repeats: int, duration: float) -> dict[str, list[float]]:
     )
 
 
+#: s; generous bounds on the SIL runs' processes (a loaded machine imports slowly).
+SIL_START_S = 120.0
+SIL_RUN_S = 600.0
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The Python client's process: warm first (imports, the law's kernels), then ready; it
+#: runs ``twin sil-client ADDRESS ARGS...`` when it reads the serve's address on stdin, and
+#: prints the wall seconds of the exchange (``Client.run``: the hello to the last answer).
+PY_CLIENT = """
+import sys, time
+from twin.cli.main import main
+from twin.scenarios.runs import run_scenario
+from twin.sil.client import Client
+run_scenario("tracking", ["smc"], duration=0.01)
+spans, timed = [], Client.run
+def run(self):
+    start = time.perf_counter()
+    try:
+        return timed(self)
+    finally:
+        spans.append(time.perf_counter() - start)
+Client.run = run
+print("ready", flush=True)
+address = sys.stdin.readline().strip()
+status = main(["sil-client", address, *sys.argv[1:]])
+print("exchange_s", *spans, flush=True)
+sys.exit(status)
+"""
+
+
+def _first_line(proc: subprocess.Popen, what: str) -> str:
+    """The first stdout line of ``proc`` within SIL_START_S (else RuntimeError)."""
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        if not sel.select(timeout=SIL_START_S):
+            raise RuntimeError(f"{what}: no first line within {SIL_START_S:g} s")
+    return proc.stdout.readline()
+
+
+def _build_c_client(folder: Path) -> Path | str:
+    """smc_client built by examples/sil's Makefile in ``folder``, or why not."""
+    for tool in ("cc", "make"):
+        if shutil.which(tool) is None:
+            return f"no `{tool}` on PATH: the C example cannot be built"
+    build = folder / "sil"
+    shutil.copytree(ROOT / "examples" / "sil", build, ignore=shutil.ignore_patterns("smc_client"))
+    done = subprocess.run(["make", "-C", str(build)], capture_output=True, text=True)
+    if done.returncode != 0:
+        return f"make failed: {(done.stdout + done.stderr).strip().splitlines()[-1]}"
+    return build / "smc_client"
+
+
+def _sil_run(mode: str, seconds: float, client: str | Path, folder: Path) -> dict[str, Any]:
+    """One ``twin serve tracking`` with a client (``py`` or the C binary): its figures.
+
+    The serve (its JSON in ``folder``) runs in its own process group, killed by its id if
+    anything is left at the end; the client by its pid.
+    """
+    out_json = folder / f"serve_{mode}.json"
+    serve_cmd = [sys.executable, "-m", "twin", "serve", "tracking", "--duration", str(seconds)]
+    serve_cmd += ["--mode", mode, "--json", str(out_json)]
+    pipe = subprocess.PIPE
+    server = subprocess.Popen(
+        serve_cmd, stdout=pipe, stderr=pipe, text=True, start_new_session=True
+    )
+    proc = None
+    try:
+        if client == "py":
+            args = ["--controller", "smc", "--duration", str(seconds)]
+            py = [sys.executable, "-c", PY_CLIENT, *args]
+            proc = subprocess.Popen(py, stdin=pipe, stdout=pipe, stderr=pipe, text=True)
+            if _first_line(proc, "twin sil-client") != "ready\n":
+                raise RuntimeError("twin sil-client: did not start")
+        first = _first_line(server, "twin serve")
+        found = re.fullmatch(r"listening on (\S+):(\d+)\n", first)
+        if found is None:
+            raise RuntimeError(f"twin serve: first line {first!r}")
+        host, port = found.groups()
+        start = time.perf_counter()
+        if proc is None:
+            proc = subprocess.Popen([str(client), host, port], stdout=pipe, stderr=pipe, text=True)
+        else:
+            proc.stdin.write(f"{host}:{port}\n")
+            proc.stdin.flush()
+        client_out, client_err = proc.communicate(timeout=SIL_RUN_S)
+        wall = time.perf_counter() - start  # the C client's start and exit: about 1 ms
+        spans = re.findall(r"exchange_s ([0-9.e+-]+)", client_out)
+        if spans:  # the Python client's exchange, without its start-up and exit
+            wall = float(spans[-1])
+        _, serve_err = server.communicate(timeout=SIL_RUN_S)
+    finally:
+        if proc is not None and proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait()
+        if server.poll() is None:
+            os.killpg(server.pid, signal.SIGKILL)
+            server.wait()
+    if proc.returncode != 0 or server.returncode != 0:
+        raise RuntimeError(
+            f"SIL {mode} run failed: client exit {proc.returncode} ({client_err.strip()}), "
+            f"serve exit {server.returncode} ({serve_err.strip()})"
+        )
+    sil = json.loads(out_json.read_text())["sil"]
+    said = re.search(r"([0-9.]+)x real time", serve_err)
+    figures: dict[str, Any] = {
+        "mode": mode,
+        "simulated_s": seconds,
+        "wall_s": wall,
+        "real_time_factor": seconds / wall,
+        "serve_real_time_factor": float(said.group(1)) if said else None,
+        "samples": sil["samples"],
+        "misses": sil["misses"],
+        "misses_pct": 100.0 * sil["misses"] / sil["samples"],
+        "rejected": sum(sil["rejected"].values()),
+        "latency_p50_us": sil["latency_us"]["p50"],
+        "latency_p99_us": sil["latency_us"]["p99"],
+        "latency_max_us": sil["latency_us"]["max"],
+    }
+    if "pacing_us" in sil:
+        figures["pacing_p99_us"] = sil["pacing_us"]["p99"]
+        figures["pacing_max_us"] = sil["pacing_us"]["max"]
+    return figures
+
+
+def _sil(seconds: float, only: list[str] | None) -> dict[str, dict[str, Any]]:
+    """The SIL figures of the groups asked for (every one by default), one run each."""
+    wanted = [g for g in SIL_GROUPS if only is None or g in only]
+    out: dict[str, dict[str, Any]] = {}
+    built: Path | str | None = None
+    with tempfile.TemporaryDirectory(prefix="bench_sil_") as tmp:
+        folder = Path(tmp)
+        for name in wanted:
+            mode = "realtime" if "realtime" in name else "lockstep"
+            if name.endswith("_py"):
+                out[name] = _sil_run(mode, seconds, "py", folder)
+                continue
+            if built is None:
+                built = _build_c_client(folder)
+            if isinstance(built, str):
+                out[name] = {"skipped": built}
+                print(f"{name}: skipped: {built}", file=sys.stderr)
+                continue
+            out[name] = _sil_run(mode, seconds, built, folder)
+    return out
+
+
+#: The SIL figure groups (one serve run each; see the module).
+SIL_GROUPS = ("sil_lockstep_py", "sil_lockstep_c", "sil_realtime_c")
+#: The SIL goals: (group, figure, "<=" or ">=", bound).
+SIL_GOALS = (
+    ("sil_lockstep_py", "real_time_factor", ">=", 1.5),
+    ("sil_realtime_c", "misses_pct", "<=", 0.1),
+    ("sil_realtime_c", "pacing_p99_us", "<=", 50.0),
+)
+
 #: The figure groups of ``--only``, in the order they run.
-GROUPS = ("single", "sweep", "sweep_3r", "peer", "logging", "vec")
+GROUPS = ("single", "sweep", "sweep_3r", "peer", "logging", "vec", *SIL_GROUPS)
 
 #: Each ratio as (numerator, denominator) of the timed figures (a rate ratio inverts).
 RATIOS = {
@@ -298,6 +479,7 @@ def bench(
     nsweep: int,
     nvec: int = 256,
     only: list[str] | None = None,
+    sil_duration: float = 10.0,
 ) -> dict[str, Any]:
     """Measures every figure; returns them with the settings used.
 
@@ -316,7 +498,9 @@ def bench(
     }
     times: dict[str, list[float]] = {}
     for name in only or groups:
-        times |= groups[name]()
+        if name in groups:
+            times |= groups[name]()
+    sil = _sil(sil_duration, only)
     steps = nsweep * vec_steps * twin.PlantConfig().substeps  # the sweep's physics steps
     scale = {"vec_speedup": nvec}  # the vector environment steps nvec at once
     sec = {name: statistics.median(values) for name, values in times.items()}
@@ -340,6 +524,7 @@ def bench(
             "vec_envs": nvec,
             "vec_steps": vec_steps,
             "substeps": twin.PlantConfig().substeps,
+            "sil_duration_s": sil_duration,
         },
         "seconds": sec,
         "ratios": {
@@ -353,8 +538,10 @@ def bench(
             "vs_numpy_rk4": ">= 5",
             "logging_fraction": "<= 0.1",
             "vec_speedup": ">= 40",
+            **{f"{g}.{k}": f"{op} {bound:g}" for g, k, op, bound in SIL_GOALS},
         },
         "absolute": _absolute(sec, duration, nsweep * sweep_duration, steps, nvec, vec_steps),
+        "sil": sil,
     }
 
 
@@ -378,9 +565,12 @@ def _absolute(
 def format_table(result: dict[str, Any]) -> str:
     """The measured ratios and absolute figures as a Markdown table."""
     goals, spread = result["goals"], result["spread"]
+    once = (
+        f"; SIL: one {result['settings']['sil_duration_s']:g} s run each" if result["sil"] else ""
+    )
     lines = [
         f"machine: {result['machine']} (this machine's figures, "
-        f"{result['settings']['repeats']} rounds)",
+        f"{result['settings']['repeats']} rounds{once})",
         "| figure | measured | min | median | max | goal |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
@@ -391,7 +581,50 @@ def format_table(result: dict[str, Any]) -> str:
         )
     for key, value in result["absolute"].items():
         lines.append(f"| {key} | {value:,.1f} | | | | - |")
+    lines += sil_rows(result["sil"])
     return "\n".join(lines)
+
+
+def _goal(group: str, figure: str, value: float) -> str:
+    """The goal of a SIL figure, with ``MISSED`` when the value misses it (else ``-``)."""
+    for g, k, op, bound in SIL_GOALS:
+        if (g, k) == (group, figure):
+            met = value >= bound if op == ">=" else value <= bound
+            return f"{op} {bound:g}" + ("" if met else " **MISSED**")
+    return "-"
+
+
+def sil_rows(sil: dict[str, dict[str, Any]]) -> list[str]:
+    """The SIL figures as rows of the table (one run each: no min / median / max)."""
+    rows = []
+    for name, f in sil.items():
+        if "skipped" in f:
+            rows.append(f"| {name} | skipped: {f['skipped']} | | | | - |")
+            continue
+        speed = f["real_time_factor"]
+        said = f["serve_real_time_factor"]
+        serve = "" if said is None else f" (the serve's summary: {said:.2f}x)"
+        rows.append(
+            f"| {name} real time factor | {speed:.2f}x{serve} | | | | "
+            f"{_goal(name, 'real_time_factor', speed)} |"
+        )
+        rows.append(
+            f"| {name} round trip p50 / p99 / max | {f['latency_p50_us']:.0f} / "
+            f"{f['latency_p99_us']:.0f} / {f['latency_max_us']:.0f} us | | | | "
+            f"{_goal(name, 'latency_p99_us', f['latency_p99_us'])} |"
+        )
+        misses = f"{f['misses']} of {f['samples']} ({f['misses_pct']:.3f} %)"
+        rows.append(
+            f"| {name} missed samples | {misses}, {f['rejected']} rejected | | | | "
+            f"{_goal(name, 'misses_pct', f['misses_pct'])} |"
+        )
+        if "pacing_p99_us" in f:
+            rows.append(
+                f"| {name} frame pacing p99 / max | {f['pacing_p99_us']:.0f} / "
+                f"{f['pacing_max_us']:.0f} us | | | | "
+                f"{_goal(name, 'pacing_p99_us', f['pacing_p99_us'])} |"
+            )
+    return rows
 
 
 def main() -> None:
@@ -410,7 +643,7 @@ def main() -> None:
     if unknown:
         parser.error(f"--only: unknown group(s) {', '.join(unknown)}; known: {', '.join(GROUPS)}")
     if args.quick:
-        result = bench(1, 0.1, 0.05, 8, nvec=8, only=args.only)
+        result = bench(1, 0.1, 0.05, 8, nvec=8, only=args.only, sil_duration=0.2)
     else:
         result = bench(args.repeats, 4.0, 1.0, 256, only=args.only)
     print(format_table(result))

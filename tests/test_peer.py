@@ -72,3 +72,9 @@ def test_bench_quick_mode_reports_every_ratio(tmp_path):
     assert ratios["logging_fraction"] == pytest.approx(sec["tracking_rrd"] / sec["tracking_run"])
     # --quick steps 8 sub-environments: aggregate steps/s = 8 x the single's time / the vector's
     assert ratios["vec_speedup"] == pytest.approx(8 * sec["gym_single"] / sec["gym_vector"])
+    # the SIL runs (0.2 s of tracking each with --quick), or why the C client's were skipped
+    sil = result["sil"]
+    assert set(sil) == {"sil_lockstep_py", "sil_lockstep_c", "sil_realtime_c"}
+    for name, figures in sil.items():
+        assert "skipped" in figures or figures["samples"] == 580, (name, figures)
+    assert "sil_lockstep_py real time factor" in proc.stdout
