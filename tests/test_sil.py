@@ -208,7 +208,7 @@ def test_malformed_datagrams_and_a_second_client_are_counted_and_ignored(tmp_pat
     sil = json.loads((tmp_path / "s.json").read_text())["sil"]
     assert seen == sil["samples"] == 145
     assert sil["rejected"] == {"short": 1, "magic": 1, "version": 1, "counts": 1, "k": 1,
-                               "address": 2}  # fmt: skip
+                               "late": 0, "address": 2}  # fmt: skip
 
 
 def test_a_silent_controller_ends_the_run_in_one_line_with_its_results(tmp_path):
@@ -269,10 +269,11 @@ def test_realtime_reports_pacing_latency_and_misses(tmp_path):
     sil = json.loads((tmp_path / "s.json").read_text())["sil"]
     log = _npz(tmp_path / "s.npz")
     assert sil["mode"] == "realtime" and sil["samples"] == 1450
-    assert sil["misses"] == int(log["remote/sil_missed"].sum())
+    held = sil["misses"] + sil["late_frames"]  # the controller's, the twin's own
+    assert held == int(log["remote/sil_missed"].sum())
     hist = sil["histogram"]
     assert sum(hist["pacing"]["counts"]) + hist["pacing"]["overflow"] == 1450
-    got = 1450 - sil["misses"]
+    got = 1450 - held
     assert sum(hist["latency"]["counts"]) + hist["latency"]["overflow"] == got
     assert 0 < sil["latency_us"]["p50"] <= sil["latency_us"]["p99"] <= sil["latency_us"]["max"]
     assert "realtime: 1450 samples" in err

@@ -16,6 +16,8 @@ import time
 from twin.cli.common import plant_record, run_values
 from twin.cli.exits import fail_usage
 
+#: Samples run before listening, so the first period of the served run loads nothing.
+WARM_UP_SAMPLES = 10
 #: The default ``--listen``: the loopback address, a port the system picks.
 DEFAULT_LISTEN = ("127.0.0.1", 0)
 
@@ -68,6 +70,7 @@ def serve_command(args: argparse.Namespace) -> int:
         why = over_sil(a.runs[0].config)
         if why is not None:
             raise ValueError(f"the plant cannot run over the wire: {why}")
+        _warm_up(args.scenario, arm)
         sock = _bind(args.listen)
     except ValueError as err:
         return fail_usage("serve", str(err))
@@ -112,7 +115,7 @@ def serve_command(args: argparse.Namespace) -> int:
 
         result = done.failure.error.result if done.failure else done.runs["remote"].result
         write_rig_log(args.log, result, {"scenario": args.scenario, "controller": "sil"})
-    wall = time.perf_counter() - start
+    wall = time.perf_counter() - (remote.hello_at or start)  # the exchange, from the hello
     print(
         _summary(
             stats, span if done.failure is None else stats["samples"] / remote.wire.rate, wall
@@ -126,6 +129,13 @@ def serve_command(args: argparse.Namespace) -> int:
     for line in output.stop_hit_lines(done):
         print(f"twin serve: {line}", file=sys.stderr)
     return 0
+
+
+def _warm_up(scenario: str, arm: object) -> None:
+    """A few periods with no controller: the kernels load before the first frame's clock."""
+    from twin.scenarios.runs import run_scenario
+
+    run_scenario(scenario, ["none"], duration=WARM_UP_SAMPLES / 2900.0, arm=arm)
 
 
 def _bind(listen: tuple[str, int]) -> socket.socket:
@@ -151,8 +161,9 @@ def _summary(stats: dict, simulated: float, wall: float) -> str:
     """One line: samples, misses, rejections, round trip, speed."""
     rejected = sum(stats["rejected"].values())
     lat = stats["latency_us"]
+    late = f" (+ {stats['late_frames']} late frames)" if stats.get("late_frames") else ""
     line = (
-        f"{stats['mode']}: {stats['samples']} samples, {stats['misses']} missed, "
+        f"{stats['mode']}: {stats['samples']} samples, {stats['misses']} missed{late}, "
         f"{rejected} rejected; round trip p50 {lat['p50']:.0f} us, p99 {lat['p99']:.0f} us"
     )
     if "pacing_us" in stats:

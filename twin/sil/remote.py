@@ -180,7 +180,7 @@ class Link:
         sock.setblocking(False)
         self.timeout, self.connect_timeout = timeout, connect_timeout
         self.peer: Any = None
-        self.rejected = dict.fromkeys((*REASONS, "address"), 0)
+        self.rejected = dict.fromkeys((*REASONS, "late", "address"), 0)
 
     def receive(self, until: float) -> tuple[bytes, Any] | None:
         """One datagram before ``until`` (perf_counter [s]), or None when none came."""
@@ -244,7 +244,9 @@ class Remote:
         self._level = np.full(nb, self.elbow_locked_at_start, dtype=bool)
         self.latency_us: list[float] = []
         self.pacing_us: list[float] = []
-        self.misses = 0
+        self.misses = 0  # the controller's: no command within its window
+        self.late_frames = 0  # the twin's: a frame sent past its command's deadline
+        self.hello_at: float | None = None  # perf_counter [s] of the hello
         self.ended = False
         self._t0: float | None = None
         self._last_heard = time.perf_counter()
@@ -269,6 +271,7 @@ class Remote:
         w, k = self.wire, self.k
         if k == 0:
             self.link.wait_hello()
+            self.hello_at = time.perf_counter()
             self._t0 = time.perf_counter() + 1e-3  # frame 0 leaves 1 ms after the hello
             self._last_heard = time.perf_counter()
         enc = np.rint(obs.theta[0] / w.encoder_res) - w.origin
@@ -301,12 +304,17 @@ class Remote:
         self.link.send(data)
         self.sent += 1
         self.pacing_us.append((sent - due) * 1e6)
-        command = self._await(self._t0 + (k + 1) / rate - RESERVE_S)  # type: ignore[operator]
+        deadline = self._t0 + (k + 1) / rate - RESERVE_S  # type: ignore[operator]
+        late = sent >= deadline  # the twin itself is behind: no window for the controller
+        command = self._await(deadline)
         if command is not None:
             self._take(command, sent)
             self.flags = 0
             return
-        self.misses += 1  # the D/A and the brake hold the previous command
+        if late:  # the D/A and the brake hold the previous command either way
+            self.late_frames += 1
+        else:
+            self.misses += 1
         self.flags = FLAG_MISSED
         self.telemetry["sil_missed"] = 1.0
         self.telemetry["sil_latency_us"] = 0.0
@@ -327,6 +335,8 @@ class Remote:
                 link.rejected["address"] += 1
                 continue
             parsed = parse_command(data, self.k, len(w.torque_per_code), w.nb)
+            if parsed == "k" and _answered(data) < self.k:
+                parsed = "late"  # a command of an earlier sample, after its deadline
             if isinstance(parsed, str):
                 link.rejected[parsed] += 1
                 continue
@@ -365,6 +375,7 @@ class Remote:
             "mode": self.link.mode,
             "samples": self.sent,
             "misses": self.misses,
+            "late_frames": self.late_frames,
             "rejected": dict(self.link.rejected),
             "latency_us": summary(self.latency_us),
         }
@@ -376,6 +387,11 @@ class Remote:
                 "pacing": histogram(np.abs(self.pacing_us)),
             }
         return out
+
+
+def _answered(data: bytes) -> int:
+    """The k a (valid-looking) command answers: its header's u64 at offset 8."""
+    return int.from_bytes(data[8:16], "little")
 
 
 def _wait_until(due: float) -> None:
