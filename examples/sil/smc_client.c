@@ -26,9 +26,10 @@
  *     always) nor rewrite pow(x, 2.0) as x * x (CPython's float ** 2 calls pow()).
  *
  * Other arms, other scenarios: the numbers below are the paper's arm in `tracking` (start
- * pose 0).  The encoder counts are zero at the start angle (the rig log's convention); the
- * twin's own encoder reads floor(theta / res) of the absolute angle, so with a start angle
- * theta0 != 0 this client's theta0 + count * res can differ from the twin's by one count.
+ * pose 0).  The encoder counts are each counter's reading relative to its reading at the
+ * start, floor(theta / res) - floor(theta0 / res) (docs/sil.md); the angle is then
+ * (count + floor(theta0 / res)) * res, which is the twin's reading to the bit.  With
+ * theta0 = 0, as here, that is count * res.
  */
 #define _POSIX_C_SOURCE 200112L
 

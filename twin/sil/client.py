@@ -43,7 +43,7 @@ from twin.sil.protocol import (
 from twin.sil.remote import SPIN_S_DEFAULT, receive, wire_for
 from twin.sim.contract import bind, read_only
 from twin.sim.control import ControllerFailed, ControlStep
-from twin.sim.engine import _observation
+from twin.sim.engine import observation
 from twin.sim.log import Log
 from twin.sim.period import References
 
@@ -99,7 +99,7 @@ class Client:
         state = assembly.states.T  # (2n, 1)
         self.computer.filter.reset(state[: arm.n], state[arm.n :])
         self.references = References(frame, assembly.goal.references(arm))
-        obs = _observation(arm, frame, assembly.goal, self.references.t)
+        obs = observation(arm, frame, assembly.goal, self.references.t)
         view = read_only(obs)
         self.controller = assembly.controller
         self.ctrl = bind(self.controller, reserved={*layout.channels, *layout.flags})

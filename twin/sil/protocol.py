@@ -130,7 +130,8 @@ class SensorFrame:
         k: Sample index (u64); the sample time is k / rate.
         t: Sample time [s].
         flags: :data:`FLAG_LAST` | :data:`FLAG_MISSED` (u16).
-        enc: Encoder counts per joint in arm order (i32), 0 at the start angle.
+        enc: Encoder counts per joint in arm order (i32), 0 at the start angle: each
+            counter's floor(theta / res) - floor(theta0 / res) (docs/sil.md).
         tach: Tachometer A/D codes per motor (i16), clipped as the A/D clips.
         brake: Brake state per passive joint (u8; 1 engaged).
         n_dac: The number of D/A codes the command must carry (u8).

@@ -167,14 +167,14 @@ def _wire(
     log = Log(n, size, channels, layout)
     telemetry = [(log.add_channel(name), name) for name in ctrl.telemetry_names]
     period = Period(rig, goal.references(arm))
-    obs = _observation(arm, frame, goal, period.t)
+    obs = observation(arm, frame, goal, period.t)
     view = read_only(obs)
     control = ControlStep(ctrl, obs, view, frame, goal.two_step, telemetry, period.brakes)
     parts = (batch, rig.io, rig.monitor, frame, log, obs, view, ctrl, goal, telemetry)
     return _Parts(*parts, control.shape, period, control)
 
 
-def _observation(arm: Arm, frame: Frame, goal: Goal, t: np.ndarray) -> Observation:
+def observation(arm: Arm, frame: Frame, goal: Goal, t: np.ndarray) -> Observation:
     """The observation: (B, k) views of the frame's rows; the paper's fields on two-link arms.
 
     ``t`` is the period's (B,) time array (the observation's ``t``, written each sample).
