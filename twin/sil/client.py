@@ -20,7 +20,7 @@ from __future__ import annotations
 import dataclasses
 import socket
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -34,9 +34,11 @@ from twin.scenarios.runs import Assembly
 from twin.sil.protocol import (
     FLAG_LAST,
     MAGIC_COMMAND,
+    MAGIC_FRAME,
     VERSION,
     FrameError,
     command_struct,
+    frame_struct,
     pack_hello,
     unpack_frame,
 )
@@ -49,6 +51,17 @@ from twin.sim.period import References
 
 #: The int16 range of a D/A code on the wire (the twin clips to its converter's).
 CODE_RANGE = (-(2**15), 2**15 - 1)
+
+
+class Received(NamedTuple):
+    """A received sensor frame's fields (``twin.sil.protocol.SensorFrame``'s, unchecked)."""
+
+    k: int
+    flags: int
+    n_dac: int
+    enc: tuple[int, ...]
+    tach: tuple[int, ...]
+    brake: tuple[int, ...]
 
 
 class ClientError(Exception):
@@ -116,6 +129,11 @@ class Client:
         self._command = command_struct(len(self.wire.torque_per_code), self.wire.nb)
         self._bare = command_struct(len(self.wire.torque_per_code), 0)
         self._counts = (arm.n, len(self.wire.tach_rows), self.wire.nb, arm.r)
+        self._frame = frame_struct(*self._counts[:3])
+        w = self.wire  # (k, 1) buffers and constants of the conversions, made once
+        self._cnt, self._codes = np.zeros((arm.n, 1)), np.zeros((len(w.tach_rows), 1))
+        self._origin, self._res = w.origin[:, None], w.encoder_res[:, None]
+        self._tres = w.tach_res[:, None]
 
     def _brakes(self, t: float, command: np.ndarray | None) -> None:
         """The controller's brake command becomes the commanded level (the wire's bits)."""
@@ -143,7 +161,7 @@ class Client:
         while not last:
             frame = self._receive(sock, k_next)
             k, last = frame.k, bool(frame.flags & FLAG_LAST)
-            if last and frame.n_dac == 0:  # the run stopped early: no command is wanted
+            if last and not frame.n_dac:  # the run stopped early: no command is wanted
                 break
             if k >= log.n:
                 raise ClientError(f"the twin runs past this client's {log.n} samples: give "
@@ -176,11 +194,8 @@ class Client:
             data, addr = got
             if addr[1] != self.address[1]:
                 continue
-            try:
-                frame = unpack_frame(data)
-            except FrameError:
-                continue
-            if frame.k < k:
+            frame = self._parse(data)
+            if frame is None or frame.k < k:
                 continue
             if frame.flags & FLAG_LAST and frame.n_dac == 0:
                 return frame
@@ -193,6 +208,20 @@ class Client:
             if k == 0 and frame.brake and bool(frame.brake[0]) != bool(self.level[:1].any()):
                 raise ClientError(self._locked_mismatch(bool(frame.brake[0])))
             return frame
+
+    def _parse(self, data: bytes) -> Any:
+        """A sensor frame, or None for a datagram that is none (the arm's: one unpack)."""
+        if len(data) == self._frame.size and data[:4] == MAGIC_FRAME:  # the common case
+            v = self._frame.unpack(data)
+            if v[1] == VERSION and v[5:9] == self._counts:
+                n, nt = self._counts[0], self._counts[1]
+                return Received(v[3], v[2], v[8], v[9 : 9 + n], v[9 + n : 9 + n + nt],
+                              v[9 + n + nt :])  # fmt: skip
+        try:
+            f = unpack_frame(data)
+        except FrameError:
+            return None
+        return Received(f.k, f.flags, f.n_dac, f.enc, f.tach, f.brake)
 
     def _locked_mismatch(self, engaged: bool) -> str:
         if self.ctrl.elbow_locked_at_start:
@@ -207,11 +236,12 @@ class Client:
         """The observation of ``frame``, the controller's call, the D/A codes."""
         fr, w = self.frame, self.wire
         if frame.brake:
-            fr.brake[:, 0] = np.array(frame.brake, dtype=bool)
-        counts = np.array(frame.enc, dtype=float) + w.origin
-        codes = np.array(frame.tach, dtype=float)
-        readings(counts[:, None], codes[:, None], w.encoder_res[:, None], w.tach_res[:, None],
-                 w.tach_rows, fr.meas)  # fmt: skip
+            fr.brake[:, 0] = frame.brake
+        counts, codes = self._cnt, self._codes
+        counts[:, 0] = frame.enc
+        counts += self._origin
+        codes[:, 0] = frame.tach
+        readings(counts, codes, self._res, self._tres, w.tach_rows, fr.meas)
         self.computer.filter(fr.meas)
         self.references.at(t)
         try:

@@ -16,6 +16,7 @@ See docs/sil.md for the protocol, the modes and what is measured.
 from __future__ import annotations
 
 import dataclasses
+import math
 import select
 import socket
 import time
@@ -233,6 +234,10 @@ class Remote:
             self.brake_command = self._brake_command
         n_enc, nt = len(wire.encoder_res), len(wire.tach_rows)
         self._frame = frame_struct(n_enc, nt, wire.nb)
+        self._enc = [
+            (r, int(o)) for r, o in zip(wire.encoder_res.tolist(), wire.origin, strict=True)
+        ]
+        self._tach = list(zip(wire.tach_rows.tolist(), wire.tach_res.tolist(), strict=True))
         self._counts = (n_enc, nt, wire.nb, len(wire.torque_per_code))
         self.reset()
 
@@ -274,13 +279,15 @@ class Remote:
             self.hello_at = time.perf_counter()
             self._t0 = time.perf_counter() + 1e-3  # frame 0 leaves 1 ms after the hello
             self._last_heard = time.perf_counter()
-        enc = np.rint(obs.theta[0] / w.encoder_res) - w.origin
-        tach = np.rint(obs.thetad[0, w.tach_rows] / w.tach_res)
-        brakes = obs.brakes[0].astype(np.uint8)
+        # the readings are whole counts and codes times their resolutions: exact inverses
+        # (Python's round is numpy's rint, half to even; x / r the same IEEE division)
+        theta, rates = obs.theta[0].tolist(), obs.thetad[0].tolist()
+        enc = [_whole(x / r, I32) - o for x, (r, o) in zip(theta, self._enc, strict=True)]
+        tach = [_whole(rates[j] / r, I16) for j, r in self._tach]
+        brakes = [int(b) for b in obs.brakes[0].tolist()]
         flags = self.flags | (FLAG_LAST if k == self.n - 1 else 0)
         data = self._frame.pack(MAGIC_FRAME, VERSION, flags, k, k / w.rate, *self._counts,
-                                *enc.astype(np.int64).tolist(), *tach.astype(np.int64).tolist(),
-                                *brakes.tolist())  # fmt: skip
+                                *enc, *tach, *brakes)  # fmt: skip
         if self.link.mode == "realtime":
             self._realtime(data)
         else:
@@ -349,9 +356,9 @@ class Remote:
         self.latency_us.append(latency)
         self.telemetry["sil_latency_us"] = latency
         self.telemetry["sil_missed"] = 0.0
-        self._u = np.array(command.dac, dtype=float)
+        self._u[:] = command.dac
         if command.brake:
-            self._level = np.array(command.brake, dtype=bool)
+            self._level[:] = command.brake
 
     def _silent(self) -> str:
         return f"controller silent for {float(self.link.timeout)} s at sample {self.k}"
@@ -387,6 +394,17 @@ class Remote:
                 "pacing": histogram(np.abs(self.pacing_us)),
             }
         return out
+
+
+#: The ranges of the frame's counts (i32) and codes (i16).
+I32, I16 = (-(2**31), 2**31 - 1), (-(2**15), 2**15 - 1)
+
+
+def _whole(x: float, bounds: tuple[int, int]) -> int:
+    """The whole number x stands for, within ``bounds`` (0 for a non-finite x)."""
+    if not math.isfinite(x):
+        return 0
+    return min(max(round(x), bounds[0]), bounds[1])
 
 
 def _answered(data: bytes) -> int:
