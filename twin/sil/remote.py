@@ -324,7 +324,7 @@ class Remote:
             self.misses += 1
         self.flags = FLAG_MISSED
         self.telemetry["sil_missed"] = 1.0
-        self.telemetry["sil_latency_us"] = 0.0
+        self.telemetry["sil_latency_us"] = math.nan  # no command: no round trip (a gap)
         if time.perf_counter() - self._last_heard > self.link.timeout:
             raise Silent(self._silent())
 
