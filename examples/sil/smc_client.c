@@ -2,7 +2,8 @@
  * smc_client.c - the paper's sliding-mode controller on raw counts, as the rig's 80486 ran
  * it, against a `twin serve` over the SIL wire protocol v1 (twin_sil.h; issue 20).
  *
- *   make && ./smc_client HOST PORT        (e.g. after `twin serve tracking`)
+ *   make && ./smc_client HOST PORT [SPIN_US]   (e.g. after `twin serve tracking`; SPIN_US:
+ *                                              poll this long before blocking, default 1000)
  *   ./smc_client --constants              (prints the derived constants, C99 hex floats)
  *
  * It sends a hello, then answers every sensor frame with one D/A code: counts to radians,
@@ -36,10 +37,12 @@
 #include <errno.h>
 #include <math.h>
 #include <netdb.h>
+#include <poll.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <sys/socket.h>
 #include <sys/time.h>
 #include <sys/types.h>
@@ -265,6 +268,25 @@ static int open_socket(const char *host, const char *port) {
     return fd;
 }
 
+/* Polls the socket for up to spin_us before the blocking recv: the twin's next frame then
+ * costs no scheduler wake-up (tens of us on an idle virtual machine), at the price of a busy
+ * core while waiting (0: block at once; twin serve's --spin-us, docs/sil.md). */
+static ssize_t receive(int fd, uint8_t *buf, size_t size, long spin_us) {
+    struct timespec t0, now;
+    struct pollfd ready;
+    ready.fd = fd;
+    ready.events = POLLIN;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (;;) {
+        ready.revents = 0;
+        if (poll(&ready, 1, 0) > 0) break;
+        clock_gettime(CLOCK_MONOTONIC, &now);
+        if ((now.tv_sec - t0.tv_sec) * 1000000L + (now.tv_nsec - t0.tv_nsec) / 1000L >= spin_us)
+            break;
+    }
+    return recv(fd, buf, size, 0);
+}
+
 static int send_all(int fd, const uint8_t *buf, long size) {
     if (send(fd, buf, (size_t)size, 0) != (ssize_t)size) {
         fprintf(stderr, "smc_client: send: %s\n", strerror(errno));
@@ -282,13 +304,15 @@ int main(int argc, char **argv) {
     long out_size = 0;
     uint64_t last_k = 0;
     int fd, answered = 0;
+    long spin_us = 1000; /* as twin serve's --spin-us default */
 
     derive(&c);
     if (argc == 2 && strcmp(argv[1], "--constants") == 0) return print_constants(&c);
-    if (argc != 3) {
-        fprintf(stderr, "usage: smc_client HOST PORT | smc_client --constants\n");
+    if (argc != 3 && argc != 4) {
+        fprintf(stderr, "usage: smc_client HOST PORT [SPIN_US] | smc_client --constants\n");
         return 2;
     }
+    if (argc == 4) spin_us = strtol(argv[3], NULL, 10);
     reset(&c, &state);
     fd = open_socket(argv[1], argv[2]);
     if (fd < 0) return 1;
@@ -298,7 +322,7 @@ int main(int argc, char **argv) {
     command.n_dac = 1;   /* the shoulder motor */
     command.n_brake = 0; /* no brake command (see the top) */
     for (;;) {
-        ssize_t got = recv(fd, in, sizeof in, 0);
+        ssize_t got = receive(fd, in, sizeof in, spin_us);
         if (got < 0) {
             if (errno == EINTR) continue;
             if (errno == EAGAIN || errno == EWOULDBLOCK) {

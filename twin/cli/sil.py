@@ -8,10 +8,13 @@ controller against it (``twin.sil.client``).  Protocol and modes: docs/sil.md.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
 import ipaddress
 import socket
 import sys
 import time
+from collections.abc import Iterator
 
 from twin.cli.common import plant_record, run_values
 from twin.cli.exits import fail_usage
@@ -88,15 +91,16 @@ def serve_command(args: argparse.Namespace) -> int:
     spec = ControllerSpec("remote", "remote", lambda: remote)
     start = time.perf_counter()
     try:
-        done = run_scenario(
-            args.scenario,
-            [spec],
-            duration=args.duration,
-            seed=args.seed,
-            values=values,
-            faults=args.fault,
-            arm=arm,
-        )
+        with _no_gc(args.mode == "realtime"):
+            done = run_scenario(
+                args.scenario,
+                [spec],
+                duration=args.duration,
+                seed=args.seed,
+                values=values,
+                faults=args.fault,
+                arm=arm,
+            )
     except ControllerError as err:  # at sample 0: no hello, or silence
         remote.close()
         sock.close()
@@ -129,6 +133,22 @@ def serve_command(args: argparse.Namespace) -> int:
     for line in output.stop_hit_lines(done):
         print(f"twin serve: {line}", file=sys.stderr)
     return 0
+
+
+@contextlib.contextmanager
+def _no_gc(on: bool) -> Iterator[None]:
+    """Real time: no garbage collection during the run (a full collection takes ms)."""
+    if not on or not gc.isenabled():
+        yield
+        return
+    gc.collect()
+    gc.freeze()  # what exists now is never scanned again
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+        gc.unfreeze()
 
 
 def _warm_up(scenario: str, arm: object) -> None:

@@ -45,8 +45,10 @@ MODES = ("lockstep", "realtime")
 #: s; the twin's own share of a real-time period: a command must arrive this long before
 #: the next frame is due, so the twin can step the period and send that frame on time.
 RESERVE_S = 100e-6
-#: s; in real time the server sleeps until this long before a frame is due, then spins.
-SPIN_S = 300e-6
+#: s; in real time the server sleeps until this long before a frame is due, then spins:
+#: more than a period, so in steady state it never sleeps (a sleeping thread wakes up to
+#: milliseconds late on a virtual machine's idle core, measured: 2 ms p99).
+SPIN_S = 2e-3
 #: µs; the width of a histogram bin (cyclictest's is 1 µs; 10 µs keeps the JSON short).
 BIN_US = 10
 #: Histogram bins (0 ... BIN_US * BINS µs; later values are counted as overflow).
@@ -56,7 +58,7 @@ MAX_DATAGRAM = 2048
 #: s; a receiver polls its socket this long before it blocks (``--spin-us``): the other
 #: side's answer then costs no scheduler wake-up (20-100 µs on a 2-core machine), at the
 #: price of a busy core while it waits.  0 on a loaded machine (docs/sil.md).
-SPIN_S_DEFAULT = 300e-6
+SPIN_S_DEFAULT = 1e-3
 
 
 def receive(sock: socket.socket, until: float, spin: float) -> tuple[bytes, Any] | None:
