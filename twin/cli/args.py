@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 
@@ -19,6 +19,29 @@ class Parser(argparse.ArgumentParser):
         """Prints ``prog: error: message`` and exits 2."""
         sys.stderr.write(f"{self.prog}: error: {message}\n")
         raise SystemExit(2)
+
+    def parse_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> argparse.Namespace:
+        """argparse's, with arguments nobody knows refused by the subcommand that ran.
+
+        argparse reports them from the top parser (``twin: error: unrecognized
+        arguments``); here the subcommand's parser does, so the line names it
+        (``twin score: error: ...``).
+        """
+        found, extras = self.parse_known_args(args, namespace)
+        if extras:
+            self.command_parser(found).error(f"unrecognized arguments: {' '.join(extras)}")
+        return found
+
+    def command_parser(self, found: argparse.Namespace) -> argparse.ArgumentParser:
+        """The parser of the subcommand ``found`` names (this parser if none)."""
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                name = getattr(found, action.dest, None)
+                if name in action.choices:
+                    return action.choices[name]
+        return self
 
 
 def number(text: str, *, positive: bool, what: str) -> float:

@@ -30,13 +30,15 @@ def plant_record(args: argparse.Namespace) -> dict[str, object] | None:
     return None if values is None else {"path": str(args.plant), "values": dict(values)}
 
 
-def run_values(args: argparse.Namespace) -> dict[str, object]:
-    """The run's parameter values: the ``--plant`` file's under ``--set NAME=VALUE``.
+def set_values(args: argparse.Namespace) -> dict[str, object]:
+    """The ``--set NAME=VALUE`` values (and ``twin run --payload-mass``), parsed and checked.
 
-    ``--set`` (and ``twin run --payload-mass``) override a value of the plant file, silently.
+    The one parser of ``--set`` for every command (``twin.cli.parser.set_option``): each
+    value is read as ``twin.scenarios.parameters.parse_param`` reads it and judged by
+    ``check``; a name given twice is refused.
 
     Raises:
-        ValueError: A bad ``--set`` or plant file (one line).
+        ValueError: A bad ``--set`` (one line naming it).
     """
     from twin.scenarios.parameters import check, parse_param
 
@@ -57,6 +59,18 @@ def run_values(args: argparse.Namespace) -> dict[str, object]:
         if "payload_mass" in values:
             raise ValueError("give the payload mass once (--payload-mass or --set payload_mass)")
         values["payload_mass"] = args.payload_mass
+    return values
+
+
+def run_values(args: argparse.Namespace) -> dict[str, object]:
+    """The run's parameter values: the ``--plant`` file's under :func:`set_values`.
+
+    ``--set`` (and ``twin run --payload-mass``) override a value of the plant file, silently.
+
+    Raises:
+        ValueError: A bad ``--set`` or plant file (one line).
+    """
+    values = set_values(args)
     plant = plant_values(args)
     return {**plant, **values} if plant else values
 

@@ -1,8 +1,8 @@
 """The ``twin`` parser: every subcommand's arguments (the handlers are ``twin.cli.main``'s).
 
 Argument types (each rejects bad input with one line) are in ``twin.cli.args``; the options
-several commands share are :func:`controller_option`, :func:`fault_option` and
-:func:`plant_option`.
+several commands share are :func:`controller_option`, :func:`set_option`,
+:func:`fault_option` and :func:`plant_option`.
 """
 
 from __future__ import annotations
@@ -62,16 +62,9 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
     run = sub.add_parser("run", help="run one scenario and print its metrics")
     run.add_argument("scenario", choices=list(SCENARIOS), help="scenario name (see twin list)")
     controller_option(run)
-    run.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="a parameter, as in sweeps (payload_mass, friction_coulomb, q0, seed, "
-        "ctrl.NAME, ...; repeat)",
-    )
+    set_option(run, "over the --plant file's values")
     fault_option(run)
-    plant_option(run)
+    plant_option(run, "--set overrides them")
     arm_option(run)
     run.add_argument("--duration", type=args_t.duration, help="simulated seconds")
     run.add_argument("--payload-mass", type=args_t.mass, help="same as --set payload_mass=KG")
@@ -164,8 +157,13 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
         metavar="NAME=LOW:HIGH",
         help="uniform Monte Carlo range of a parameter (repeat)",
     )
+    set_option(
+        sweep,
+        "the base of every variant, over the --plant file's: a --grid or --range value of "
+        "the same name wins; seed: give --seed",
+    )
     fault_option(sweep)
-    plant_option(sweep)
+    plant_option(sweep, "--set, then grid and range values override them")
     arm_option(sweep, default=None, what="default: the sweep file's, else paper")
     sweep.add_argument("--seed", type=args_t.seed, default=0, help="Monte Carlo / base seed")
     sweep.add_argument("--duration", type=args_t.duration, help="simulated seconds per run")
@@ -218,7 +216,12 @@ def _score_parser(sub: argparse._SubParsersAction) -> None:
     score.add_argument(
         "--quick", action="store_true", help="fewer levels and repeats, same criteria (CI)"
     )
-    plant_option(score)
+    set_option(
+        score,
+        "the base of every run, over the --plant file's: a criterion's own value of the "
+        "same name wins (e.g. payload_mass under the payload criterion); seed: give --seed",
+    )
+    plant_option(score, "--set, then a criterion's own values override them")
     arm_option(score)
     score.add_argument("--seed", type=args_t.seed, default=0, help="base seed (default 0)")
     score.add_argument(
@@ -244,10 +247,8 @@ def _export_log_parser(sub: argparse._SubParsersAction) -> None:
     exp.add_argument(
         "--controller", metavar="SPEC", help="one controller (default: the scenario's first)"
     )
-    exp.add_argument(
-        "--set", action="append", default=[], metavar="NAME=VALUE", help="a parameter (repeat)"
-    )
-    plant_option(exp)
+    set_option(exp, "over the --plant file's values")
+    plant_option(exp, "--set overrides them")
     arm_option(exp)
     exp.add_argument("--duration", type=args_t.duration, help="simulated seconds")
     exp.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
@@ -284,14 +285,39 @@ def fault_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def plant_option(parser: argparse.ArgumentParser) -> None:
-    """``--plant FILE``: a plant file (docs/plant-file.md), the base of every run's values."""
+def set_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--set NAME=VALUE`` (repeatable): a run parameter or a controller keyword ``ctrl.NAME``.
+
+    The one ``--set`` of every command that runs the twin; its values are parsed and
+    checked by :func:`twin.cli.common.set_values`, the same for every command.
+
+    Args:
+        parser: The subcommand's parser.
+        what: How the values combine on this command, for the help.
+    """
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a parameter, as in sweeps (payload_mass, friction_coulomb, q0, seed, "
+        f"ctrl.NAME, ...; repeat): {what}",
+    )
+
+
+def plant_option(parser: argparse.ArgumentParser, over: str) -> None:
+    """``--plant FILE``: a plant file (docs/plant-file.md), the base of every run's values.
+
+    Args:
+        parser: The subcommand's parser.
+        over: What overrides the file's values on this command, for the help.
+    """
     parser.add_argument(
         "--plant",
         type=args_t.plant_file,
         metavar="FILE",
         help="a plant file (twin calibrate --out; docs/plant-file.md): its values are the "
-        "base of every run, --set and swept values override them",
+        f"base of every run, {over}",
     )
 
 
@@ -303,10 +329,12 @@ def _logs_argument(parser: argparse.ArgumentParser) -> None:
 
 def _log_command_options(parser: argparse.ArgumentParser) -> None:
     """The options ``twin replay`` and ``twin calibrate`` share."""
-    parser.add_argument(
-        "--set", action="append", default=[], metavar="NAME=VALUE", help="a parameter (repeat)"
+    set_option(
+        parser,
+        "over the --plant file's values; plant values and z0 q0 zd0 qd0 only (the replay "
+        "is open loop: no ctrl.NAME, no fault)",
     )
-    plant_option(parser)
+    plant_option(parser, "--set overrides them")
     parser.add_argument(
         "--seed", type=args_t.seed, default=0, help="seed of the twin's sensor noise (0)"
     )

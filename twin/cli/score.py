@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from twin.cli.common import plant_values
+from twin.cli.common import plant_values, set_values
 from twin.cli.exits import fail_usage
 
 
@@ -22,9 +22,9 @@ def score_command(args: argparse.Namespace) -> int:
     controllers = args.controller or list(SCORE_CONTROLLERS)
     kind = get_scenario(args.scenario).kind
     try:
-        check_battery(controllers, args.scenario, args.tolerance)
-        plant = plant_values(args)
+        plant, values = plant_values(args), set_values(args)
         arm = load_arm(args.arm)
+        check_battery(controllers, args.scenario, args.tolerance, values, arm)
     except ValueError as err:
         return fail_usage("score", str(err))
     rule = success_rule(kind, args.tolerance, arm)
@@ -42,6 +42,7 @@ def score_command(args: argparse.Namespace) -> int:
                 plant=plant,
                 plant_path=None if plant is None else str(args.plant),
                 arm=args.arm,
+                values=values,
             )
     except (ValueError, ControllerError) as err:
         return fail_usage("score", str(err))

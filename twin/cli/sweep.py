@@ -7,16 +7,20 @@ import dataclasses
 import sys
 import time
 
-from twin.cli.common import plant_values, warn_idle_faults
+from twin.cli.common import plant_values, set_values, warn_idle_faults
 from twin.cli.exits import EXIT_OUTPUT, fail_usage
 
 
 def sweep_spec(args: argparse.Namespace) -> object:
-    """The sweep's spec from ``--file`` or the options, over the ``--plant`` values."""
+    """The sweep's spec from ``--file`` or the options, over the ``--plant`` and ``--set`` values.
+
+    ``--set`` values are the spec's ``base`` (with ``--file`` too): every variant's, under
+    its grid and range values.
+    """
     from twin.scenarios.parameters import parse_param
     from twin.sweeps.spec import SweepSpec, read_sweep_file
 
-    plant = plant_values(args) or {}
+    plant, base = plant_values(args) or {}, set_values(args)
     if args.file is not None:
         if args.scenario or args.grid or args.range or args.samples or args.fault:
             raise ValueError(
@@ -29,6 +33,8 @@ def sweep_spec(args: argparse.Namespace) -> object:
             raise ValueError("the sweep file names an arm and so does --arm: give one")
         if args.arm is not None:
             spec = dataclasses.replace(spec, arm=args.arm)
+        if base:
+            spec = dataclasses.replace(spec, base=base)
         return dataclasses.replace(spec, plant=plant) if plant else spec
     if args.scenario is None:
         raise ValueError("give a scenario (or --file)")
@@ -65,6 +71,7 @@ def sweep_spec(args: argparse.Namespace) -> object:
         faults=tuple(args.fault),
         plant=plant,
         arm=args.arm or "paper",
+        base=base,
     )
 
 
@@ -109,7 +116,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     past = get_scenario(spec.scenario).past_validated(spec.duration)
     if past is not None:
         print(f"twin sweep: warning: duration {past}", file=sys.stderr)
-    warn_idle_faults("sweep", spec.scenario, spec.faults, {}, spec.duration)
+    warn_idle_faults("sweep", spec.scenario, spec.faults, spec.base, spec.duration)
     start = time.perf_counter()
     try:
         engine = sweep_engine(args)

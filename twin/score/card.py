@@ -51,16 +51,25 @@ def markdown(card: Mapping[str, Any]) -> str:
 
 
 def _plant_lines(card: Mapping[str, Any]) -> list[str]:
-    """The plant file a card's runs started from (none: no lines)."""
+    """The plant file and the ``--set`` values a card's runs started from (none: no lines)."""
+    out = []
     block = card.get("plant_file")
-    if not block:
-        return []
-    values = ", ".join(f"{k} = {v!r}" for k, v in block["values"].items())
-    return [
-        f"Plant file `{block['path']}`: {values} (under every run; a criterion's own values "
-        "override them).",
-        "",
-    ]
+    if block:
+        values = ", ".join(f"{k} = {v!r}" for k, v in block["values"].items())
+        out += [
+            f"Plant file `{block['path']}`: {values} (under every run; a criterion's own "
+            "values override them).",
+            "",
+        ]
+    base = card.get("base")
+    if base:
+        values = ", ".join(f"{k} = {v!r}" for k, v in base.items())
+        out += [
+            f"`--set` values: {values} (under every run, over the plant file's; a "
+            "criterion's own values override them).",
+            "",
+        ]
+    return out
 
 
 def rows_csv(rows: Sequence[Mapping[str, Any]]) -> str:

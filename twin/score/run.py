@@ -18,6 +18,7 @@ import numpy as np
 from twin.plant.arm import Arm, arm_record
 from twin.scenarios.controllers import check_unique, parse_controller
 from twin.scenarios.registry import get_scenario
+from twin.scenarios.runs import check_controllers, values_for
 from twin.score.battery import (
     QUICK_REPEATS,
     TOLERANCE_DEG,
@@ -57,6 +58,7 @@ def jobs(
     seed: int,
     plant: Mapping[str, Any] | None = None,
     arm: Arm | None = None,
+    values: Mapping[str, Any] | None = None,
 ) -> list[Job]:
     """Every run of the battery for a scenario kind, in a fixed order.
 
@@ -67,8 +69,11 @@ def jobs(
         plant: Plant values under every job's (a plant file's): a criterion's own values
             override them (the payload criterion sets ``payload_mass``).
         arm: The arm (default: the paper's; :func:`twin.score.battery.arm_criteria`).
+        values: Parameter values under every job's, over ``plant``'s (``--set``: any
+            name of ``twin run --set``, ``ctrl.NAME`` included): a criterion's own values
+            override them too.
     """
-    base = dict(plant or {})
+    base = {**(plant or {}), **(values or {})}
     out = []
     for c in criteria_for(kind, arm):
         repeats = QUICK_REPEATS if quick else c.repeats
@@ -81,13 +86,22 @@ def jobs(
 
 
 def check_battery(
-    controllers: Sequence[str], scenario: str, tolerance: float = TOLERANCE_DEG
+    controllers: Sequence[str],
+    scenario: str,
+    tolerance: float = TOLERANCE_DEG,
+    values: Mapping[str, Any] | None = None,
+    arm: Arm | None = None,
 ) -> list[Any]:
-    """The controllers' specs, after checking the scenario, the tolerance and the names.
+    """The controllers' specs, after checking the scenario, the tolerance, the names and values.
+
+    ``values`` (``--set``) are judged as ``twin run --set`` judges them, each controller
+    built with its ``ctrl.*`` keywords once (on ``arm``, default the paper's); ``seed`` is
+    refused (the repeats' seeds are the battery's).
 
     Raises:
         ValueError: A scenario the card does not judge, a bad tolerance, an unknown or
-            inapplicable controller, or one given twice (one line each).
+            inapplicable controller, one given twice, a bad value or a ``ctrl.*`` keyword
+            no controller takes (one line each).
     """
     if scenario not in SCORED:
         raise ValueError(f"twin score judges {', '.join(SCORED)}, not {scenario!r}")
@@ -98,6 +112,13 @@ def check_battery(
     check_unique(specs)
     for spec in specs:
         spec.factory(kind)  # a built-in that does not apply: refused here
+    if values:
+        if "seed" in values:
+            raise ValueError(
+                "--set seed: the scorecard's seeds are --seed's (repeat r runs seed + r): "
+                "give --seed"
+            )
+        check_controllers([s.for_arm(arm) for s in specs], get_scenario(scenario), values)
     return specs
 
 
@@ -112,6 +133,7 @@ def run_battery(
     plant: Mapping[str, Any] | None = None,
     plant_path: str | None = None,
     arm: str = "paper",
+    values: Mapping[str, Any] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Runs the battery for each controller SPEC; returns the scorecard and the rows.
 
@@ -127,17 +149,20 @@ def run_battery(
             then has ``plant_file``: ``{"path": plant_path, "values": plant}``.
         plant_path: The plant file's path, for the card.
         arm: The arm (a shipped arm's name or a description's path); the card records it.
+        values: Parameter values (``--set``, ``ctrl.*`` included) under every run's, over
+            ``plant``'s (:func:`jobs`); the card then has them under ``base``.
 
     Raises:
-        ValueError: Unknown scenario or controller, or one that does not apply.
+        ValueError: Unknown scenario or controller, one that does not apply, or bad
+            ``values`` (:func:`check_battery`).
     """
-    specs = check_battery(controllers, scenario, tolerance)
-    sc = get_scenario(scenario)
-    names = [s.name for s in specs]
     sweep = SweepSpec(
         scenario=scenario, controllers=tuple(controllers), grid={"seed": (seed,)}, arm=arm
     )
-    todo = jobs(sc.kind, quick=quick, seed=seed, plant=plant, arm=sweep.description)
+    specs = check_battery(controllers, scenario, tolerance, values, sweep.description)
+    sc = get_scenario(scenario)
+    names = [s.name for s in specs]
+    todo = jobs(sc.kind, quick=quick, seed=seed, plant=plant, arm=sweep.description, values=values)
     rule = success_rule(sc.kind, tolerance, sweep.description)
     rows: list[dict[str, Any]] = []
     total, done = len(todo) * len(specs), 0
@@ -149,7 +174,8 @@ def run_battery(
             if progress is not None:
                 note, base, size = cspec.name, done, len(part)
                 tick = lambda t, n, b=base, m=size, c=note: progress(b + m * t / n, total, c)  # noqa: E731
-            out = run_group(sweep, sc, cspec, [j.values for j in part], index, tick)
+            mine = [values_for(cspec, sc, j.values) for j in part]  # its own ctrl.* only
+            out = run_group(sweep, sc, cspec, mine, index, tick)
             for i, j in zip(index, part, strict=True):
                 rows.append(_row(i, cspec.name, j, out[i], rule.judge(out[i])))
             done += len(part)
@@ -159,6 +185,8 @@ def run_battery(
     card["arm"] = arm_record(sweep.description)
     if plant:
         card["plant_file"] = {"path": plant_path, "values": dict(plant)}
+    if values:
+        card["base"] = dict(values)
     return card, rows
 
 

@@ -168,11 +168,11 @@ def metric_names(spec: SweepSpec) -> list[str]:
 def csv_fields(spec: SweepSpec) -> list[str]:
     """The ``variants.csv`` header, fixed by the spec before the first chunk.
 
-    ``variant``, ``controller``, the plant file's and the swept parameters, ``failed``,
-    ``reason``, then every metric (:func:`metric_names`; ``shoulder_range_deg`` as
-    ``shoulder_min_deg`` and ``shoulder_max_deg``).
+    ``variant``, ``controller``, the plant file's, the ``--set`` (``base``) and the swept
+    parameters, ``failed``, ``reason``, then every metric (:func:`metric_names`;
+    ``shoulder_range_deg`` as ``shoulder_min_deg`` and ``shoulder_max_deg``).
     """
-    params = dict.fromkeys([*spec.plant, *spec.grid, *spec.ranges])
+    params = dict.fromkeys([*spec.plant, *spec.base, *spec.grid, *spec.ranges])
     row = {"variant": 0, "controller": "", **params, "failed": False, "reason": ""}
     row.update(dict.fromkeys(metric_names(spec)))
     for key in row:

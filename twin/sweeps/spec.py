@@ -48,6 +48,9 @@ class SweepSpec:
             [+DURATION]``); a ``fault`` grid adds one per variant, ``fault_start`` moves them.
         plant: Plant parameter values of every variant (a plant file, ``--plant``), under
             each variant's grid and range values (a swept parameter overrides its value).
+        base: Parameter values of every variant (``--set``: any name of ``twin run
+            --set``, ``ctrl.NAME`` included, but ``seed``: the variants' seeds are
+            ``seed``'s), over ``plant``'s and under each variant's grid and range values.
         arm: The arm of every variant: a shipped arm's name or a description's path
             (docs/arms.md; default the paper's).  Another arm runs the open-loop scenarios.
     """
@@ -64,10 +67,12 @@ class SweepSpec:
     faults: tuple[str, ...] = ()
     plant: Mapping[str, Value] = dataclasses.field(default_factory=dict)
     arm: str = "paper"
+    base: Mapping[str, Value] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._check_types()
         self._check_plant()
+        self._check_base()
         scenario = get_scenario(self.scenario)
         check_arm(scenario, self.description)
         specs = [parse_controller(c) for c in self.names]
@@ -100,7 +105,7 @@ class SweepSpec:
             raise ValueError("Monte Carlo ranges need samples > 0")
         if not self.grid and not self.samples:
             raise ValueError("empty sweep: give grid values or Monte Carlo samples")
-        check_ctrl_keywords(specs, scenario, [*self.grid, *self.ranges])
+        check_ctrl_keywords(specs, scenario, [*self.base, *self.grid, *self.ranges])
         self._check_ctrl_values(specs, scenario.kind)
         self._check_faults()
 
@@ -149,28 +154,43 @@ class SweepSpec:
             except ValueError as err:
                 raise ValueError(f"sweep plant value {name}: {err}") from None
 
+    def _check_base(self) -> None:
+        """The ``--set`` values: names and values as ``twin run --set`` takes them, no seed."""
+        if not isinstance(self.base, Mapping):
+            raise ValueError(f"sweep base must be a table of parameter values, got {self.base!r}")
+        for name, value in self.base.items():
+            if name == "seed":
+                raise ValueError(
+                    "--set seed: a sweep's seeds are --seed's (variant i runs seed + i); "
+                    "give --seed, or --grid seed=... to vary them"
+                )
+            check(name, value)
+
     def _check_faults(self) -> None:
         """The common faults, and every variant's faults when the sweep varies them."""
         if isinstance(self.faults, str) or not all(isinstance(f, str) for f in self.faults):
             raise ValueError(f"sweep faults must be a list of fault texts, got {self.faults!r}")
         as_faults(self.faults, self.description)
-        # The faults of a variant depend on its fault and fault_start only: every pair of
-        # their grid values (and a fault_start range's ends) is checked, not each variant.
-        extra = self.grid.get("fault", ("none",))
+        # The faults of a variant depend on its fault and fault_start only (the base's,
+        # under the grid's): every pair of their values (and a fault_start range's ends)
+        # is checked, not each variant.
+        base = {k: v for k, v in self.base.items() if k in ("fault", "fault_start")}
         starts = self.grid.get("fault_start", self.ranges.get("fault_start"))
-        if "fault" in self.grid or starts is not None:
-            for fault in extra:
-                for start in starts if starts is not None else (None,):
-                    v = (
-                        {"fault": fault}
-                        if start is None
-                        else {"fault": fault, "fault_start": start}
-                    )
-                    run_faults(self.faults, v)
+        if not base and "fault" not in self.grid and starts is None:
+            return
+        for fault in self.grid.get("fault", (None,)):
+            for start in starts if starts is not None else (None,):
+                v = dict(base)
+                if fault is not None:
+                    v["fault"] = fault
+                if start is not None:
+                    v["fault_start"] = start
+                run_faults(self.faults, v)
 
     def _check_ctrl_values(self, specs: list, kind: str) -> None:
         """Lets each controller judge its ``ctrl.*`` values (bad gains refused up front)."""
-        for name, values in (*self.grid.items(), *self.ranges.items()):
+        given = [(k, (v,)) for k, v in self.base.items()]
+        for name, values in (*given, *self.grid.items(), *self.ranges.items()):
             if not name.startswith("ctrl."):
                 continue
             key = name[len("ctrl.") :]
@@ -222,7 +242,8 @@ def variant_range(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]
 
     Variant i is grid point ``i % P`` with Monte Carlo sample ``i // P`` (P grid points,
     1 without a grid); the draws follow :data:`DRAW_SCHEME`.  The spec's ``plant`` values
-    come first, overridden by the variant's grid and range values.
+    come first, then its ``base`` (``--set``) values, each overridden by the ones after it
+    and all by the variant's grid and range values.
     """
     stop = min(stop, count(spec))
     if start >= stop:
@@ -238,7 +259,7 @@ def variant_range(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]
     out = []
     for i in range(start, stop):
         s, b = divmod(i, base)
-        v = dict(spec.plant)  # the plant file's values, under the variant's own
+        v = {**spec.plant, **spec.base}  # the plant file's, --set's: under the variant's own
         v.update(grid_point(spec, b) if spec.grid else {})
         v.update({n: float(d[s - first]) for n, d in draws.items()})
         out.append(v)
@@ -260,8 +281,8 @@ def variants(spec: SweepSpec) -> list[dict[str, Any]]:
 def canonical(spec: SweepSpec) -> dict[str, Any]:
     """The spec as plain JSON data, in field order (the grid's order is the variants').
 
-    ``plant`` is there only when the spec has plant values, so a spec without them keeps
-    the data (and the hash) it had before plant files existed.
+    ``plant`` (``base``) is there only when the spec has plant (``--set``) values, so a
+    spec without them keeps the data (and the hash) it had before they existed.
     """
     out = {
         "scenario": spec.scenario,
@@ -277,6 +298,8 @@ def canonical(spec: SweepSpec) -> dict[str, Any]:
     }
     if spec.plant:
         out["plant"] = dict(spec.plant)
+    if spec.base:
+        out["base"] = dict(spec.base)
     if spec.arm != "paper":  # the paper's arm keeps the data (and hash) of before arms
         out["arm"] = arm_record(spec.description)
     return out
