@@ -48,6 +48,21 @@ def test_battery_levels_include_the_rig_and_the_issue_ranges():
                      "friction_coulomb"}  # fmt: skip
 
 
+def test_the_docs_level_table_is_the_battery():
+    """docs/score.md's full and ``--quick`` levels and seeds are CRITERIA's, to the number."""
+    text = (ROOT / "docs" / "score.md").read_text()
+    table = text[text.index("| criterion | varied |") :].split("\n\n")[0].splitlines()[2:]
+    rows = {r.split("|")[1].strip(" `"): [c.strip() for c in r.split("|")[3:6]] for r in table}
+    assert set(rows) == {c.name for c in CRITERIA}
+    for c in CRITERIA:
+        full, quick, seeds = rows[c.name]
+        ends, count = full.split(",")[0], int(full.rsplit(",", 1)[1].split()[0])
+        low, high = (float(x.split()[0]) for x in ends.split(" ... "))
+        assert (low, high, count) == (c.levels[0], c.levels[-1], len(c.levels)), c.name
+        assert tuple(float(x) for x in quick.split(", ")) == c.quick, c.name
+        assert int(seeds) == c.repeats, c.name
+
+
 def test_success_rules_are_declared_per_scenario():
     assert "RMS elbow error <= 1 deg" in success_rule("tracking").text
     assert "from 1.5 s on" in success_rule("step").text
