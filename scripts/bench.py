@@ -472,6 +472,51 @@ RATIOS = {
 }
 
 
+#: Every goal, ``"<= X"`` or ``">= X"``: the ratios' (the issues') by name, the SIL
+#: figures' (:data:`SIL_GOALS`) as ``group.figure``.
+GOALS = {
+    "single_vs_raw": "<= 2.5",
+    "sweep_vs_rollout": ">= 0.8",
+    "sweep_vs_rollout_3r": ">= 0.7",
+    "vs_numpy_rk4": ">= 5",
+    "logging_fraction": "<= 0.1",
+    "vec_speedup": ">= 40",
+    **{f"{g}.{k}": f"{op} {bound:g}" for g, k, op, bound in SIL_GOALS},
+}
+
+
+def met(value: float, goal: str) -> bool:
+    """Whether ``value`` meets ``goal`` (``"<= X"``: at most X; ``">= X"``: at least X).
+
+    Raises:
+        ValueError: A goal that is not ``"<= X"`` or ``">= X"``.
+    """
+    op, bound = goal.split()
+    if op not in ("<=", ">="):
+        raise ValueError(f"expected a goal '<= X' or '>= X', got {goal!r}")
+    return value <= float(bound) if op == "<=" else value >= float(bound)
+
+
+def measured(ratios: dict[str, float], sil: dict[str, dict[str, Any]]) -> dict[str, float]:
+    """The figures that have goals, by their :data:`GOALS` key (the SIL's as group.figure)."""
+    out = dict(ratios)
+    for name, figures in sil.items():
+        out |= {f"{name}.{k}": v for k, v in figures.items() if f"{name}.{k}" in GOALS}
+    return out
+
+
+def missed_goals(values: dict[str, float], goals: dict[str, str]) -> list[str]:
+    """The figures of ``values`` that miss their goal (:func:`met`), in order."""
+    return [key for key, value in values.items() if key in goals and not met(value, goals[key])]
+
+
+def goal_cell(key: str, value: float) -> str:
+    """A figure's goal column: its goal, with ``**MISSED**`` when the value misses it; or -."""
+    if key not in GOALS:
+        return "-"
+    return GOALS[key] + ("" if met(value, GOALS[key]) else " **MISSED**")
+
+
 def bench(
     repeats: int,
     duration: float,
@@ -513,6 +558,9 @@ def bench(
             "median": statistics.median(rounds),
             "max": max(rounds),
         }
+    ratio_values = {
+        key: scale.get(key, 1) * sec[num] / sec[den] for key, (num, den) in ratios.items()
+    }
     return {
         "machine": f"{platform.machine()}, {platform.python_version()}, mujoco "
         f"{mujoco.__version__}, numpy {np.__version__}",
@@ -527,19 +575,10 @@ def bench(
             "sil_duration_s": sil_duration,
         },
         "seconds": sec,
-        "ratios": {
-            key: scale.get(key, 1) * sec[num] / sec[den] for key, (num, den) in ratios.items()
-        },
+        "ratios": ratio_values,
         "spread": spread,
-        "goals": {
-            "single_vs_raw": "<= 2.5",
-            "sweep_vs_rollout": ">= 0.8",
-            "sweep_vs_rollout_3r": ">= 0.7",
-            "vs_numpy_rk4": ">= 5",
-            "logging_fraction": "<= 0.1",
-            "vec_speedup": ">= 40",
-            **{f"{g}.{k}": f"{op} {bound:g}" for g, k, op, bound in SIL_GOALS},
-        },
+        "goals": GOALS,
+        "missed": missed_goals(measured(ratio_values, sil), GOALS),
         "absolute": _absolute(sec, duration, nsweep * sweep_duration, steps, nvec, vec_steps),
         "sil": sil,
     }
@@ -563,8 +602,12 @@ def _absolute(
 
 
 def format_table(result: dict[str, Any]) -> str:
-    """The measured ratios and absolute figures as a Markdown table."""
-    goals, spread = result["goals"], result["spread"]
+    """The measured ratios and absolute figures as a Markdown table.
+
+    A figure that misses its goal reads ``**MISSED**`` beside the goal (:func:`goal_cell`,
+    the ratios' and the SIL figures' alike).
+    """
+    spread = result["spread"]
     once = (
         f"; SIL: one {result['settings']['sil_duration_s']:g} s run each" if result["sil"] else ""
     )
@@ -576,22 +619,12 @@ def format_table(result: dict[str, Any]) -> str:
     ]
     for key, value in result["ratios"].items():
         low, mid, high = (spread[key][k] for k in ("min", "median", "max"))
-        lines.append(
-            f"| {key} | {value:.2f} | {low:.2f} | {mid:.2f} | {high:.2f} | {goals.get(key, '-')} |"
-        )
+        cells = f"{value:.2f} | {low:.2f} | {mid:.2f} | {high:.2f}"
+        lines.append(f"| {key} | {cells} | {goal_cell(key, value)} |")
     for key, value in result["absolute"].items():
         lines.append(f"| {key} | {value:,.1f} | | | | - |")
     lines += sil_rows(result["sil"])
     return "\n".join(lines)
-
-
-def _goal(group: str, figure: str, value: float) -> str:
-    """The goal of a SIL figure, with ``MISSED`` when the value misses it (else ``-``)."""
-    for g, k, op, bound in SIL_GOALS:
-        if (g, k) == (group, figure):
-            met = value >= bound if op == ">=" else value <= bound
-            return f"{op} {bound:g}" + ("" if met else " **MISSED**")
-    return "-"
 
 
 def sil_rows(sil: dict[str, dict[str, Any]]) -> list[str]:
@@ -606,23 +639,23 @@ def sil_rows(sil: dict[str, dict[str, Any]]) -> list[str]:
         serve = "" if said is None else f" (the serve's summary: {said:.2f}x)"
         rows.append(
             f"| {name} real time factor | {speed:.2f}x{serve} | | | | "
-            f"{_goal(name, 'real_time_factor', speed)} |"
+            f"{goal_cell(f'{name}.real_time_factor', speed)} |"
         )
         rows.append(
             f"| {name} round trip p50 / p99 / max | {f['latency_p50_us']:.0f} / "
             f"{f['latency_p99_us']:.0f} / {f['latency_max_us']:.0f} us | | | | "
-            f"{_goal(name, 'latency_p99_us', f['latency_p99_us'])} |"
+            f"{goal_cell(f'{name}.latency_p99_us', f['latency_p99_us'])} |"
         )
         misses = f"{f['misses']} of {f['samples']} ({f['misses_pct']:.3f} %)"
         rows.append(
             f"| {name} missed samples | {misses}, {f['rejected']} rejected | | | | "
-            f"{_goal(name, 'misses_pct', f['misses_pct'])} |"
+            f"{goal_cell(f'{name}.misses_pct', f['misses_pct'])} |"
         )
         if "pacing_p99_us" in f:
             rows.append(
                 f"| {name} frame pacing p99 / max | {f['pacing_p99_us']:.0f} / "
                 f"{f['pacing_max_us']:.0f} us | | | | "
-                f"{_goal(name, 'pacing_p99_us', f['pacing_p99_us'])} |"
+                f"{goal_cell(f'{name}.pacing_p99_us', f['pacing_p99_us'])} |"
             )
     return rows
 

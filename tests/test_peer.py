@@ -78,3 +78,24 @@ def test_bench_quick_mode_reports_every_ratio(tmp_path):
     for name, figures in sil.items():
         assert "skipped" in figures or figures["samples"] == 580, (name, figures)
     assert "sil_lockstep_py real time factor" in proc.stdout
+
+
+def test_bench_marks_the_goals_it_missed():
+    """A figure past its goal reads **MISSED** beside the goal; a met one and one without do not."""
+    bench = load("bench")
+    spread = {"min": 1.0, "median": 1.0, "max": 1.0}
+    ratios = {"single_vs_raw": 3.1, "vec_speedup": 45.0, "vs_numpy_rk4": 4.0, "vec_vs_rollout": 0.5}
+    sil = {"sil_realtime_c": {"misses_pct": 0.5, "pacing_p99_us": 20.0}}
+    result = {"machine": "m", "settings": {"repeats": 1}, "goals": bench.GOALS, "absolute": {},
+              "ratios": ratios, "spread": dict.fromkeys(ratios, spread), "sil": {}}  # fmt: skip
+    missed = bench.missed_goals(bench.measured(ratios, sil), bench.GOALS)
+    assert missed == ["single_vs_raw", "vs_numpy_rk4", "sil_realtime_c.misses_pct"]
+    rows = {r.split("|")[1].strip(): (r.split("|")[2].strip(), r.split("|")[6].strip())
+            for r in bench.format_table(result).splitlines()[3:]}  # fmt: skip
+    assert rows == {
+        "single_vs_raw": ("3.10", "<= 2.5 **MISSED**"),
+        "vec_speedup": ("45.00", ">= 40"),
+        "vs_numpy_rk4": ("4.00", ">= 5 **MISSED**"),
+        "vec_vs_rollout": ("0.50", "-"),
+    }
+    assert bench.goal_cell("sil_realtime_c.misses_pct", 0.5) == "<= 0.1 **MISSED**"
