@@ -162,3 +162,13 @@ def test_view_without_display_prints_web_viewer_command(tmp_path, monkeypatch, c
     monkeypatch.setattr("sys.platform", "linux")
     assert main(["view", str(rrd)]) == 0
     assert f"rerun --serve-web {rrd}" in capsys.readouterr().out
+
+
+def test_list_names_the_scenarios_each_controller_runs(capsys):
+    assert main(["list"]) == 0
+    lines = {
+        line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line[:2] == "  "
+    }
+    assert lines["none"].endswith("[paper-sim, step, tracking, payload, brake-catch]")
+    assert lines["pulse"].endswith("[coupling]")  # a scenario, not the kind "open-loop"
+    assert lines["smc"].endswith("[paper-sim, step, tracking, payload, position]")

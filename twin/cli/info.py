@@ -24,9 +24,13 @@ def list_command(_: argparse.Namespace) -> int:
             f"  {s.name:{width}s} {s.summary} ({s.paper}; default: {', '.join(s.controllers)}; "
             f"{s.duration:g} s, validated {valid})"
         )
-    print("controllers (or your own: --controller module:Class / file.py:Class):")
+    print(
+        "controllers (or your own: --controller module:Class / file.py:Class), "
+        "[the scenarios each runs]:"
+    )
     for name, b in BUILTINS.items():
-        print(f"  {name:{width}s} {b.summary} [{', '.join(b.factories)}]")
+        runs = [s.name for s in SCENARIOS.values() if s.kind in b.factories]
+        print(f"  {name:{width}s} {b.summary} [{', '.join(runs)}]")
     print(
         f"faults (--fault {SYNTAX}, times in seconds, on for START <= t < START + DURATION, "
         "no DURATION: to the end; JOINT: a joint of the run's arm, e.g. shoulder or elbow; "
