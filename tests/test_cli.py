@@ -172,3 +172,15 @@ def test_list_names_the_scenarios_each_controller_runs(capsys):
     assert lines["none"].endswith("[paper-sim, step, tracking, payload, brake-catch]")
     assert lines["pulse"].endswith("[coupling]")  # a scenario, not the kind "open-loop"
     assert lines["smc"].endswith("[paper-sim, step, tracking, payload, position]")
+
+
+def test_reproduce_out_prints_its_wrote_line(tmp_path, capsys, monkeypatch, reproduced):
+    import twin.scenarios.reproduce as rep
+
+    monkeypatch.setattr(rep, "reproduce", lambda seed, progress: reproduced)
+    out = tmp_path / "r"
+    assert main(["reproduce", "--out", str(out)]) == 0
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last.startswith("wrote reproduce.json, paper-sim.npz, ") and last.endswith(f" in {out}")
+    names = last.removeprefix("wrote ").removesuffix(f" in {out}").split(", ")
+    assert sorted(names) == sorted(p.name for p in out.iterdir())  # every file, each once

@@ -11,6 +11,7 @@ from twin.cli.exits import fail_usage
 
 def arm_command(args: argparse.Namespace) -> int:
     """``twin arm``: prints the arm, writes ``--mjcf`` and ``--json``; 2 on a refused file."""
+    from twin.cli.output import print_wrote
     from twin.fileio import atomic_write, write_json
     from twin.plant.arm import load_arm
     from twin.plant.generate import arm_model, arm_xml
@@ -24,7 +25,7 @@ def arm_command(args: argparse.Namespace) -> int:
     print("\n".join(arm_lines(body)))
     if args.mjcf is not None:
         atomic_write(args.mjcf, arm_xml(arm, str(args.mjcf)))
-        print(f"wrote {args.mjcf}")
+        print_wrote([str(args.mjcf)])
     if args.json is not None:
         write_json(args.json, body | {"mjcf": None if args.mjcf is None else str(args.mjcf)})
     return 0

@@ -10,7 +10,7 @@ the first failure stops: the files written before it are complete and stay.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -236,6 +236,16 @@ def stop_hit_lines(done: ScenarioRuns) -> list[str]:
                 "after a stop hit, not tracking performance"
             )
     return out
+
+
+def print_wrote(names: Sequence[str], folder: Path | None = None, note: str | None = None) -> None:
+    """The one ``wrote ...`` line of every command that writes files, on stdout.
+
+    ``wrote NAME, NAME in FOLDER (NOTE)``; without a folder the names are paths as given.
+    """
+    where = "" if folder is None else f" in {folder}"
+    extra = "" if note is None else f" ({note})"
+    print(f"wrote {', '.join(names)}{where}{extra}")
 
 
 #: A commanded torque beyond this [N m] is no motor's (the rated torque is 229.585 N m):

@@ -21,6 +21,8 @@ def reproduce_command(args: argparse.Namespace) -> int:
         return 1
     output.write_reproduce(rep, args.out, args.json)
     print(format_claims(rep.body["claims"]))
+    if args.out is not None:
+        output.print_wrote([p.name for p in output.reproduce_files(args.out)], args.out)
     return 0
 
 

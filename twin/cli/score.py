@@ -11,6 +11,7 @@ from twin.cli.exits import fail_usage
 
 def score_command(args: argparse.Namespace) -> int:
     """``twin score``: runs the battery, prints and writes the scorecard."""
+    from twin.cli.output import print_wrote
     from twin.cli.progress import ProgressBar
     from twin.plant.arm import load_arm
     from twin.scenarios.registry import get_scenario
@@ -48,8 +49,6 @@ def score_command(args: argparse.Namespace) -> int:
         return fail_usage("score", str(err))
     paths = write_card(args.out, card, rows)
     print(markdown(card), end="")
-    print(
-        f"wrote {', '.join(p.name for p in paths)} in {args.out} "
-        f"({len(rows)} runs, {time.perf_counter() - start:.1f} s)"
-    )
+    note = f"{len(rows)} runs, {time.perf_counter() - start:.1f} s"
+    print_wrote([p.name for p in paths], args.out, note)
     return 0

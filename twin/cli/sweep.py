@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import sys
 import time
+from pathlib import Path
 
 from twin.cli.common import plant_values, set_values, warn_idle_faults
 from twin.cli.exits import EXIT_OUTPUT, fail_usage
@@ -167,9 +168,11 @@ def print_plan(size: dict) -> None:
     )
 
 
-def print_sweep(summary: dict, out: object, seconds: float) -> None:
+def print_sweep(summary: dict, out: Path, seconds: float) -> None:
     """Each controller's summary line and the files written."""
     import json as _json
+
+    from twin.cli.output import print_wrote
 
     for name, block in summary["controllers"].items():
         m = block["metrics"].get("rms_error_deg")
@@ -185,7 +188,7 @@ def print_sweep(summary: dict, out: object, seconds: float) -> None:
     pictures = summary["pictures"]
     files = ["variants.csv", "variants.jsonl", "summary.json", "summary.csv", "manifest.json"]
     files += [p.name for p in pictures or ()]
-    print(f"wrote {out}/{', '.join(files)} ({seconds:.1f} s)")
+    print_wrote(files, out, f"{seconds:.1f} s")
     if pictures is None:
         from twin.viz.sweep_png import HINT
 
