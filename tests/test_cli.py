@@ -184,3 +184,13 @@ def test_reproduce_out_prints_its_wrote_line(tmp_path, capsys, monkeypatch, repr
     assert last.startswith("wrote reproduce.json, paper-sim.npz, ") and last.endswith(f" in {out}")
     names = last.removeprefix("wrote ").removesuffix(f" in {out}").split(", ")
     assert sorted(names) == sorted(p.name for p in out.iterdir())  # every file, each once
+
+
+def test_export_log_prints_the_stop_hit_line_of_twin_run(tmp_path, capsys):
+    argv = ["tracking", "--controller", "smc", "--duration", "6"]
+    assert main(["run", *argv]) == 0
+    ran = [x for x in capsys.readouterr().err.splitlines() if "stop once" in x]
+    assert main(["export-log", *argv, "--out", str(tmp_path / "t.csv")]) == 0
+    exported = [x for x in capsys.readouterr().err.splitlines() if "stop once" in x]
+    assert len(ran) == 1 and ran[0].startswith("twin run: smc hit a shoulder stop once")
+    assert exported == [ran[0].replace("twin run:", "twin export-log:")]

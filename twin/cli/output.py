@@ -10,6 +10,7 @@ the first failure stops: the files written before it are complete and stay.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -246,6 +247,18 @@ def print_wrote(names: Sequence[str], folder: Path | None = None, note: str | No
     where = "" if folder is None else f" in {folder}"
     extra = "" if note is None else f" ({note})"
     print(f"wrote {', '.join(names)}{where}{extra}")
+
+
+def print_run_notes(command: str, done: ScenarioRuns) -> None:
+    """The lines on stderr after a run: absurd-torque warnings, then the stop hits.
+
+    ``twin run`` and ``twin export-log`` print them alike, ``twin CMD: warning: ...`` for
+    :func:`torque_lines` and ``twin CMD: ...`` for :func:`stop_hit_lines`.
+    """
+    for line in torque_lines(done):
+        print(f"twin {command}: warning: {line}", file=sys.stderr)
+    for line in stop_hit_lines(done):
+        print(f"twin {command}: {line}", file=sys.stderr)
 
 
 #: A commanded torque beyond this [N m] is no motor's (the rated torque is 229.585 N m):

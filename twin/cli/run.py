@@ -60,10 +60,7 @@ def run_command(args: argparse.Namespace) -> int:
         print(f"twin run: simulation failed: {done.failure.error}", file=sys.stderr)
         return 1
     print(output.format_metrics(done))
-    for line in output.torque_lines(done):
-        print(f"twin run: warning: {line}", file=sys.stderr)
-    for line in output.stop_hit_lines(done):
-        print(f"twin run: {line}", file=sys.stderr)
+    output.print_run_notes("run", done)
     print(f"wall time {time.perf_counter() - start:.2f} s (this machine)", file=sys.stderr)
     return 0
 
@@ -83,7 +80,12 @@ def write_rig_log(path: Path, result: SimResult, metadata: dict[str, str]) -> Ri
 
 
 def export_log_command(args: argparse.Namespace) -> int:
-    """``twin export-log SCENARIO --out FILE``: one run as a rig log (v2)."""
+    """``twin export-log SCENARIO --out FILE``: one run as a rig log (v2).
+
+    The run's warnings and stop hits are printed as ``twin run`` prints them
+    (``twin.cli.output.print_run_notes``): a log past a stop is not the motion it seems.
+    """
+    from twin.cli.output import print_run_notes
     from twin.plant.arm import load_arm
     from twin.scenarios.registry import get_scenario
     from twin.scenarios.runs import run_scenario
@@ -118,4 +120,5 @@ def export_log_command(args: argparse.Namespace) -> int:
         print(f"twin export-log: simulation failed: {done.failure.error}", file=sys.stderr)
         return 1
     print(f"{args.log_out}: {len(log.t)} samples, {log.t[-1]:.6g} s")
+    print_run_notes("export-log", done)
     return 0
