@@ -174,16 +174,26 @@ def test_list_names_the_scenarios_each_controller_runs(capsys):
     assert lines["smc"].endswith("[paper-sim, step, tracking, payload, position]")
 
 
-def test_reproduce_out_prints_its_wrote_line(tmp_path, capsys, monkeypatch, reproduced):
-    import twin.scenarios.reproduce as rep
+def _table(out: str) -> dict[str, str]:
+    """``twin run``'s table: column -> the first run's cell."""
+    header, first = out.splitlines()[1:3]
+    return dict(zip(header.split()[1:], first.split()[1:], strict=True))
 
-    monkeypatch.setattr(rep, "reproduce", lambda seed, progress: reproduced)
-    out = tmp_path / "r"
-    assert main(["reproduce", "--out", str(out)]) == 0
-    last = capsys.readouterr().out.splitlines()[-1]
-    assert last.startswith("wrote reproduce.json, paper-sim.npz, ") and last.endswith(f" in {out}")
-    names = last.removeprefix("wrote ").removesuffix(f" in {out}").split(", ")
-    assert sorted(names) == sorted(p.name for p in out.iterdir())  # every file, each once
+
+def test_the_run_table_shows_what_means_something(capsys):
+    """No None columns, the catch's verdict, a reach time only where there is one to reach."""
+    assert main(["run", "brake-catch"]) == 0
+    catch = _table(capsys.readouterr().out)
+    assert list(catch) == ["rms_torque_nm", "max_torque_nm", "stop_time_s", "slip_angle_deg",
+                           "peak_brake_torque_nm", "holds"]  # fmt: skip
+    assert catch["holds"] == "True"
+    assert main(["run", "tracking", "--controller", "smc", "--duration", "0.5"]) == 0
+    assert "reach_time_s" not in _table(capsys.readouterr().out)  # 0: starts in the layer
+    assert main(["run", "tracking", "--controller", "smc", "--duration", "0.5", "--set",
+                 "q0=0.3"]) == 0  # fmt: skip
+    assert float(_table(capsys.readouterr().out)["reach_time_s"]) > 0.01  # off the surface
+    assert main(["run", "step", "--duration", "0.5"]) == 0
+    assert float(_table(capsys.readouterr().out)["reach_time_s"]) > 0.1
 
 
 def test_export_log_prints_the_stop_hit_line_of_twin_run(tmp_path, capsys):
@@ -194,3 +204,15 @@ def test_export_log_prints_the_stop_hit_line_of_twin_run(tmp_path, capsys):
     exported = [x for x in capsys.readouterr().err.splitlines() if "stop once" in x]
     assert len(ran) == 1 and ran[0].startswith("twin run: smc hit a shoulder stop once")
     assert exported == [ran[0].replace("twin run:", "twin export-log:")]
+
+
+def test_reproduce_out_prints_its_wrote_line(tmp_path, capsys, monkeypatch, reproduced):
+    import twin.scenarios.reproduce as rep
+
+    monkeypatch.setattr(rep, "reproduce", lambda seed, progress: reproduced)
+    out = tmp_path / "r"
+    assert main(["reproduce", "--out", str(out)]) == 0
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last.startswith("wrote reproduce.json, paper-sim.npz, ") and last.endswith(f" in {out}")
+    names = last.removeprefix("wrote ").removesuffix(f" in {out}").split(", ")
+    assert sorted(names) == sorted(p.name for p in out.iterdir())  # every file, each once

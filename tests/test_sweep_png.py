@@ -79,6 +79,14 @@ def test_cells_keep_the_failures():
     assert plotted_metrics(rows) == ["rms_error_deg", "reach_time_s"]
 
 
+def test_a_reach_time_of_zero_everywhere_is_not_drawn():
+    """Tracking starts on its reference (s = 0): a reach time of 0 in every row is no picture."""
+    rows = [{**r, "reach_time_s": 0.0 if r.get("reach_time_s") else None} for r in _line_rows()]
+    assert plotted_metrics(rows) == ["rms_error_deg"]
+    rows[0] = {**rows[0], "reach_time_s": 0.05}  # one run that started off the surface
+    assert plotted_metrics(rows) == ["rms_error_deg", "reach_time_s"]
+
+
 def test_line_draws_medians_bands_and_failures():
     figs = sweep_figures(_line_rows(), {"payload_mass": (0, 0.5, 1.0, 1.5), "seed": range(5)},
                          [], title="payload")  # fmt: skip

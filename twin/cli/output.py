@@ -19,7 +19,7 @@ import numpy as np
 
 from twin.fileio import FOLDER_MARKERS, atomic_path, write_json
 from twin.plant.config import RATED_TORQUE
-from twin.scenarios.metrics import HEADLINE
+from twin.scenarios.metrics import HEADLINE, informative
 from twin.scenarios.reproduce import Reproduction
 from twin.scenarios.runs import ScenarioRuns
 from twin.sim.log import SimResult
@@ -184,11 +184,20 @@ def reproduce_files(out_dir: Path) -> list[Path]:
     return [out_dir / n for n in (FOLDER_MARKERS["reproduction"], *names)]
 
 
+#: The columns of ``twin run``'s table, in order: the headline metrics, then the position's
+#: and the brake catch's verdicts.
+TABLE = (*HEADLINE, "success", "final_elbow_error_deg", "final_shoulder_error_deg", "holds")
+
+
 def format_metrics(done: ScenarioRuns) -> str:
-    """A small table of the headline metrics, one row per controller."""
-    keys = [*HEADLINE, "success", "final_elbow_error_deg", "final_shoulder_error_deg"]
+    """A small table of the headline metrics, one row per controller.
+
+    A column of :data:`TABLE` is shown when a run has an informative value of it
+    (``twin.scenarios.metrics.informative``): an open-loop run has no tracking errors, a
+    brake catch no reach time, a tracking run from its reference a reach time of 0.
+    """
     runs = done.runs
-    present = [k for k in keys if any(k in r.metrics for r in runs.values())]
+    present = [k for k in TABLE if any(informative(k, r.metrics.get(k)) for r in runs.values())]
     width = max([10, *(len(n) for n in runs)])
     lines = [f"scenario {done.scenario}"]
     if present:  # another arm's open-loop runs have no headline metrics: no table

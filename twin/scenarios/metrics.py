@@ -38,6 +38,21 @@ def rms(x: ArrayLike) -> float:
     return float(np.sqrt(np.mean(x * x))) if x.size else 0.0
 
 
+def informative(metric: str, value: Any) -> bool:
+    """Whether a metric's value tells a reader anything: the rule of tables and sweep PNGs.
+
+    None (no reference, no sliding surface, a brake that never engaged) does not, nor a
+    ``reach_time_s`` of 0: the run started inside the boundary layer with nothing to reach
+    (eq. (45) tracking starts on its reference, s = 0, so its reach time is 0 by
+    construction; a tracking run from another ``q0`` has a real one).  The JSON and CSV
+    files keep every value as it is; ``twin run``'s table and a sweep's PNGs leave out a
+    metric no run has an informative value of.
+    """
+    if value is None:
+        return False
+    return not (metric == "reach_time_s" and value == 0)
+
+
 def max_abs(x: ArrayLike) -> float:
     """Max |x| (0 for an empty array)."""
     x = np.asarray(x, dtype=float)

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from twin.scenarios.controllers import BUILTINS
+from twin.scenarios.metrics import informative
 from twin.scenarios.parameters import DELAYS, PARAMETERS, is_ctrl
 
 #: The metrics drawn when a sweep's rows have them (the headline ones of each scenario kind).
@@ -80,11 +81,18 @@ def parameter_label(name: str, controllers: Sequence[str] = ()) -> str:
 
 
 def plotted_metrics(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    """The metrics of :data:`PLOTTED` that a finished row has (a number, not None)."""
+    """The metrics of :data:`PLOTTED` that a finished row has an informative number of.
+
+    Informative: ``twin.scenarios.metrics.informative`` (not None; a reach time of 0, a
+    run that started in the boundary layer, draws a flat line that says nothing).
+    """
     return [
         m
         for m in PLOTTED
-        if any(not r["failed"] and isinstance(r.get(m), int | float) for r in rows)
+        if any(
+            not r["failed"] and isinstance(r.get(m), int | float) and informative(m, r[m])
+            for r in rows
+        )
     ]
 
 
