@@ -14,6 +14,7 @@ import pytest
 
 from twin.scenarios.runs import run_scenario
 from twin.score.battery import CRITERIA, success_rule, wilson
+from twin.score.card import draw, log_ticks
 from twin.score.run import jobs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -117,6 +118,43 @@ def test_a_scorecard_run_equals_twin_run_with_its_values(card):
     alone = run_scenario("tracking", ["smc"], values=values).runs["smc"].metrics
     assert alone["rms_error_deg"] == row["rms_error_deg"]  # bit for bit: same engine, B = 1
     assert row["success"] == (alone["rms_error_deg"] <= 1.0 and alone["stop_hits"] == 0)
+
+
+def test_log_ticks_label_every_range():
+    """No panel's metric axis shows a lone tick: at least 4 labels inside its limits."""
+    for values in ([0.61, 2.95], [0.6, 1100.0], [0.55, 25.0], [0.53, 5.02], [2e-4, 3e-3]):
+        ticks, (lo, hi) = log_ticks(values, 1.0)
+        assert len(ticks) >= 4 and lo < min(values) and hi > max(values), (values, ticks)
+        assert all(lo <= t <= hi for t in ticks)
+    assert log_ticks([0.61, 2.95], 1.0)[0] == [0.7, 1.0, 1.5, 2.0, 3.0]
+    assert log_ticks([0.6, 1100.0], 1.0)[0] == [1.0, 10.0, 100.0, 1000.0]  # the sparsest set
+    assert len(log_ticks([math.nan, math.nan], 1.0)[0]) >= 4  # every run failed: the threshold
+
+
+def test_every_scorecard_panel_is_readable(card):
+    """Ticks and labels on every axis of both figures, and one shared legend (issue 23)."""
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    body = json.loads((card[0] / "scorecard.json").read_text())
+    for model in (False, True):
+        fig = draw(body, model=model)
+        fig.canvas.draw()
+        panels = [ax for ax in fig.axes if ax.get_visible()]
+        assert len(panels) == (8 if model else 9)
+        for ax in panels:
+            low, high = ax.get_ylim()
+            ys = [t for t in ax.get_yticks() if low <= t <= high]
+            labels = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
+            assert len(ys) >= 4 and len(labels) >= 4, (ax.get_title(), ys)
+            assert len([t for t in ax.get_xticklabels() if t.get_text()]) >= 3, ax.get_title()
+            assert ax.get_xlabel() and ax.get_ylabel() == "rms_error [deg]"
+            assert ax.get_legend() is None  # one legend for all panels
+        (legend,) = fig.legends
+        names = [t.get_text() for t in legend.get_texts()]
+        assert names == ["none", "smc", "CoupledPD", "success threshold 1 deg",
+                         "a failed run (no metric)"]  # fmt: skip
+        plt.close(fig)
 
 
 @pytest.mark.parametrize(
