@@ -331,8 +331,8 @@ def _log_command_options(parser: argparse.ArgumentParser) -> None:
     """The options ``twin replay`` and ``twin calibrate`` share."""
     set_option(
         parser,
-        "over the --plant file's values; plant values and z0 q0 zd0 qd0 only (the replay "
-        "is open loop: no ctrl.NAME, no fault)",
+        "over the --plant file's values; here plant values, z0 q0 zd0 qd0 and seed only "
+        "(the replay is open loop: no ctrl.NAME, no fault)",
     )
     plant_option(parser, "--set overrides them")
     parser.add_argument(
