@@ -126,7 +126,7 @@ def test_log_ticks_label_every_range():
         ticks, (lo, hi) = log_ticks(values, 1.0)
         assert len(ticks) >= 4 and lo < min(values) and hi > max(values), (values, ticks)
         assert all(lo <= t <= hi for t in ticks)
-    assert log_ticks([0.61, 2.95], 1.0)[0] == [0.7, 1.0, 1.5, 2.0, 3.0]
+    assert log_ticks([0.61, 2.95], 1.0)[0] == [0.6, 0.8, 1.0, 1.5, 2.0, 3.0]
     assert log_ticks([0.6, 1100.0], 1.0)[0] == [1.0, 10.0, 100.0, 1000.0]  # the sparsest set
     assert len(log_ticks([math.nan, math.nan], 1.0)[0]) >= 4  # every run failed: the threshold
 

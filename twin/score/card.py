@@ -116,7 +116,7 @@ def _panels(card: Mapping[str, Any], model: bool) -> list[dict[str, Any]]:
 TICK_SETS = (
     (1.0,),
     (1.0, 2.0, 5.0),
-    (1.0, 1.5, 2.0, 3.0, 5.0, 7.0),
+    (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0),
     (1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0),
 )
 MIN_TICKS = 4
@@ -135,8 +135,8 @@ def log_ticks(values: Sequence[float], threshold: float) -> tuple[list[float], t
 
     The range is that of the positive finite values and the threshold, rounded out to the
     nearest values of the finest :data:`TICK_SETS` (0.6 ... 3 for data from 0.61 to 2.95);
-    the ticks are the first set with at least :data:`MIN_TICKS` in it (there: 0.7, 1, 1.5,
-    2, 3), so no panel shows a lone "1"; the limits leave :data:`PAD` beyond the range.
+    the ticks are the first set with at least :data:`MIN_TICKS` in it (there: 0.6, 0.8, 1,
+    1.5, 2, 3), so no panel shows a lone "1"; the limits leave :data:`PAD` beyond the range.
     """
     finite = [v for v in (*values, threshold) if math.isfinite(v) and v > 0]
     low, high = min(finite), max(finite)
