@@ -305,7 +305,9 @@ def set_option(parser: argparse.ArgumentParser, what: str) -> None:
     )
 
 
-def plant_option(parser: argparse.ArgumentParser, over: str) -> None:
+def plant_option(
+    parser: argparse.ArgumentParser, over: str = "--set and swept values override them"
+) -> None:
     """``--plant FILE``: a plant file (docs/plant-file.md), the base of every run's values.
 
     Args:

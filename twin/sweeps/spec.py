@@ -298,10 +298,10 @@ def canonical(spec: SweepSpec) -> dict[str, Any]:
     }
     if spec.plant:
         out["plant"] = dict(spec.plant)
-    if spec.base:
-        out["base"] = dict(spec.base)
     if spec.arm != "paper":  # the paper's arm keeps the data (and hash) of before arms
         out["arm"] = arm_record(spec.description)
+    if spec.base:
+        out["base"] = dict(spec.base)
     return out
 
 
