@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import time
 
-from twin.cli.common import plant_values
+from twin.cli.common import plant_values, set_values
 from twin.cli.exits import fail_usage
 
 
 def score_command(args: argparse.Namespace) -> int:
     """``twin score``: runs the battery, prints and writes the scorecard."""
+    from twin.cli.output import print_wrote
     from twin.cli.progress import ProgressBar
     from twin.plant.arm import load_arm
     from twin.scenarios.registry import get_scenario
@@ -22,9 +23,9 @@ def score_command(args: argparse.Namespace) -> int:
     controllers = args.controller or list(SCORE_CONTROLLERS)
     kind = get_scenario(args.scenario).kind
     try:
-        check_battery(controllers, args.scenario, args.tolerance)
-        plant = plant_values(args)
+        plant, values = plant_values(args), set_values(args)
         arm = load_arm(args.arm)
+        check_battery(controllers, args.scenario, args.tolerance, values, arm)
     except ValueError as err:
         return fail_usage("score", str(err))
     rule = success_rule(kind, args.tolerance, arm)
@@ -42,13 +43,12 @@ def score_command(args: argparse.Namespace) -> int:
                 plant=plant,
                 plant_path=None if plant is None else str(args.plant),
                 arm=args.arm,
+                values=values,
             )
     except (ValueError, ControllerError) as err:
         return fail_usage("score", str(err))
     paths = write_card(args.out, card, rows)
     print(markdown(card), end="")
-    print(
-        f"wrote {', '.join(p.name for p in paths)} in {args.out} "
-        f"({len(rows)} runs, {time.perf_counter() - start:.1f} s)"
-    )
+    note = f"{len(rows)} runs, {time.perf_counter() - start:.1f} s"
+    print_wrote([p.name for p in paths], args.out, note)
     return 0

@@ -6,17 +6,22 @@ import argparse
 import dataclasses
 import sys
 import time
+from pathlib import Path
 
-from twin.cli.common import plant_values, warn_idle_faults
+from twin.cli.common import plant_values, set_values, warn_idle_faults
 from twin.cli.exits import EXIT_OUTPUT, fail_usage
 
 
 def sweep_spec(args: argparse.Namespace) -> object:
-    """The sweep's spec from ``--file`` or the options, over the ``--plant`` values."""
+    """The sweep's spec from ``--file`` or the options, over the ``--plant`` and ``--set`` values.
+
+    ``--set`` values are the spec's ``base`` (with ``--file`` too): every variant's, under
+    its grid and range values.
+    """
     from twin.scenarios.parameters import parse_param
     from twin.sweeps.spec import SweepSpec, read_sweep_file
 
-    plant = plant_values(args) or {}
+    plant, base = plant_values(args) or {}, set_values(args)
     if args.file is not None:
         if args.scenario or args.grid or args.range or args.samples or args.fault:
             raise ValueError(
@@ -29,6 +34,8 @@ def sweep_spec(args: argparse.Namespace) -> object:
             raise ValueError("the sweep file names an arm and so does --arm: give one")
         if args.arm is not None:
             spec = dataclasses.replace(spec, arm=args.arm)
+        if base:
+            spec = dataclasses.replace(spec, base=base)
         return dataclasses.replace(spec, plant=plant) if plant else spec
     if args.scenario is None:
         raise ValueError("give a scenario (or --file)")
@@ -65,6 +72,7 @@ def sweep_spec(args: argparse.Namespace) -> object:
         faults=tuple(args.fault),
         plant=plant,
         arm=args.arm or "paper",
+        base=base,
     )
 
 
@@ -109,7 +117,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     past = get_scenario(spec.scenario).past_validated(spec.duration)
     if past is not None:
         print(f"twin sweep: warning: duration {past}", file=sys.stderr)
-    warn_idle_faults("sweep", spec.scenario, spec.faults, {}, spec.duration)
+    warn_idle_faults("sweep", spec.scenario, spec.faults, spec.base, spec.duration)
     start = time.perf_counter()
     try:
         engine = sweep_engine(args)
@@ -160,9 +168,11 @@ def print_plan(size: dict) -> None:
     )
 
 
-def print_sweep(summary: dict, out: object, seconds: float) -> None:
+def print_sweep(summary: dict, out: Path, seconds: float) -> None:
     """Each controller's summary line and the files written."""
     import json as _json
+
+    from twin.cli.output import print_wrote
 
     for name, block in summary["controllers"].items():
         m = block["metrics"].get("rms_error_deg")
@@ -178,7 +188,7 @@ def print_sweep(summary: dict, out: object, seconds: float) -> None:
     pictures = summary["pictures"]
     files = ["variants.csv", "variants.jsonl", "summary.json", "summary.csv", "manifest.json"]
     files += [p.name for p in pictures or ()]
-    print(f"wrote {out}/{', '.join(files)} ({seconds:.1f} s)")
+    print_wrote(files, out, f"{seconds:.1f} s")
     if pictures is None:
         from twin.viz.sweep_png import HINT
 
