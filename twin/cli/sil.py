@@ -130,8 +130,7 @@ def serve_command(args: argparse.Namespace) -> int:
         print(f"twin serve: {_cause(remote, done.failure.error)}", file=sys.stderr)
         return 1
     print(output.format_metrics(done))
-    for line in output.stop_hit_lines(done):
-        print(f"twin serve: {line}", file=sys.stderr)
+    output.print_run_notes("serve", done)
     return 0
 
 
@@ -227,15 +226,15 @@ def sil_client_command(args: argparse.Namespace) -> int:
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """The ``serve`` and ``sil-client`` subcommands."""
     from twin.cli import args as args_t
-    from twin.cli.parser import arm_option, fault_option, plant_option
+    from twin.cli.parser import arm_option, fault_option, plant_option, set_option
     from twin.scenarios.registry import SCENARIOS
     from twin.sil.remote import MODES
 
     serve = sub.add_parser("serve", help="run a scenario with its controller across UDP (SIL)")
     serve.add_argument("scenario", choices=list(SCENARIOS), help="scenario name (see twin list)")
-    _set_option(serve, "plant values (the controller's keywords go to the client)")
+    set_option(serve, "plant values (the controller's keywords go to the client)")
     fault_option(serve)
-    plant_option(serve)
+    plant_option(serve, "--set overrides them")
     arm_option(serve)
     serve.add_argument("--duration", type=args_t.duration, help="simulated seconds")
     serve.add_argument("--seed", type=args_t.seed, default=0, help="random seed (default 0)")
@@ -298,8 +297,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         default="tracking",
         help="the scenario the twin serves (default tracking)",
     )
-    _set_option(client, "the same plant values as the serve, and ctrl.NAME keywords")
-    plant_option(client)
+    set_option(client, "the same plant values as the serve, and ctrl.NAME keywords")
+    plant_option(client, "--set overrides them")
     arm_option(client)
     client.add_argument(
         "--duration",
@@ -338,9 +337,3 @@ def _micros(text: str) -> int:
     if not text.isdigit():
         raise argparse.ArgumentTypeError(f"expected a whole number of microseconds, got {text!r}")
     return int(text)
-
-
-def _set_option(parser: argparse.ArgumentParser, what: str) -> None:
-    parser.add_argument(
-        "--set", action="append", default=[], metavar="NAME=VALUE", help=f"{what} (repeat)"
-    )
