@@ -177,7 +177,8 @@ class Fake:
 
 
 def test_malformed_datagrams_and_a_second_client_are_counted_and_ignored(tmp_path):
-    serve = Serve(["tracking", "--duration", "0.05", "--json", "s.json"], tmp_path)
+    serve = Serve(["tracking", "--duration", "0.05", "--json", "s.json", "--log", "s.csv"],
+                  tmp_path)  # fmt: skip
     fake, other = Fake(serve.address), Fake(serve.address)
     try:
         frame = fake.hello()
@@ -207,6 +208,10 @@ def test_malformed_datagrams_and_a_second_client_are_counted_and_ignored(tmp_pat
     assert "Traceback" not in err
     sil = json.loads((tmp_path / "s.json").read_text())["sil"]
     assert seen == sil["samples"] == 145
+    from twin.rig.logs import read_log
+
+    rig = read_log(tmp_path / "s.csv")  # --log: the run as a rig log, as export-log writes it
+    assert len(rig.t) == 145 and rig.metadata["controller"] == "sil"
     assert sil["rejected"] == {"short": 1, "magic": 1, "version": 1, "counts": 1, "k": 1,
                                "late": 0, "address": 2}  # fmt: skip
 

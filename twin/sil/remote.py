@@ -45,6 +45,10 @@ MODES = ("lockstep", "realtime")
 #: s; the twin's own share of a real-time period: a command must arrive this long before
 #: the next frame is due, so the twin can step the period and send that frame on time.
 RESERVE_S = 100e-6
+#: s; a frame this late (10 periods) restarts the real-time schedule from its send time
+#: (a "slip", counted), instead of every later frame being late: a stall of the machine
+#: costs its own samples, not the rest of the run's.
+SLIP_S = 10 / 2900.0
 #: s; in real time the server sleeps until this long before a frame is due, then spins:
 #: more than a period, so in steady state it never sleeps (a sleeping thread wakes up to
 #: milliseconds late on a virtual machine's idle core, measured: 2 ms p99).
@@ -253,6 +257,7 @@ class Remote:
         self.pacing_us: list[float] = []
         self.misses = 0  # the controller's: no command within its window
         self.late_frames = 0  # the twin's: a frame sent past its command's deadline
+        self.slips, self.slipped_s = 0, 0.0  # the schedule restarted late, how often, by [s]
         self.hello_at: float | None = None  # perf_counter [s] of the hello
         self.ended = False
         self._t0: float | None = None
@@ -313,6 +318,10 @@ class Remote:
         self.link.send(data)
         self.sent += 1
         self.pacing_us.append((sent - due) * 1e6)
+        if sent - due > SLIP_S:  # far behind: the clock slips, the schedule restarts from here
+            self._t0 += sent - due  # type: ignore[operator]
+            self.slips += 1
+            self.slipped_s += sent - due
         deadline = self._t0 + (k + 1) / rate - RESERVE_S  # type: ignore[operator]
         late = sent >= deadline  # the twin itself is behind: no window for the controller
         command = self._await(deadline)
@@ -385,6 +394,8 @@ class Remote:
             "samples": self.sent,
             "misses": self.misses,
             "late_frames": self.late_frames,
+            "slips": self.slips,
+            "slipped_s": round(self.slipped_s, 6),
             "rejected": dict(self.link.rejected),
             "latency_us": summary(self.latency_us),
         }
