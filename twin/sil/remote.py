@@ -45,6 +45,8 @@ MODES = ("lockstep", "realtime")
 #: s; the twin's own share of a real-time period: a command must arrive this long before
 #: the next frame is due, so the twin can step the period and send that frame on time.
 RESERVE_S = 100e-6
+#: s; how long a real-time serve whose last command was missed keeps taking late answers
+LINGER_S = 0.5
 #: s; a frame this late (10 periods) restarts the real-time schedule from its send time
 #: (a "slip", counted), instead of every later frame being late: a stall of the machine
 #: costs its own samples, not the rest of the run's.
@@ -386,6 +388,20 @@ class Remote:
             data = self._frame.pack(MAGIC_FRAME, VERSION, FLAG_LAST | self.flags, self.k,
                                     self.k / w.rate, *counts, *zeros)  # fmt: skip
             self.link.send(data)
+        elif self.flags & FLAG_MISSED:  # real time: the last frame's answer is still coming
+            self._linger()
+
+    def _linger(self) -> None:
+        """Takes the late answers to the last frames for up to :data:`LINGER_S`.
+
+        A controller behind the clock is still answering frames it has queued; were the
+        socket closed now, its next send would come back as a refused port and end it
+        before it reads the last frame.
+        """
+        until = time.perf_counter() + LINGER_S
+        while (got := self.link.receive(until)) is not None:
+            if got[1] == self.link.peer and _answered(got[0]) == self.n - 1:
+                return
 
     def stats(self) -> dict[str, Any]:
         """The exchange's figures for the JSON (see docs/sil.md)."""
