@@ -1,4 +1,4 @@
-"""The package's layers point one way (README "Layers"): no module imports a layer above it.
+"""The package's layers point one way (docs/layout.md "Layers"): no module imports a layer above it.
 
 Every module of ``twin`` (``controllers/`` as ``twin.controllers``, ``models/`` as
 ``twin.models``) is parsed with ``ast``; every import of a ``twin`` module counts, at the top,
@@ -119,7 +119,9 @@ def upward(modules: dict[str, str], packages: Collection[str] = ()) -> list[str]
 
 def test_every_module_is_in_a_layer():
     unknown = sorted({package_of(n) for n in source_files()} - set(LAYERS))
-    assert not unknown, f"packages in no layer (add them to LAYERS and README 'Layers'): {unknown}"
+    assert not unknown, (
+        f"packages in no layer (add them to LAYERS and docs/layout.md 'Layers'): {unknown}"
+    )
 
 
 def test_no_module_imports_upward_or_sideways():
@@ -132,9 +134,9 @@ def test_no_module_imports_upward_or_sideways():
 
 
 def test_the_layers_are_the_documented_ones():
-    """README "Layers" has the same table: one row per layer, its packages in backticks."""
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
-    section = readme.split("### Layers", 1)[1].split("\n#", 1)[0]
+    """docs/layout.md "Layers" has the same table: one row per layer, its packages in backticks."""
+    page = (Path(__file__).resolve().parents[1] / "docs" / "layout.md").read_text(encoding="utf-8")
+    section = page.split("## Layers", 1)[1].split("\n#", 1)[0]
     documented = {}
     for row in re.findall(r"^\| (\d+) \| ([^|]*) \|", section, flags=re.MULTILINE):
         documented.update({name: int(row[0]) for name in re.findall(r"`([a-z_]+)`", row[1])})

@@ -1,4 +1,4 @@
-"""The README's Python examples run as written."""
+"""The Python examples of docs/python.md (the README's "From Python" until issue 23) run."""
 
 from __future__ import annotations
 
@@ -7,14 +7,14 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
-BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "python.md"
+BLOCKS = re.findall(r"```python\n(.*?)```", PAGE.read_text(), re.S)
 
 
-def test_readme_has_examples():
+def test_python_page_has_examples():
     assert len(BLOCKS) >= 2
 
 
 @pytest.mark.parametrize("code", BLOCKS)
-def test_readme_example_runs(code, capsys):
-    exec(compile(code, str(README), "exec"), {})  # our own README
+def test_python_page_example_runs(code, capsys):
+    exec(compile(code, str(PAGE), "exec"), {})  # our own docs page

@@ -1,6 +1,6 @@
 """Digital twin of the passive-jointed two-link arm (MuJoCo).
 
-Subpackages by layer, lowest first (each imports only its own and lower ones; README
+Subpackages by layer, lowest first (each imports only its own and lower ones; docs/layout.md
 "Layers", tests/test_layers.py): ``models`` (the arm descriptions, the generated MJCF) and
 ``fileio`` (atomic writes, JSON); ``plant`` (the arm: descriptions, parameters, analytic
 dynamics, options, generated model); ``rig`` (sensors, D/A, the brake's lock, slip and
