@@ -16,8 +16,10 @@ what works.  The convention:
 * ``twin`` is the one installed beside the running Python (its folder goes first on
   ``PATH``).
 
-The whole tour takes about a minute on an idle 2-core machine; every command's time is
-printed (``pytest -s``) and a failure shows the command's output.
+Measured on a 2-core machine shared with other jobs (load average 8-10, 2026-12-21): the
+whole tour 113-131 s wall, 57 s of CPU; ``twin score --quick`` is about half of it,
+``twin reproduce`` a fifth.  Every command's time is printed (``pytest -s``); a failure
+shows the command's output.
 """
 
 from __future__ import annotations
