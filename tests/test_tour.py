@@ -107,6 +107,12 @@ def test_the_tour_uses_only_shipped_files():
     assert "../" not in readme  # the paper is not shipped: the README cites it instead
 
 
+def test_every_link_of_the_readme_is_a_shipped_file():
+    targets = re.findall(r"\]\(([^)#]+)\)", README.read_text(encoding="utf-8"))
+    assert targets
+    assert not [t for t in targets if not (ROOT / t).is_file()], targets
+
+
 # -- the tour, run ---------------------------------------------------------------------------
 
 
