@@ -16,8 +16,9 @@ what works.  The convention:
 * ``twin`` is the one installed beside the running Python (its folder goes first on
   ``PATH``).
 
-Measured on a 2-core machine shared with other jobs (load average 8-10, 2026-12-21): the
-whole tour 113-131 s wall, 57 s of CPU; ``twin score --quick`` is about half of it,
+Measured on a 2-core machine shared with other jobs (2026-12-21): the whole tour 113-131 s
+wall at a load average of 8-10 (57 s of CPU), 111 s at 5.5-6 (69 s of CPU); ``twin score
+--quick`` (48 runs of 4 s, the smallest battery the command has) is about half of it,
 ``twin reproduce`` a fifth.  Every command's time is printed (``pytest -s``); a failure
 shows the command's output.
 """
