@@ -81,7 +81,7 @@ class Observation:
         thetad: Every joint's measured rate [rad/s], shape (B, n) (``zd``, ``qd``).
         brakes: Each brake engaged, shape (B, nb), bool (nb brakes, their joints base
             outwards; the paper's arm: its one column is ``brake``).
-        ref: The reference of each joint of q = [q_act; q_pas] [rad], shape (B, r), in
+        ref: The reference [rad] of each joint of q = [q_act; q_pas], shape (B, r), in
             the arm's ``q_index`` order (eq. 2: the r joints the motors control through
             eq. (10); the paper's arm: its one column is ``q_ref``); NaN: none.
         ref_rate: Their rates [rad/s], shape (B, r) (``qd_ref``).

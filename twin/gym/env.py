@@ -69,6 +69,9 @@ class TwinEnv(gymnasium.Env):
 
     Args:
         task: The task: its scenario's goal, plant and duration.
+        render_mode: None (the environment does not render).
+
+    Keyword Args:
         arm: The arm (an :class:`twin.plant.arm.Arm`, a shipped arm's name or a file).
         config: The base plant config (default: the scenario's).
         values: Parameter values over it, by their ``twin run --set`` names
@@ -82,9 +85,8 @@ class TwinEnv(gymnasium.Env):
         action: ``torque`` [N m] (default), ``normalized`` ([-1, 1] x the rating) or
             ``dac`` (D/A codes).
         reward_weights: (per deg^2 of error, per (u / rating)^2, per stop hit).
-        render_mode: None (the environment does not render).
 
-    The options after ``task`` are :func:`twin.gym.twins.options`'s keywords, its
+    The keyword args are :func:`twin.gym.twins.options`'s keywords, its
     signature their one source (names and defaults), as the vector environment's.
 
     Raises:
