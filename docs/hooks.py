@@ -243,7 +243,7 @@ def cell(text: str) -> str:
     code.
     """
     marks = {"|": "&#124;", "[": "&#91;", "]": "&#93;", "*": "&#42;", "_": "&#95;", "`": "&#96;"}
-    return "".join(marks.get(c, c) for c in html.escape(text))
+    return "".join(marks.get(c, c) for c in html.escape(text, quote=False))
 
 
 def code(text: str) -> str:
@@ -257,7 +257,7 @@ def _formatter(parser: argparse.ArgumentParser) -> argparse.HelpFormatter:
 
 
 def command_section(name: str, parser: argparse.ArgumentParser, summary: str) -> list[str]:
-    """The section of one subcommand: summary, usage, its arguments' table."""
+    """The section of one subcommand: summary, usage, an example, its arguments' table."""
     fmt = _formatter(parser)
     fmt.add_usage(parser.usage, parser._actions, parser._mutually_exclusive_groups)
     base = example(name, None)
@@ -271,9 +271,15 @@ def command_section(name: str, parser: argparse.ArgumentParser, summary: str) ->
         fmt.format_help().strip(),
         "```",
         "",
-        "| argument | what | example |",
-        "| --- | --- | --- |",
+        "For example:",
+        "",
+        "```sh",
+        base,
+        "```",
+        "",
     ]
+    if arguments(parser):
+        out += ["| argument | what, and an example |", "| --- | --- |"]
     for action in arguments(parser):
         line = example(name, action)
         check(line)
@@ -281,8 +287,8 @@ def command_section(name: str, parser: argparse.ArgumentParser, summary: str) ->
         if action.option_strings and action.required:
             words += " (required)"
         what = _formatter(parser)._expand_help(action) if action.help else ""
-        out.append(f"| {code(words)} | {cell(what)} | {code(line)} |")
-    return [*out, "", "```sh", base, "```", ""]
+        out.append(f"| {code(words)} | {cell(what)}<br>{code(line)} |")
+    return [*out, ""]
 
 
 def cli_reference() -> str:
@@ -310,12 +316,12 @@ def cli_reference() -> str:
     lines += [f"| [`twin {n}`](#{n}) | {cell(h)} |" for n, (_, h) in commands.items()]
     top = [
         f"| {code(_formatter(parser)._format_action_invocation(a))} | "
-        f"{cell(_formatter(parser)._expand_help(a))} | {code(example('twin', a))} |"
+        f"{cell(_formatter(parser)._expand_help(a))}<br>{code(example('twin', a))} |"
         for a in arguments(parser)
         if a.option_strings
     ]
-    lines += ["", "Options of `twin` itself:", "", "| option | what | example |"]
-    lines += ["| --- | --- | --- |", *top, ""]
+    lines += ["", "Options of `twin` itself:", "", "| option | what, and an example |"]
+    lines += ["| --- | --- |", *top, ""]
     for name, (sub, summary) in commands.items():
         lines += command_section(name, sub, summary)
     return "\n".join(lines)
