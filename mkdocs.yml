@@ -65,6 +65,8 @@ plugins:
             # types are in the signatures, not repeated in the docstrings
             docstring_options:
               warn_missing_types: false
+              # "Returns: The :class:`SimResult`." is a description, not a name
+              returns_named_value: false
             show_root_heading: true
             show_root_full_path: true
             show_source: false
