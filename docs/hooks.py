@@ -21,12 +21,14 @@ import argparse
 import contextlib
 import html
 import io
+import re
 import shlex
 from functools import cache
 
 from mkdocs.config.defaults import MkDocsConfig
 from mkdocs.exceptions import PluginError
 from mkdocs.structure.files import File, Files
+from mkdocs.structure.pages import Page
 
 #: Where the page is in the site (the nav's "Command line").
 CLI_PAGE = "reference/cli.md"
@@ -161,6 +163,35 @@ def on_files(files: Files, config: MkDocsConfig) -> Files:
     """Adds the generated command-line reference to the site's files."""
     files.append(File.generated(config, CLI_PAGE, content=cli_reference()))
     return files
+
+
+#: A page named in the text as the repository sees it, ``docs/arms.md`` (or in code quotes).
+MENTION = re.compile(r"(`?)\bdocs/([a-z0-9-]+\.md)\1(?![\w/])")
+
+
+def on_page_markdown(markdown: str, page: Page, config: MkDocsConfig, files: Files) -> str:
+    """Makes every ``docs/PAGE.md`` the pages name in their text a link to that page.
+
+    The pages are read on the forge too, where they name each other by their paths; on the
+    site those names link.  Code (fenced or indented blocks) is left as it is.
+    """
+    up = "../" * page.file.src_uri.count("/")
+    pages = {f.src_uri for f in files.documentation_pages()}
+
+    def link(found: re.Match) -> str:
+        name = found.group(2)
+        if name not in pages:
+            return found.group(0)
+        return f"[{found.group(0)}]({up}{name})"
+
+    out, fenced = [], False
+    for line in markdown.split("\n"):
+        if line.lstrip().startswith("```"):
+            fenced = not fenced
+        elif not fenced and not line.startswith("    "):
+            line = MENTION.sub(link, line)
+        out.append(line)
+    return "\n".join(out)
 
 
 def subcommands(parser: argparse.ArgumentParser) -> dict[str, tuple[argparse.ArgumentParser, str]]:
