@@ -165,15 +165,19 @@ def on_files(files: Files, config: MkDocsConfig) -> Files:
     return files
 
 
+#: A list item at the margin: ``- text``, ``* text``, ``1. text``.
+LIST_ITEM = re.compile(r"([-*]|[0-9]+\.) ")
 #: A page named in the text as the repository sees it, ``docs/arms.md`` (or in code quotes).
 MENTION = re.compile(r"(`?)\bdocs/([a-z0-9-]+\.md)\1(?![\w/])")
 
 
 def on_page_markdown(markdown: str, page: Page, config: MkDocsConfig, files: Files) -> str:
-    """Makes every ``docs/PAGE.md`` the pages name in their text a link to that page.
+    """The pages as the forge reads them: path mentions link, lists start without a gap.
 
-    The pages are read on the forge too, where they name each other by their paths; on the
-    site those names link.  Code (fenced or indented blocks) is left as it is.
+    The pages are read on the forge too, where they name each other by their paths
+    (``docs/arms.md``): on the site those names link to the page.  The forge starts a list
+    right under a paragraph's last line; Python-Markdown needs a blank line there, which is
+    added.  Code (fenced or indented blocks) is left as it is.
     """
     up = "../" * page.file.src_uri.count("/")
     pages = {f.src_uri for f in files.documentation_pages()}
@@ -190,6 +194,9 @@ def on_page_markdown(markdown: str, page: Page, config: MkDocsConfig, files: Fil
             fenced = not fenced
         elif not fenced and not line.startswith("    "):
             line = MENTION.sub(link, line)
+            if LIST_ITEM.match(line) and out and out[-1].strip() and not out[-1][:1].isspace():
+                if not LIST_ITEM.match(out[-1]):
+                    out.append("")  # the forge starts a list here; Python-Markdown wants a gap
         out.append(line)
     return "\n".join(out)
 
