@@ -45,12 +45,17 @@ SHARED = {
     "--rrd": "--rrd run.rrd",
     "--overwrite": "--overwrite",
     "--spin-us": "--spin-us 0",
+    "--debug": "--debug",
 }
 
 #: Per subcommand: its base example (``""``) and each argument's example (an option string,
 #: or a positional's name), a whole ``twin ...`` line or a fragment added to the base.
 EXAMPLES: dict[str, dict[str, str]] = {
-    "twin": {"": "twin --help", "--version": "twin --version"},
+    "twin": {
+        "": "twin --help",
+        "--version": "twin --version",
+        "--debug": "twin --debug run tracking --controller coupled_pd.py:CoupledPD",
+    },
     "list": {"": "twin list"},
     "run": {
         "": "twin run tracking",
@@ -239,9 +244,14 @@ def example(command: str, action: argparse.Action | None) -> str:
     if text is None or "" not in table:
         what = "the subcommand" if action is None else f"argument {key(action)!r}"
         raise PluginError(
-            f"docs/hooks.py: no example for {what} of 'twin {command}': add it to EXAMPLES"
+            f"docs/hooks.py: no example for {what} of {program(command)!r}: add it to EXAMPLES"
         )
     return text if text.startswith("twin") else f"{table['']} {text}"
+
+
+def program(command: str) -> str:
+    """``twin COMMAND``, or ``twin`` for the options of ``twin`` itself."""
+    return "twin" if command == "twin" else f"twin {command}"
 
 
 def check(line: str) -> None:
@@ -252,7 +262,7 @@ def check(line: str) -> None:
     """
     parser = _untyped_parser()
     words = shlex.split(line)[1:]
-    if words in (["--help"], ["--version"]):
+    if words in (["--help"], ["--version"]):  # they print and exit
         return
     err = io.StringIO()
     try:
@@ -352,6 +362,8 @@ def cli_reference() -> str:
         "| --- | --- |",
     ]
     lines += [f"| [`twin {n}`](#{n}) | {cell(h)} |" for n, (_, h) in commands.items()]
+    for action in arguments(parser):
+        check(example("twin", action))
     top = [
         f"| {code(_formatter(parser)._format_action_invocation(a))} | "
         f"{cell(_formatter(parser)._expand_help(a))}<br>{code(example('twin', a))} |"
