@@ -79,6 +79,9 @@ plugins:
 nav:
   - Getting started:
       - Home: index.md
+      - Installing and testing: install.md
+      - What the twin does: features.md
+      - Results: results.md
       - The paper's claims: claims.md
   - Tutorials:
       - Your first controller: tutorials/first-controller.md
@@ -86,7 +89,9 @@ nav:
       - Calibrate the twin against your rig: tutorials/calibrate.md
       - Sweeps on Ray: tutorials/ray.md
   - Guides:
+      - Commands: commands.md
       - Writing a controller: controllers.md
+      - From Python: python.md
       - Sweeps: sweeps.md
       - The scorecard: score.md
       - Sweeps on Ray: ray.md
@@ -96,6 +101,8 @@ nav:
       - Arm descriptions: arms.md
       - Software in the loop: sil.md
       - Learning: learning.md
+      - Faults and loop timing: faults.md
+      - Recordings: recordings.md
   - Reference:
       - Command line: reference/cli.md
       - Python API:
@@ -109,5 +116,7 @@ nav:
           - Sweeps and score: reference/api/sweeps.md
           - Software in the loop: reference/api/sil.md
       - Modelling assumptions: assumptions.md
+      - Performance: performance.md
+      - Layout: layout.md
       - Results pinned to the bit: pinning.md
       - Changes: changes.md
