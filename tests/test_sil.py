@@ -309,8 +309,19 @@ def test_client_without_a_serve_is_one_line(tmp_path):
         done = subprocess.run([sys.executable, "-m", "twin", "sil-client", f"127.0.0.1:{port}",
                                "--controller", "smc", "--timeout", "0.3"], cwd=tmp_path,
                               capture_output=True, text=True, timeout=TIMEOUT_S)  # fmt: skip
-    assert (done.returncode, done.stderr) == (1, "twin sil-client: server silent for 0.3 s at "
-                                              "sample 0\n")  # fmt: skip
+    expected = (
+        "twin sil-client: server silent for 0.3 s at sample 0 (is a twin serve listening there?)\n"
+    )
+    assert (done.returncode, done.stderr) == (1, expected)
+
+
+def test_client_of_an_unknown_host_is_bad_usage(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "twin", "sil-client", "no-such-host.invalid:80",
+                           "--controller", "smc"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=TIMEOUT_S)  # fmt: skip
+    assert done.returncode == 2
+    assert done.stderr.startswith("twin sil-client: error: no-such-host.invalid:80: "), done.stderr
+    assert len(done.stderr.splitlines()) == 1
 
 
 def test_client_of_another_arm_is_one_line(tmp_path):

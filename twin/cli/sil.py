@@ -157,6 +157,18 @@ def _warm_up(scenario: str, arm: object) -> None:
     run_scenario(scenario, ["none"], duration=WARM_UP_SAMPLES / 2900.0, arm=arm)
 
 
+def _resolve(address: tuple[str, int]) -> None:
+    """Refuses a host name that does not resolve (bad usage, one line).
+
+    Raises:
+        ValueError: The name is unknown.
+    """
+    try:
+        socket.getaddrinfo(address[0], address[1], socket.AF_INET, socket.SOCK_DGRAM)
+    except OSError as err:
+        raise ValueError(f"{address[0]}:{address[1]}: {err.strerror or err}") from None
+
+
 def _bind(listen: tuple[str, int]) -> socket.socket:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -208,6 +220,7 @@ def sil_client_command(args: argparse.Namespace) -> int:
         values = values_for(spec, scenario, run_values(args))
         a = assemble(scenario, spec, [values], [0], duration=span, arm=arm)
         n = round(span * a.runs[0].config.sample_rate_hz)
+        _resolve(args.address)
         client = Client(args.address, scenario, a, n, args.timeout, args.spin_us * 1e-6)
     except (ValueError, ControllerError) as err:
         return fail_usage("sil-client", str(err))

@@ -190,7 +190,8 @@ class Client:
                 if time.perf_counter() < until:  # an ICMP error: nothing listens there
                     host, port = self.address
                     raise ClientError(f"no twin serve at {host}:{port}")
-                raise ClientError(f"server silent for {float(self.timeout)} s at sample {k}")
+                hint = " (is a twin serve listening there?)" if k == 0 else ""
+                raise ClientError(f"server silent for {float(self.timeout)} s at sample {k}{hint}")
             data, addr = got
             if addr[1] != self.address[1]:
                 continue
