@@ -165,6 +165,11 @@ BROKEN = {
 }  # fmt: skip
 
 
+#: The cases whose exception passed through the user's file: its frames follow the line
+#: (the line of the file that raised, as Python prints it; tests/test_controller_trace.py).
+USER_FRAMES = {"raises": (5, "return 1 / 0"), "import": (2, "import not_a_module_anywhere")}
+
+
 @pytest.mark.parametrize("case", sorted(BROKEN))
 def test_broken_controller_is_one_line_and_exit_2(tmp_path: Path, case: str):
     source, needle = BROKEN[case]
@@ -174,7 +179,14 @@ def test_broken_controller_is_one_line_and_exit_2(tmp_path: Path, case: str):
     proc = twin_cli("run", "step", "--controller", f"{law}:Law", *extra, "--duration", "0.1")
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0], proc.stderr
+    assert needle in lines[0], proc.stderr
+    if case in USER_FRAMES:  # the one line, then the frames in the user's file only
+        line, source_line = USER_FRAMES[case]
+        assert lines[1].startswith("your code (most recent call last")
+        assert lines[2:] == [f'  File "{law}", line {line}, in ' + lines[2].split(" in ")[-1],
+                             f"    {source_line}"], proc.stderr  # fmt: skip
+    else:
+        assert len(lines) == 1, proc.stderr
     assert "Traceback" not in proc.stderr
 
 

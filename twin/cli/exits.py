@@ -6,7 +6,9 @@ line on stderr naming the argument and the allowed values; 3 (:data:`EXIT_OUTPUT
 could not be written: an operating-system error (full disk, read-only, permission, name too
 long, stdout on a full device; a closed stdout pipe exits 3 without a message); 130
 interrupted (SIGINT), 143 terminated (SIGTERM; a sweep stops at a chunk boundary).
-No exception ends in a traceback.
+No exception ends in a traceback, except with ``--debug`` (:func:`print_trace`): a
+controller's failure shows, under its one line, the frames inside the user's own files
+(``twin.sim.trace``); ``--debug`` shows the whole traceback of it, or of any other error.
 """
 
 from __future__ import annotations
@@ -31,6 +33,22 @@ def fail_usage(command: str, message: str) -> int:
     """Writes ``twin COMMAND: error: MESSAGE`` on stderr; returns :data:`EXIT_USAGE`."""
     sys.stderr.write(f"twin {command}: error: {message}\n")
     return EXIT_USAGE
+
+
+def print_trace(err: BaseException | None, debug: bool = False) -> None:
+    """Under a failure's one line: its frames in the user's code, or the whole with ``debug``.
+
+    Args:
+        err: The failure (its ``trace``, ``twin.sim.trace.Trace``, if it has one; nothing
+            is printed otherwise).
+        debug: ``--debug`` was given: the whole traceback (the twin's frames too).
+    """
+    from twin.sim.trace import trace_of
+
+    trace = None if err is None else trace_of(err)
+    text = "" if trace is None else trace.text(debug)
+    if text:
+        sys.stderr.write(text if text.endswith("\n") else text + "\n")
 
 
 class NamedStdout:

@@ -5,15 +5,19 @@ view; ``run``: run, export-log; ``reproduce``: reproduce, report; ``sweep``; ``s
 ``rig``: replay, calibrate; ``arm``); what several share is in ``common``.  Exit statuses and
 the one line that reports a failure are ``twin.cli.exits``'s (0 done, 1 the simulation failed
 or an internal error, 2 bad usage, 3 an output could not be written, 130 interrupted, 143
-terminated).  No exception ends in a traceback.
+terminated).  No exception ends in a traceback, but with ``--debug`` (``twin --debug CMD`` or
+``CMD --debug``): then the whole traceback follows the one line (``twin.cli.exits.print_trace``
+for a controller's failure, which without it shows the frames in the user's files only).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
+import traceback
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -130,7 +134,12 @@ def dispatch(argv: Sequence[str] | None) -> int:
         return fail_usage(args.command, str(err))
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # numpy's own (empty slices, ...)
-        return HANDLERS[args.command](args)
+        try:
+            return HANDLERS[args.command](args)
+        except Exception as err:  # --debug: main prints its whole traceback under its line
+            if args.debug:
+                err.debug_traceback = "".join(traceback.format_exception(err))  # type: ignore[attr-defined]
+            raise
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -149,8 +158,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         except SystemExit as stop:  # the parser: usage errors, --help
             status = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
         sys.stdout.flush()
-    except BaseException as err:  # the command line shows no traceback
-        return failed(name, err)
+    except BaseException as err:  # the command line shows no traceback (but with --debug)
+        status = failed(name, err)
+        with contextlib.suppress(OSError, ValueError):
+            sys.stderr.write(getattr(err, "debug_traceback", ""))
+        return status
     finally:
         sys.stdout = stdout
         signal.signal(signal.SIGTERM, previous)

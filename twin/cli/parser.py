@@ -21,6 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` parser with its subcommands."""
     parser = Parser(prog="twin", description="Digital twin of the passive-jointed arm.")
     parser.add_argument("--version", action=VersionAction)
+    debug_option(parser)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     sub.add_parser("list", help="scenarios and controllers, one line each")
 
@@ -39,6 +40,22 @@ def build_parser() -> argparse.ArgumentParser:
     view = sub.add_parser("view", help="open a recording (native viewer, or how to serve it)")
     view.add_argument("file", type=args_t.rrd_file, help="a .rrd file")
     return parser
+
+
+def debug_option(parser: argparse.ArgumentParser, command: bool = False) -> None:
+    """``--debug``: the whole traceback of a failure (``twin --debug CMD`` or ``CMD --debug``).
+
+    Without it a controller's failure shows its one line and the frames in the user's own
+    files only (``twin.sim.trace``), and any other error its one line.  On a subcommand
+    (``command``) the option has no default, so it does not undo ``twin --debug CMD``.
+    """
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        default=argparse.SUPPRESS if command else False,
+        help="on a failure, print the whole traceback (the twin's frames too); without it a "
+        "controller's failure shows the frames in your own files only",
+    )
 
 
 def arm_option(
@@ -93,6 +110,7 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--json", type=args_t.json_out, help="write the metrics as JSON")
     run.add_argument("--npz", type=args_t.npz_out, help="write the full log as .npz")
     run.add_argument("--rrd", type=args_t.rrd_out, help="write a Rerun recording (.rrd)")
+    debug_option(run, command=True)
 
 
 def overwrite_option(parser: argparse.ArgumentParser, kind: str) -> None:
@@ -200,6 +218,7 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
         metavar="HOST:PORT",
         help="--engine ray: join the cluster whose head is here (default: an embedded Ray)",
     )
+    debug_option(sweep, command=True)
 
 
 def _score_parser(sub: argparse._SubParsersAction) -> None:
@@ -237,6 +256,7 @@ def _score_parser(sub: argparse._SubParsersAction) -> None:
         help="folder for scorecard.json/.md/.png and variants.csv/.jsonl",
     )
     overwrite_option(score, "scorecard")
+    debug_option(score, command=True)
 
 
 def _export_log_parser(sub: argparse._SubParsersAction) -> None:
@@ -260,6 +280,7 @@ def _export_log_parser(sub: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="the log: .csv or .npz (docs/rig-logs.md)",
     )
+    debug_option(exp, command=True)
 
 
 def controller_option(parser: argparse.ArgumentParser, default: str = "the scenario's set") -> None:

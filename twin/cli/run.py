@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from twin.cli.common import plant_record, run_targets, run_values, warn_idle_faults
-from twin.cli.exits import fail_usage
+from twin.cli.exits import fail_usage, print_trace
 
 if TYPE_CHECKING:
     from twin.rig.logs import RigLog
@@ -54,10 +54,13 @@ def run_command(args: argparse.Namespace) -> int:
                 arm=arm,
             )
     except (ValueError, ControllerError) as err:
-        return fail_usage("run", str(err))
+        status = fail_usage("run", str(err))
+        print_trace(err, args.debug)
+        return status
     output.write_run(done, args.json, args.npz, rrd_path=args.rrd, plant_file=plant_record(args))
     if done.failure is not None:
         print(f"twin run: simulation failed: {done.failure.error}", file=sys.stderr)
+        print_trace(done.failure.error, args.debug)
         return 1
     print(output.format_metrics(done))
     output.print_run_notes("run", done)
@@ -109,7 +112,9 @@ def export_log_command(args: argparse.Namespace) -> int:
             arm=arm,
         )
     except (ValueError, ControllerError) as err:
-        return fail_usage("export-log", str(err))
+        status = fail_usage("export-log", str(err))
+        print_trace(err, args.debug)
+        return status
     failed = done.failure is not None
     result = done.failure.error.result if failed else next(iter(done.runs.values())).result
     meta = {"scenario": args.scenario, "controller": controller, "seed": str(args.seed)}
@@ -118,6 +123,7 @@ def export_log_command(args: argparse.Namespace) -> int:
     log = write_rig_log(args.log_out, result, meta)
     if failed:
         print(f"twin export-log: simulation failed: {done.failure.error}", file=sys.stderr)
+        print_trace(done.failure.error, args.debug)
         return 1
     print(f"{args.log_out}: {len(log.t)} samples, {log.t[-1]:.6g} s")
     print_run_notes("export-log", done)

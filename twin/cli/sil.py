@@ -17,7 +17,7 @@ import time
 from collections.abc import Iterator
 
 from twin.cli.common import plant_record, run_values
-from twin.cli.exits import fail_usage
+from twin.cli.exits import fail_usage, print_trace
 
 #: Samples run before listening, so the first period of the served run loads nothing.
 WARM_UP_SAMPLES = 10
@@ -210,11 +210,14 @@ def sil_client_command(args: argparse.Namespace) -> int:
         n = round(span * a.runs[0].config.sample_rate_hz)
         client = Client(args.address, scenario, a, n, args.timeout, args.spin_us * 1e-6)
     except (ValueError, ControllerError) as err:
-        return fail_usage("sil-client", str(err))
+        status = fail_usage("sil-client", str(err))
+        print_trace(err, args.debug)
+        return status
     try:
         result = client.run()
     except ClientError as err:
         print(f"twin sil-client: {err}", file=sys.stderr)
+        print_trace(err, args.debug)
         return 1
     if args.npz is not None:
         prefix = spec.name
@@ -226,7 +229,7 @@ def sil_client_command(args: argparse.Namespace) -> int:
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """The ``serve`` and ``sil-client`` subcommands."""
     from twin.cli import args as args_t
-    from twin.cli.parser import arm_option, fault_option, plant_option, set_option
+    from twin.cli.parser import arm_option, debug_option, fault_option, plant_option, set_option
     from twin.scenarios.registry import SCENARIOS
     from twin.sil.remote import MODES
 
@@ -318,6 +321,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         type=args_t.npz_out,
         help="the computer's channels (readings, references, u_cmd, telemetry)",
     )
+    debug_option(client, command=True)
 
 
 def _spin_option(parser: argparse.ArgumentParser) -> None:

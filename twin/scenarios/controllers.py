@@ -41,6 +41,7 @@ from twin.controllers.passive import (
 )
 from twin.controllers.position import MultiTwoStep, TwoStepPosition
 from twin.plant.arm import Arm, paper_arm
+from twin.sim.trace import capture, with_trace
 
 _STEER = ("tracking", "step")
 
@@ -161,17 +162,20 @@ class ControllerSpec:
 
         Raises:
             ValueError: Unknown keyword (with the signature) or a value the constructor
-                refuses, in one line naming the controller.
+                refuses, in one line naming the controller; its ``trace``
+                (``twin.sim.trace.Trace``) holds the frames in the user's code.
         """
         factory = self.factory(kind)
         try:
             return factory(**dict(kwargs or {}))
         except TypeError as err:
-            raise ValueError(
-                f"controller {self.name}: {err}; signature: {signature(factory)}"
-            ) from None
+            trace = capture(err, factory)
+            line = f"controller {self.name}: {err}; signature: {signature(factory)}"
+            raise with_trace(ValueError(line), trace) from None
         except Exception as err:  # a user's constructor may raise anything: one line
-            raise ValueError(f"controller {self.name}: {type(err).__name__}: {err}") from None
+            trace = capture(err, factory)
+            line = f"controller {self.name}: {type(err).__name__}: {err}"
+            raise with_trace(ValueError(line), trace) from None
 
     def accepts(self, kind: str, keyword: str) -> bool:
         """Whether the constructor takes ``keyword`` (by signature; ``**kw`` by trying)."""
@@ -267,7 +271,9 @@ def _load_file(source: str) -> Any:
         spec.loader.exec_module(module)
     except Exception as err:
         del sys.modules[name]
-        raise ValueError(f"controller file {source!r} does not import: {_why(err)}") from None
+        trace = capture(err, files=[path])
+        line = f"controller file {source!r} does not import: {_why(err)}"
+        raise with_trace(ValueError(line), trace) from None
     return module
 
 

@@ -228,7 +228,7 @@ class Outcome:
         if self.failure is None or self.failed is None:
             return None
         f = self.failure
-        return PhysicsError(f.reason, f.t, f.state, self.failed)
+        return PhysicsError(f.reason, f.t, f.state, self.failed, f.trace)
 
 
 def run_variants(

@@ -48,6 +48,7 @@ from twin.sim.control import ControllerFailed, ControlStep
 from twin.sim.engine import observation
 from twin.sim.log import Log
 from twin.sim.period import References
+from twin.sim.trace import with_trace
 
 #: The int16 range of a D/A code on the wire (the twin clips to its converter's).
 CODE_RANGE = (-(2**15), 2**15 - 1)
@@ -65,7 +66,12 @@ class Received(NamedTuple):
 
 
 class ClientError(Exception):
-    """The client stops: ``str`` is its one line (the exit status is 1)."""
+    """The client stops: ``str`` is its one line (the exit status is 1).
+
+    ``trace``: where its controller failed (``twin.sim.trace.Trace``), else None.
+    """
+
+    trace: Any = None
 
 
 @dataclasses.dataclass
@@ -247,7 +253,7 @@ class Client:
         try:
             u = self.step(k, t)
         except ControllerFailed as err:
-            raise ClientError(f"{err} (sample {k})") from None
+            raise with_trace(ClientError(f"{err} (sample {k})"), err.trace) from None
         u = np.asarray(u, dtype=float).reshape(-1)
         if not np.isfinite(u).all():
             raise ClientError(

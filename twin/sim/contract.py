@@ -28,7 +28,14 @@ import numpy as np
 
 
 class ControllerError(ValueError):
-    """The controller breaks the contract (the message names it and what is wrong)."""
+    """The controller breaks the contract (the message names it and what is wrong).
+
+    Attributes:
+        trace: Where, when the controller raised or broke it at its first sample
+            (``twin.sim.trace.Trace``), else None.
+    """
+
+    trace: Any = None
 
 
 class Signal(BaseException):

@@ -4,7 +4,8 @@ The batched engine (``twin.sim.engine``) and the software-in-the-loop client
 (``twin.sil.client``, the rig's computer outside the twin) call a controller the same way:
 its brake command (checked, then handed to the rig's brake or to the wire), the two-step
 phase from the brakes the computer sees, the torque (checked), the telemetry into the log.
-A contract break or an exception becomes one :class:`ControllerFailed` line.
+A contract break or an exception becomes one :class:`ControllerFailed` line, carrying the
+frames in the user's code (``twin.sim.trace``).
 """
 
 from __future__ import annotations
@@ -24,12 +25,20 @@ from twin.sim.contract import (
     telemetry_problem,
     written_field,
 )
+from twin.sim.trace import Trace, capture
 
 F64 = np.dtype(np.float64)
 
 
 class ControllerFailed(Exception):  # noqa: N818 - a failure, not an error of the twin
-    """A controller broke the contract or raised: ``str`` is the one line (its name first)."""
+    """A controller broke the contract or raised: ``str`` is the one line (its name first).
+
+    Attributes:
+        trace: Where it failed (``twin.sim.trace.Trace``: the frames in the user's code and
+            the whole traceback).
+    """
+
+    trace: Trace | None = None
 
 
 class ControlStep:
@@ -67,7 +76,7 @@ class ControlStep:
 
         Raises:
             ControllerFailed: The controller broke the contract or raised (a real Ctrl-C
-                or SIGTERM stays one).
+                or SIGTERM stays one), with its ``trace``.
         """
         obs, ctrl = self.view, self.ctrl
         stage = "call"
@@ -97,7 +106,9 @@ class ControlStep:
         except BaseException as err:  # a user's controller may raise anything: contain it
             if is_signal(err):
                 raise
-            raise ControllerFailed(f"controller {ctrl.name}: {self.problem(err, stage)}") from None
+            failed = ControllerFailed(f"controller {ctrl.name}: {self.problem(err, stage)}")
+            failed.trace = capture(err, ctrl.controller)
+            raise failed from None
 
     def problem(self, err: BaseException, stage: str) -> str:
         """What a controller's exception means, in one line (without the controller's name)."""

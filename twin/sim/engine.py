@@ -55,6 +55,7 @@ from twin.sim.log import Failure, Log, SimResult, StopHit
 from twin.sim.monitor import RunMonitor
 from twin.sim.period import Period
 from twin.sim.restep import BatchRestep
+from twin.sim.trace import capture, with_trace
 from twin.sim.wiring import VIEW_FIELDS, wire_rig
 
 
@@ -240,7 +241,8 @@ def run_batch(
             must be thread-safe.
 
     Raises:
-        ControllerError: The controller breaks the contract before the first physics step.
+        ControllerError: The controller breaks the contract, or raises, before the first
+            physics step (its ``trace``: where, ``twin.sim.trace``).
     """
     rate = configs[0].sample_rate_hz
     n = round(duration * rate)
@@ -253,7 +255,14 @@ def run_batch(
         controller_timeout, arm,
     )  # fmt: skip
     p.rig.reset(initial_states, np.asarray(brake_engaged, bool) | p.ctrl.elbow_locked_at_start)
-    controller.reset()
+    try:
+        controller.reset()
+    except Exception as err:  # a user's reset may raise anything: its one line and frames
+        text = " ".join(str(err).split())
+        line = f"controller {p.ctrl.name}: reset raised {type(err).__name__}" + (
+            f": {text}" if text else ""
+        )
+        raise with_trace(ControllerError(line), capture(err, controller)) from None
     schedule = sorted((float(t), bool(e)) for t, e in brake_schedule)
     try:
         with watch(p.view.t, n / rate, heartbeat):
@@ -286,8 +295,9 @@ def _loop(
             u = p.control(k, t)
         except ControllerFailed as err:
             if k == 0:
-                raise ControllerError(f"{err} (at the first sample)") from None
-            mon.fail(mon.alive, t, f"{err} (sample {k})", k)
+                first = ControllerError(f"{err} (at the first sample)")
+                raise with_trace(first, err.trace) from None
+            mon.fail(mon.alive, t, f"{err} (sample {k})", k, err.trace)
             break
         # a bool buffer tested by its bytes: cheaper than any ufunc reduction or count
         if isfinite(u, out=finite).tobytes() != all_finite:  # a NaN or inf anywhere

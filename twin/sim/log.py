@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from twin.rig.frame import CHANNELS, FLAGS, Event, Frame
 from twin.rig.layout import Layout, paper_layout
+from twin.sim.trace import Trace
 
 __all__ = [
     "CHANNELS",
@@ -39,11 +40,17 @@ Array = NDArray[np.float64]
 
 @dataclasses.dataclass(frozen=True)
 class Failure:
-    """Why and when a variant stopped: sample time [s], reason, state (z, q, zd, qd)."""
+    """Why and when a variant stopped: sample time [s], reason, state (z, q, zd, qd).
+
+    ``trace``: where a controller that raised failed (``twin.sim.trace.Trace``: its
+    frames in the user's code, the whole traceback), else None; not part of the equality
+    (the reason is the failure; outputs keep the reason only).
+    """
 
     t: float
     reason: str
     state: tuple[float, ...]
+    trace: Trace | None = dataclasses.field(default=None, compare=False, repr=False)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -230,10 +237,19 @@ class PhysicsError(RuntimeError):
         t: Sample time of the failure [s].
         state: (z, q, zd, qd) at the failure (may be non-finite).
         result: The :class:`SimResult` up to the failure (log truncated, events so far).
+        trace: Where a controller that raised failed (``twin.sim.trace.Trace``), or None.
     """
 
-    def __init__(self, message: str, t: float, state: tuple[float, ...], result: SimResult) -> None:
+    def __init__(
+        self,
+        message: str,
+        t: float,
+        state: tuple[float, ...],
+        result: SimResult,
+        trace: Trace | None = None,
+    ) -> None:
         super().__init__(f"{message} at t = {t:.6f} s, state (z, q, zd, qd) = {state}")
         self.t = t
         self.state = state
         self.result = result
+        self.trace = trace

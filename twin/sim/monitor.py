@@ -26,6 +26,7 @@ import numpy as np
 from twin.kernel import kernel
 from twin.rig.frame import Event
 from twin.sim.log import Failure, StopHit
+from twin.sim.trace import Trace
 
 MAX_RATE = 1.0e3  # rad/s; a joint faster than this is taken as diverged
 EPISODE_GAP = 29  # samples (10 ms) without saturation that end a saturation episode
@@ -102,11 +103,13 @@ class RunMonitor:
         # the warning counts' bytes: one bytes compare per sample, not a ufunc reduction
         self._warn_bytes = self._warn.tobytes()
 
-    def fail(self, mask: np.ndarray, t: float, reason: str, done: int) -> None:
-        """Freezes the live variants in ``mask``: reason, time [s], samples kept."""
+    def fail(
+        self, mask: np.ndarray, t: float, reason: str, done: int, trace: Trace | None = None
+    ) -> None:
+        """Freezes the live variants in ``mask``: reason, time [s], samples kept, trace."""
         state = self._state()
         for i in np.flatnonzero(mask & self.alive):
-            self.failures[i] = Failure(t, reason, tuple(float(x) for x in state[i]))
+            self.failures[i] = Failure(t, reason, tuple(float(x) for x in state[i]), trace)
             self.done[i] = done
         self.alive[mask] = False
         self.stopped = ~self.alive

@@ -120,5 +120,5 @@ def simulate(
     result = variant_result(batch, 0)
     failure = batch.failures[0]
     if failure is not None:
-        raise PhysicsError(failure.reason, failure.t, failure.state, result)
+        raise PhysicsError(failure.reason, failure.t, failure.state, result, failure.trace)
     return result
