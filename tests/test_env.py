@@ -224,8 +224,63 @@ def test_brake_is_part_of_the_position_action():
 
 
 def test_unknown_task():
-    with pytest.raises(ValueError, match="unknown task 'walk'; known: tracking, position"):
+    with pytest.raises(ValueError, match="unknown task 'walk'; known: tracking, step, position"):
         twin_env.load("walk")
+
+
+class StepEnvTest(test_utils.EnvironmentTestMixin, absltest.TestCase):
+    def make_object_under_test(self):
+        return twin_env.load("step", time_limit=0.01)
+
+    def make_action_sequence(self):
+        for _ in range(70):
+            yield np.array([0.5])
+
+
+def test_step_task_is_the_step_scenario():
+    """load("step"): the 60 deg elbow step as the reference, 3 s, the tracking's action."""
+    env = twin_env.load("step")
+    ts = env.reset()
+    np.testing.assert_array_equal(ts.observation["reference"], [math.pi / 3, 0.0, 0.0])
+    assert env.action_spec().shape == (1,)
+    assert env.action_spec().name == "shoulder_torque"
+    assert math.ceil(env._step_limit) == round(3.0 * 2900)  # the scenario's 3 s
+
+
+def tolerance(err_deg: float) -> float:
+    """docs/learning.md's reward of one joint: 1 within 0.5 deg, 0.1 ** (d / 5 deg) ** 2."""
+    beyond = max(abs(err_deg) - 0.5, 0.0)
+    return 0.1 ** ((beyond / 5.0) ** 2)
+
+
+@pytest.mark.parametrize("task", ["tracking", "step", "position"])
+@pytest.mark.parametrize("off_deg", [0.0, 0.3, -1.5, 4.0, 12.0])
+def test_rewards_are_the_documented_ones(task: str, off_deg: float):
+    """Each task's reward is docs/learning.md's: the tolerance of the elbow's error to its
+    reference (tracking, step), the product of both joints' to their targets (position)."""
+    env = twin_env.load(task)
+    ts = env.reset()
+    d = env.physics.named.data
+    if task == "position":
+        q_star, z_star = ts.observation["targets"]
+        d.qpos["elbow"] = q_star + math.radians(off_deg)
+        d.qpos["shoulder"] = z_star - math.radians(2 * off_deg)
+        expected = tolerance(off_deg) * tolerance(2 * off_deg)
+    else:
+        d.qpos["elbow"] = ts.observation["reference"][0] + math.radians(off_deg)
+        d.qpos["shoulder"] = 0.7  # no part of the reward
+        expected = tolerance(off_deg)
+    assert env.task.get_reward(env.physics) == pytest.approx(expected, rel=1e-9, abs=1e-300)
+
+
+def test_the_docs_give_each_tasks_reward():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "learning.md").read_text()
+    section = text.split("## The dm_control environment", 1)[1].split("\n## ", 1)[0]
+    for task in twin_env.TASKS:
+        assert f"| `{task}` |" in section
+    assert "0.1 ** (d / 5 deg) ** 2" in section
 
 
 @pytest.mark.parametrize("arm_name", ["planar-3r", "planar-4r"])

@@ -10,15 +10,17 @@
   config (delays, overruns) act as in the simulation: they live in the rig component.
 * Observations are what the rig's computer sees, sampled after the step: encoder angles
   (2,) (z, q), tachometer (1,), filtered elbow rate (1,), brake state (1,), time (1,),
-  plus the task's goal: ``reference`` = (q_d, q_d', q_d'') for ``tracking``, ``targets``
-  = (q*, z*) for ``position``.
+  plus the task's goal: ``reference`` = (q_d, q_d', q_d'') for ``tracking`` and ``step``
+  (the step's reference: q_d = q*, rates 0), ``targets`` = (q*, z*) for ``position``.
 * The action is the shoulder torque command [N m] (spec: the motor's rated range at the
   joint, +-229.585 N m); it goes through the 12-bit D/A.  In ``position`` the action has a
   second entry, the brake command in [0, 1] (>= 0.5 engages, after the brake's latency):
   locking is the agent's decision, so it belongs in the action.
 * Rewards are in [0, 1] (``dm_control.utils.rewards.tolerance``): 1 while the elbow is
-  within 0.5 deg of the reference (tracking), or both joints within 0.5 deg of their
-  targets (position), with a Gaussian fall-off over 5 deg.
+  within 0.5 deg of the reference (tracking; step: of the 60 deg target), or both joints
+  within 0.5 deg of their targets (position), with a Gaussian fall-off over 5 deg
+  (``rewards.tolerance``'s default: 0.1 at 5 deg beyond the band); a product over the
+  joints on other arms.  docs/learning.md "The dm_control environment" has the table.
 """
 
 from __future__ import annotations
@@ -53,7 +55,7 @@ from twin.sim.period import Period
 from twin.sim.restep import DataRestep
 from twin.sim.wiring import VIEW_FIELDS, wire_rig
 
-TASKS = ("tracking", "position")
+TASKS = ("tracking", "step", "position")
 _TOL = math.radians(0.5)
 _MARGIN = math.radians(5.0)
 
@@ -234,6 +236,16 @@ class Tracking(ArmTask):
         return float(reward)
 
 
+class Step(Tracking):
+    """The 60 deg elbow step with the free elbow (the ``step`` scenario); action = torques.
+
+    As :class:`Tracking`, on the step scenario's goal: the reference of each joint of q is
+    its step target from t = 0 (q_d = q*, q_d' = q_d'' = 0; the paper's arm: the elbow to
+    60 deg, steered by the shoulder's torque), so ``reference`` and the reward are the tracking
+    task's with that reference (1 within 0.5 deg of the target).
+    """
+
+
 class Position(ArmTask):
     """Sec II positioning: reach the targets using torques and brakes.
 
@@ -296,13 +308,13 @@ def load(
     faults: Sequence[Fault | str] = (),
     arm: Arm | str | None = None,
 ) -> control.Environment:
-    """A ``control.Environment`` for ``task`` in ``("tracking", "position")``.
+    """A ``control.Environment`` for ``task`` in ``("tracking", "step", "position")``.
 
     Args:
         task: Task name; its goal is the scenario's of the same name.
         config: Plant options (default realistic; ``PlantConfig(ideal=True,
             uncertainty=True)`` is the paper's Sec IV simulation).
-        time_limit: Episode length [s] (default: the scenario's duration, 4 s / 6 s).
+        time_limit: Episode length [s] (default: the scenario's duration, 4 s / 3 s / 6 s).
         seed: Seed of the task's generator (tachometer noise).
         faults: Scheduled faults of every episode, as ``twin.rig.faults.Fault`` or text
             (``"motor_loss@2.0"``, ``"tach_dropout@1.0+0.5"``; see ``twin list``).
@@ -325,7 +337,7 @@ def load(
         raise ValueError(f"time_limit must be a finite number of seconds > 0, got {limit!r}")
     physics = Physics.from_model(dm_mujoco.wrapper.MjModel(build_model(config, arm=arm)))
     goal = scenario.goal(arm, np.zeros((1, arm.n)), scenario.joint_targets(arm))
-    cls = Tracking if task == "tracking" else Position
+    cls = {"tracking": Tracking, "step": Step, "position": Position}[task]
     # dm_control ends an episode after time_limit / control_timestep steps (rounded up);
     # half a period below the limit makes that exactly round(limit * rate) steps.
     steps = max(1, round(limit * config.sample_rate_hz))
