@@ -241,3 +241,26 @@ def test_cap_and_dry_run(tmp_path):
     assert chunked.returncode == 2
     _one_line(chunked, "lower --chunk")
     assert not out.exists()
+
+
+def test_dry_run_estimate_is_within_a_factor_of_2_of_the_sweep(tmp_path):
+    """--dry-run measures its estimate by probe runs (twin.sweeps.run.measure): on a small
+    grid of two controllers, two chunks (the last one smaller), the estimate is within a
+    factor of 2 of the real sweep's wall time on the same machine (its ``wrote`` line)."""
+    import re
+
+    grid = ["tracking", "--controller", "smc", "--controller", "pd", "--grid"]
+    grid += ["payload_mass=0,0.5,1.0", "--duration", "1", "--chunk", "2"]
+    out = tmp_path / "sweep"
+    dry = _sweep(*grid, "--out", str(out), "--dry-run")
+    assert dry.returncode == 0, dry.stderr
+    assert not out.exists()
+    line = next(x for x in dry.stdout.splitlines() if x.startswith("estimated time"))
+    assert "probe runs of the first chunk (2 variants x 2 controllers)" in line
+    assert "2 chunks of 1 s" in line
+    estimate = float(re.search(r"estimated time ([0-9.]+) s", line).group(1))
+    real = _sweep(*grid, "--out", str(out))
+    assert real.returncode == 0, real.stderr
+    wrote = next(x for x in real.stdout.splitlines() if x.startswith("wrote "))
+    wall = float(re.search(r"\(([0-9.]+) s\)$", wrote).group(1))
+    assert wall / 2 <= estimate <= wall * 2, (estimate, wall, line)

@@ -7,9 +7,10 @@ import dataclasses
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from twin.cli.common import plant_values, set_values, warn_idle_faults
-from twin.cli.exits import EXIT_OUTPUT, fail_usage
+from twin.cli.exits import EXIT_OUTPUT, fail_usage, print_trace
 
 
 def sweep_spec(args: argparse.Namespace) -> object:
@@ -110,10 +111,11 @@ def sweep_command(args: argparse.Namespace) -> int:
         spec = sweep_spec(args)
         size = check_size(spec, force=args.force)
     except ValueError as err:
-        return fail_usage("sweep", str(err))
+        status = fail_usage("sweep", str(err))
+        print_trace(err, args.debug)
+        return status
     if args.dry_run:
-        print_plan(size)
-        return 0
+        return dry_run(spec, size, args.debug)
     past = get_scenario(spec.scenario).past_validated(spec.duration)
     if past is not None:
         print(f"twin sweep: warning: duration {past}", file=sys.stderr)
@@ -134,7 +136,9 @@ def sweep_command(args: argparse.Namespace) -> int:
                 engine=engine,
             )
     except (ControllerError, ValueError) as err:  # refused folder, controller or model
-        return fail_usage("sweep", str(err))
+        status = fail_usage("sweep", str(err))
+        print_trace(err, args.debug)
+        return status
     except OutputError as err:
         print(f"twin sweep: {err}", file=sys.stderr)
         return EXIT_OUTPUT
@@ -151,9 +155,25 @@ def sweep_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def dry_run(spec: Any, size: dict, debug: bool = False) -> int:
+    """``--dry-run``: the size, then the time measured by probe runs (``measure``); 0."""
+    from twin.sim.contract import ControllerError
+    from twin.sweeps.run import measure
+
+    print_plan(size)
+    try:
+        estimate = measure(spec)
+    except (ControllerError, ValueError) as err:  # a controller refused in the probe
+        status = fail_usage("sweep", str(err))
+        print_trace(err, debug)
+        return status
+    print_estimate(estimate, len(size["controllers"]))
+    return 0
+
+
 def print_plan(size: dict) -> None:
-    """``--dry-run``'s lines: variants, runs, estimated time and size."""
-    from twin.sweeps.run import BYTES_PER_ROW, WALL_PER_RUN_S
+    """``--dry-run``'s first lines: variants, runs, estimated size."""
+    from twin.sweeps.run import BYTES_PER_ROW
 
     print(
         f"{size['variants']:,} variants x {len(size['controllers'])} controllers "
@@ -161,10 +181,25 @@ def print_plan(size: dict) -> None:
         f"({size['variants']:,} per controller)"
     )
     print(
-        f"estimated time {size['seconds']:.0f} s ({size['seconds'] / 3600:.2f} h) at "
-        f"{WALL_PER_RUN_S} s per simulated second of a run (measured here, local engine); "
         f"estimated rows {size['bytes'] / 1e6:.1f} MB at {BYTES_PER_ROW} B per row; "
-        f"one chunk's memory ~{size['chunk_bytes'] / 1e6:.0f} MB; nothing written"
+        f"one chunk's memory ~{size['chunk_bytes'] / 1e6:.0f} MB; nothing written",
+        flush=True,
+    )
+
+
+def print_estimate(m: dict, controllers: int) -> None:
+    """``--dry-run``'s time line: the estimate and what it was measured from."""
+    seconds = m["seconds"]
+    probes = " and ".join(f"{d:g}" for d in m["probe_s"])
+    chunks = f"{m['chunks']} chunk" + ("s" if m["chunks"] != 1 else "")
+    laws = f"{controllers} controller" + ("s" if controllers != 1 else "")
+    print(
+        f"estimated time {seconds:.1f} s ({seconds / 3600:.2f} h) on this machine, local "
+        f"engine: probe runs of the first chunk ({m['chunk_variants']} variants x "
+        f"{laws}) at {probes} s simulated gave {m['fixed_s']:.2f} s + "
+        f"{m['per_second_s']:.2f} s per simulated second a chunk; {chunks} of "
+        f"{m['duration']:g} s, + {m['names_s']:.1f} s start (metric names, first "
+        f"dispatch) + {m['pictures_s']:.1f} s PNGs (measured in {m['wall_s']:.1f} s)"
     )
 
 

@@ -230,6 +230,73 @@ def plan(spec: SweepSpec) -> dict[str, Any]:
     }
 
 
+#: Simulated times [s] of the two probe runs of :func:`measure` (the chunk's cost is linear
+#: in the duration: a fixed part, then a part per simulated second).
+PROBE_S = (0.02, 0.2)
+
+
+def measure(spec: SweepSpec, pictures: bool = True) -> dict[str, Any]:
+    """The sweep's wall time on this machine (local engine), from short probe runs.
+
+    What the sweep runs, shortened: :func:`metric_names` (its first step, which also pays
+    the process's first-dispatch costs), then the first chunk (``min(chunk, variants)``
+    variants of every controller, in its batches) at the two simulated times of
+    :data:`PROBE_S`, which give the chunk's fixed cost and its cost per simulated second
+    (the scenario's, the controllers', the first chunk's values); then the PNGs drawn
+    from the probe's rows into a temporary folder (removed).  The estimate is the names'
+    time + chunks x (fixed + per second x duration) + the PNGs' time; a smaller last
+    chunk is counted whole.
+
+    Returns:
+        ``seconds`` (the estimate), ``names_s``, ``fixed_s`` and ``per_second_s`` (one
+        chunk), ``pictures_s``, ``chunks``, ``chunk_variants``, ``probe_s`` (the probes'
+        simulated times) and ``wall_s`` (what measuring took).
+    """
+    import math
+    import tempfile
+    import time
+
+    scenario = get_scenario(spec.scenario)
+    duration = scenario.duration if spec.duration is None else spec.duration
+    n = count(spec)
+    size = min(spec.chunk, n)
+    start = time.perf_counter()
+    metric_names(spec)
+    names_s = time.perf_counter() - start
+    probes = tuple(min(d, duration) for d in PROBE_S)
+    walls, rows = [], []
+    for d in dict.fromkeys(probes):
+        t0 = time.perf_counter()
+        rows = run_chunk(dataclasses.replace(spec, duration=d), 0, size)
+        walls.append((d, time.perf_counter() - t0))
+    if len(walls) == 2:
+        (d1, w1), (d2, w2) = walls
+        per_second = max((w2 - w1) / (d2 - d1), 0.0)
+        fixed = max(w1 - per_second * d1, 0.0)
+    else:  # the sweep is no longer than the first probe: its chunk was measured whole
+        per_second, fixed = walls[0][1] / walls[0][0], 0.0
+    pictures_s = 0.0
+    if pictures:
+        t0 = time.perf_counter()
+        with tempfile.TemporaryDirectory() as tmp:
+            _write_pictures(spec, Path(tmp), rows)
+        pictures_s = time.perf_counter() - t0
+    chunks = math.ceil(n / size)
+    seconds = names_s + chunks * (fixed + per_second * duration) + pictures_s
+    return {
+        "seconds": seconds,
+        "names_s": names_s,
+        "fixed_s": fixed,
+        "per_second_s": per_second,
+        "pictures_s": pictures_s,
+        "chunks": chunks,
+        "chunk_variants": size,
+        "duration": duration,
+        "probe_s": [d for d, _ in walls],
+        "wall_s": time.perf_counter() - start,
+    }
+
+
 def check_size(spec: SweepSpec, force: bool = False) -> dict[str, Any]:
     """:func:`plan`, refused past the caps on runs, row bytes and a chunk's memory.
 
