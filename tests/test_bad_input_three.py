@@ -80,7 +80,14 @@ def twin_cli(*argv: str, cwd: Path | None = None) -> subprocess.CompletedProcess
 
 
 def one_line(proc: subprocess.CompletedProcess) -> str:
+    """The one line; a user controller's failure may have its frames under it (only those:
+    lines of Python's traceback format from the user's file, tests/test_controller_trace.py)."""
     lines = proc.stderr.strip().splitlines()
+    if len(lines) > 1 and lines[1].startswith("your code (most recent call last"):
+        frames = lines[2:]
+        assert frames and all(x.startswith(("  File ", "    ")) for x in frames), proc.stderr
+        assert "/twin/" not in proc.stderr, proc.stderr
+        lines = lines[:1]
     assert len(lines) == 1, proc.stderr
     assert "Traceback" not in proc.stderr and "Warning" not in proc.stderr
     return lines[0]
