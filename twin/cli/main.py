@@ -137,7 +137,7 @@ def dispatch(argv: Sequence[str] | None) -> int:
         try:
             return HANDLERS[args.command](args)
         except Exception as err:  # --debug: main prints its whole traceback under its line
-            if args.debug:
+            if args.debug and not isinstance(err, BrokenPipeError):  # a closed pipe: quiet
                 err.debug_traceback = "".join(traceback.format_exception(err))  # type: ignore[attr-defined]
             raise
 
