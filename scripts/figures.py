@@ -1,0 +1,338 @@
+"""Regenerates the figures in docs/figures from the current code, and checks that they are current.
+
+Usage (from the repository, with the ``[report]`` extra)::
+
+    python scripts/figures.py              # every figure this script draws (minutes)
+    python scripts/figures.py sweeps arms  # only these recipes (names: --list)
+    python scripts/figures.py --check      # exit 1, naming each figure that is not current
+    python scripts/figures.py --list       # the recipes, their figures and commands
+
+Each recipe runs the command the docs give for its figures (``twin report``, the sweeps of
+docs/sweeps.md, ``twin score``, ``scripts/arm_figures.py``, ``examples/learn/plot.py``)
+into a temporary folder, copies the PNGs into docs/figures and records in
+``docs/figures/manifest.json``, per figure: the PNG's SHA-256, the digest of the code that
+draws it (its drawing modules and scripts) and the digest of the data it is drawn from:
+the simulation's results as pinned to the bit (``tests/pins/digests.json``: a change to
+any simulated result changes it, ``tests/test_pinned.py``), or the input files it reads
+(the arm descriptions, the training curves).
+
+A figure is current when its PNG, its code's digest and its data's digest all equal the
+manifest's: ``--check`` (and ``tests/test_figures.py``) recompute the three in well under
+a second, without drawing anything.  So a change to a drawing module, to a simulated
+result or to a PNG by hand is caught, and the fix is to run this script.  Screenshots of
+the Rerun viewer (``recording_*.png``, ``replay_recording.png``) cannot be drawn by a
+script: they are recorded as ``manual`` with the command that makes the recording; their
+check is the same (a change to the recording code flags them: take the screenshot again,
+then ``python scripts/figures.py --record NAME.png``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = ROOT / "docs" / "figures"
+MANIFEST = FIGURES / "manifest.json"
+PINS = ROOT / "tests" / "pins" / "digests.json"
+TWIN = [sys.executable, "-m", "twin"]
+
+#: The sweeps of docs/sweeps.md "Pictures" and the PNG each figure is.
+SWEEPS = {
+    "sweep_line.png": (
+        ["payload", "--grid", "payload_mass=0,0.5,0.9,1.3,1.8"],
+        "sweep_error_change_deg.png",
+    ),
+    "sweep_heatmap.png": (
+        ["tracking", "--grid", "friction_coulomb=0,2,4", "--grid", "ctrl.kd=10,20,40"],
+        "sweep_rms_error_deg.png",
+    ),
+    "sweep_mc.png": (
+        ["payload", "--samples", "30", "--range", "payload_mass=0:1.5"],
+        "sweep_error_change_deg.png",
+    ),
+}
+REPORT = [
+    "fig03_sim_error_smc.png",
+    "fig04_sim_error_comparison.png",
+    "fig05_sim_torque_comparison.png",
+    "fig09_step_response.png",
+    "fig10_phase_portrait.png",
+    "fig11_exp_error_smc.png",
+    "fig12_exp_torque_smc.png",
+    "fig13_exp_error_comparison.png",
+    "fig14_exp_torque_comparison.png",
+    "fig15_payload_error_smc.png",
+    "fig16_payload_error_change.png",
+]
+SIM = "simulation"  # the data of a figure drawn from simulated runs: the pinned results
+
+
+@dataclasses.dataclass(frozen=True)
+class Recipe:
+    """How figures are made.
+
+    Attributes:
+        name: The recipe's name (``--list``).
+        figures: The PNGs in docs/figures it makes.
+        how: The command(s), as the docs give them.
+        code: The files that draw them (repository paths; folders: every ``.py`` in them).
+        data: ``simulation`` (the pinned results) and/or input files (repository paths).
+        manual: Not drawn by this script (a viewer's screenshot): ``--record`` only.
+    """
+
+    name: str
+    figures: tuple[str, ...]
+    how: str
+    code: tuple[str, ...]
+    data: tuple[str, ...] = (SIM,)
+    manual: bool = False
+
+
+RECIPES = (
+    Recipe(
+        "report",
+        tuple(REPORT),
+        "twin report --out DIR",
+        ("twin/viz/report.py",),
+    ),
+    Recipe(
+        "sweeps",
+        tuple(SWEEPS),
+        "; ".join(f"twin sweep {' '.join(a)} --out DIR ({png})" for a, png in SWEEPS.values()),
+        ("twin/viz/sweep_png.py", "twin/viz/sweep_data.py"),
+    ),
+    Recipe(
+        "scorecard",
+        ("scorecard_tracking.png", "scorecard_tracking_model.png"),
+        "twin score --out DIR (scorecard.png, scorecard_model.png)",
+        ("twin/score/card.py",),
+    ),
+    Recipe(
+        "arms",
+        ("arm_paper.png", "arm_paper-vertical.png", "arm_planar-3r.png", "arm_planar-4r.png"),
+        "python scripts/arm_figures.py DIR",
+        ("scripts/arm_figures.py", "twin/plant/arm.py"),
+        (
+            "models/paper.toml",
+            "models/paper-vertical.toml",
+            "models/planar-3r.toml",
+            "models/planar-4r.toml",
+        ),
+    ),
+    Recipe(
+        "learning",
+        ("learning_curve.png",),
+        "python examples/learn/plot.py examples/learn/randomized.npz "
+        "examples/learn/nominal.npz --out DIR/learning_curve.png",
+        ("examples/learn/plot.py",),
+        ("examples/learn/randomized.npz", "examples/learn/nominal.npz"),
+    ),
+    Recipe(
+        "recordings",
+        (
+            "recording_tracking.png",
+            "recording_step.png",
+            "recording_step_phase.png",
+            "recording_position.png",
+            "recording_planar-3r.png",
+            "recording_planar-4r.png",
+        ),
+        "twin run SCENARIO --rrd FILE [--arm ARM], then a screenshot of twin view FILE "
+        "at 1600 x 900 (README 'Recordings', docs/arms.md)",
+        ("twin/viz/recording.py", "twin/viz/arm_recording.py", "twin/viz/streams.py"),
+        manual=True,
+    ),
+    Recipe(
+        "replay",
+        ("replay_recording.png",),
+        "twin replay LOG --rrd FILE, then a screenshot of twin view FILE (docs/calibration.md)",
+        ("twin/viz/replay_recording.py", "twin/viz/streams.py"),
+        manual=True,
+    ),
+)
+
+
+def sha256(data: bytes) -> str:
+    """The hex SHA-256 of ``data``."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def _files(paths: Sequence[str]) -> list[Path]:
+    out = []
+    for p in paths:
+        path = ROOT / p
+        out += sorted(path.rglob("*.py")) if path.is_dir() else [path]
+    return out
+
+
+def code_digest(recipe: Recipe) -> str:
+    """The digest of the files that draw the recipe's figures (names and bytes)."""
+    h = hashlib.sha256()
+    for path in _files(recipe.code):
+        name = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path.name
+        h.update(str(name).encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def data_digest(recipe: Recipe) -> str:
+    """The digest of the data the figures are drawn from (the pinned results, input files)."""
+    h = hashlib.sha256()
+    for item in recipe.data:
+        if item == SIM:  # every pinned output of the twin, not when or where it was checked
+            files = json.loads(PINS.read_text())["files"]
+            h.update(json.dumps(files, sort_keys=True).encode())
+        else:
+            h.update(item.encode() + b"\0" + (ROOT / item).read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def entry(recipe: Recipe, name: str) -> dict[str, object]:
+    """The manifest's entry of figure ``name`` as it is now."""
+    return {
+        "recipe": recipe.name,
+        "png_sha256": sha256((FIGURES / name).read_bytes()),
+        "code": code_digest(recipe),
+        "data": data_digest(recipe),
+        "how": recipe.how,
+        "manual": recipe.manual,
+    }
+
+
+def read_manifest() -> dict[str, dict[str, object]]:
+    """The manifest's figures (empty if there is none)."""
+    if not MANIFEST.exists():
+        return {}
+    return json.loads(MANIFEST.read_text())["figures"]
+
+
+def write_manifest(figures: dict[str, dict[str, object]]) -> None:
+    """Writes the manifest, figures in name order."""
+    body = {
+        "about": "python scripts/figures.py regenerates these; --check tests them",
+        "figures": dict(sorted(figures.items())),
+    }
+    MANIFEST.write_text(json.dumps(body, indent=1) + "\n")
+
+
+def stale() -> list[str]:
+    """Each figure that is not current, with why (empty: all are current)."""
+    manifest = read_manifest()
+    known = {name: r for r in RECIPES for name in r.figures}
+    problems = []
+    for path in sorted(FIGURES.glob("*.png")):
+        if path.name not in known:
+            problems.append(f"{path.name}: made by no recipe of scripts/figures.py")
+    for name, recipe in known.items():
+        if not (FIGURES / name).exists():
+            problems.append(f"{name}: missing (python scripts/figures.py {recipe.name})")
+            continue
+        old, now = manifest.get(name), entry(recipe, name)
+        fix = (
+            f"take it again ({recipe.how}), then python scripts/figures.py --record {name}"
+            if recipe.manual
+            else f"python scripts/figures.py {recipe.name}"
+        )
+        if old is None:
+            problems.append(f"{name}: not in docs/figures/manifest.json ({fix})")
+            continue
+        for key, what in (
+            ("png_sha256", "the PNG is not the one drawn"),
+            ("code", "its drawing code changed"),
+            ("data", "the data it is drawn from changed"),
+        ):
+            if old.get(key) != now[key]:
+                problems.append(f"{name}: {what} ({fix})")
+    return problems
+
+
+def _run(argv: Sequence[str]) -> None:
+    print("$", " ".join(str(a) for a in argv), flush=True)
+    subprocess.run([str(a) for a in argv], check=True, cwd=ROOT)
+
+
+def make(recipe: Recipe, tmp: Path) -> dict[str, Path]:
+    """Runs the recipe into ``tmp``: its figures' names -> the PNGs drawn."""
+    if recipe.name == "report":
+        _run([*TWIN, "report", "--out", tmp / "report"])
+        return {name: tmp / "report" / name for name in recipe.figures}
+    if recipe.name == "sweeps":
+        out = {}
+        for name, (args, png) in SWEEPS.items():
+            folder = tmp / name.removesuffix(".png")
+            _run([*TWIN, "sweep", *args, "--out", folder])
+            out[name] = folder / png
+        return out
+    if recipe.name == "scorecard":
+        _run([*TWIN, "score", "--out", tmp / "card"])
+        return {
+            "scorecard_tracking.png": tmp / "card" / "scorecard.png",
+            "scorecard_tracking_model.png": tmp / "card" / "scorecard_model.png",
+        }
+    if recipe.name == "arms":
+        _run([sys.executable, ROOT / "scripts" / "arm_figures.py", tmp])
+        return {name: tmp / name for name in recipe.figures}
+    if recipe.name == "learning":
+        npz = [ROOT / p for p in recipe.data]
+        _run([sys.executable, ROOT / "examples/learn/plot.py", *npz, "--out", tmp / "lc.png"])
+        return {"learning_curve.png": tmp / "lc.png"}
+    raise ValueError(f"{recipe.name} is made by hand: {recipe.how}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Regenerates the named recipes (default: every drawn one), or checks, lists, records."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("recipes", nargs="*", help="recipes to run (default: every drawn one)")
+    p.add_argument("--check", action="store_true", help="exit 1 if a figure is not current")
+    p.add_argument("--list", action="store_true", help="the recipes and their figures")
+    p.add_argument("--record", nargs="+", metavar="NAME.png", help="record figures as they are")
+    p.add_argument("--note", help="with --record: what was recorded (kept in the manifest)")
+    args = p.parse_args(argv)
+    by_name = {r.name: r for r in RECIPES}
+    if args.list:
+        for r in RECIPES:
+            kind = "manual" if r.manual else "drawn"
+            print(f"{r.name} ({kind}): {', '.join(r.figures)}\n    {r.how}")
+        return 0
+    if args.check:
+        problems = stale()
+        for line in problems:
+            print(line)
+        print("every figure is current" if not problems else f"{len(problems)} problems")
+        return 1 if problems else 0
+    manifest = read_manifest()
+    if args.record:
+        known = {name: r for r in RECIPES for name in r.figures}
+        for name in args.record:
+            manifest[name] = entry(known[name], name)
+            if args.note:
+                manifest[name]["note"] = args.note
+        write_manifest(manifest)
+        return 0
+    unknown = [n for n in args.recipes if n not in by_name]
+    if unknown:
+        p.error(f"unknown recipe {unknown[0]!r}; known: {', '.join(by_name)}")
+    chosen = [by_name[n] for n in args.recipes] or [r for r in RECIPES if not r.manual]
+    for recipe in chosen:
+        start = time.perf_counter()
+        with tempfile.TemporaryDirectory() as tmp:
+            for name, drawn in make(recipe, Path(tmp)).items():
+                shutil.copyfile(drawn, FIGURES / name)
+                manifest[name] = entry(recipe, name)
+                print(f"wrote docs/figures/{name}")
+        write_manifest(manifest)
+        print(f"{recipe.name}: {time.perf_counter() - start:.1f} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,50 @@
+"""Every figure in docs/figures is current: drawn by scripts/figures.py from the current
+code and data (its manifest's digests of the PNG, of the drawing code and of the data,
+recomputed here without drawing anything)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load():
+    spec = importlib.util.spec_from_file_location("figures", ROOT / "scripts" / "figures.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["figures"] = module  # its dataclass looks its module up
+    spec.loader.exec_module(module)
+    return module
+
+
+figures = _load()
+
+
+def test_every_figure_is_current():
+    assert figures.stale() == []
+
+
+def test_every_png_has_a_recipe_and_every_recipe_its_command():
+    names = {p.name for p in figures.FIGURES.glob("*.png")}
+    made = {name for r in figures.RECIPES for name in r.figures}
+    assert names == made
+    for recipe in figures.RECIPES:
+        assert recipe.how and recipe.code
+        for path in figures._files(recipe.code):
+            assert path.is_file(), path
+
+
+def test_a_change_is_caught(tmp_path, monkeypatch):
+    """A drawing module or a PNG that changed makes its figures stale, with the fix."""
+    recipe = next(r for r in figures.RECIPES if r.name == "sweeps")
+    code = tmp_path / "sweep_png.py"
+    code.write_text((ROOT / recipe.code[0]).read_text() + "\n# another colour scheme\n")
+    changed = figures.dataclasses.replace(recipe, code=(str(code), *recipe.code[1:]))
+    monkeypatch.setattr(
+        figures, "RECIPES", tuple(changed if r is recipe else r for r in figures.RECIPES)
+    )
+    problems = figures.stale()
+    assert "sweep_line.png: its drawing code changed (python scripts/figures.py sweeps)" in problems
+    assert all(p.startswith(("sweep_line", "sweep_heatmap", "sweep_mc")) for p in problems)
