@@ -75,6 +75,11 @@ REPORT = [
     "fig16_payload_error_change.png",
 ]
 SIM = "simulation"  # the data of a figure drawn from simulated runs: the pinned results
+#: The pinned simulation outputs (tests/pins/digests.json) a figure's runs stand on, as
+#: name prefixes: the paper's scenarios' logs for every figure drawn from runs (the same
+#: engine, rig and controllers make them), and the figure's own kind where one is pinned.
+#: A re-pin of another file (a rig log's metadata, say) leaves the figure current.
+PAPER_RUNS = ("reproduce/",)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,6 +93,7 @@ class Recipe:
         code: The files that draw them (repository paths; folders: every ``.py`` in them).
         data: ``simulation`` (the pinned results) and/or input files (repository paths).
         manual: Not drawn by this script (a viewer's screenshot): ``--record`` only.
+        pins: With ``simulation``: the prefixes of the pinned files it stands on.
     """
 
     name: str
@@ -96,6 +102,7 @@ class Recipe:
     code: tuple[str, ...]
     data: tuple[str, ...] = (SIM,)
     manual: bool = False
+    pins: tuple[str, ...] = PAPER_RUNS
 
 
 RECIPES = (
@@ -110,12 +117,14 @@ RECIPES = (
         tuple(SWEEPS),
         "; ".join(f"twin sweep {' '.join(a)} --out DIR ({png})" for a, png in SWEEPS.values()),
         ("twin/viz/sweep_png.py", "twin/viz/sweep_data.py"),
+        pins=(*PAPER_RUNS, "sweep/"),
     ),
     Recipe(
         "scorecard",
         ("scorecard_tracking.png", "scorecard_tracking_model.png"),
         "twin score --out DIR (scorecard.png, scorecard_model.png)",
         ("twin/score/card.py",),
+        pins=(*PAPER_RUNS, "score/"),
     ),
     Recipe(
         "arms",
@@ -188,9 +197,10 @@ def data_digest(recipe: Recipe) -> str:
     """The digest of the data the figures are drawn from (the pinned results, input files)."""
     h = hashlib.sha256()
     for item in recipe.data:
-        if item == SIM:  # every pinned output of the twin, not when or where it was checked
+        if item == SIM:  # the pinned outputs it stands on, not when or where they were checked
             files = json.loads(PINS.read_text())["files"]
-            h.update(json.dumps(files, sort_keys=True).encode())
+            mine = {k: v for k, v in files.items() if k.startswith(recipe.pins)}
+            h.update(json.dumps(mine, sort_keys=True).encode())
         else:
             h.update(item.encode() + b"\0" + (ROOT / item).read_bytes() + b"\0")
     return h.hexdigest()

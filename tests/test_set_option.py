@@ -105,3 +105,16 @@ def test_a_bad_set_is_one_line_naming_the_subcommand(tmp_path, argv, needle):
     (line,) = proc.stderr.strip().splitlines()
     assert line.startswith(f"twin {argv[0]}: error: ") and needle in line, line
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_export_log_records_its_set_values_in_the_log(tmp_path):
+    """A rig log says what plant made it: the --set values, as given, in its metadata."""
+    from twin.rig.logs import read_log
+
+    out = tmp_path / "rig.csv"
+    argv = ["export-log", "tracking", "--set", "payload_mass=0.3", "--set",
+            "friction_coulomb=0.6", "--duration", "0.05", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    assert read_log(out).metadata["set"] == "payload_mass=0.3 friction_coulomb=0.6"
+    assert main(["export-log", "tracking", "--duration", "0.05", "--out", str(out)]) == 0
+    assert "set" not in read_log(out).metadata  # none given: no line

@@ -120,6 +120,8 @@ def export_log_command(args: argparse.Namespace) -> int:
     meta = {"scenario": args.scenario, "controller": controller, "seed": str(args.seed)}
     if args.plant is not None:
         meta["plant"] = str(args.plant)
+    if args.set:  # the values the log was made with, as given (NAME=VALUE, space-separated)
+        meta["set"] = " ".join(item.strip() for item in args.set)
     log = write_rig_log(args.log_out, result, meta)
     if failed:
         print(f"twin export-log: simulation failed: {done.failure.error}", file=sys.stderr)
