@@ -297,6 +297,7 @@ def test_export_log_with_the_plant_equals_export_with_set(tmp_path):
     assert main([*base, *SET, "--out", str(b)]) == 0
     la, lb = read_log(a), read_log(b)
     assert la.metadata.pop("plant") == str(plant)
+    assert lb.metadata.pop("set") == " ".join(f"{k}={v!r}" for k, v in VALUES.items())
     for column in ("t", "dac", "enc_active", "enc_passive", "tach", "brake"):
         assert np.array_equal(getattr(la, column), getattr(lb, column)), column
     assert la.metadata == lb.metadata
