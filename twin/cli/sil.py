@@ -15,9 +15,13 @@ import socket
 import sys
 import time
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 from twin.cli.common import plant_record, run_values
 from twin.cli.exits import fail_usage, print_trace
+
+if TYPE_CHECKING:
+    from twin.sil.remote import Remote
 
 #: Samples run before listening, so the first period of the served run loads nothing.
 WARM_UP_SAMPLES = 10
@@ -73,7 +77,7 @@ def serve_command(args: argparse.Namespace) -> int:
         why = over_sil(a.runs[0].config)
         if why is not None:
             raise ValueError(f"the plant cannot run over the wire: {why}")
-        _warm_up(args.scenario, arm)
+        _warm_up(args.scenario, arm, a.runs[0].config.sample_rate_hz)
         sock = _bind(args.listen)
     except ValueError as err:
         return fail_usage("serve", str(err))
@@ -150,11 +154,11 @@ def _no_gc(on: bool) -> Iterator[None]:
         gc.unfreeze()
 
 
-def _warm_up(scenario: str, arm: object) -> None:
-    """A few periods with no controller: the kernels load before the first frame's clock."""
+def _warm_up(scenario: str, arm: object, rate: float) -> None:
+    """A few periods (at ``rate`` [Hz]) with no controller: the kernels load before."""
     from twin.scenarios.runs import run_scenario
 
-    run_scenario(scenario, ["none"], duration=WARM_UP_SAMPLES / 2900.0, arm=arm)
+    run_scenario(scenario, ["none"], duration=WARM_UP_SAMPLES / rate, arm=arm)
 
 
 def _resolve(address: tuple[str, int]) -> None:
@@ -179,13 +183,9 @@ def _bind(listen: tuple[str, int]) -> socket.socket:
     return sock
 
 
-def _cause(remote: object, err: object) -> str:
+def _cause(remote: Remote, err: object) -> str:
     """The silence line when the controller fell silent, else the failure as it is."""
-    text = str(err)
-    marker = "raised Silent: "
-    if marker in text:
-        return text.split(marker, 1)[1].split(" (sample")[0].split(" (at the first")[0]
-    return f"simulation failed: {text}"
+    return remote.silence or f"simulation failed: {err}"
 
 
 def _summary(stats: dict, simulated: float, wall: float) -> str:

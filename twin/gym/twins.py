@@ -23,7 +23,7 @@ from twin.gym.core import Cohort, Episode, RigBatch
 from twin.plant.arm import Arm, load_arm, paper_arm, two_link
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import resolve
-from twin.rig.actuator import torque_per_code
+from twin.rig.actuator import dac_bits, torque_per_code
 from twin.rig.faults import Fault, as_faults
 from twin.rig.timing import TIME_EPS
 from twin.scenarios.parameters import INTEGER, SEED_MAX, TEXT, check, setup
@@ -176,9 +176,8 @@ class Twins:
         self.core = RigBatch(arm, self.goal, size, opts.config, nthread)
         h = resolve(self.core.models[0], arm)
         self.torque_max = np.array(h.torque_maxes, dtype=float)  # (r,) [N m]
-        bits = [opts.config.of("dac_bits", arm.joints[i]) for i in arm.motor_index]
-        self.dac_bits = np.array(bits)
-        self.torque_per_code = torque_per_code(opts.config, self.torque_max, bits)
+        self.dac_bits = np.array(dac_bits([opts.config], arm))[:, 0]  # (r,)
+        self.torque_per_code = torque_per_code(opts.config, arm, self.torque_max)
         #: (r,) an action's unit in N m: 1, the rating, or the torque per D/A code
         self.action_unit = {"torque": np.ones(arm.r), "normalized": self.torque_max,
                             "dac": self.torque_per_code}[opts.action]  # fmt: skip

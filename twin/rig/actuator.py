@@ -17,21 +17,27 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twin.kernel import kernel
+from twin.plant.arm import Arm
 from twin.plant.config import PlantConfig
 
 Array = NDArray[np.float64]
 
 
-def torque_per_code(config: PlantConfig, torque_max: ArrayLike, bits: ArrayLike) -> Array:
+def dac_bits(configs: Sequence[PlantConfig], arm: Arm) -> list[list[int]]:
+    """(r, B) the bits of each motor's D/A in each config (its joint's, or the config's)."""
+    return [[c.of("dac_bits", arm.joints[i]) for c in configs] for i in arm.motor_index]
+
+
+def torque_per_code(config: PlantConfig, arm: Arm, torque_max: ArrayLike) -> Array:
     """Each motor's torque per D/A code at the joint [N m], (r,): its D/A's, as the rig's.
 
     Args:
         config: The plant config.
+        arm: The arm (its motors' D/A bits, :func:`dac_bits`).
         torque_max: (r,) the motors' rated joint torques [N m].
-        bits: (r,) their D/A's bits.
     """
     top = np.asarray(torque_max, dtype=float)[:, None]
-    return CommandPath([config], top, bits=np.asarray(bits)[:, None]).torque_per_code[:, 0]
+    return CommandPath([config], top, bits=dac_bits([config], arm)).torque_per_code[:, 0]
 
 
 class CommandPath:

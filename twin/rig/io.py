@@ -34,7 +34,7 @@ from twin.plant.config import PlantConfig
 from twin.plant.dynamics import arm_rows
 from twin.plant.mjcf import Handles, arm_params, resolve
 from twin.plant.params import stack_params
-from twin.rig.actuator import CommandPath
+from twin.rig.actuator import CommandPath, dac_bits
 from twin.rig.brake import Brakes
 from twin.rig.disturbances import Generators, MotorResponse, RateNoise, TorquePulses
 from twin.rig.faults import Fault, FaultSchedule
@@ -102,7 +102,7 @@ class RigIO:
         handles = [resolve(m, arm) for m in models]
         self.gear = np.array([hm.gears for hm in handles]).T.copy()  # (r, B)
         torque_max = np.array([hm.torque_maxes for hm in handles]).T.copy()
-        bits = [[c.of("dac_bits", arm.joints[i]) for c in configs] for i in arm.motor_index]
+        bits = dac_bits(configs, arm)
         self.dac = CommandPath(configs, torque_max, saturated=frame.dac_saturated, bits=bits)
         self.brake = Brakes(
             configs,

@@ -33,6 +33,7 @@ from twin.scenarios.registry import Scenario
 from twin.scenarios.runs import Assembly
 from twin.sil.protocol import (
     FLAG_LAST,
+    I16,
     MAGIC_COMMAND,
     MAGIC_FRAME,
     VERSION,
@@ -49,9 +50,6 @@ from twin.sim.engine import observation
 from twin.sim.log import Log
 from twin.sim.period import References
 from twin.sim.trace import with_trace
-
-#: The int16 range of a D/A code on the wire (the twin clips to its converter's).
-CODE_RANGE = (-(2**15), 2**15 - 1)
 
 
 class Received(NamedTuple):
@@ -261,5 +259,5 @@ class Client:
                 f"controller {self.ctrl.name} returned a non-finite torque (sample {k})"
             )
         fr.u_cmd[:, 0] = u
-        code = np.clip(dac_codes(u, w.torque_per_code), *CODE_RANGE)
+        code = np.clip(dac_codes(u, w.torque_per_code), *I16)  # the wire's; the D/A clips
         return [int(c) for c in code]

@@ -84,8 +84,9 @@ COMMAND_HEADER = struct.Struct("<4sHHQBBH")
 REASONS = ("short", "magic", "version", "counts", "k")
 
 _U8 = 255
-_I16 = (-(2**15), 2**15 - 1)
-_I32 = (-(2**31), 2**31 - 1)
+#: The ranges of the wire's i16 (tachometer and D/A codes) and i32 (encoder counts).
+I16 = (-(2**15), 2**15 - 1)
+I32 = (-(2**31), 2**31 - 1)
 
 
 class ProtocolError(ValueError):
@@ -146,8 +147,8 @@ class SensorFrame:
     n_dac: int
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "enc", _ints(self.enc, _I32, "enc"))
-        object.__setattr__(self, "tach", _ints(self.tach, _I16, "tach"))
+        object.__setattr__(self, "enc", _ints(self.enc, I32, "enc"))
+        object.__setattr__(self, "tach", _ints(self.tach, I16, "tach"))
         object.__setattr__(self, "brake", _ints(self.brake, (0, _U8), "brake"))
         if not 0 <= self.k < 2**64:
             raise ValueError(f"k: {self.k} outside u64")
@@ -173,7 +174,7 @@ class Command:
     brake: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "dac", _ints(self.dac, _I16, "dac"))
+        object.__setattr__(self, "dac", _ints(self.dac, I16, "dac"))
         object.__setattr__(self, "brake", _ints(self.brake, (0, _U8), "brake"))
         if not 0 <= self.k < 2**64:
             raise ValueError(f"k: {self.k} outside u64")

@@ -32,6 +32,8 @@ from twin.rig.sensors import Sensors
 from twin.sil.protocol import (
     FLAG_LAST,
     FLAG_MISSED,
+    I16,
+    I32,
     MAGIC_FRAME,
     REASONS,
     VERSION,
@@ -47,10 +49,10 @@ MODES = ("lockstep", "realtime")
 RESERVE_S = 100e-6
 #: s; how long a real-time serve whose last command was missed keeps taking late answers
 LINGER_S = 0.5
-#: s; a frame this late (10 periods) restarts the real-time schedule from its send time
-#: (a "slip", counted), instead of every later frame being late: a stall of the machine
+#: Periods; a frame this late restarts the real-time schedule from its send time (a
+#: "slip", counted), instead of every later frame being late: a stall of the machine
 #: costs its own samples, not the rest of the run's.
-SLIP_S = 10 / 2900.0
+SLIP_PERIODS = 10
 #: s; in real time the server sleeps until this long before a frame is due, then spins:
 #: more than a period, so in steady state it never sleeps (a sleeping thread wakes up to
 #: milliseconds late on a virtual machine's idle core, measured: 2 ms p99).
@@ -67,6 +69,22 @@ MAX_DATAGRAM = 2048
 SPIN_S_DEFAULT = 1e-3
 
 
+_NONE_WAITING = object()  # what _waiting returns when no datagram waits
+
+
+def _waiting(sock: socket.socket) -> Any:
+    """The datagram waiting in a non-blocking ``sock`` (:data:`_NONE_WAITING`: none).
+
+    None when the socket reported an earlier send's ICMP error (the peer is gone).
+    """
+    try:
+        return sock.recvfrom(MAX_DATAGRAM)
+    except (BlockingIOError, InterruptedError):
+        return _NONE_WAITING
+    except ConnectionError:
+        return None
+
+
 def receive(sock: socket.socket, until: float, spin: float) -> tuple[bytes, Any] | None:
     """One datagram from a non-blocking ``sock`` before ``until`` (perf_counter [s]).
 
@@ -75,27 +93,13 @@ def receive(sock: socket.socket, until: float, spin: float) -> tuple[bytes, Any]
     """
     now = time.perf_counter()
     polls = min(until, now + spin)
-    while True:
-        try:
-            return sock.recvfrom(MAX_DATAGRAM)
-        except (BlockingIOError, InterruptedError):
-            pass
-        except ConnectionError:
-            return None
+    while (got := _waiting(sock)) is _NONE_WAITING and (now := time.perf_counter()) < polls:
+        pass
+    while got is _NONE_WAITING and now < until:
+        if select.select([sock], [], [], until - now)[0]:
+            got = _waiting(sock)
         now = time.perf_counter()
-        if now >= polls:
-            break
-    while now < until:
-        ready, _, _ = select.select([sock], [], [], until - now)
-        if ready:
-            try:
-                return sock.recvfrom(MAX_DATAGRAM)
-            except (BlockingIOError, InterruptedError):
-                pass
-            except ConnectionError:
-                return None
-        now = time.perf_counter()
-    return None
+    return None if got is _NONE_WAITING else got
 
 
 class Silent(Exception):  # noqa: N818 - the controller's state, raised to end the run
@@ -136,13 +140,12 @@ def wire_for(config: PlantConfig, arm: Arm, start: np.ndarray) -> Wire:
     sensors = Sensors([config], [np.random.default_rng(0)], arm=arm)
     res = sensors.encoder_res[:, 0]
     top = resolve(build_model(config, arm=arm), arm).torque_maxes
-    bits = [config.of("dac_bits", arm.joints[i]) for i in arm.motor_index]
     return Wire(
         encoder_res=res,
         origin=np.floor(np.asarray(start, dtype=float) / res),
         tach_rows=sensors.tach_rows,
         tach_res=sensors.tach_res[:, 0],
-        torque_per_code=torque_per_code(config, top, bits),
+        torque_per_code=torque_per_code(config, arm, top),
         nb=len(arm.brake_index),
         rate=config.sample_rate_hz,
     )
@@ -262,6 +265,8 @@ class Remote:
         self.slips, self.slipped_s = 0, 0.0  # the schedule restarted late, how often, by [s]
         self.hello_at: float | None = None  # perf_counter [s] of the hello
         self.ended = False
+        #: The one line of a silence that ended the run (None: none did).
+        self.silence: str | None = None
         self._t0: float | None = None
         self._last_heard = time.perf_counter()
 
@@ -282,6 +287,14 @@ class Remote:
     # -- the exchange ------------------------------------------------------------
 
     def _exchange(self, obs: Any) -> None:
+        """Sample k's frame out, its command in; a silence is kept as :attr:`silence`."""
+        try:
+            self._trade(obs)
+        except Silent as err:
+            self.silence = str(err)
+            raise
+
+    def _trade(self, obs: Any) -> None:
         w, k = self.wire, self.k
         if k == 0:
             self.link.wait_hello()
@@ -320,7 +333,7 @@ class Remote:
         self.link.send(data)
         self.sent += 1
         self.pacing_us.append((sent - due) * 1e6)
-        if sent - due > SLIP_S:  # far behind: the clock slips, the schedule restarts from here
+        if sent - due > SLIP_PERIODS / rate:  # far behind: the schedule restarts from here
             self._t0 += sent - due  # type: ignore[operator]
             self.slips += 1
             self.slipped_s += sent - due
@@ -423,10 +436,6 @@ class Remote:
                 "pacing": histogram(np.abs(self.pacing_us)),
             }
         return out
-
-
-#: The ranges of the frame's counts (i32) and codes (i16).
-I32, I16 = (-(2**31), 2**31 - 1), (-(2**15), 2**15 - 1)
 
 
 def _whole(x: float, bounds: tuple[int, int]) -> int:

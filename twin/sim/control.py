@@ -70,6 +70,7 @@ class ControlStep:
         self.shape = (size,) if layout.r == 1 else (size, layout.r)
         self.brake_shape = (size,) if layout.nb == 1 else (size, layout.nb)
         self._first = frame.brake[0] if layout.nb else np.zeros(size, dtype=bool)
+        self._one_brake = layout.nb == 1  # the phase reads that row, else every row
 
     def __call__(self, k: int, t: float) -> np.ndarray:
         """The (B,) or (B, r) torques [N m] of sample k at ``t`` [s].
@@ -91,7 +92,7 @@ class ControlStep:
                 cmd = cmd if cmd.ndim == 1 else cmd.T
             self.brakes(t, cmd)
             if self.two_step:  # 2 once every brake is engaged
-                locked = self._first if self.frame.layout.nb == 1 else self.frame.brake.all(0)
+                locked = self._first if self._one_brake else self.frame.brake.all(0)
                 np.add(locked, 1.0, out=self.obs.phase)
             u = ctrl.call(obs)
             if type(u) is not np.ndarray or u.shape != self.shape or u.dtype != F64:
