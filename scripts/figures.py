@@ -19,11 +19,18 @@ any simulated result changes it, ``tests/test_pinned.py``), or the input files i
 A figure is current when its PNG, its code's digest and its data's digest all equal the
 manifest's: ``--check`` (and ``tests/test_figures.py``) recompute the three in well under
 a second, without drawing anything.  So a change to a drawing module, to a simulated
-result or to a PNG by hand is caught, and the fix is to run this script.  Screenshots of
-the Rerun viewer (``recording_*.png``, ``replay_recording.png``) cannot be drawn by a
-script: they are recorded as ``manual`` with the command that makes the recording; their
-check is the same (a change to the recording code flags them: take the screenshot again,
-then ``python scripts/figures.py --record NAME.png``).
+result or to a PNG by hand is caught, and the fix is to run this script.
+
+The screenshots of the Rerun viewer (``recording_*.png``, ``replay_recording.png``) are
+made the same way: the recipe writes the recording with the command the docs give
+(``twin run ... --rrd``, ``twin replay ... --rrd``), then a screenshot tool opens it in
+the viewer and saves what a person sees at 1600 x 900.  The tool is any command
+``TOOL FILE.rrd OUT.png`` (``--screenshot TOOL`` or the environment's
+``TWIN_SCREENSHOT``; this project's machines have ``../shared/tools/rrd-screenshot.sh``,
+Rerun's web viewer in headless Chromium).  Without one, those recipes are skipped with a
+line saying so.  A screenshot's PNG is not reproducible to the bit (the viewer draws in
+software, its fonts and timing), so its check is the same three digests: the PNG is the
+one recorded, its recording code and its data unchanged.
 """
 
 from __future__ import annotations
@@ -61,6 +68,33 @@ SWEEPS = {
         "sweep_error_change_deg.png",
     ),
 }
+#: The recordings the docs show: figure -> (the ``twin`` command that writes it, less its
+#: ``--rrd FILE``; the tab it opens on, None for the first).  A tab other than the first
+#: is the Python API's (``twin.cli.output.write_rrd(..., tab=...)``): a person clicks it.
+RECORDINGS = {
+    "recording_tracking.png": (["run", "tracking"], None),
+    "recording_step.png": (["run", "step"], None),
+    "recording_step_phase.png": (["run", "step"], "sliding mode"),
+    "recording_position.png": (["run", "position"], None),
+    "recording_planar-3r.png": (
+        ["run", "tracking", "--arm", "planar-3r", "--controller", "smc"],
+        None,
+    ),
+    "recording_planar-4r.png": (["run", "brake-catch", "--arm", "planar-4r"], None),
+}
+#: The screenshot tool's environment variable (a command ``TOOL FILE.rrd OUT.png``).
+SCREENSHOT_ENV = "TWIN_SCREENSHOT"
+#: Writes the recording of a ``twin run`` opened on another tab: argv scenario, tab, path.
+TAB_RECORDING = (
+    "import sys; from pathlib import Path; from twin.cli.output import write_rrd; "
+    "from twin.scenarios.runs import run_scenario; "
+    "write_rrd(Path(sys.argv[3]), run_scenario(sys.argv[1]), tab=sys.argv[2])"
+)
+#: Writes the locked-elbow rig log of docs/calibration.md (tests/calibration_logs.py).
+BRAKE_LOG = (
+    "import sys; sys.path.insert(0, 'tests'); from calibration_logs import brake_log; "
+    "from twin.rig.logs import write_log; write_log(sys.argv[1], brake_log())"
+)
 REPORT = [
     "fig03_sim_error_smc.png",
     "fig04_sim_error_comparison.png",
@@ -92,7 +126,7 @@ class Recipe:
         how: The command(s), as the docs give them.
         code: The files that draw them (repository paths; folders: every ``.py`` in them).
         data: ``simulation`` (the pinned results) and/or input files (repository paths).
-        manual: Not drawn by this script (a viewer's screenshot): ``--record`` only.
+        screenshot: A screenshot of the Rerun viewer: needs the screenshot tool.
         pins: With ``simulation``: the prefixes of the pinned files it stands on.
     """
 
@@ -101,7 +135,7 @@ class Recipe:
     how: str
     code: tuple[str, ...]
     data: tuple[str, ...] = (SIM,)
-    manual: bool = False
+    screenshot: bool = False
     pins: tuple[str, ...] = PAPER_RUNS
 
 
@@ -148,25 +182,29 @@ RECIPES = (
     ),
     Recipe(
         "recordings",
+        tuple(RECORDINGS),
+        "; ".join(
+            f"twin {' '.join(a)} --rrd FILE" + (f" (tab {tab!r})" if tab else "")
+            for a, tab in RECORDINGS.values()
+        )
+        + "; then TOOL FILE OUT.png (1600 x 900)",
         (
-            "recording_tracking.png",
-            "recording_step.png",
-            "recording_step_phase.png",
-            "recording_position.png",
-            "recording_planar-3r.png",
-            "recording_planar-4r.png",
+            "twin/viz/recording.py",
+            "twin/viz/arm_recording.py",
+            "twin/viz/streams.py",
+            "twin/cli/output.py",
         ),
-        "twin run SCENARIO --rrd FILE [--arm ARM], then a screenshot of twin view FILE "
-        "at 1600 x 900 (README 'Recordings', docs/arms.md)",
-        ("twin/viz/recording.py", "twin/viz/arm_recording.py", "twin/viz/streams.py"),
-        manual=True,
+        (SIM, "models/planar-3r.toml", "models/planar-4r.toml"),
+        screenshot=True,
     ),
     Recipe(
         "replay",
         ("replay_recording.png",),
-        "twin replay LOG --rrd FILE, then a screenshot of twin view FILE (docs/calibration.md)",
+        "brake.csv of tests/calibration_logs.py; twin replay brake.csv --rrd FILE; "
+        "then TOOL FILE OUT.png (1600 x 900)",
         ("twin/viz/replay_recording.py", "twin/viz/streams.py"),
-        manual=True,
+        (SIM, "tests/calibration_logs.py"),
+        screenshot=True,
     ),
 )
 
@@ -214,7 +252,7 @@ def entry(recipe: Recipe, name: str) -> dict[str, object]:
         "code": code_digest(recipe),
         "data": data_digest(recipe),
         "how": recipe.how,
-        "manual": recipe.manual,
+        "screenshot": recipe.screenshot,
     }
 
 
@@ -247,11 +285,8 @@ def stale() -> list[str]:
             problems.append(f"{name}: missing (python scripts/figures.py {recipe.name})")
             continue
         old, now = manifest.get(name), entry(recipe, name)
-        fix = (
-            f"take it again ({recipe.how}), then python scripts/figures.py --record {name}"
-            if recipe.manual
-            else f"python scripts/figures.py {recipe.name}"
-        )
+        tool = " --screenshot TOOL" if recipe.screenshot else ""
+        fix = f"python scripts/figures.py {recipe.name}{tool}"
         if old is None:
             problems.append(f"{name}: not in docs/figures/manifest.json ({fix})")
             continue
@@ -270,8 +305,36 @@ def _run(argv: Sequence[str]) -> None:
     subprocess.run([str(a) for a in argv], check=True, cwd=ROOT)
 
 
-def make(recipe: Recipe, tmp: Path) -> dict[str, Path]:
-    """Runs the recipe into ``tmp``: its figures' names -> the PNGs drawn."""
+def shoot(tool: Sequence[str], rrd: Path, png: Path) -> Path:
+    """The screenshot of recording ``rrd`` (``TOOL FILE.rrd OUT.png``): ``png``."""
+    _run([*tool, rrd, png])
+    return png
+
+
+def recordings(tool: Sequence[str], tmp: Path) -> dict[str, Path]:
+    """The ``recordings`` recipe: each recording of :data:`RECORDINGS`, then its screenshot."""
+    out = {}
+    for name, (argv, tab) in RECORDINGS.items():
+        rrd = tmp / name.replace(".png", ".rrd")
+        if tab is None:
+            _run([*TWIN, *argv, "--rrd", rrd])
+        else:
+            _run([sys.executable, "-c", TAB_RECORDING, argv[1], tab, rrd])
+        out[name] = shoot(tool, rrd, tmp / name)
+    return out
+
+
+def make(recipe: Recipe, tmp: Path, tool: Sequence[str] = ()) -> dict[str, Path]:
+    """Runs the recipe into ``tmp``: its figures' names -> the PNGs drawn.
+
+    ``tool``: the screenshot command (a recipe with ``screenshot``).
+    """
+    if recipe.name == "recordings":
+        return recordings(tool, tmp)
+    if recipe.name == "replay":
+        _run([sys.executable, "-c", BRAKE_LOG, tmp / "brake.csv"])
+        _run([*TWIN, "replay", tmp / "brake.csv", "--rrd", tmp / "replay.rrd"])
+        return {"replay_recording.png": shoot(tool, tmp / "replay.rrd", tmp / "replay.png")}
     if recipe.name == "report":
         _run([*TWIN, "report", "--out", tmp / "report"])
         return {name: tmp / "report" / name for name in recipe.figures}
@@ -295,22 +358,31 @@ def make(recipe: Recipe, tmp: Path) -> dict[str, Path]:
         npz = [ROOT / p for p in recipe.data]
         _run([sys.executable, ROOT / "examples/learn/plot.py", *npz, "--out", tmp / "lc.png"])
         return {"learning_curve.png": tmp / "lc.png"}
-    raise ValueError(f"{recipe.name} is made by hand: {recipe.how}")
+    raise ValueError(f"no recipe {recipe.name!r}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Regenerates the named recipes (default: every drawn one), or checks, lists, records."""
+    """Regenerates the named recipes (default: every one), or checks, lists, records."""
+    import os
+    import shlex
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("recipes", nargs="*", help="recipes to run (default: every drawn one)")
+    p.add_argument("recipes", nargs="*", help="recipes to run (default: every one)")
     p.add_argument("--check", action="store_true", help="exit 1 if a figure is not current")
     p.add_argument("--list", action="store_true", help="the recipes and their figures")
+    p.add_argument(
+        "--screenshot",
+        metavar="TOOL",
+        default=os.environ.get(SCREENSHOT_ENV, ""),
+        help=f"a command TOOL FILE.rrd OUT.png for the viewer's screenshots (${SCREENSHOT_ENV})",
+    )
     p.add_argument("--record", nargs="+", metavar="NAME.png", help="record figures as they are")
     p.add_argument("--note", help="with --record: what was recorded (kept in the manifest)")
     args = p.parse_args(argv)
     by_name = {r.name: r for r in RECIPES}
     if args.list:
         for r in RECIPES:
-            kind = "manual" if r.manual else "drawn"
+            kind = "screenshot" if r.screenshot else "drawn"
             print(f"{r.name} ({kind}): {', '.join(r.figures)}\n    {r.how}")
         return 0
     if args.check:
@@ -331,11 +403,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     unknown = [n for n in args.recipes if n not in by_name]
     if unknown:
         p.error(f"unknown recipe {unknown[0]!r}; known: {', '.join(by_name)}")
-    chosen = [by_name[n] for n in args.recipes] or [r for r in RECIPES if not r.manual]
+    tool = shlex.split(args.screenshot)
+    chosen = [by_name[n] for n in args.recipes] or list(RECIPES)
+    if not tool and any(r.screenshot for r in chosen):
+        skipped = [r.name for r in chosen if r.screenshot]
+        if args.recipes:
+            need = f"--screenshot TOOL or ${SCREENSHOT_ENV}"
+            p.error(f"{', '.join(skipped)} need a screenshot tool: {need}")
+        print(f"skipped {', '.join(skipped)}: no screenshot tool (--screenshot TOOL)", flush=True)
+        chosen = [r for r in chosen if not r.screenshot]
     for recipe in chosen:
         start = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
-            for name, drawn in make(recipe, Path(tmp)).items():
+            for name, drawn in make(recipe, Path(tmp), tool).items():
                 shutil.copyfile(drawn, FIGURES / name)
                 manifest[name] = entry(recipe, name)
                 print(f"wrote docs/figures/{name}")

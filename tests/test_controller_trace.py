@@ -20,7 +20,7 @@ import pytest
 import twin
 from twin.sim.contract import ControllerError
 from twin.sim.log import PhysicsError
-from twin.sim.trace import HEADER
+from twin.sim.trace import HEADER, ROW_HEADER
 
 LAW = """\
 import numpy as np
@@ -189,3 +189,41 @@ def test_a_builtin_controller_failure_has_no_user_frames():
     except RuntimeError as err:
         trace = capture(err, np.zeros)  # numpy's: not the user's
     assert trace.frames == () and trace.user_text() == ""
+
+
+def test_a_sweep_variant_that_fails_midway_shows_the_users_frames(law: Path, tmp_path: Path):
+    """Variant 1 raises at 0.1 s: the sweep ends (exit 0), names it and shows its frames;
+    variants.jsonl keeps them as the row's ``trace``, variants.csv does not."""
+    argv = ["sweep", "step", "--controller", f"{law}:MyLaw", "--duration", "0.3"]
+    argv += ["--grid", "ctrl.start=1,0.1", "--out", str(tmp_path / "s")]
+    proc = twin_cli(*argv, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    head = next(i for i, text in enumerate(lines) if "runs failed" in text)
+    assert lines[head].startswith("twin sweep: 1 of 2 runs failed; the first: variant 1 (MyLaw)")
+    assert "raised RuntimeError: oops (sample 290)" in lines[head]
+    assert lines[head + 1] + "\n" == ROW_HEADER
+    law_frames = [(str(law), line_of(t)) for t in ("CALL", "HELPER", "RAISE")]
+    assert frames(proc.stderr) == law_frames
+    assert "Traceback" not in proc.stderr and "twin/sim" not in proc.stderr
+    rows = [json.loads(x) for x in (tmp_path / "s" / "variants.jsonl").read_text().splitlines()]
+    assert "trace" not in rows[0] and rows[1]["failed"]
+    assert [(f, n) for f, n, _, _ in rows[1]["trace"]] == law_frames
+    assert "my_law.py" not in (tmp_path / "s" / "variants.csv").read_text()
+    summary = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert "my_law.py" not in json.dumps(summary)  # the summary keeps the one line
+
+
+def test_a_scorecard_whose_runs_fail_says_so_with_the_frames(law: Path, tmp_path: Path):
+    """Every run raises at 0.1 s: the card is written (all scores 0), and stderr names
+    the failed runs, the first one and where in the user's file."""
+    argv = ["score", "--scenario", "step", "--controller", f"{law}:MyLaw", "--quick"]
+    proc = twin_cli(*argv, "--out", str(tmp_path / "card"), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    head = next(i for i, text in enumerate(lines) if "runs failed" in text)
+    runs = len((tmp_path / "card" / "variants.jsonl").read_text().splitlines())
+    first = f"twin score: {runs} of {runs} runs failed; the first: variant 0 (MyLaw, model "
+    assert lines[head].startswith(first)
+    assert frames(proc.stderr) == [(str(law), line_of(t)) for t in ("CALL", "HELPER", "RAISE")]
+    assert "trace" not in (tmp_path / "card" / "variants.csv").read_text().splitlines()[0]

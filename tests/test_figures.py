@@ -48,3 +48,28 @@ def test_a_change_is_caught(tmp_path, monkeypatch):
     problems = figures.stale()
     assert "sweep_line.png: its drawing code changed (python scripts/figures.py sweeps)" in problems
     assert all(p.startswith(("sweep_line", "sweep_heatmap", "sweep_mc")) for p in problems)
+
+
+def test_a_screenshot_recipe_needs_a_tool_and_runs_its_commands(tmp_path, monkeypatch):
+    """The viewer's screenshots are one command too: without a tool, naming their recipe is
+    refused in one line; with one (here a stand-in that checks the recording and saves a
+    PNG), the replay recipe makes its rig log and recording as the docs give them and
+    hands the tool a whole .rrd."""
+    import pytest
+
+    with pytest.raises(SystemExit) as refused:
+        figures.main(["replay", "--screenshot", ""])
+    assert refused.value.code == 2
+    tool = tmp_path / "shot.py"
+    png = figures.FIGURES / "replay_recording.png"
+    tool.write_text(
+        "import shutil, sys\n"
+        "from twin.viz.recording import recording_problem\n"
+        "assert recording_problem(sys.argv[1]) is None, sys.argv[1]\n"
+        f"shutil.copyfile({str(png)!r}, sys.argv[2])\n"
+    )
+    recipe = next(r for r in figures.RECIPES if r.name == "replay")
+    drawn = figures.make(recipe, tmp_path, [sys.executable, str(tool)])
+    assert list(drawn) == ["replay_recording.png"]
+    assert drawn["replay_recording.png"].read_bytes() == png.read_bytes()
+    assert (tmp_path / "brake.csv").stat().st_size > 0 and (tmp_path / "replay.rrd").exists()

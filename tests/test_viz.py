@@ -375,3 +375,34 @@ def test_report_without_matplotlib_is_refused_before_the_work(tmp_path, monkeypa
         "pip install 'matplotlib>=3.8' (the [report] extra)"
     ], err
     assert not (tmp_path / "png").exists()
+
+
+def _active_tab(path):
+    """The name of the tab the recording's default blueprint opens on."""
+    reader = RrdReader(path)
+    (store,) = reader.blueprints()
+    rows: dict[str, dict] = {}
+    for chunk in reader.store(store=store).stream():
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if ":" in name:
+                rows.setdefault(chunk.entity_path, {})[name.split(":")[1]] = _last(
+                    batch.column(name).to_pylist()
+                )
+    root = uuid.UUID(bytes=bytes(rows["/viewport"]["root_container"][0]))
+    (active,) = rows[f"/container/{root}"]["active_tab"]
+    return rows["/" + active]["display_name"][0]
+
+
+def test_a_recording_opens_on_the_tab_asked_for(tmp_path):
+    """``write_rrd(..., tab=NAME)`` (how docs/figures/recording_step_phase.png is made):
+    the blueprint's active tab is that one; an unknown name is refused with the tab names
+    and writes no file."""
+    runs = run_scenario("step", duration=0.2)
+    write_rrd(tmp_path / "first.rrd", runs)
+    write_rrd(tmp_path / "sliding.rrd", runs, tab="sliding mode")
+    assert _active_tab(tmp_path / "first.rrd") == "tracking"
+    assert _active_tab(tmp_path / "sliding.rrd") == "sliding mode"
+    with pytest.raises(ValueError, match="no tab 'nope' in this recording; its tabs: tracking,"):
+        write_rrd(tmp_path / "bad.rrd", runs, tab="nope")
+    assert not (tmp_path / "bad.rrd").exists()

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from twin.fileio import OutputError
 from twin.sim.contract import Signal
@@ -49,6 +51,49 @@ def print_trace(err: BaseException | None, debug: bool = False) -> None:
     text = "" if trace is None else trace.text(debug)
     if text:
         sys.stderr.write(text if text.endswith("\n") else text + "\n")
+
+
+def print_failed_runs(
+    command: str,
+    failures: Sequence[Mapping[str, Any]],
+    runs: int,
+    traced: Mapping[str, Any] | None,
+) -> None:
+    """After a sweep or a scorecard: how many runs failed, the first, and where in user code.
+
+    ``twin COMMAND: N of M runs failed; the first: variant V (CONTROLLER): REASON`` on
+    stderr, then the frames in the user's code of ``traced``, the first failed run that
+    has them (its row's ``trace``: ``twin.sweeps.run.first_traced``).  Nothing when no run
+    failed.
+
+    Args:
+        command: The subcommand (``sweep``, ``score``).
+        failures: The failed runs' ``variant``, ``controller`` and ``reason``, in order.
+        runs: How many runs there were.
+        traced: The first failed run's row with a ``trace``, or None.
+    """
+    from twin.sim.trace import ROW_HEADER, frames_text
+
+    if not failures:
+        return
+    first = failures[0]
+    sys.stderr.write(
+        f"twin {command}: {len(failures)} of {runs} runs failed; the first: {_run_name(first)}: "
+        f"{first['reason']}\n"
+    )
+    if traced is None:
+        return
+    if traced["variant"] != first["variant"] or traced["controller"] != first["controller"]:
+        sys.stderr.write(f"{_run_name(traced)}: {traced['reason']}\n")
+    sys.stderr.write(frames_text(traced["trace"], ROW_HEADER))
+
+
+def _run_name(row: Mapping[str, Any]) -> str:
+    """``variant 3 (smc)``; a scorecard's run names its criterion, part and level too."""
+    where = [row["controller"]]
+    if row.get("criterion"):
+        where.append(" ".join(str(row[k]) for k in ("criterion", "part", "level") if row.get(k)))
+    return f"variant {row['variant']} ({', '.join(where)})"
 
 
 class NamedStdout:

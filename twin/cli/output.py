@@ -60,11 +60,14 @@ def run_arrays(done: ScenarioRuns) -> dict[str, np.ndarray]:
     return arrays
 
 
-def write_rrd(path: Path, done: ScenarioRuns) -> None:
+def write_rrd(path: Path, done: ScenarioRuns, tab: str | None = None) -> None:
     """A Rerun recording of the runs (payload scenario: the nominal runs too), atomically.
+
+    ``tab``: the tab the viewer opens on (a two-link recording's; the first by default).
 
     Raises:
         twin.fileio.OutputError: The file cannot be written (one line).
+        ValueError: ``tab`` is not one of the recording's tabs.
     """
     from twin.plant.arm import two_link
     from twin.plant.nominal import NOMINAL
@@ -85,7 +88,9 @@ def write_rrd(path: Path, done: ScenarioRuns) -> None:
 
         write_arm_recording(path, title=done.scenario, runs=entries, payload_mass=mass)
         return
-    write_recording(path, title=done.scenario, runs=entries, params=NOMINAL, payload_mass=mass)
+    write_recording(
+        path, title=done.scenario, runs=entries, params=NOMINAL, payload_mass=mass, tab=tab
+    )
 
 
 def plant_block(done: ScenarioRuns) -> dict[str, Any] | None:

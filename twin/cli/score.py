@@ -6,7 +6,7 @@ import argparse
 import time
 
 from twin.cli.common import plant_values, set_values
-from twin.cli.exits import fail_usage, print_trace
+from twin.cli.exits import fail_usage, print_failed_runs, print_trace
 
 
 def score_command(args: argparse.Namespace) -> int:
@@ -19,6 +19,7 @@ def score_command(args: argparse.Namespace) -> int:
     from twin.score.card import markdown, write_card
     from twin.score.run import SCORE_CONTROLLERS, check_battery, run_battery
     from twin.sim.contract import ControllerError
+    from twin.sweeps.run import first_traced
 
     controllers = args.controller or list(SCORE_CONTROLLERS)
     kind = get_scenario(args.scenario).kind
@@ -55,4 +56,6 @@ def score_command(args: argparse.Namespace) -> int:
     print(markdown(card), end="")
     note = f"{len(rows)} runs, {time.perf_counter() - start:.1f} s"
     print_wrote([p.name for p in paths], args.out, note)
+    failures = [r for r in rows if r["failed"]]
+    print_failed_runs("score", failures, len(rows), first_traced(rows))
     return 0

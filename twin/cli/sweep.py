@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from twin.cli.common import plant_values, set_values, warn_idle_faults
-from twin.cli.exits import EXIT_OUTPUT, fail_usage, print_trace
+from twin.cli.exits import EXIT_OUTPUT, fail_usage, print_failed_runs, print_trace
 
 
 def sweep_spec(args: argparse.Namespace) -> object:
@@ -233,3 +233,5 @@ def print_sweep(summary: dict, out: Path, seconds: float) -> None:
         )
     if summary["failures"]:
         print(_json.dumps(summary["failures"][:5]))
+    runs = sum(block["variants"] for block in summary["controllers"].values())
+    print_failed_runs("sweep", summary["failures"], runs, summary["traced"])

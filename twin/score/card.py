@@ -73,13 +73,13 @@ def _plant_lines(card: Mapping[str, Any]) -> list[str]:
 
 
 def rows_csv(rows: Sequence[Mapping[str, Any]]) -> str:
-    """The runs as CSV (every key of every row a column)."""
-    fields = list(dict.fromkeys(k for r in rows for k in r))
+    """The runs as CSV (every key of every row a column, but ``trace``: variants.jsonl's)."""
+    fields = list(dict.fromkeys(k for r in rows for k in r if k != "trace"))
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=fields)
     writer.writeheader()
     for r in rows:
-        writer.writerow({k: _cell(v) for k, v in r.items()})
+        writer.writerow({k: _cell(v) for k, v in r.items() if k != "trace"})
     return buf.getvalue()
 
 

@@ -28,7 +28,7 @@ import inspect
 import os
 import sys
 import traceback
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +64,9 @@ FILE_MODULE_PREFIX = "_twin_user_"
 
 #: The line above the user's frames.
 HEADER = "your code (most recent call last; --debug shows the whole traceback):\n"
+#: The line above a sweep's or a scorecard's failed run's frames (its rows keep them, not
+#: the whole traceback: ``twin run`` of that run with ``--debug`` shows it).
+ROW_HEADER = "your code (most recent call last; twin run of this run with --debug shows all):\n"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,18 +85,25 @@ class Trace:
 
     def user_text(self) -> str:
         """The user's frames in Python's traceback format under :data:`HEADER`, or ``""``."""
-        if not self.frames:
-            return ""
-        lines = [HEADER]
-        for file, line, function, source in self.frames:
-            lines.append(f'  File "{file}", line {line}, in {function}\n')
-            if source:
-                lines.append(f"    {source}\n")
-        return "".join(lines)
+        return frames_text(self.frames)
 
     def text(self, debug: bool = False) -> str:
         """What the command line prints under the failure's line: the whole with ``debug``."""
         return self.full if debug else self.user_text()
+
+
+def frames_text(frames: Iterable[Sequence[Any]], header: str = HEADER) -> str:
+    """Frames (file, line, function, source line) in Python's traceback format, or ``""``.
+
+    Args:
+        frames: :attr:`Trace.frames`, or their JSON form (lists) from a sweep's rows.
+        header: The line above them.
+    """
+    lines = [
+        f'  File "{file}", line {line}, in {function}\n' + (f"    {source}\n" if source else "")
+        for file, line, function, source in frames
+    ]
+    return header + "".join(lines) if lines else ""
 
 
 def _real(path: str) -> str:

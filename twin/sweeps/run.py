@@ -45,7 +45,8 @@ def run_chunk(
     """Runs variants ``start:stop`` of ``spec`` for every controller: one row each.
 
     A pure function of its arguments (the unit of work of a distributed sweep).  Each row
-    has ``variant``, ``controller``, the parameters, ``failed`` / ``reason`` and the
+    has ``variant``, ``controller``, the parameters, ``failed`` / ``reason`` (and
+    ``trace`` where a controller failed in its author's code: :func:`_result`) and the
     metrics of ``twin run``.
 
     Args:
@@ -123,19 +124,28 @@ def run_group(
         progress=progress,
         arm=spec.description,
     )
-    return {
-        i: {
-            "failed": o.failure is not None,
-            "reason": o.failure.reason if o.failure else "",
-            **o.metrics,
-        }
-        for i, o in zip(index, outcomes, strict=True)
-    }
+    return {i: _result(o) for i, o in zip(index, outcomes, strict=True)}
+
+
+def _result(outcome: Any) -> dict[str, Any]:
+    """A variant's ``failed``, ``reason`` and metrics; ``trace`` too if it failed in user code.
+
+    ``trace``: the frames of the traceback inside the controller author's own files
+    (``twin.sim.trace.Trace.frames``, as [file, line, function, source line] lists,
+    outermost first), so a variant that failed in a sweep or a scorecard shows where.
+    """
+    failure = outcome.failure
+    row = {"failed": failure is not None, "reason": failure.reason if failure else ""}
+    if failure is not None and failure.trace is not None and failure.trace.frames:
+        row["trace"] = [list(f) for f in failure.trace.frames]
+    return {**row, **outcome.metrics}
 
 
 #: Log metrics a run has only in some conditions (uncertainty on, faults, missed samples):
 #: always CSV columns, empty where a run has none.
 CONDITIONAL_METRICS = ("disturbance_capped_samples", "faults", "missed_samples")
+#: A result row's keys that are not metrics: the status and where a failure was.
+NOT_METRICS = ("failed", "reason", "trace")
 #: Simulated time [s] of the dry run that names the metrics (a few control samples).
 DRY_RUN_S = 0.01
 
@@ -160,7 +170,7 @@ def metric_names(spec: SweepSpec) -> list[str]:
         if row["failed"]:  # e.g. a law that fails at once: the names are the scenario's
             stock = parse_controller(scenario.controllers[0])
             row = run_group(dry, scenario, stock, [{}], [0])[0]
-        names.update(dict.fromkeys(k for k in row if k not in ("failed", "reason")))
+        names.update(dict.fromkeys(k for k in row if k not in NOT_METRICS))
     names.update(dict.fromkeys(CONDITIONAL_METRICS))
     return list(names)
 
@@ -395,7 +405,7 @@ def _flat(row: Mapping[str, Any]) -> dict[str, Any]:
 
 def read_rows(path: Path) -> list[dict[str, Any]]:
     """Rows of a ``variants.jsonl`` file, keeping parameters, status and summary metrics."""
-    keep = {"variant", "controller", "failed", "reason", *SUMMARY_METRICS, *PARAMETERS}
+    keep = {"variant", "controller", *NOT_METRICS, *SUMMARY_METRICS, *PARAMETERS}
     with path.open() as fh:
         return [
             {k: v for k, v in json.loads(line).items() if k in keep or is_ctrl(k) or per_part(k)}
@@ -488,7 +498,8 @@ def run_sweep(
 
     Returns:
         The summary of ``summary.json``, plus ``pictures``: the PNG files written ([] when
-        not asked for), or None when matplotlib is not installed (the ``[report]`` extra).
+        not asked for), or None when matplotlib is not installed (the ``[report]`` extra),
+        and ``traced``: the first failed row with frames in the user's code, or None.
 
     Raises:
         SweepError: The folder is locked, not empty, or holds another sweep.
@@ -511,7 +522,12 @@ def run_sweep(
             raise SweepInterrupted(flag["signum"], folder.variants_done, total, out)
         drawn = _write_pictures(spec, out, rows) if pictures else []
         folder.close("complete")
-    return {**summary, "pictures": drawn}
+    return {**summary, "pictures": drawn, "traced": first_traced(rows)}
+
+
+def first_traced(rows: Sequence[Mapping[str, Any]]) -> Mapping[str, Any] | None:
+    """The first failed row with a ``trace`` (frames in the user's code, :func:`_result`)."""
+    return next((r for r in rows if r.get("failed") and r.get("trace")), None)
 
 
 def _run_chunks(

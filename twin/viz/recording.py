@@ -317,17 +317,36 @@ def _sil_tab(streams: Mapping[str, RunStreams]) -> rrb.Container | None:
     )
 
 
-def blueprint(streams: Mapping[str, RunStreams]) -> rrb.Blueprint:
-    """The default layout of a recording: tabs, the first one active, side panels collapsed."""
+def blueprint(streams: Mapping[str, RunStreams], tab: str | None = None) -> rrb.Blueprint:
+    """The default layout of a recording: tabs, the first (or ``tab``) active, panels collapsed.
+
+    Raises:
+        ValueError: ``tab`` is not one of the recording's tabs (their names are listed).
+    """
     tabs = [_first_tab(streams), _sensor_tab(streams), _sliding_tab(streams), _brake_tab(streams)]
     tabs.append(_sil_tab(streams))
+    present = [t for t in tabs if t is not None]
     return rrb.Blueprint(
-        rrb.Tabs(*[t for t in tabs if t is not None], active_tab=0),
+        rrb.Tabs(*present, active_tab=active_tab(present, tab)),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed"),
         collapse_panels=False,
     )
+
+
+def active_tab(tabs: Sequence[rrb.Container], tab: str | None) -> int:
+    """The index of the tab named ``tab`` among ``tabs`` (0 for None).
+
+    Raises:
+        ValueError: No tab has that name (the names are listed).
+    """
+    names = [str(t.name) for t in tabs]
+    if tab is None:
+        return 0
+    if tab not in names:
+        raise ValueError(f"no tab {tab!r} in this recording; its tabs: {', '.join(names)}")
+    return names.index(tab)
 
 
 def recording_id(title: str, runs: Mapping[str, tuple[Any, Sequence[Event]]]) -> str:
@@ -355,6 +374,7 @@ def write_recording(
     payload_mass: float = 0.0,
     lam: float = LAMBDA,
     phi: float = PHI,
+    tab: str | None = None,
 ) -> None:
     """Writes one .rrd with every run in ``runs`` (controller -> (log, events)).
 
@@ -368,6 +388,8 @@ def write_recording(
         payload_mass: Payload mass shown at the tip [kg].
         lam: lambda of the sliding surface (phase-portrait lines).
         phi: Boundary layer Phi [rad/s].
+        tab: The tab the viewer opens on (its name, e.g. ``sliding mode``); the first one by
+            default.
 
     The stream is kept in memory and written with :func:`twin.fileio.atomic_write`:
     ``RecordingStream.save`` writes from a background thread, which on a full disk logs
@@ -376,6 +398,7 @@ def write_recording(
 
     Raises:
         twin.fileio.OutputError: The file cannot be written (one line).
+        ValueError: ``tab`` is not one of the recording's tabs.
     """
     rec = rr.RecordingStream(
         application_id="passive_arm_twin", recording_id=recording_id(title, runs)
@@ -395,7 +418,13 @@ def write_recording(
         box = log_arm(rec, name, log, params, payload_mass, palette)
         log_events(rec, name, events)
         streams[name] = RunStreams(palette, series, frame, box)
-    rec.send_blueprint(blueprint(streams), make_active=True, make_default=True)
+    try:
+        layout = blueprint(streams, tab)
+    except ValueError:  # an unknown tab: the stream is dropped quietly (no "Dropping data")
+        memory.drain_as_bytes()
+        rec.disconnect()
+        raise
+    rec.send_blueprint(layout, make_active=True, make_default=True)
     rec.flush()
     data = memory.drain_as_bytes()  # the whole stream, its footer included
     rec.disconnect()
