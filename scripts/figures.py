@@ -7,6 +7,10 @@ Usage (from the repository, with the ``[report]`` extra)::
     python scripts/figures.py --check      # exit 1, naming each figure that is not current
     python scripts/figures.py --list       # the recipes, their figures and commands
 
+Exit status: 0 done (or every figure current); 1 a figure is not current (``--check``), or
+a recipe's command failed (one line; that recipe's figures are left as they were); 2 bad
+usage (an unknown recipe, a screenshot recipe named without a tool).
+
 Each recipe runs the command the docs give for its figures (``twin report``, the sweeps of
 docs/sweeps.md, ``twin score``, ``scripts/arm_figures.py``, ``examples/learn/plot.py``)
 into a temporary folder, copies the PNGs into docs/figures and records in
@@ -415,7 +419,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     for recipe in chosen:
         start = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
-            for name, drawn in make(recipe, Path(tmp), tool).items():
+            try:  # the recipe's figures are copied only once all of them are drawn
+                made = make(recipe, Path(tmp), tool)
+            except (subprocess.CalledProcessError, OSError) as err:
+                what = f"exit {err.returncode}" if hasattr(err, "returncode") else str(err)
+                line = f"figures.py: {recipe.name}: a command failed ({what}); nothing copied"
+                print(line, file=sys.stderr)
+                return 1
+            for name, drawn in made.items():
                 shutil.copyfile(drawn, FIGURES / name)
                 manifest[name] = entry(recipe, name)
                 print(f"wrote docs/figures/{name}")
