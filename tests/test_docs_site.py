@@ -8,11 +8,9 @@ checked against the parser as the reference's examples are.
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
@@ -21,19 +19,12 @@ for tool in ("mkdocs", "material", "mkdocstrings", "mkdocstrings_handlers.python
 
 from mkdocs.exceptions import PluginError  # noqa: E402 (mkdocs may be missing: skipped above)
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.repo_files import ROOT, load_module  # noqa: E402
+
 TUTORIALS = sorted((ROOT / "docs" / "tutorials").glob("*.md"))
 
 
-def load_hooks():
-    """docs/hooks.py as a module (it is MkDocs' hook file, not a package)."""
-    spec = importlib.util.spec_from_file_location("docs_hooks", ROOT / "docs" / "hooks.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-HOOKS = load_hooks()
+HOOKS = load_module("docs/hooks.py", "docs_hooks")  # MkDocs' hook file, not a package
 
 
 @pytest.fixture(scope="module")

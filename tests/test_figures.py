@@ -4,22 +4,11 @@ recomputed here without drawing anything)."""
 
 from __future__ import annotations
 
-import importlib.util
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.repo_files import ROOT, load_module
 
-
-def _load():
-    spec = importlib.util.spec_from_file_location("figures", ROOT / "scripts" / "figures.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["figures"] = module  # its dataclass looks its module up
-    spec.loader.exec_module(module)
-    return module
-
-
-figures = _load()
+figures = load_module("scripts/figures.py")
 
 
 def test_every_figure_is_current():

@@ -2,28 +2,24 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import twin
+from tests.repo_files import ROOT, load_module
 from twin.controllers.passive import SlidingMode
 from twin.controllers.references import CosineTracking
 from twin.plant.nominal import nominal_params
 from twin.sim.goal import Goal
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+SCRIPTS = ROOT / "scripts"
 
 
 def load(name):
-    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_module(f"scripts/{name}.py")
 
 
 def test_numpy_rk4_peer_matches_the_twin():

@@ -8,26 +8,16 @@ key path that moved.  A deliberate change is re-pinned as docs/pinning.md says.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
 from packaging.requirements import Requirement
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.repo_files import ROOT, load_module
 
-
-def _load_pin():
-    spec = importlib.util.spec_from_file_location("pin", ROOT / "scripts" / "pin.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-pin = _load_pin()
+pin = load_module("scripts/pin.py")
 PINNED = json.loads(pin.PINS.read_text())
 
 

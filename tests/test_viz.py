@@ -154,8 +154,8 @@ def _last(values):
     return values[-1]
 
 
-def layout(path):
-    """The default blueprint of a recording as a tree of dicts (containers and views)."""
+def blueprint_rows(path):
+    """The recording's default blueprint: per entity, each component's last row."""
     reader = RrdReader(path)
     (store,) = reader.blueprints()
     rows: dict[str, dict] = {}
@@ -166,6 +166,17 @@ def layout(path):
                 rows.setdefault(chunk.entity_path, {})[name.split(":")[1]] = _last(
                     batch.column(name).to_pylist()
                 )
+    return rows
+
+
+def root_container(rows):
+    """The entity of the blueprint's root container (the viewport's)."""
+    return f"/container/{uuid.UUID(bytes=bytes(rows['/viewport']['root_container'][0]))}"
+
+
+def layout(path):
+    """The default blueprint of a recording as a tree of dicts (containers and views)."""
+    rows = blueprint_rows(path)
 
     def one(entity, component):
         value = rows.get(entity, {}).get(component)
@@ -189,8 +200,7 @@ def layout(path):
             "bounds": one(f"{entity}/VisualBounds2D", "range"),
         }
 
-    root = uuid.UUID(bytes=bytes(rows["/viewport"]["root_container"][0]))
-    return node(f"/container/{root}")
+    return node(root_container(rows))
 
 
 def views(tree, cls=None):
@@ -379,18 +389,8 @@ def test_report_without_matplotlib_is_refused_before_the_work(tmp_path, monkeypa
 
 def _active_tab(path):
     """The name of the tab the recording's default blueprint opens on."""
-    reader = RrdReader(path)
-    (store,) = reader.blueprints()
-    rows: dict[str, dict] = {}
-    for chunk in reader.store(store=store).stream():
-        batch = chunk.to_record_batch()
-        for name in batch.schema.names:
-            if ":" in name:
-                rows.setdefault(chunk.entity_path, {})[name.split(":")[1]] = _last(
-                    batch.column(name).to_pylist()
-                )
-    root = uuid.UUID(bytes=bytes(rows["/viewport"]["root_container"][0]))
-    (active,) = rows[f"/container/{root}"]["active_tab"]
+    rows = blueprint_rows(path)
+    (active,) = rows[root_container(rows)]["active_tab"]
     return rows["/" + active]["display_name"][0]
 
 
