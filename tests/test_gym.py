@@ -16,6 +16,7 @@ import twin.gym
 from twin.controllers.references import CosineTracking, Step
 from twin.gym.env import TwinEnv
 from twin.gym.vector import TwinVectorEnv
+from twin.plant.config import CONVERTER_BITS, RATED_TORQUE
 from twin.scenarios.metrics import tracking_metrics
 from twin.sim.goal import Goal
 
@@ -377,11 +378,27 @@ def test_dac_and_normalized_actions_are_the_torque_action_in_other_units():
     codes = np.rint(40.0 * np.sin(np.arange(steps) / 30.0))  # whole codes, +-40 (4.5 N m)
     dac, torque = TwinEnv("tracking", action="dac"), TwinEnv("tracking")
     lsb = dac.twins.torque_per_code[0]
-    assert (dac.action_space.low[0], dac.action_space.high[0]) == (-2048.0, 2047.0)
-    assert lsb == 229.5851712 / 2048  # models/paper.toml's rated torque over 2^11 codes
+    half = 2.0 ** (CONVERTER_BITS - 1)  # the paper's 12-bit D/A: 2048 codes a side
+    assert (dac.action_space.low[0], dac.action_space.high[0]) == (-half, half - 1)
+    assert lsb == RATED_TORQUE / half  # models/paper.toml's rated torque over 2^11 codes
     a, _, _ = drive(dac, lambda t: codes[round(t * RATE)] + 0.3, steps)  # rounded to codes
     b, _, _ = drive(torque, lambda t: codes[round(t * RATE)] * lsb, steps)
     assert a.tobytes() == b.tobytes()
     norm = TwinEnv("tracking", action="normalized")  # x rating, then the D/A's code again
-    c, _, _ = drive(norm, lambda t: codes[round(t * RATE)] * lsb / 229.5851712, steps)
+    c, _, _ = drive(norm, lambda t: codes[round(t * RATE)] * lsb / RATED_TORQUE, steps)
     assert c.tobytes() == b.tobytes()
+
+
+def test_dac_actions_take_the_d_a_of_the_fixed_values():
+    """With ``values`` setting converter_bits (10 bits: 512 codes a side), a D/A-code
+    action is in that D/A's codes and units: the torque action of k x its torque per code,
+    bit for bit (the space and the unit were the 12-bit D/A's, a code applied as k / 4)."""
+    steps, ten = 200, {"converter_bits": 10}
+    codes = np.rint(10.0 * np.sin(np.arange(steps) / 30.0))  # whole codes, +-10 (4.5 N m)
+    dac, torque = TwinEnv("tracking", action="dac", values=ten), TwinEnv("tracking", values=ten)
+    lsb = dac.twins.torque_per_code[0]
+    assert (dac.action_space.low[0], dac.action_space.high[0]) == (-512.0, 511.0)
+    assert lsb == RATED_TORQUE / 512
+    a, _, _ = drive(dac, lambda t: codes[round(t * RATE)], steps)
+    b, _, _ = drive(torque, lambda t: codes[round(t * RATE)] * lsb, steps)
+    assert a.tobytes() == b.tobytes()

@@ -350,3 +350,25 @@ def test_an_outward_address_only_when_given_with_one_warning(tmp_path):
         "twin serve: warning: 0.0.0.0 is reachable from other machines",
         "twin serve: no controller said hello within 0.2 s",
     ]
+
+
+def test_a_controller_that_sends_no_brake_bits_leaves_the_schedule_to_the_twin(tmp_path):
+    """brake-catch's schedule engages the brake at 0.1 s; a hand-written controller sends
+    zero torque and n_brake = 0 (no brake command) every sample: the served run is
+    ``twin run brake-catch --controller none`` bit for bit, its brake engaged as there."""
+    done = subprocess.run([sys.executable, "-m", "twin", "run", "brake-catch", "--controller",
+                           "none", "--npz", "run.npz"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=TIMEOUT_S)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    serve = Serve(["brake-catch", "--npz", "serve.npz"], tmp_path)
+    fake = Fake(serve.address)
+    try:
+        fake.until_last(fake.hello())
+    finally:
+        fake.close()
+    code, _, err = serve.finish()
+    assert code == 0, err
+    run, served = _npz(tmp_path / "run.npz"), _npz(tmp_path / "serve.npz")
+    assert run["none/brake"].sum() > 0  # the schedule engages it in-process
+    for c in ("brake", "brake_torque", "q", "qd", "z", "zd"):
+        assert _same_bits(run[f"none/{c}"], served[f"remote/{c}"]), c

@@ -108,7 +108,7 @@ typedef struct {
     double ref_a, ref_w, rate_gain, acc_gain; /* CosineTracking */
 } constants;
 
-/* The law's state between samples: the elbow filter (twin/rig/sensors.py Sensors). */
+/* The law's state between samples: the elbow filter (twin/rig/computer.py RateFilter). */
 typedef struct {
     double prev, s1, s2;
 } filter_state;
@@ -150,7 +150,7 @@ static void derive(constants *c) {
     c->kn = UPSILON_B / one_minus_ub;
     c->k0 = ETA / one_minus_ub;
     c->inv_phi = 1.0 / PHI;
-    /* twin/rig/sensors.py butterworth2(cutoff, rate) and Sensors.b0_rate = b0 * rate */
+    /* twin/rig/computer.py butterworth2(cutoff, rate) and RateFilter.b0_rate = b0 * rate */
     k = libm_tan(PI * VELOCITY_FILTER_HZ / SAMPLE_RATE_HZ);
     norm = 1.0 / (1.0 + sqrt2 * k + k * k);
     c->b0 = k * k * norm;
@@ -165,7 +165,7 @@ static void derive(constants *c) {
     c->acc_gain = -c->ref_a * c->ref_w * c->ref_w;
 }
 
-/* twin/rig/sensors.py Sensors.reset: the filter at steady state at the start pose. */
+/* twin/rig/computer.py RateFilter.reset: the filter at steady state at the start pose. */
 static void reset(const constants *c, filter_state *s) {
     s->prev = floor(Q0 / c->enc_res) * c->enc_res;
     s->s1 = QD0 * (1.0 - c->b0);
@@ -180,10 +180,10 @@ static int16_t smc(const constants *c, filter_state *s, int32_t elbow_count, int
     /* the encoder: twin/rig/sensors.py _encoders_and_signal, floor(theta / res) * res with
      * the count the frame carries (zero at the start angle, Q0 = 0) */
     q = (double)elbow_count * c->enc_res;
-    /* the tachometer: _converter_and_filter, rint(signal / res) * res clipped; the clipped
+    /* the tachometer: twin/rig/sensors.py _converter, rint(signal / res) * res clipped; the clipped
      * code times res is the same double (res > 0) */
     zd = (double)tach_code * c->tach_res;
-    /* the elbow rate: _converter_and_filter's biquad (DF2T, b0 * rate folded into d) */
+    /* the elbow rate: twin/rig/computer.py _filter's biquad (DF2T, b0 * rate folded into d) */
     d = (q - s->prev) * c->b0_rate;
     s->prev = q;
     qd = d + s->s1;

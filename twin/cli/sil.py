@@ -161,16 +161,17 @@ def _warm_up(scenario: str, arm: object, rate: float) -> None:
     run_scenario(scenario, ["none"], duration=WARM_UP_SAMPLES / rate, arm=arm)
 
 
-def _resolve(address: tuple[str, int]) -> None:
-    """Refuses a host name that does not resolve (bad usage, one line).
+def _resolve(address: tuple[str, int]) -> tuple[str, int]:
+    """The numeric (IPv4, port) of a HOST:PORT, resolved once (not at every send).
 
     Raises:
-        ValueError: The name is unknown.
+        ValueError: The name does not resolve (bad usage, one line).
     """
     try:
-        socket.getaddrinfo(address[0], address[1], socket.AF_INET, socket.SOCK_DGRAM)
+        found = socket.getaddrinfo(address[0], address[1], socket.AF_INET, socket.SOCK_DGRAM)
     except OSError as err:
         raise ValueError(f"{address[0]}:{address[1]}: {err.strerror or err}") from None
+    return found[0][4][:2]
 
 
 def _bind(listen: tuple[str, int]) -> socket.socket:
@@ -220,8 +221,7 @@ def sil_client_command(args: argparse.Namespace) -> int:
         values = values_for(spec, scenario, run_values(args))
         a = assemble(scenario, spec, [values], [0], duration=span, arm=arm)
         n = round(span * a.runs[0].config.sample_rate_hz)
-        _resolve(args.address)
-        client = Client(args.address, scenario, a, n, args.timeout, args.spin_us * 1e-6)
+        client = Client(_resolve(args.address), a, n, args.timeout, args.spin_us * 1e-6)
     except (ValueError, ControllerError) as err:
         status = fail_usage("sil-client", str(err))
         print_trace(err, args.debug)

@@ -176,8 +176,11 @@ class Twins:
         self.core = RigBatch(arm, self.goal, size, opts.config, nthread)
         h = resolve(self.core.models[0], arm)
         self.torque_max = np.array(h.torque_maxes, dtype=float)  # (r,) [N m]
-        self.dac_bits = np.array(dac_bits([opts.config], arm))[:, 0]  # (r,)
-        self.torque_per_code = torque_per_code(opts.config, arm, self.torque_max)
+        # the D/A every episode has: the base config under the fixed values (``values``;
+        # ``options`` refuses a drawn converter_bits with D/A-code actions)
+        fixed = setup(opts.config, opts.values, 0).config
+        self.dac_bits = np.array(dac_bits([fixed], arm))[:, 0]  # (r,)
+        self.torque_per_code = torque_per_code(fixed, arm, self.torque_max)
         #: (r,) an action's unit in N m: 1, the rating, or the torque per D/A code
         self.action_unit = {"torque": np.ones(arm.r), "normalized": self.torque_max,
                             "dac": self.torque_per_code}[opts.action]  # fmt: skip

@@ -10,9 +10,10 @@ brake bits.  The run it serves is assembled as ``twin run`` assembles it
 (``twin.scenarios.runs.assemble``), so with the same scenario, arm and plant values the
 controller sees the bits it sees in-process.
 
-The brake schedule of a scenario is the computer's program: the client keeps each brake's
-commanded level (the schedule's, then the controller's ``brake_command``) and sends it
-with every command.
+The scenario's brake schedule runs in the twin, as in-process (the engine's); a controller
+with a ``brake_command`` has its level sent with every command (the twin applies it after
+the schedule, in the same sample, as in-process); one without sends no brake bits
+(``n_brake = 0``: no brake command).
 """
 
 from __future__ import annotations
@@ -28,8 +29,6 @@ from twin.rig.computer import dac_codes, readings
 from twin.rig.frame import Frame
 from twin.rig.layout import layout_of
 from twin.rig.sensors import Sensors
-from twin.rig.timing import TIME_EPS
-from twin.scenarios.registry import Scenario
 from twin.scenarios.runs import Assembly
 from twin.sil.protocol import (
     FLAG_LAST,
@@ -90,8 +89,7 @@ class Client:
     """The rig's computer of one run, across a UDP socket from ``twin serve``.
 
     Args:
-        address: The server's (host, port).
-        scenario: The scenario (its brake schedule is the computer's).
+        address: The server's numeric (IPv4 address, port).
         assembly: The run, assembled for this side (B = 1: the controller, goal, states).
         n: The run's samples (the serve's duration times the rate): the log's length.
         timeout: s; silence of the server that ends the client.
@@ -101,7 +99,6 @@ class Client:
     def __init__(
         self,
         address: tuple[str, int],
-        scenario: Scenario,
         assembly: Assembly,
         n: int,
         timeout: float = 1.0,
@@ -127,9 +124,8 @@ class Client:
         two_step = assembly.goal.two_step
         self.step = ControlStep(self.ctrl, obs, view, frame, two_step, self.telemetry,
                                 self._brakes)  # fmt: skip
-        self.schedule = sorted((float(t), bool(e)) for t, e in scenario.brake_schedule)
         self.level = np.full(self.wire.nb, self.ctrl.elbow_locked_at_start, dtype=bool)
-        self._commands = self.ctrl.brake_command is not None or bool(self.schedule)
+        self._commands = self.ctrl.brake_command is not None
         self._command = command_struct(len(self.wire.torque_per_code), self.wire.nb)
         self._bare = command_struct(len(self.wire.torque_per_code), 0)
         self._counts = (arm.n, len(self.wire.tach_rows), self.wire.nb, arm.r)
@@ -161,7 +157,7 @@ class Client:
 
     def _loop(self, sock: socket.socket) -> ClientResult:
         self.controller.reset()
-        log, k_next, next_cmd, last = self.log, 0, 0, False
+        log, k_next, last = self.log, 0, False
         while not last:
             frame = self._receive(sock, k_next)
             k, last = frame.k, bool(frame.flags & FLAG_LAST)
@@ -171,9 +167,6 @@ class Client:
                 raise ClientError(f"the twin runs past this client's {log.n} samples: give "
                                   "the serve's --duration")  # fmt: skip
             t = k / self.wire.rate
-            while next_cmd < len(self.schedule) and self.schedule[next_cmd][0] <= t + TIME_EPS:
-                self.level[:] = self.schedule[next_cmd][1]
-                next_cmd += 1
             codes = self._compute(frame, k, t)
             bits = self.level.astype(np.uint8).tolist() if self._commands else []
             fmt = self._command if bits else self._bare

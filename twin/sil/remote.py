@@ -34,6 +34,7 @@ from twin.sil.protocol import (
     FLAG_MISSED,
     I16,
     I32,
+    MAGIC_COMMAND,
     MAGIC_FRAME,
     REASONS,
     VERSION,
@@ -215,7 +216,7 @@ class Link:
             if is_hello(data):
                 self.peer = addr
                 return
-            self.rejected["counts" if data[:4] == b"TWC1" else "magic"] += 1
+            self.rejected["counts" if data[:4] == MAGIC_COMMAND else "magic"] += 1
 
     def send(self, data: bytes) -> None:
         """Sends to the controller (a vanished peer is the receive side's to notice)."""
@@ -257,7 +258,10 @@ class Remote:
         self.k, self.flags, self.sent = 0, 0, 0  # sent: the frames of samples sent
         r, nb = len(self.wire.torque_per_code), self.wire.nb
         self._u = np.zeros(r)
-        self._level = np.full(nb, self.elbow_locked_at_start, dtype=bool)
+        self._bits = np.zeros((1, nb) if nb > 1 else 1, dtype=bool)  # the last brake bits
+        #: This sample's brake command: the command's bits, or None when it carried none
+        #: (n_brake = 0) or none came: the twin's own schedule and the held command stand.
+        self._brake: np.ndarray | None = None
         self.latency_us: list[float] = []
         self.pacing_us: list[float] = []
         self.misses = 0  # the controller's: no command within its window
@@ -272,10 +276,15 @@ class Remote:
 
     # -- what the engine calls ---------------------------------------------------
 
-    def _brake_command(self, obs: Any) -> np.ndarray:
-        """Sample k's exchange (the engine asks for the brake first); the brake bits."""
+    def _brake_command(self, obs: Any) -> np.ndarray | None:
+        """Sample k's exchange (the engine asks for the brake first); its brake bits or None.
+
+        None (the command carried no brake bits, or none came) is no brake command this
+        sample, as in-process: the scenario's schedule, run by the twin, and the brakes'
+        last command stand.
+        """
         self._exchange(obs)
-        return self._level[None, :] if self.wire.nb > 1 else self._level[:1].copy()
+        return self._brake
 
     def __call__(self, obs: Any) -> np.ndarray:
         """The torque of sample k's command [N m], (1,) or (1, r)."""
@@ -349,6 +358,7 @@ class Remote:
         else:
             self.misses += 1
         self.flags = FLAG_MISSED
+        self._brake = None  # no command: the brakes' last command holds
         self.telemetry["sil_missed"] = 1.0
         self.telemetry["sil_latency_us"] = math.nan  # no command: no round trip (a gap)
         if time.perf_counter() - self._last_heard > self.link.timeout:
@@ -384,7 +394,10 @@ class Remote:
         self.telemetry["sil_missed"] = 0.0
         self._u[:] = command.dac
         if command.brake:
-            self._level[:] = command.brake
+            self._bits.reshape(-1)[:] = command.brake
+            self._brake = self._bits
+        else:
+            self._brake = None
 
     def _silent(self) -> str:
         return f"controller silent for {float(self.link.timeout)} s at sample {self.k}"

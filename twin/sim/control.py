@@ -84,12 +84,13 @@ class ControlStep:
         try:
             cmd = None
             if ctrl.brake_command is not None:
-                cmd = ctrl.brake_command(obs)
-                if type(cmd) is not np.ndarray or cmd.shape != self.brake_shape:
-                    per = self.brake_shape[-1] if len(self.brake_shape) == 2 else 1
-                    size = self.shape[0]
-                    raise ControllerError(output_problem(cmd, size, "brake command", per))
-                cmd = cmd if cmd.ndim == 1 else cmd.T
+                cmd = ctrl.brake_command(obs)  # None: no brake command this sample
+                if cmd is not None:
+                    if type(cmd) is not np.ndarray or cmd.shape != self.brake_shape:
+                        per = self.brake_shape[-1] if len(self.brake_shape) == 2 else 1
+                        size = self.shape[0]
+                        raise ControllerError(output_problem(cmd, size, "brake command", per))
+                    cmd = cmd if cmd.ndim == 1 else cmd.T
             self.brakes(t, cmd)
             if self.two_step:  # 2 once every brake is engaged
                 locked = self._first if self._one_brake else self.frame.brake.all(0)
