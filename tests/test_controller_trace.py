@@ -14,7 +14,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import twin
@@ -178,16 +177,18 @@ def test_the_trace_travels_with_the_failure_in_the_api(law: Path):
 
 
 def test_a_builtin_controller_failure_has_no_user_frames():
+    """A twin controller that raises inside its own code: the trace's whole traceback
+    holds its frames, none of them counts as the user's."""
+    from twin.controllers.passive import SlidingMode
+    from twin.plant.nominal import nominal_params
     from twin.sim.trace import capture
 
-    class Boom:
-        def __call__(self):
-            raise RuntimeError("x")
-
+    law = SlidingMode(nominal_params())
     try:
-        Boom()()
-    except RuntimeError as err:
-        trace = capture(err, np.zeros)  # numpy's: not the user's
+        law(None)  # no observation: raises inside controllers/passive.py
+    except AttributeError as err:
+        trace = capture(err, law)
+    assert "passive.py" in trace.full  # the frame is there, in the twin's own code
     assert trace.frames == () and trace.user_text() == ""
 
 
@@ -227,3 +228,15 @@ def test_a_scorecard_whose_runs_fail_says_so_with_the_frames(law: Path, tmp_path
     assert lines[head].startswith(first)
     assert frames(proc.stderr) == [(str(law), line_of(t)) for t in ("CALL", "HELPER", "RAISE")]
     assert "trace" not in (tmp_path / "card" / "variants.csv").read_text().splitlines()[0]
+
+
+def test_debug_shows_the_traceback_of_any_refused_input_too(tmp_path: Path):
+    """``--debug`` on an error that is not a controller's (an unknown sweep parameter):
+    the one line, then the whole traceback ending with the error; without it the line only."""
+    argv = ["sweep", "tracking", "--grid", "nope=1", "--out", str(tmp_path / "s")]
+    plain, debug = twin_cli(*argv, cwd=tmp_path), twin_cli(*argv, "--debug", cwd=tmp_path)
+    assert plain.returncode == debug.returncode == 2
+    line = plain.stderr.strip()
+    assert line.startswith("twin sweep: error: unknown parameter 'nope'") and "\n" not in line
+    assert debug.stderr.startswith(line + "\n" + "Traceback (most recent call last):")
+    assert debug.stderr.rstrip().endswith(line.removeprefix("twin sweep: error: "))

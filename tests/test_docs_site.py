@@ -51,8 +51,10 @@ def test_cli_reference_lists_every_subcommand_and_option(site):
     from twin.cli.parser import build_parser
 
     page = (site / "reference" / "cli" / "index.html").read_text()
+    from twin.cli.main import HANDLERS
+
     commands = HOOKS.subcommands(build_parser())
-    assert len(commands) >= 13
+    assert set(commands) == set(HANDLERS)  # every command the twin runs, none left out
     for name, (parser, _) in commands.items():
         assert f'id="{name}"' in page, name
         for action in HOOKS.arguments(parser):

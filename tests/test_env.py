@@ -44,6 +44,18 @@ def test_step_is_one_control_period_and_episode_length():
     assert env.control_timestep() == pytest.approx(1 / 2900)
 
 
+def test_an_observation_is_a_copy_not_a_view_of_the_rig():
+    """An observation kept from reset still holds its values after the episode moves on
+    (the reference was a view into the rig's frame: it changed under the caller)."""
+    env = twin_env.load("tracking", time_limit=0.05)
+    first = env.reset().observation
+    kept = {name: np.array(value, copy=True) for name, value in first.items()}
+    for _ in range(100):
+        env.step(np.array([1.0]))
+    for name, value in first.items():
+        np.testing.assert_array_equal(value, kept[name], err_msg=name)
+
+
 def test_action_spec_is_the_motor_rating_and_named_access():
     env = twin_env.load("position")
     spec = env.action_spec()

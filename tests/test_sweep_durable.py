@@ -263,4 +263,8 @@ def test_dry_run_estimate_is_within_a_factor_of_2_of_the_sweep(tmp_path):
     assert real.returncode == 0, real.stderr
     wrote = next(x for x in real.stdout.splitlines() if x.startswith("wrote "))
     wall = float(re.search(r"\(([0-9.]+) s\)$", wrote).group(1))
+    # A factor of 2: the estimate and the sweep are timed a few seconds apart, and the
+    # 2-core machine's load may change between them (the suite runs on both cores); seen:
+    # 18.2 s for 20.0 s at a load of 5, 5.4 s for 5.4 s at 2 (docs/sweeps.md).  A wrong
+    # model (the old fixed rate: 2 s for 16 s) is off by far more.
     assert wall / 2 <= estimate <= wall * 2, (estimate, wall, line)

@@ -15,6 +15,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from twin.cli.output import write_rrd
+from twin.plant.arm import load_arm
 from twin.scenarios.runs import run_scenario
 from twin.sim.log import Event
 from twin.viz.streams import event_text, palettes
@@ -406,3 +407,9 @@ def test_a_recording_opens_on_the_tab_asked_for(tmp_path):
     with pytest.raises(ValueError, match="no tab 'nope' in this recording; its tabs: tracking,"):
         write_rrd(tmp_path / "bad.rrd", runs, tab="nope")
     assert not (tmp_path / "bad.rrd").exists()
+    arm = run_scenario("step", duration=0.05, arm=load_arm("planar-3r"))  # an n-link layout
+    write_rrd(tmp_path / "arm.rrd", arm, tab="phase portraits")
+    assert _active_tab(tmp_path / "arm.rrd") == "phase portraits"
+    with pytest.raises(ValueError, match="no tab 'nope' in this recording; its tabs: arm, "):
+        write_rrd(tmp_path / "bad-arm.rrd", arm, tab="nope")
+    assert not (tmp_path / "bad-arm.rrd").exists()

@@ -41,14 +41,19 @@ def print_trace(err: BaseException | None, debug: bool = False) -> None:
     """Under a failure's one line: its frames in the user's code, or the whole with ``debug``.
 
     Args:
-        err: The failure (its ``trace``, ``twin.sim.trace.Trace``, if it has one; nothing
-            is printed otherwise).
-        debug: ``--debug`` was given: the whole traceback (the twin's frames too).
+        err: The failure (its ``trace``, ``twin.sim.trace.Trace``, if it has one).
+        debug: ``--debug`` was given: the whole traceback (the twin's frames too), of a
+            failure with a trace or of any other error.
     """
+    import traceback
+
     from twin.sim.trace import trace_of
 
     trace = None if err is None else trace_of(err)
-    text = "" if trace is None else trace.text(debug)
+    if trace is not None:
+        text = trace.text(debug)
+    else:
+        text = "".join(traceback.format_exception(err)) if debug and err is not None else ""
     if text:
         sys.stderr.write(text if text.endswith("\n") else text + "\n")
 

@@ -63,7 +63,7 @@ def run_arrays(done: ScenarioRuns) -> dict[str, np.ndarray]:
 def write_rrd(path: Path, done: ScenarioRuns, tab: str | None = None) -> None:
     """A Rerun recording of the runs (payload scenario: the nominal runs too), atomically.
 
-    ``tab``: the tab the viewer opens on (a two-link recording's; the first by default).
+    ``tab``: the tab the viewer opens on (its name; the first by default).
 
     Raises:
         twin.fileio.OutputError: The file cannot be written (one line).
@@ -86,7 +86,7 @@ def write_rrd(path: Path, done: ScenarioRuns, tab: str | None = None) -> None:
     if not two_link(next(iter(entries.values()))[0].layout.arm):  # n links: its own layout
         from twin.viz.arm_recording import write_arm_recording
 
-        write_arm_recording(path, title=done.scenario, runs=entries, payload_mass=mass)
+        write_arm_recording(path, title=done.scenario, runs=entries, payload_mass=mass, tab=tab)
         return
     write_recording(
         path, title=done.scenario, runs=entries, params=NOMINAL, payload_mass=mass, tab=tab

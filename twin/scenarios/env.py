@@ -224,7 +224,7 @@ class Tracking(ArmTask):
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         """Sensor readings and the reference at this sample."""
         obs = self._observation()
-        obs["reference"] = self._ref.ravel()  # a copy: rows q_d, q_d', q_d'' of each joint
+        obs["reference"] = self._ref.flatten()  # a copy: rows q_d, q_d', q_d'' of each joint
         return obs
 
     def get_reward(self, physics: Physics) -> float:

@@ -17,7 +17,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from twin.controllers.multi_input import check_steerable
-from twin.controllers.position import STEER_TIME
+from twin.controllers.position import LOCK_Q_TOL, STEER_TIME
 from twin.controllers.references import EQ45_AMPLITUDE, CosineTracking, MinimumJerk, Step
 from twin.plant.arm import Arm, by_kind, paper_arm
 from twin.plant.config import PlantConfig
@@ -31,7 +31,7 @@ LONG_RUN_S = 5.0  # `twin run`s at least this long show a progress bar (on a ter
 STEP_TARGET = math.pi / 3  # Sec V.B: the 60 deg step
 POSITION_Q_TARGET = math.radians(45.0)
 POSITION_Z_TARGET = math.radians(20.0)
-POSITION_Q_TOL = math.radians(1.0)  # lock tolerance 0.5 deg + the brake's stopping travel
+POSITION_Q_TOL = LOCK_Q_TOL + math.radians(0.5)  # the lock's 0.5 deg + the brake's stop
 POSITION_Z_TOL = math.radians(0.5)
 #: The step's holding window starts here [s]: ``hold_error_deg`` is the largest elbow error
 #: from then on (the scorecard's step rule, within 1 deg from 1.5 s on; Fig. 9's step is

@@ -309,7 +309,7 @@ def _loop(
         except mjbatch.SimulationError as err:
             bad = np.zeros(len(mon.alive), dtype=bool)
             bad[err.ids] = True
-            mon.fail(bad, t + 1 / rate, f"MuJoCo error: {batch.error(int(err.ids[0]))}", k + 1)
+            mon.fail(bad, (k + 1) / rate, f"MuJoCo error: {batch.error(int(err.ids[0]))}", k + 1)
         period.finish(k)
         record(k, p.frame)
         if not mon.any_alive:

@@ -30,9 +30,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from twin.fileio import atomic_write
 from twin.sim.log import Event
-from twin.viz.recording import data_range, events_view, eye, recording_id
+from twin.viz.recording import data_range, events_view, eye, recording_id, save, tabbed
 from twin.viz.streams import DEG, log_events, time_columns, zquat
 
 #: Joint colours, base outwards (matplotlib's tab10; the n <= 6 of docs/arms.md).
@@ -146,7 +145,7 @@ def _plot(name: str, paths: Sequence[str], values: Sequence[np.ndarray]) -> rrb.
     )
 
 
-def _blueprint(runs: Mapping[str, dict[str, Any]]) -> rrb.Blueprint:
+def _blueprint(runs: Mapping[str, dict[str, Any]], tab: str | None = None) -> rrb.Blueprint:
     """Arms and events left; angles, torques and brakes right; a tab of phase portraits."""
     names = list(runs)
     box = np.array([
@@ -181,13 +180,7 @@ def _blueprint(runs: Mapping[str, dict[str, Any]]) -> rrb.Blueprint:
     tabs = [rrb.Horizontal(left, rrb.Vertical(*plots), column_shares=[1, 1], name="arm")]
     if phases:
         tabs.append(rrb.Grid(*phases, name="phase portraits"))
-    return rrb.Blueprint(
-        rrb.Tabs(*tabs, active_tab=0),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed"),
-        collapse_panels=False,
-    )
+    return tabbed(tabs, tab)
 
 
 def write_arm_recording(
@@ -196,6 +189,7 @@ def write_arm_recording(
     title: str,
     runs: Mapping[str, tuple[Any, Sequence[Event]]],
     payload_mass: float = 0.0,
+    tab: str | None = None,
 ) -> None:
     """Writes one .rrd of runs of any arm (controller -> (log, events)), atomically.
 
@@ -204,9 +198,12 @@ def write_arm_recording(
         title: Recording name (the scenario).
         runs: Logs (their layout names the arm) and events per controller.
         payload_mass: Payload mass shown at the payload link's tip [kg].
+        tab: The tab the viewer opens on (``arm``, ``phase portraits``); the first by
+            default.
 
     Raises:
         twin.fileio.OutputError: The file cannot be written (one line).
+        ValueError: ``tab`` is not one of the recording's tabs.
     """
     rec = rr.RecordingStream(
         application_id="passive_arm_twin", recording_id=recording_id(title, runs)
@@ -219,8 +216,4 @@ def write_arm_recording(
         box = _log_links(rec, name, log, payload_mass)
         log_events(rec, name, events)
         written[name] = {"series": series, "phase": phase, "box": box}
-    rec.send_blueprint(_blueprint(written), make_active=True, make_default=True)
-    rec.flush()
-    data = memory.drain_as_bytes()
-    rec.disconnect()
-    atomic_write(path, data)
+    save(rec, memory, path, lambda: _blueprint(written, tab))

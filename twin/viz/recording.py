@@ -325,9 +325,20 @@ def blueprint(streams: Mapping[str, RunStreams], tab: str | None = None) -> rrb.
     """
     tabs = [_first_tab(streams), _sensor_tab(streams), _sliding_tab(streams), _brake_tab(streams)]
     tabs.append(_sil_tab(streams))
-    present = [t for t in tabs if t is not None]
+    return tabbed([t for t in tabs if t is not None], tab)
+
+
+def tabbed(tabs: Sequence[rrb.Container], tab: str | None = None) -> rrb.Blueprint:
+    """Every recording's layout: its tabs, the first (or ``tab``) active, panels collapsed.
+
+    Raises:
+        ValueError: No tab is named ``tab`` (the names are listed).
+    """
+    names = [str(t.name) for t in tabs]
+    if tab is not None and tab not in names:
+        raise ValueError(f"no tab {tab!r} in this recording; its tabs: {', '.join(names)}")
     return rrb.Blueprint(
-        rrb.Tabs(*present, active_tab=active_tab(present, tab)),
+        rrb.Tabs(*tabs, active_tab=0 if tab is None else names.index(tab)),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed"),
@@ -335,18 +346,30 @@ def blueprint(streams: Mapping[str, RunStreams], tab: str | None = None) -> rrb.
     )
 
 
-def active_tab(tabs: Sequence[rrb.Container], tab: str | None) -> int:
-    """The index of the tab named ``tab`` among ``tabs`` (0 for None).
+def save(rec: rr.RecordingStream, memory: Any, path: str | Path, layout: Any) -> None:
+    """Sends the layout (built last, from what was logged), then writes the stream atomically.
+
+    Args:
+        rec: The recording, its streams logged.
+        memory: Its ``memory_recording()``.
+        path: The file.
+        layout: Returns the blueprint; if it raises (an unknown tab) the stream is dropped
+            quietly (no "Dropping data" warning) and no file is written.
 
     Raises:
-        ValueError: No tab has that name (the names are listed).
+        twin.fileio.OutputError: The file cannot be written (one line).
     """
-    names = [str(t.name) for t in tabs]
-    if tab is None:
-        return 0
-    if tab not in names:
-        raise ValueError(f"no tab {tab!r} in this recording; its tabs: {', '.join(names)}")
-    return names.index(tab)
+    try:
+        blueprint_ = layout()
+    except ValueError:
+        memory.drain_as_bytes()
+        rec.disconnect()
+        raise
+    rec.send_blueprint(blueprint_, make_active=True, make_default=True)
+    rec.flush()
+    data = memory.drain_as_bytes()  # the whole stream, its footer included
+    rec.disconnect()
+    atomic_write(path, data)
 
 
 def recording_id(title: str, runs: Mapping[str, tuple[Any, Sequence[Event]]]) -> str:
@@ -418,17 +441,7 @@ def write_recording(
         box = log_arm(rec, name, log, params, payload_mass, palette)
         log_events(rec, name, events)
         streams[name] = RunStreams(palette, series, frame, box)
-    try:
-        layout = blueprint(streams, tab)
-    except ValueError:  # an unknown tab: the stream is dropped quietly (no "Dropping data")
-        memory.drain_as_bytes()
-        rec.disconnect()
-        raise
-    rec.send_blueprint(layout, make_active=True, make_default=True)
-    rec.flush()
-    data = memory.drain_as_bytes()  # the whole stream, its footer included
-    rec.disconnect()
-    atomic_write(path, data)
+    save(rec, memory, path, lambda: blueprint(streams, tab))
 
 
 #: How an .rrd file starts and ends (rerun 0.41: a FourCC header, a footer marker and

@@ -42,10 +42,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import ArrayLike
 
-from twin.fileio import atomic_write
 from twin.rig.compare import COMPARED, Errors, channel_errors, common_length, pooled_errors
 from twin.rig.logs import RigLog, format_constants
-from twin.viz.recording import data_range
+from twin.viz.recording import data_range, save, tabbed
 from twin.viz.streams import BLUE, DEG, ORANGE, PURPLE, TIMELINE, Hue
 
 #: Series colours and line widths [UI points]: the same in every plot.
@@ -342,15 +341,4 @@ def write_replay_recording(
             f"{base}/summary", rr.TextDocument(summary, media_type="text/markdown"), static=True
         )
         tabs.append(_tab(base, pair, units, pair.note in pooled))
-    layout = rrb.Blueprint(
-        rrb.Tabs(*tabs, active_tab=0),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed"),
-        collapse_panels=False,
-    )
-    rec.send_blueprint(layout, make_active=True, make_default=True)
-    rec.flush()
-    data = memory.drain_as_bytes()
-    rec.disconnect()
-    atomic_write(path, data)
+    save(rec, memory, path, lambda: tabbed(tabs))
