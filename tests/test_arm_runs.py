@@ -419,7 +419,8 @@ def test_score_runs_on_another_arm_with_its_parts(tmp_path):
     assert criteria["payload"]["levels"] == [0.0, 1.04, 2.08]
     rows = [r for r in csv.DictReader((out / "variants.csv").open()) if r["criterion"] == "payload"]
     masses = [float(r["payload_mass"]) for r in rows]
-    assert masses == pytest.approx([0.0, 1.04 * 0.836, 2.08 * 0.836], rel=1e-12)  # link 3's mass
+    m3 = load_arm("planar-3r").links[2].mass  # link 3's mass [kg], models/planar-3r.toml
+    assert masses == pytest.approx([0.0, 1.04 * m3, 2.08 * m3], rel=1e-12)
 
 
 def test_per_link_and_per_joint_parameters_are_fitted_and_written(tmp_path, capsys):

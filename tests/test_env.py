@@ -10,6 +10,7 @@ from absl.testing import absltest
 from dm_env import test_utils
 
 import twin
+from twin.plant.config import SAMPLE_RATE_HZ as RATE
 from twin.scenarios import env as twin_env
 
 
@@ -41,7 +42,7 @@ def test_step_is_one_control_period_and_episode_length():
     assert steps == 145  # 0.05 s at 2.9 kHz
     assert ts.observation["time"][0] == pytest.approx(0.05)
     assert env.physics.data.time == pytest.approx(0.05, abs=1e-12)
-    assert env.control_timestep() == pytest.approx(1 / 2900)
+    assert env.control_timestep() == pytest.approx(1 / RATE)
 
 
 def test_an_observation_is_a_copy_not_a_view_of_the_rig():
@@ -77,7 +78,7 @@ def env_and_simulate(task, cfg, torque, duration, brake_at=None, seed=5, faults=
     states, obs = [], []
     k = 0
     while not ts.last():
-        t = k / 2900
+        t = k / RATE
         action = [torque(t)] if task == "tracking" else [torque(t), float(t >= brake_at)]
         ts = env.step(np.array(action))
         d = env.physics.named.data
@@ -184,7 +185,7 @@ def test_env_brake_no_engage_is_bit_identical_to_simulate():
     np.testing.assert_array_equal(obs[:-1, 4], r.log.brake[1:])
     # commanded from 0.1 s on, lost until 0.15 s, then engaged after the 20 ms latency
     engaged = r.log.t[r.log.brake]
-    assert engaged[0] == pytest.approx(0.17, abs=0.5 / 2900)
+    assert engaged[0] == pytest.approx(0.17, abs=0.5 / RATE)
 
 
 def test_env_events_include_faults():
@@ -231,7 +232,7 @@ def test_brake_is_part_of_the_position_action():
         ts = env.step(np.array([3.0, 1.0]))
         engaged.append(ts.observation["brake"][0])
     first = engaged.index(1.0) + 1  # steps until the brake reports engaged
-    assert first == round(0.02 * 2900)  # the 20 ms latency, in control periods
+    assert first == round(0.02 * RATE)  # the 20 ms latency, in control periods
     assert all(engaged[first - 1 :])
 
 
@@ -256,7 +257,7 @@ def test_step_task_is_the_step_scenario():
     np.testing.assert_array_equal(ts.observation["reference"], [math.pi / 3, 0.0, 0.0])
     assert env.action_spec().shape == (1,)
     assert env.action_spec().name == "shoulder_torque"
-    assert math.ceil(env._step_limit) == round(3.0 * 2900)  # the scenario's 3 s
+    assert math.ceil(env._step_limit) == round(3.0 * RATE)  # the scenario's 3 s
 
 
 def tolerance(err_deg: float) -> float:
@@ -308,8 +309,8 @@ def test_env_of_another_arm_is_bit_identical_to_the_engine(arm_name):
     env = twin_env.load("position", time_limit=0.3, seed=4, arm=arm_name)
     assert env.action_spec().shape == (r + nb,)
     ts, obs = env.reset(), []
-    for k in range(round(0.3 * 2900)):
-        t = k / 2900
+    for k in range(round(0.3 * RATE)):
+        t = k / RATE
         torques = [3.0 * math.sin(5 * t + j) for j in range(r)]
         ts = env.step(np.array([*torques, *[float(t >= 0.1)] * nb]))
         o = ts.observation

@@ -129,16 +129,14 @@ def test_lockstep_smc_is_twin_run_bit_for_bit_on_planar_3r(tmp_path):
 def test_serve_u_cmd_is_the_code_the_controller_sent(tmp_path):
     """The serve logs the wire's code x torque per code; the D/A converts it to that code."""
     from twin.plant.arm import paper_arm
-    from twin.scenarios.registry import get_scenario
-    from twin.sil.remote import wire_for
+    from twin.sim.export import units
 
     serve = Serve(["tracking", "--duration", "0.5", "--npz", "s.npz"], tmp_path)
     client = _start(["sil-client", f"127.0.0.1:{serve.port}", "--controller", "smc",
                      "--duration", "0.5", "--npz", "c.npz"], tmp_path)  # fmt: skip
     client.communicate(timeout=TIMEOUT_S)
     assert serve.finish()[0] == 0
-    config = get_scenario("tracking").plant_config(arm=paper_arm())
-    lsb = wire_for(config, paper_arm(), np.zeros(2)).torque_per_code[0]
+    lsb = units(paper_arm())["dac_shoulder"][0]  # the rig log format's N m per code
     u = _npz(tmp_path / "c.npz")["smc/u_cmd"]
     assert _same_bits(_npz(tmp_path / "s.npz")["remote/u_cmd"], np.rint(u / lsb) * lsb + 0.0)
 

@@ -37,6 +37,17 @@ def fail_usage(command: str, message: str) -> int:
     return EXIT_USAGE
 
 
+def refuse(command: str, err: BaseException, debug: bool = False) -> int:
+    """A refused input or controller: its line (:func:`fail_usage`), :func:`print_trace`.
+
+    Returns:
+        :data:`EXIT_USAGE`.
+    """
+    status = fail_usage(command, str(err))
+    print_trace(err, debug)
+    return status
+
+
 def print_trace(err: BaseException | None, debug: bool = False) -> None:
     """Under a failure's one line: its frames in the user's code, or the whole with ``debug``.
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from twin.cli.common import plant_record, run_targets, run_values, warn_idle_faults
-from twin.cli.exits import fail_usage, print_trace
+from twin.cli.exits import print_trace, refuse
 
 if TYPE_CHECKING:
     from twin.rig.logs import RigLog
@@ -54,9 +54,7 @@ def run_command(args: argparse.Namespace) -> int:
                 arm=arm,
             )
     except (ValueError, ControllerError) as err:
-        status = fail_usage("run", str(err))
-        print_trace(err, args.debug)
-        return status
+        return refuse("run", err, args.debug)
     output.write_run(done, args.json, args.npz, rrd_path=args.rrd, plant_file=plant_record(args))
     if done.failure is not None:
         print(f"twin run: simulation failed: {done.failure.error}", file=sys.stderr)
@@ -112,9 +110,7 @@ def export_log_command(args: argparse.Namespace) -> int:
             arm=arm,
         )
     except (ValueError, ControllerError) as err:
-        status = fail_usage("export-log", str(err))
-        print_trace(err, args.debug)
-        return status
+        return refuse("export-log", err, args.debug)
     failed = done.failure is not None
     result = done.failure.error.result if failed else next(iter(done.runs.values())).result
     meta = {"scenario": args.scenario, "controller": controller, "seed": str(args.seed)}

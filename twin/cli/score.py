@@ -6,7 +6,7 @@ import argparse
 import time
 
 from twin.cli.common import plant_values, set_values
-from twin.cli.exits import fail_usage, print_failed_runs, print_trace
+from twin.cli.exits import print_failed_runs, refuse
 
 
 def score_command(args: argparse.Namespace) -> int:
@@ -28,9 +28,7 @@ def score_command(args: argparse.Namespace) -> int:
         arm = load_arm(args.arm)
         check_battery(controllers, args.scenario, args.tolerance, values, arm)
     except ValueError as err:
-        status = fail_usage("score", str(err))
-        print_trace(err, args.debug)
-        return status
+        return refuse("score", err, args.debug)
     rule = success_rule(kind, args.tolerance, arm)
     print(f"success ({args.scenario}): {rule.text}", flush=True)
     start = time.perf_counter()
@@ -49,9 +47,7 @@ def score_command(args: argparse.Namespace) -> int:
                 values=values,
             )
     except (ValueError, ControllerError) as err:
-        status = fail_usage("score", str(err))
-        print_trace(err, args.debug)
-        return status
+        return refuse("score", err, args.debug)
     paths = write_card(args.out, card, rows)
     print(markdown(card), end="")
     note = f"{len(rows)} runs, {time.perf_counter() - start:.1f} s"

@@ -18,7 +18,7 @@ from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
 from twin.cli.common import plant_record, run_values
-from twin.cli.exits import fail_usage, print_trace
+from twin.cli.exits import fail_usage, print_trace, refuse
 
 if TYPE_CHECKING:
     from twin.sil.remote import Remote
@@ -223,9 +223,7 @@ def sil_client_command(args: argparse.Namespace) -> int:
         n = round(span * a.runs[0].config.sample_rate_hz)
         client = Client(_resolve(args.address), a, n, args.timeout, args.spin_us * 1e-6)
     except (ValueError, ControllerError) as err:
-        status = fail_usage("sil-client", str(err))
-        print_trace(err, args.debug)
-        return status
+        return refuse("sil-client", err, args.debug)
     try:
         result = client.run()
     except ClientError as err:

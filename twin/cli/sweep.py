@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from twin.cli.common import plant_values, set_values, warn_idle_faults
-from twin.cli.exits import EXIT_OUTPUT, fail_usage, print_failed_runs, print_trace
+from twin.cli.exits import EXIT_OUTPUT, fail_usage, print_failed_runs, refuse
 
 
 def sweep_spec(args: argparse.Namespace) -> object:
@@ -111,9 +111,7 @@ def sweep_command(args: argparse.Namespace) -> int:
         spec = sweep_spec(args)
         size = check_size(spec, force=args.force)
     except ValueError as err:
-        status = fail_usage("sweep", str(err))
-        print_trace(err, args.debug)
-        return status
+        return refuse("sweep", err, args.debug)
     if args.dry_run:
         return dry_run(spec, size, args.debug)
     past = get_scenario(spec.scenario).past_validated(spec.duration)
@@ -136,9 +134,7 @@ def sweep_command(args: argparse.Namespace) -> int:
                 engine=engine,
             )
     except (ControllerError, ValueError) as err:  # refused folder, controller or model
-        status = fail_usage("sweep", str(err))
-        print_trace(err, args.debug)
-        return status
+        return refuse("sweep", err, args.debug)
     except OutputError as err:
         print(f"twin sweep: {err}", file=sys.stderr)
         return EXIT_OUTPUT
@@ -164,9 +160,7 @@ def dry_run(spec: Any, size: dict, debug: bool = False) -> int:
     try:
         estimate = measure(spec)
     except (ControllerError, ValueError) as err:  # a controller refused in the probe
-        status = fail_usage("sweep", str(err))
-        print_trace(err, debug)
-        return status
+        return refuse("sweep", err, debug)
     print_estimate(estimate, len(size["controllers"]))
     return 0
 

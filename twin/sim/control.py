@@ -30,6 +30,12 @@ from twin.sim.trace import Trace, capture
 F64 = np.dtype(np.float64)
 
 
+def raised(err: BaseException, what: str = "raised") -> str:
+    """``raised RuntimeError: oops``: an exception in one line (its text's whitespace folded)."""
+    text = " ".join(str(err).split())
+    return f"{what} {type(err).__name__}" + (f": {text}" if text else "")
+
+
 class ControllerFailed(Exception):  # noqa: N818 - a failure, not an error of the twin
     """A controller broke the contract or raised: ``str`` is the one line (its name first).
 
@@ -125,5 +131,4 @@ class ControlStep:
         field = written_field(err, self.view)
         if field is not None:
             return f"wrote into the observation's {field} (read-only: copy it to change it)"
-        text = " ".join(str(err).split())
-        return f"raised {type(err).__name__}" + (f": {text}" if text else "")
+        return raised(err)

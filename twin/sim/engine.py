@@ -48,7 +48,7 @@ from twin.sim.contract import (
     bind,
     read_only,
 )
-from twin.sim.control import ControllerFailed, ControlStep
+from twin.sim.control import ControllerFailed, ControlStep, raised
 from twin.sim.goal import Goal
 from twin.sim.heartbeat import watch
 from twin.sim.log import Failure, Log, SimResult, StopHit
@@ -258,10 +258,7 @@ def run_batch(
     try:
         controller.reset()
     except Exception as err:  # a user's reset may raise anything: its one line and frames
-        text = " ".join(str(err).split())
-        line = f"controller {p.ctrl.name}: reset raised {type(err).__name__}" + (
-            f": {text}" if text else ""
-        )
+        line = f"controller {p.ctrl.name}: {raised(err, 'reset raised')}"
         raise with_trace(ControllerError(line), capture(err, controller)) from None
     schedule = sorted((float(t), bool(e)) for t, e in brake_schedule)
     try:
