@@ -43,13 +43,15 @@ import argparse
 import dataclasses
 import hashlib
 import json
-import shutil
 import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
+
+from twin.fileio import atomic_write
+from twin.plant.arm import arm_names
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures"
@@ -86,6 +88,8 @@ RECORDINGS = {
     ),
     "recording_planar-4r.png": (["run", "brake-catch", "--arm", "planar-4r"], None),
 }
+#: The shipped arms (``models/*.toml``): each has its picture.
+ARMS = tuple(arm_names())
 #: The screenshot tool's environment variable (a command ``TOOL FILE.rrd OUT.png``).
 SCREENSHOT_ENV = "TWIN_SCREENSHOT"
 #: Writes the recording of a ``twin run`` opened on another tab: argv scenario, tab, path.
@@ -166,15 +170,10 @@ RECIPES = (
     ),
     Recipe(
         "arms",
-        ("arm_paper.png", "arm_paper-vertical.png", "arm_planar-3r.png", "arm_planar-4r.png"),
+        tuple(f"arm_{name}.png" for name in ARMS),  # scripts/arm_figures.py draws each
         "python scripts/arm_figures.py DIR",
         ("scripts/arm_figures.py", "twin/plant/arm.py"),
-        (
-            "models/paper.toml",
-            "models/paper-vertical.toml",
-            "models/planar-3r.toml",
-            "models/planar-4r.toml",
-        ),
+        tuple(f"models/{name}.toml" for name in ARMS),
     ),
     Recipe(
         "learning",
@@ -273,7 +272,7 @@ def write_manifest(figures: dict[str, dict[str, object]]) -> None:
         "about": "python scripts/figures.py regenerates these; --check tests them",
         "figures": dict(sorted(figures.items())),
     }
-    MANIFEST.write_text(json.dumps(body, indent=1) + "\n")
+    atomic_write(MANIFEST, json.dumps(body, indent=1) + "\n")
 
 
 def stale() -> list[str]:
@@ -322,8 +321,10 @@ def recordings(tool: Sequence[str], tmp: Path) -> dict[str, Path]:
         rrd = tmp / name.replace(".png", ".rrd")
         if tab is None:
             _run([*TWIN, *argv, "--rrd", rrd])
-        else:
+        elif len(argv) == 2 and argv[0] == "run":  # run_scenario(SCENARIO), the tab asked for
             _run([sys.executable, "-c", TAB_RECORDING, argv[1], tab, rrd])
+        else:
+            raise ValueError(f"{name}: a tab other than the first takes `run SCENARIO` only")
         out[name] = shoot(tool, rrd, tmp / name)
     return out
 
@@ -421,13 +422,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             try:  # the recipe's figures are copied only once all of them are drawn
                 made = make(recipe, Path(tmp), tool)
-            except (subprocess.CalledProcessError, OSError) as err:
+            except (subprocess.CalledProcessError, OSError, ValueError) as err:
                 what = f"exit {err.returncode}" if hasattr(err, "returncode") else str(err)
                 line = f"figures.py: {recipe.name}: a command failed ({what}); nothing copied"
                 print(line, file=sys.stderr)
                 return 1
             for name, drawn in made.items():
-                shutil.copyfile(drawn, FIGURES / name)
+                atomic_write(FIGURES / name, drawn.read_bytes())
                 manifest[name] = entry(recipe, name)
                 print(f"wrote docs/figures/{name}")
         write_manifest(manifest)

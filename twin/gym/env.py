@@ -48,8 +48,7 @@ def spaces_of(twins: Twins) -> tuple[spaces.Box, spaces.Box]:
     opts = twins.opts
     obs = spaces.Box(-np.inf, np.inf, (twins.obs_size,), np.float64)
     if opts.action == "dac":  # the D/A's codes, -2^(bits-1) ... 2^(bits-1) - 1
-        half = 2.0 ** (twins.dac_bits - 1)
-        lo, hi = -half, half - 1
+        lo, hi = twins.dac_codes
     else:
         hi = np.ones(opts.arm.r) if opts.action == "normalized" else twins.torque_max
         lo = -hi

@@ -23,7 +23,7 @@ from twin.gym.core import Cohort, Episode, RigBatch
 from twin.plant.arm import Arm, load_arm, paper_arm, two_link
 from twin.plant.config import PlantConfig
 from twin.plant.mjcf import resolve
-from twin.rig.actuator import dac_bits, torque_per_code
+from twin.rig.actuator import CommandPath, dac_bits
 from twin.rig.faults import Fault, as_faults
 from twin.rig.timing import TIME_EPS
 from twin.scenarios.parameters import INTEGER, SEED_MAX, TEXT, check, setup
@@ -179,8 +179,9 @@ class Twins:
         # the D/A every episode has: the base config under the fixed values (``values``;
         # ``options`` refuses a drawn converter_bits with D/A-code actions)
         fixed = setup(opts.config, opts.values, 0).config
-        self.dac_bits = np.array(dac_bits([fixed], arm))[:, 0]  # (r,)
-        self.torque_per_code = torque_per_code(fixed, arm, self.torque_max)
+        dac = CommandPath([fixed], self.torque_max[:, None], bits=dac_bits([fixed], arm))
+        self.dac_codes = (dac.code_lo[:, 0], dac.code_hi[:, 0])  # (r,) each, the D/A's range
+        self.torque_per_code = dac.torque_per_code[:, 0]  # (r,) [N m]
         #: (r,) an action's unit in N m: 1, the rating, or the torque per D/A code
         self.action_unit = {"torque": np.ones(arm.r), "normalized": self.torque_max,
                             "dac": self.torque_per_code}[opts.action]  # fmt: skip

@@ -173,8 +173,8 @@ class Client:
             sock.sendto(fmt.pack(MAGIC_COMMAND, VERSION, 0, k, len(codes), len(bits), 0,
                                  *codes, *bits), self.address)  # fmt: skip
             log.record(k, self.frame)
-            log.arrays["t"][k] = t
             log.length = k_next = k + 1
+        log.arrays["t"][: log.length] = np.arange(log.length) / self.wire.rate  # as the engine's
         log.lengths[0] = log.length
         return ClientResult(log.length, log.variant(0).as_dict())
 

@@ -251,6 +251,8 @@ class Remote:
         ]
         self._tach = list(zip(wire.tach_rows.tolist(), wire.tach_res.tolist(), strict=True))
         self._counts = (n_enc, nt, wire.nb, len(wire.torque_per_code))
+        #: A frame's exchange: the link's mode, chosen once
+        self._send = self._realtime if link.mode == "realtime" else self._lockstep
         self.reset()
 
     def reset(self) -> None:
@@ -319,10 +321,7 @@ class Remote:
         flags = self.flags | (FLAG_LAST if k == self.n - 1 else 0)
         data = self._frame.pack(MAGIC_FRAME, VERSION, flags, k, k / w.rate, *self._counts,
                                 *enc, *tach, *brakes)  # fmt: skip
-        if self.link.mode == "realtime":
-            self._realtime(data)
-        else:
-            self._lockstep(data)
+        self._send(data)
         self.k += 1
 
     def _lockstep(self, data: bytes) -> None:
