@@ -45,3 +45,30 @@ def reproduced():
     from twin.scenarios.reproduce import reproduce
 
     return reproduce()
+
+
+@pytest.fixture
+def small_battery(monkeypatch):
+    """Cuts the scorecard's battery to the first level of each criterion's part.
+
+    For the tests of a card's plumbing (``--set``, ``--plant``, another arm's parts), not of
+    its scores: on the paper's arm 16 runs instead of the quick battery's 48 (each run is
+    still the battery's own, ``twin.score.run.jobs``).  Call it with the criteria to keep
+    whole: ``small_battery(whole=("payload",))``.
+    """
+    from twin.score import run as score_run
+
+    jobs = score_run.jobs
+
+    def install(whole: tuple[str, ...] = ()) -> None:
+        def first_of_each(kind, **kw):
+            seen, out = set(), []
+            for job in jobs(kind, **kw):
+                if job.criterion in whole or (job.criterion, job.part) not in seen:
+                    seen.add((job.criterion, job.part))
+                    out.append(job)
+            return out
+
+        monkeypatch.setattr(score_run, "jobs", first_of_each)
+
+    return install

@@ -404,8 +404,9 @@ def test_the_disturbance_acts_while_the_brakes_are_released():
     assert result.disturbance_capped[0] == 0  # far from H21's singular wrist angle
 
 
-def test_score_runs_on_another_arm_with_its_parts(tmp_path):
+def test_score_runs_on_another_arm_with_its_parts(tmp_path, small_battery):
     """planar-3r's battery: the model criterion per link and motor, payload per link 3's mass."""
+    small_battery(whole=("payload",))  # each part once, the payload's three levels: 23 runs
     out = tmp_path / "card"
     argv = ["score", "--quick", "--scenario", "step", "--controller", "ctc", "--out", str(out)]
     assert main([*argv, "--arm", "planar-3r"]) == 0

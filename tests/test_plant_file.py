@@ -397,18 +397,8 @@ def test_score_jobs_take_the_plant_under_each_criterion():
     assert [j.values["tach_noise_std"] for j in noise] == [0.0, 0.5, 1.0]
 
 
-def test_score_with_the_plant_records_it_in_the_card(tmp_path, monkeypatch, capsys):
-    jobs = score_run.jobs
-
-    def first_of_each(kind, **kw):  # 16 runs, not 48: the test takes a few seconds
-        seen, out = set(), []
-        for job in jobs(kind, **kw):
-            if (job.criterion, job.part) not in seen:  # the first level of each
-                seen.add((job.criterion, job.part))
-                out.append(job)
-        return out
-
-    monkeypatch.setattr(score_run, "jobs", first_of_each)
+def test_score_with_the_plant_records_it_in_the_card(tmp_path, small_battery):
+    small_battery()  # 16 runs, not 48: the test takes a few seconds
     plant, out = _plant(tmp_path), tmp_path / "card"
     argv = ["score", "--scenario", "step", "--quick", "--controller", "smc"]
     assert main([*argv, "--plant", str(plant), "--out", str(out)]) == 0

@@ -61,18 +61,18 @@ def test_sweep_set_is_the_base_under_the_grid_and_recorded(tmp_path):
     assert "base" not in json.loads((tmp_path / "plain/manifest.json").read_text())["spec"]
 
 
-def test_score_set_is_the_base_under_the_criteria_and_recorded(tmp_path):
+def test_score_set_is_the_base_under_the_criteria_and_recorded(tmp_path, small_battery):
+    small_battery()  # every criterion and part at its first level: 16 runs a card, not 48
     argv = ["score", "--quick", "--controller", "smc", "--scenario", "step"]
-    plain = _twin(*argv, "--out", str(tmp_path / "plain"))
-    assert plain.returncode == 0, plain.stderr
-    based = _twin(*argv, "--set", "ctrl.lam=20", "--out", str(tmp_path / "set"))
-    assert based.returncode == 0, based.stderr
+    assert main([*argv, "--out", str(tmp_path / "plain")]) == 0
+    assert main([*argv, "--set", "ctrl.lam=20", "--out", str(tmp_path / "set")]) == 0
     card = json.loads((tmp_path / "set/scorecard.json").read_text())
     assert card["base"] == {"ctrl.lam": 20}
     assert "base" not in json.loads((tmp_path / "plain/scorecard.json").read_text())
     assert "`--set` values: ctrl.lam = 20" in (tmp_path / "set/scorecard.md").read_text()
     before, after = _rows(tmp_path / "plain/variants.jsonl"), _rows(tmp_path / "set/variants.jsonl")
-    assert all(r["ctrl.lam"] == 20 for r in after) and "ctrl.lam" not in before[0]
+    assert len(after) == 16 and all(r["ctrl.lam"] == 20 for r in after)
+    assert "ctrl.lam" not in before[0]
     assert "ctrl.lam" in (tmp_path / "set/variants.csv").read_text().splitlines()[0]
     for a, b in zip(before, after, strict=True):
         assert a["hold_error_deg"] != b["hold_error_deg"]  # every run: another with lambda 20
