@@ -118,3 +118,35 @@ def test_a_failure_is_the_same_in_a_run_and_its_variant(tmp_path):
     assert row["failed"] and done.failure is not None and not done.runs
     assert str(done.failure.error).startswith(f"{row['reason']} at t = 0.05")
     assert done.failure.error.result.config.payload_mass > 0  # the payload run's log
+
+
+def test_a_run_given_twice_is_simulated_once_with_the_same_bits(monkeypatch):
+    """run_variants simulates each distinct setup once and hands its outcome to each copy.
+
+    The values differ in form but not in the run (payload 0 is the default; m1_scale 1.0 is
+    nominal), so the batch holds 2 variants, not 4; each outcome equals that run's alone.
+    """
+    import twin.scenarios.runs as runs
+    from twin.scenarios.controllers import parse_controller
+    from twin.scenarios.registry import get_scenario
+
+    sizes = []
+    batch = runs.run_batch
+
+    def counted(**kw):
+        sizes.append(len(kw["configs"]))
+        return batch(**kw)
+
+    monkeypatch.setattr(runs, "run_batch", counted)
+    sc, spec = get_scenario("tracking"), parse_controller("smc")
+    values = [{}, {"payload_mass": 0.3}, {"payload_mass": 0.0}, {"m1_scale": 1.0}]
+    out = runs.run_variants(sc, spec, values, [0, 0, 0, 0], duration=SHORT_S)
+    assert sizes == [2]
+    alone = [runs.run_variants(sc, spec, [v], [0], duration=SHORT_S)[0] for v in values]
+    assert sizes == [2, 1, 1, 1, 1]
+    for a, b in zip(out, alone, strict=True):
+        assert same(a.metrics, b.metrics)
+    assert not same(out[0].metrics, out[1].metrics)  # the payload's run is another
+    assert out[0] is not out[2]  # each copy its own outcome
+    runs.run_variants(sc, spec, [{}, {}], [0, 1], duration=SHORT_S)
+    assert sizes[-1] == 2  # another seed is another run

@@ -282,6 +282,16 @@ def run_variants(
             scenario the arm cannot run (one line).
         ControllerError: The controller breaks the contract before the first step.
     """
+    runs = setups(scenario, values, seeds, duration=duration, ideal=ideal, faults=faults, arm=arm)
+    first, where = distinct_runs(runs)
+    if len(first) < len(values):  # a run given twice is simulated once (same bits)
+        done = run_variants(
+            scenario, spec, [values[i] for i in first], [seeds[i] for i in first],
+            duration=duration, ideal=ideal, faults=faults, targets=targets, channels=channels,
+            progress=progress, controller_timeout=controller_timeout, heartbeat=heartbeat,
+            arm=arm,
+        )  # fmt: skip
+        return [dataclasses.replace(done[k]) for k in where]
     a = assemble(scenario, spec, values, seeds, duration=duration, ideal=ideal,
                  faults=faults, targets=targets, arm=arm)  # fmt: skip
     batch = run_batch(
@@ -304,6 +314,60 @@ def run_variants(
     n = len(values)
     twin_of = n if scenario.payload else None
     return [_outcome(scenario, batch, j, twin_of, joint_targets[j]) for j in range(n)]
+
+
+def setups(
+    scenario: Scenario,
+    values: Sequence[Mapping[str, Any]],
+    seeds: Sequence[int],
+    *,
+    duration: float,
+    ideal: bool | None = None,
+    faults: Sequence[Fault | str] = (),
+    arm: Arm | None = None,
+) -> list[RunSetup]:
+    """Checks a batch's scenario, duration and seeds on the arm; each variant's setup.
+
+    Arguments as :func:`run_variants`'.
+
+    Raises:
+        ValueError: A scenario the arm cannot run, a bad duration, seed or value (one line).
+    """
+    arm = arm or paper_arm()
+    check_arm(scenario, arm)
+    base = scenario.plant_config(ideal=ideal, arm=arm)
+    check_duration(duration, base.sample_rate_hz)
+    scenario.check_reference(arm, duration)
+    for seed in seeds:
+        check_seed(seed)
+    return [
+        setup(base, v, s, faults, scenario.initial_state)
+        for v, s in zip(values, seeds, strict=True)
+    ]
+
+
+def distinct_runs(runs: Sequence[RunSetup]) -> tuple[list[int], list[int]]:
+    """The first of each distinct run, and for every run the position of its first.
+
+    Two runs are the same when their setups are (plant config, initial state, seed,
+    controller keywords, faults; compared by ``repr``, which tells every float's bits apart
+    but a NaN's): the engine's variants are independent of each other and of the batch
+    they are in, so the same setup gives the same bits.  A scorecard's quick battery has
+    ten such repeats in 48 runs (every criterion's nominal level).
+
+    Returns:
+        ``(first, where)``: indices into ``runs`` of each distinct run's first, in order;
+        for each run, its distinct run's position in ``first``.
+    """
+    seen: dict[str, int] = {}
+    first, where = [], []
+    for i, run in enumerate(runs):
+        key = repr(run)
+        if key not in seen:
+            seen[key] = len(first)
+            first.append(i)
+        where.append(seen[key])
+    return first, where
 
 
 @dataclasses.dataclass(frozen=True)
@@ -349,16 +413,7 @@ def assemble(
     """
     arm = arm or paper_arm()
     spec = spec.for_arm(arm)
-    check_arm(scenario, arm)
-    base = scenario.plant_config(ideal=ideal, arm=arm)
-    check_duration(duration, base.sample_rate_hz)
-    scenario.check_reference(arm, duration)
-    for seed in seeds:
-        check_seed(seed)
-    runs = [
-        setup(base, v, s, faults, scenario.initial_state)
-        for v, s in zip(values, seeds, strict=True)
-    ]
+    runs = setups(scenario, values, seeds, duration=duration, ideal=ideal, faults=faults, arm=arm)
     if scenario.payload:  # each variant's nominal twin: its values with payload 0
         runs += [dataclasses.replace(r, config=r.config.replace(payload_mass=0.0)) for r in runs]
     keywords = {k: stack([r.ctrl[k] for r in runs]) for k in runs[0].ctrl}
