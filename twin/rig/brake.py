@@ -154,7 +154,14 @@ class Brake:
 
     def command(self, t: float, engage: ArrayLike) -> None:
         """Requests engage (True) or release (False) at time ``t`` [s], per variant (B,)."""
-        engage = np.broadcast_to(np.asarray(engage, dtype=bool), self.commanded.shape)
+        if (
+            type(engage) is not np.ndarray
+            or engage.dtype != np.bool_
+            or engage.shape != self.commanded.shape
+        ):
+            engage = np.broadcast_to(np.asarray(engage, dtype=bool), self.commanded.shape)
+        if engage.tobytes() == self.commanded.tobytes():  # the common case: as commanded
+            return
         changed = engage != self.commanded
         if self.blocked is not None:  # an engage command of a blocked brake is lost
             changed &= ~(engage & self.blocked)
