@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import fcntl
+import pickle
+
 import numpy as np
 import pytest
 
@@ -40,11 +43,24 @@ def nominal_params(ideal_model):
 
 
 @pytest.fixture(scope="session")
-def reproduced():
-    """One ``twin reproduce`` shared by the tests that read its runs (about 15 s)."""
+def reproduced(tmp_path_factory, worker_id):
+    """One ``twin reproduce`` shared by the tests that read its runs (8-15 s).
+
+    Computed once per test session: the pytest-xdist workers share it as a pickle in
+    their common temporary folder, the first to come computing it under a file lock.
+    """
     from twin.scenarios.reproduce import reproduce
 
-    return reproduce()
+    if worker_id == "master":  # not under xdist
+        return reproduce()
+    shared = tmp_path_factory.getbasetemp().parent / "reproduced.pickle"
+    with open(f"{shared}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        if not shared.exists():
+            part = shared.with_suffix(".part")
+            part.write_bytes(pickle.dumps(reproduce(), protocol=pickle.HIGHEST_PROTOCOL))
+            part.rename(shared)
+        return pickle.loads(shared.read_bytes())
 
 
 @pytest.fixture
