@@ -158,7 +158,7 @@ RECIPES = (
         "sweeps",
         tuple(SWEEPS),
         "; ".join(f"twin sweep {' '.join(a)} --out DIR ({png})" for a, png in SWEEPS.values()),
-        ("twin/viz/sweep_png.py", "twin/viz/sweep_data.py"),
+        ("twin/viz/sweep_png.py", "twin/viz/sweep_data.py", "twin/viz/colors.py"),
         pins=(*PAPER_RUNS, "sweep/"),
     ),
     Recipe(
@@ -195,6 +195,7 @@ RECIPES = (
             "twin/viz/recording.py",
             "twin/viz/arm_recording.py",
             "twin/viz/streams.py",
+            "twin/viz/colors.py",
             "twin/cli/output.py",
         ),
         (SIM, "models/planar-3r.toml", "models/planar-4r.toml"),
@@ -205,7 +206,7 @@ RECIPES = (
         ("replay_recording.png",),
         "brake.csv of tests/calibration_logs.py; twin replay brake.csv --rrd FILE; "
         "then TOOL FILE OUT.png (1600 x 900)",
-        ("twin/viz/replay_recording.py", "twin/viz/streams.py"),
+        ("twin/viz/replay_recording.py", "twin/viz/streams.py", "twin/viz/colors.py"),
         (SIM, "tests/calibration_logs.py"),
         screenshot=True,
     ),

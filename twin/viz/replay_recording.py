@@ -44,8 +44,9 @@ from numpy.typing import ArrayLike
 
 from twin.rig.compare import COMPARED, Errors, channel_errors, common_length, pooled_errors
 from twin.rig.logs import RigLog, format_constants
+from twin.viz.colors import BLUE, ORANGE, PURPLE, Hue
 from twin.viz.recording import data_range, save, tabbed
-from twin.viz.streams import BLUE, DEG, ORANGE, PURPLE, TIMELINE, Hue
+from twin.viz.streams import DEG, TIMELINE
 
 #: Series colours and line widths [UI points]: the same in every plot.
 RIG, TWIN, RESIDUAL = BLUE, ORANGE, PURPLE

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from twin.fileio import atomic_path, describe
-from twin.viz.streams import COLORS
+from twin.viz.colors import COLORS
 from twin.viz.sweep_data import (
     BAND,
     PLOTTED,
