@@ -265,6 +265,7 @@ class Problem:
         self.w = weights(self.targets)
         self.evaluations = 0  # simulated log-runs, for the report
         self.primed: tuple[Array, Array] | None = None  # (x, J) known before the first call
+        self._last: tuple[Array, list[Motion]] | None = None  # the last residual's x, motions
 
     def _values(self, x: Array) -> dict[str, float]:
         return {n: float(v) for n, v in zip(self.names, x, strict=True)}
@@ -280,10 +281,11 @@ class Problem:
     def residual(self, x: Array) -> Array:
         """Residuals at x (n,) -> (m,), or at k points x (n, k) -> (m, k) in one batch each."""
         points = x.reshape(len(self.names), -1)
-        blocks = []
+        blocks, last = [], []
         for t in self.targets:
             motions = replay_motions(t, [self._config(t, p) for p in points.T])
             self.evaluations += len(motions)
+            last.append(motions[0])
             blocks.append(
                 np.stack(
                     [
@@ -294,14 +296,17 @@ class Problem:
                 )
             )
         out = np.concatenate(blocks, axis=0)
+        self._last = (np.array(x, dtype=float), last) if x.ndim == 1 else None
         return out[:, 0] if x.ndim == 1 else out
 
     def jacobian(self, x: Array, r: Array) -> Array:
         """Forward differences (m, n): the dynamic parameters' plants of a log in one batch.
 
         A step that would leave the bounds is taken backwards.  The tachometer's gain and
-        offset enter the residual linearly and are differentiated exactly (from the rate of
-        the plant at x, simulated in the same batch).
+        offset enter the residual linearly and are differentiated exactly, from the rate of
+        the plant at x: the last :meth:`residual`'s run when it was at x (the optimizer asks
+        for the Jacobian where it has just evaluated the residual), else simulated in the
+        same batch (the same bits either way: a batch's runs are independent).
         """
         x = np.asarray(x, dtype=float).reshape(-1)
         r = np.asarray(r, dtype=float).reshape(-1)
@@ -314,14 +319,17 @@ class Problem:
         sensor = [n for n in ("tach_scale", "tach_bias") if n in self.names]
         jac = np.zeros((len(r), len(x)))
         row = 0
-        for t in self.targets:
+        last = self._last[1] if self._last and np.array_equal(self._last[0], x) else None
+        for n_t, t in enumerate(self.targets):
             size = t.size
             base = r[row : row + size]
-            points = ([x] if sensor else []) + [x + steps[i] * np.eye(len(x))[i] for i in dyn]
-            motions = replay_motions(t, [self._config(t, p) for p in points])
+            here = sensor and last is None  # the rate at x is simulated with the steps
+            points = ([x] if here else []) + [x + steps[i] * np.eye(len(x))[i] for i in dyn]
+            motions = replay_motions(t, [self._config(t, p) for p in points]) if points else []
             self.evaluations += len(motions)
             if sensor:
-                self._sensor_columns(t, motions.pop(0), sensor, jac[row : row + size])
+                at_x = motions.pop(0) if here else last[n_t]  # type: ignore[index]
+                self._sensor_columns(t, at_x, sensor, jac[row : row + size])
             for i, m in zip(dyn, motions, strict=True):
                 diff = residual_of(t, m, self.w, *self._sensor(t, x)) - base
                 jac[row : row + size, i] = diff / steps[i]
