@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from tests.calibration_logs import DURATION, TRUE, brake_log, free_log
-from twin.calibration.fit import FITTABLE, fit, fit_length
+from twin.calibration.fit import fit, fit_length
+from twin.calibration.fittable import FITTABLE
 from twin.calibration.replay import replay, replay_setup
 from twin.cli.main import main
 from twin.controllers.base import NoControl

@@ -1,9 +1,10 @@
 """Plant calibration by simulation error over rig logs: :func:`calibrate`.
 
-The fitted parameters (:data:`FITTABLE`, named as in the sweeps) change the twin; every log
-is replayed open loop (``twin.calibration.replay``) and the twin's sensors are compared with
-the rig's.  The optimizer is MuJoCo's own Levenberg-Marquardt with box bounds,
-``mujoco.minimize.least_squares``, on a smooth residual (docs/calibration.md):
+The fitted parameters (:data:`twin.calibration.fittable.FITTABLE`, named as in the sweeps)
+change the twin; every log is replayed open loop (``twin.calibration.replay``) and the
+twin's sensors are compared with the rig's.  The optimizer is MuJoCo's own
+Levenberg-Marquardt with box bounds, ``mujoco.minimize.least_squares``, on a smooth
+residual (docs/calibration.md):
 
 * encoders: the twin's true angle from the start, in counts, minus the middle of the rig's
   count interval (count + 0.5): a quantized reading has no useful derivative;
@@ -12,11 +13,12 @@ the rig's.  The optimizer is MuJoCo's own Levenberg-Marquardt with box bounds,
 
 each channel divided by its pooled rig range and the square root of its sample count, so
 the cost is the sum over channels of the squared NRMSE (the replay's measure, unquantized).
-Jacobians are forward differences with a step per parameter (:data:`FITTABLE`), all
-perturbed plants of one log in one batch; the tachometer's gain and offset change no
-dynamics and cost no simulation.  The horizon grows (1 s, 2 s, 4 s, ... of each log's fit
-part): open-loop replays of the passive elbow part ways fast with wrong parameters, and a
-short horizon keeps the first steps in the basin of the answer.
+Jacobians are forward differences with a step per parameter
+(:data:`twin.calibration.fittable.FITTABLE`), all perturbed plants of one log in one
+batch; the tachometer's gain and offset change no dynamics and cost no simulation.  The
+horizon grows (1 s, 2 s, 4 s, ... of each log's fit part): open-loop replays of the
+passive elbow part ways fast with wrong parameters, and a short horizon keeps the first
+steps in the basin of the answer.
 """
 
 from __future__ import annotations
@@ -28,14 +30,13 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from twin.calibration.fittable import fittable
 from twin.calibration.replay import replay_batch
 from twin.plant.arm import Arm, paper_arm
 from twin.plant.config import (
     JOINT_FIELDS,
     JOINT_FRICTION,
     LINK_SCALE,
-    SAMPLE_RATE_HZ,
-    TACH_RESOLUTION,
     PlantConfig,
     per_part,
 )
@@ -46,71 +47,6 @@ from twin.sim.engine import variant_result
 from twin.sim.export import units
 
 Array = NDArray[np.float64]
-
-
-@dataclasses.dataclass(frozen=True)
-class Fittable:
-    """How a parameter is fitted.
-
-    Attributes:
-        step: Finite-difference step (and the optimizer's scale) [the parameter's unit].
-        lower: Lower bound of the search.
-        upper: Upper bound of the search.
-        typical: The size of a value that matters [unit]: a standard deviation above half
-            of max(|value|, typical) is "poorly determined".
-        dynamics: Whether it changes the simulated motion (False: a sensor mapping only).
-    """
-
-    step: float
-    lower: float
-    upper: float
-    typical: float
-    dynamics: bool = True
-
-
-PERIOD = 1.0 / SAMPLE_RATE_HZ  # s, one control period of the rig (Sec V.A)
-#: The parameters ``--fit`` accepts.  Steps: about 1 % of the nominal value or of the
-#: quantity it adds to (forward differences on a smooth replay need steps well above the
-#: replay's rounding and well below its curvature); latencies step one control period (the
-#: brake acts at whole samples, so a smaller step sees no change).  Bounds: the physical
-#: domain, cut to what a rig of this size can have.
-FITTABLE: dict[str, Fittable] = {
-    "payload_mass": Fittable(0.01, 0.0, 5.0, 0.1),
-    "friction_coulomb": Fittable(0.005, 0.0, 10.0, 0.5),
-    "friction_viscous": Fittable(0.002, 0.0, 5.0, 0.1),
-    "I1_scale": Fittable(0.01, 0.2, 5.0, 1.0),
-    "I2_scale": Fittable(0.01, 0.2, 5.0, 1.0),
-    "m2_scale": Fittable(0.01, 0.2, 5.0, 1.0),
-    "lc2_scale": Fittable(0.01, 0.2, 2.0, 1.0),
-    "brake_engage_latency": Fittable(PERIOD, 0.0, 0.3, 0.01),
-    "brake_release_latency": Fittable(PERIOD, 0.0, 0.3, 0.01),
-    "tach_scale": Fittable(0.002, 0.5, 2.0, 1.0, dynamics=False),
-    "tach_bias": Fittable(TACH_RESOLUTION, -0.5, 0.5, 0.01, dynamics=False),
-}
-
-
-#: What a per-link or per-joint parameter (``link3.mass_scale``, ``wrist.friction_coulomb``)
-#: steps and is bounded by: its two-link namesake's.
-PART_FITTABLE = {
-    "mass_scale": "m2_scale",
-    "inertia_scale": "I2_scale",
-    "com_scale": "lc2_scale",
-    "friction_coulomb": "friction_coulomb",
-    "friction_viscous": "friction_viscous",
-}
-
-
-def fittable(name: str) -> Fittable:
-    """A fitted parameter's step and bounds: :data:`FITTABLE`, or a part's namesake's.
-
-    Raises:
-        KeyError: Not a fitted parameter.
-    """
-    if name in FITTABLE:
-        return FITTABLE[name]
-    if per_part(name):
-        return FITTABLE[PART_FITTABLE[name.split(".", 1)[1]]]
-    raise KeyError(name)
 
 
 def with_values(config: PlantConfig, values: Mapping[str, float]) -> PlantConfig:
@@ -257,7 +193,8 @@ class Problem:
 
     Args:
         targets: One per log (their first samples, see :func:`target`).
-        names: Fitted parameters (keys of :data:`FITTABLE`), x in this order.
+        names: Fitted parameters (keys of :data:`twin.calibration.fittable.FITTABLE`), x in
+            this order.
     """
 
     def __init__(self, targets: Sequence[Target], names: Sequence[str]) -> None:
@@ -475,7 +412,7 @@ def fit(
         logs: The rig logs (one sample rate).
         config: The plant before calibration (its values are the start).
         states: Each log's start state (z, q, zd, qd).
-        names: Parameters to fit (keys of :data:`FITTABLE`).
+        names: Parameters to fit (keys of :data:`twin.calibration.fittable.FITTABLE`).
         holdout: Fraction of each log's end left out of the fit (for validation), [0, 1).
         progress: Called as ``progress(done, total, note)`` per stage.
 

@@ -379,7 +379,7 @@ def _replay_parser(sub: argparse._SubParsersAction) -> None:
 
 def _calibrate_parser(sub: argparse._SubParsersAction) -> None:
     """``twin calibrate LOG ... --fit NAME[,NAME] [--holdout F] [--out plant.toml] ...``."""
-    from twin.calibration.fit import FITTABLE
+    from twin.calibration.fittable import FITTABLE
 
     cal = sub.add_parser("calibrate", help="fit plant parameters to rig logs (simulation error)")
     _logs_argument(cal)

@@ -275,7 +275,7 @@ def _write_outputs(args: argparse.Namespace, body: dict, pairs: list, title: str
 
 
 def _fit_names(text: str) -> list[str]:
-    from twin.calibration.fit import FITTABLE, fittable
+    from twin.calibration.fittable import FITTABLE, fittable
 
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
