@@ -199,3 +199,27 @@ def test_a_fit_that_makes_the_replay_worse_says_so(tmp_path):
     assert body["before"]["enc_active"]["nrmse"] == 0.0
     rose = [w for w in body["warnings"] if "the replay error rose" in w]
     assert rose and all(body["after"][w.split(":")[0]]["nrmse"] > 0 for w in rose)
+
+
+def test_the_jacobian_reuses_the_residual_at_x_with_the_same_bits(logs):
+    """After residual(x), jacobian(x) takes the plant at x from it: one replay fewer per log.
+
+    0.3 s of both logs: payload and viscous friction (dynamics) and the tachometer's gain
+    (whose exact column needs the rate at x).
+    """
+    from twin.calibration.fit import Problem, target
+    from twin.calibration.replay import start_state
+
+    names = ["payload_mass", "friction_viscous", "tach_scale"]
+    rigs = [read_log(logs[k]) for k in ("free", "brake")]
+    targets = [target(g, PlantConfig(), start_state(g, {}), 870) for g in rigs]
+    x = np.array([0.2, 0.1, 1.01])
+    warm = Problem(targets, names)
+    r = warm.residual(x)
+    jac_warm = warm.jacobian(x, r)
+    cold = Problem(targets, names)  # no residual at x: it simulates the plant at x itself
+    jac_cold = cold.jacobian(x, r)
+    assert np.array_equal(jac_warm, jac_cold)  # bit for bit
+    assert cold.evaluations == 2 * 3  # per log: x and the two dynamic steps
+    assert warm.evaluations == 2 * 1 + 2 * 2  # per log: the residual's x, then the steps
+    assert np.abs(jac_warm[:, 2]).max() > 0  # the tachometer column is not empty

@@ -50,6 +50,17 @@ Bools = NDArray[np.bool_]
 STEPPED_STATE = int(mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART)
 
 
+def _bools(value: ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as a bool array of ``shape``.
+
+    Itself when it already is one (a controller's per-sample command: no numpy call), else
+    broadcast (``np.broadcast_to`` costs about 4.5 us, once per sample on the hot path).
+    """
+    if type(value) is np.ndarray and value.dtype == np.bool_ and value.shape == shape:
+        return value
+    return np.broadcast_to(np.asarray(value, dtype=bool), shape)
+
+
 class Stepper(Protocol):
     """How the owner of the simulation repeats a control period (after a breakaway)."""
 
@@ -154,12 +165,7 @@ class Brake:
 
     def command(self, t: float, engage: ArrayLike) -> None:
         """Requests engage (True) or release (False) at time ``t`` [s], per variant (B,)."""
-        if (
-            type(engage) is not np.ndarray
-            or engage.dtype != np.bool_
-            or engage.shape != self.commanded.shape
-        ):
-            engage = np.broadcast_to(np.asarray(engage, dtype=bool), self.commanded.shape)
+        engage = _bools(engage, self.commanded.shape)
         if engage.tobytes() == self.commanded.tobytes():  # the common case: as commanded
             return
         changed = engage != self.commanded
@@ -467,7 +473,7 @@ class Brakes:
             want = np.asarray(engage)
             self.one.command(t, want[0] if want.ndim == 2 else want)
             return
-        want = np.broadcast_to(np.asarray(engage, dtype=bool), self.engaged.shape)
+        want = _bools(engage, self.engaged.shape)
         for unit, row in zip(self.units, want, strict=True):
             unit.command(t, row)
 

@@ -282,18 +282,10 @@ def run_variants(
             scenario the arm cannot run (one line).
         ControllerError: The controller breaks the contract before the first step.
     """
+    arm = arm or paper_arm()
     runs = setups(scenario, values, seeds, duration=duration, ideal=ideal, faults=faults, arm=arm)
-    first, where = distinct_runs(runs)
-    if len(first) < len(values):  # a run given twice is simulated once (same bits)
-        done = run_variants(
-            scenario, spec, [values[i] for i in first], [seeds[i] for i in first],
-            duration=duration, ideal=ideal, faults=faults, targets=targets, channels=channels,
-            progress=progress, controller_timeout=controller_timeout, heartbeat=heartbeat,
-            arm=arm,
-        )  # fmt: skip
-        return [dataclasses.replace(done[k]) for k in where]
-    a = assemble(scenario, spec, values, seeds, duration=duration, ideal=ideal,
-                 faults=faults, targets=targets, arm=arm)  # fmt: skip
+    first, where = distinct_runs(runs)  # a run given twice is simulated once (same bits)
+    a = _assembly(scenario, spec, [runs[i] for i in first], targets, arm)
     batch = run_batch(
         controller=a.controller,
         configs=[r.config for r in a.runs],
@@ -311,9 +303,10 @@ def run_variants(
         arm=a.arm,
     )
     joint_targets = a.goal.joint_targets(a.arm, len(a.runs))
-    n = len(values)
+    n = len(first)
     twin_of = n if scenario.payload else None
-    return [_outcome(scenario, batch, j, twin_of, joint_targets[j]) for j in range(n)]
+    done = [_outcome(scenario, batch, j, twin_of, joint_targets[j]) for j in range(n)]
+    return done if n == len(runs) else [dataclasses.replace(done[k]) for k in where]
 
 
 def setups(
@@ -412,10 +405,24 @@ def assemble(
             scenario the arm cannot run (one line).
     """
     arm = arm or paper_arm()
-    spec = spec.for_arm(arm)
     runs = setups(scenario, values, seeds, duration=duration, ideal=ideal, faults=faults, arm=arm)
+    return _assembly(scenario, spec, runs, targets, arm)
+
+
+def _assembly(
+    scenario: Scenario,
+    spec: ControllerSpec,
+    runs: list[RunSetup],
+    targets: np.ndarray | None,
+    arm: Arm,
+) -> Assembly:
+    """The :class:`Assembly` of checked setups (:func:`setups`): twins, controller, goal."""
+    spec = spec.for_arm(arm)
     if scenario.payload:  # each variant's nominal twin: its values with payload 0
-        runs += [dataclasses.replace(r, config=r.config.replace(payload_mass=0.0)) for r in runs]
+        runs = [
+            *runs,
+            *(dataclasses.replace(r, config=r.config.replace(payload_mass=0.0)) for r in runs),
+        ]
     keywords = {k: stack([r.ctrl[k] for r in runs]) for k in runs[0].ctrl}
     if arm.r != 1 and spec.accepts(scenario.kind, "motors"):
         keywords["motors"] = arm.r
